@@ -1,0 +1,31 @@
+# Two commands do everything on a fresh machine: `make demo` and `make test`.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: venv demo test bench experiment clean
+
+venv: $(STAMP)
+
+# Re-install only when the requirements or the package metadata change.
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+demo: venv
+	$(BIN)/lqrfl demo --out out/demo
+
+test: venv
+	$(BIN)/python -m pytest -q test
+
+bench: venv
+	$(BIN)/lqrfl bench --json out/bench.json
+
+experiment: venv
+	$(BIN)/lqrfl experiment --out out/experiment
+
+clean:
+	rm -rf $(VENV) build install log out *.egg-info

@@ -1,0 +1,1 @@
+"""Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm on ROS 2."""

@@ -1,0 +1,31 @@
+"""Packaging for lqrfl_ros (ament_python)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'lqrfl_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='lqrfl_ros developers',
+    maintainer_email='dev@lqrfl-ros.invalid',
+    description='Fuzzy-tuned LQR control of a 2-DOF planar arm on ROS 2 Jazzy.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'lqrfl = lqrfl_ros.cli:main',
+        ],
+    },
+)
