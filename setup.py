@@ -22,7 +22,6 @@ setup(
     maintainer_email='dev@lqrfl-ros.invalid',
     description='Fuzzy-tuned LQR control of a 2-DOF planar arm on ROS 2 Jazzy.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'lqrfl = lqrfl_ros.cli:main',

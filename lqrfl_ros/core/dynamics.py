@@ -1,0 +1,139 @@
+"""Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
+
+Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N m), state
+``x = [q1, q2, dq1, dq2]``. The model is ``M(q) ddq + V(q, dq) dq = tau``.
+
+The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1`` (see NOTES.md): the
+paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the unforced arm gain energy.
+"""
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from lqrfl_ros.core.integration import rk4
+from lqrfl_ros.core.validation import as_array, as_positive
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """
+    Physical parameters of the arm; defaults are the paper's Table 2.
+
+    ``r1``, ``r2`` are the distances from each joint to its link's centre of mass and
+    ``iz1``, ``iz2`` the link inertias about their centres of mass.
+    """
+
+    m1: float = 0.53
+    m2: float = 0.33
+    l1: float = 0.26
+    l2: float = 0.38
+    r1: float = 0.13
+    r2: float = 0.19
+    iz1: float = 0.013
+    iz2: float = 0.016
+
+    def __post_init__(self):
+        for field in fields(self):
+            object.__setattr__(self, field.name, as_positive(getattr(self, field.name),
+                                                             f'ArmParams.{field.name}'))
+
+    @classmethod
+    def from_dict(cls, values):
+        """Build from a mapping such as a YAML section; unknown keys raise ValueError."""
+        if not isinstance(values, dict):
+            raise TypeError(f'arm parameters must be a mapping, got {type(values).__name__}')
+        known = {field.name for field in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown arm parameter(s) {unknown}; expected some of '
+                             f'{sorted(known)}')
+        return cls(**values)
+
+    def as_dict(self):
+        """Return the parameters as a plain dict."""
+        return asdict(self)
+
+    def with_payload(self, factor):
+        """Return a copy with ``m2`` scaled by ``factor`` (a payload on link 2)."""
+        values = self.as_dict()
+        values['m2'] *= as_positive(factor, 'payload factor')
+        return ArmParams(**values)
+
+
+def _coupling(params, q2):
+    """Return ``m2 l1 r2 cos(q2)``, the configuration-dependent inertia coupling."""
+    return params.m2 * params.l1 * params.r2 * np.cos(q2)
+
+
+def mass_matrix(params, q):
+    """Return the 2x2 inertia matrix ``M(q)`` of Eq. 9."""
+    q = as_array(q, (2,), 'q')
+    c = _coupling(params, q[1])
+    m22 = params.m2 * params.r2 ** 2 + params.iz2
+    m12 = m22 + c
+    m11 = (params.m1 * params.r1 ** 2 + params.m2 * (params.l1 ** 2 + params.r2 ** 2)
+           + 2.0 * c + params.iz1 + params.iz2)
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def mass_matrix_dq2(params, q):
+    """Return ``dM/dq2``; ``M`` does not depend on ``q1``."""
+    q = as_array(q, (2,), 'q')
+    h = params.m2 * params.l1 * params.r2 * np.sin(q[1])
+    return -h * np.array([[2.0, 1.0], [1.0, 0.0]])
+
+
+def coriolis_matrix(params, q, dq):
+    """
+    Return the Coriolis/centrifugal matrix ``V(q, dq)`` with ``V dq`` the velocity torques.
+
+    With ``h = m2 l1 r2 sin(q2)``: ``V = [[-h dq2, -h (dq1 + dq2)], [h dq1, 0]]``.
+    """
+    q = as_array(q, (2,), 'q')
+    dq = as_array(dq, (2,), 'dq')
+    h = params.m2 * params.l1 * params.r2 * np.sin(q[1])
+    return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
+
+
+def forward_dynamics(params, q, dq, tau):
+    """Return joint accelerations ``ddq = M(q)^-1 (tau - V(q, dq) dq)``."""
+    tau = as_array(tau, (2,), 'tau')
+    rhs = tau - coriolis_matrix(params, q, dq) @ np.asarray(dq, dtype=float)
+    return np.linalg.solve(mass_matrix(params, q), rhs)
+
+
+def inverse_dynamics(params, q, dq, ddq):
+    """Return the torques ``tau = M(q) ddq + V(q, dq) dq`` that produce ``ddq``."""
+    ddq = as_array(ddq, (2,), 'ddq')
+    return mass_matrix(params, q) @ ddq + coriolis_matrix(params, q, dq) @ np.asarray(dq)
+
+
+def state_derivative(params, x, tau):
+    """Return ``dx/dt`` for the state ``x = [q, dq]`` under constant torque ``tau``."""
+    x = as_array(x, (4,), 'x')
+    return np.concatenate([x[2:], forward_dynamics(params, x[:2], x[2:], tau)])
+
+
+def kinetic_energy(params, x):
+    """Return the kinetic energy ``dq^T M(q) dq / 2`` (J); the only energy without gravity."""
+    x = as_array(x, (4,), 'x')
+    return 0.5 * x[2:] @ mass_matrix(params, x[:2]) @ x[2:]
+
+
+def saturate(tau, tau_max):
+    """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
+    tau = as_array(tau, (2,), 'tau')
+    if tau_max is None:
+        return tau
+    limit = as_array(np.broadcast_to(tau_max, (2,)), (2,), 'tau_max')
+    if np.any(limit <= 0.0):
+        raise ValueError(f'tau_max must be > 0, got {limit.tolist()}')
+    return np.clip(tau, -limit, limit)
+
+
+def rk4_step(params, x, tau, dt):
+    """Advance the state by ``dt`` with classical RK4, holding ``tau`` (zero-order hold)."""
+    tau = as_array(tau, (2,), 'tau')
+    return rk4(lambda state: state_derivative(params, state, tau), as_array(x, (4,), 'x'),
+               as_positive(dt, 'dt'))

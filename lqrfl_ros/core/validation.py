@@ -1,0 +1,51 @@
+"""Input checks shared by the core: coerce to float arrays, check shapes and finiteness.
+
+Every public core function passes its array arguments through here, so a wrong shape or a
+NaN fails early with a message that names the argument and says what was expected.
+"""
+
+import numpy as np
+
+
+class ShapeError(ValueError):
+    """An array argument has the wrong shape."""
+
+
+class NonFiniteError(ValueError):
+    """An array argument holds NaN or Inf."""
+
+
+def as_array(value, shape, name, finite=True):
+    """
+    Return ``value`` as a float ndarray of ``shape``, or raise.
+
+    :param value: anything ``np.asarray`` accepts.
+    :param shape: the expected shape, a tuple of ints.
+    :param name: the argument name used in error messages.
+    :param finite: also require every element to be finite.
+    :raises TypeError: if ``value`` is not numeric.
+    :raises ShapeError: if the shape differs.
+    :raises NonFiniteError: if ``finite`` and an element is NaN or Inf.
+    """
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f'{name} must be numeric, got {value!r}') from exc
+    if array.shape != tuple(shape):
+        raise ShapeError(f'{name} must have shape {tuple(shape)}, got {array.shape}')
+    if finite and not np.all(np.isfinite(array)):
+        raise NonFiniteError(f'{name} must be finite, got {array.tolist()}')
+    return array
+
+
+def as_scalar(value, name, finite=True):
+    """Return ``value`` as a Python float, or raise like :func:`as_array`."""
+    return float(as_array(value, (), name, finite))
+
+
+def as_positive(value, name):
+    """Return ``value`` as a float that is finite and > 0, or raise ValueError."""
+    number = as_scalar(value, name)
+    if number <= 0.0:
+        raise ValueError(f'{name} must be > 0, got {number}')
+    return number
