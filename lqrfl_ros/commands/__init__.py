@@ -1,0 +1,1 @@
+"""Subcommands of ``lqrfl``; each module has ``register(subparsers)``."""

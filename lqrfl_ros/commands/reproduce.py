@@ -1,0 +1,48 @@
+"""``lqrfl reproduce``: the paper's Table 4 offline, LQR against LQR-FL."""
+
+import json
+from pathlib import Path
+
+from lqrfl_ros.core.linear_models import MODELS
+from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.plots import plot_all
+from lqrfl_ros.reproduction import comparison_table, json_metrics, run_table4, table4_metrics
+
+
+def register(subparsers):
+    """Add the ``reproduce`` subcommand."""
+    parser = subparsers.add_parser(
+        'reproduce', help='run the Table 4 step offline and compare with the paper',
+        description='Simulate the Table 4 scenario (step from rest to 75 / 45 deg, 10 s) '
+                    'for LQR and LQR-FL on the nonlinear arm and print the transient '
+                    'metrics beside the paper\'s Table 4.')
+    parser.add_argument('--model', choices=MODELS, default='paper',
+                        help='linear model the LQR is designed on (default: paper, Eq. 22-23)')
+    parser.add_argument('--control-rate', type=float, default=Rates.control,
+                        help='control rate in Hz (default: %(default)s)')
+    parser.add_argument('--supervisor-rate', type=float, default=Rates.supervisor,
+                        help='fuzzy supervisor rate in Hz (default: %(default)s)')
+    parser.add_argument('--physics-rate', type=float, default=Rates.physics,
+                        help='plant integration rate in Hz (default: %(default)s)')
+    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
+    parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
+    parser.set_defaults(run=run)
+
+
+def run(args):
+    """Run both controllers, print the comparison, write the requested outputs."""
+    rates = Rates(physics=args.physics_rate, control=args.control_rate,
+                  supervisor=args.supervisor_rate)
+    results = run_table4(model=args.model, rates=rates)
+    metrics = table4_metrics(results)
+    print(f'Table 4 step, model={args.model}, rates (Hz): physics {rates.physics:g}, '
+          f'control {rates.control:g}, supervisor {rates.supervisor:g}')
+    print('Each cell: measured / paper.\n')
+    print(comparison_table(metrics))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(json_metrics(metrics), indent=2) + '\n')
+        print(f'\nwrote {args.json}')
+    if args.plots:
+        for path in plot_all(results, args.plots):
+            print(f'wrote {path}')

@@ -1,0 +1,65 @@
+"""The LQR tracking law ``tau = -K (x - x_ref)``, with weights that can change online.
+
+One object serves the offline simulation and the ROS controller node, so both compute the
+same torque from the same state.
+"""
+
+import numpy as np
+
+from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
+from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
+from lqrfl_ros.core.lqr import lqr_gain, weight_matrices
+from lqrfl_ros.core.validation import as_array, as_positive
+
+# The paper's baseline weights (Section 4.1): Q = C^T C = diag(1, 1, 0, 0), R = 1.
+NOMINAL_Q_DIAG = (1.0, 1.0, 0.0, 0.0)
+NOMINAL_R = 1.0
+
+
+class LqrController:
+    """
+    LQR state feedback about a moving reference.
+
+    ``model`` is ``'paper'`` (Eq. 22-23, fixed) or ``'exact'`` (Eq. 9 linearized about the
+    reference, re-linearized every ``relinearize_period`` seconds). ``feedforward`` adds
+    ``M(q_ref) ddq_ref + V(q_ref, dq_ref) dq_ref`` to the feedback torque.
+    A weight change or re-linearization that fails leaves the previous gain in force.
+    """
+
+    def __init__(self, model='paper', params=None, q_diag=NOMINAL_Q_DIAG, r=NOMINAL_R,
+                 feedforward=False, relinearize_period=0.01):
+        self.model = check_model_name(model)
+        self.params = params if params is not None else ArmParams()
+        self.feedforward = bool(feedforward)
+        self.relinearize_period = as_positive(relinearize_period, 'relinearize_period')
+        self._next_relinearize = -np.inf
+        self.a, self.b = paper_model() if model == 'paper' else exact_model(
+            self.params, [0.0, 0.0])
+        self.gain = None
+        self.set_weights(q_diag, r)
+
+    def set_weights(self, q_diag, r):
+        """Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``; raises LqrDesignError."""
+        q, r_matrix = weight_matrices(q_diag, r)
+        self.gain, _ = lqr_gain(self.a, self.b, q, r_matrix)
+        self.q_diag, self.r = np.diag(q).copy(), float(r_matrix[0, 0])
+        return self.gain
+
+    def set_operating_point(self, q, dq, ddq):
+        """Re-linearize the ``exact`` model about ``(q, dq, ddq)`` and redesign ``K``."""
+        a, b = exact_model(self.params, q, dq, ddq)
+        q_w, r_w = weight_matrices(self.q_diag, self.r)
+        self.gain, _ = lqr_gain(a, b, q_w, r_w)
+        self.a, self.b = a, b
+
+    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return the joint torques for measured state ``x`` and the reference at time ``t``."""
+        x = as_array(x, (4,), 'x')
+        x_ref = np.concatenate([as_array(q_ref, (2,), 'q_ref'), as_array(dq_ref, (2,), 'dq_ref')])
+        if self.model == 'exact' and t >= self._next_relinearize:
+            self.set_operating_point(q_ref, dq_ref, ddq_ref)
+            self._next_relinearize = t + self.relinearize_period
+        tau = -self.gain @ (x - x_ref)
+        if self.feedforward:
+            tau = tau + inverse_dynamics(self.params, x_ref[:2], x_ref[2:], ddq_ref)
+        return tau

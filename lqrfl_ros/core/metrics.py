@@ -1,0 +1,323 @@
+"""
+Step-response and tracking metrics for recorded or simulated time series.
+
+Step metrics follow Ogata's definitions, computed on the normalized response
+``z = (y - y0) / (yf - y0)`` so that any start value, size and direction of step gives the
+same times. The step is taken to be applied at ``t[0]``: every time is measured from
+``t[0]``, so a log that starts at ``t = 5 s`` needs no shifting, but one that holds samples
+from before the step must be sliced first.
+
+Crossing times are interpolated linearly between samples and peaks refined with a
+parabola through the three samples around them, so the results do not quantize to the
+sample period. A metric the response never reaches within the record (for example a
+settling time for a response that never stays in the band) is ``nan``.
+
+Unlike ``control.step_info``, nothing here assumes ``y0 = 0``, and the delay time ``td``
+is included. All returned numbers are plain Python floats (and lists of floats), so the
+dicts serialize with ``json`` directly; note that ``json`` writes ``nan`` as ``NaN``,
+which strict JSON parsers reject.
+"""
+
+import math
+
+import numpy as np
+
+from lqrfl_ros.core.validation import as_array, as_scalar, ShapeError
+
+_JOINTS = 2
+
+
+def _time_vector(t):
+    """Return ``t`` as a strictly increasing 1-D float array of at least two samples."""
+    try:
+        n = len(t)
+    except TypeError as exc:
+        raise TypeError(f't must be a 1-D sequence of sample times, got {t!r}') from exc
+    times = as_array(t, (n,), 't')
+    if n < 2:
+        raise ShapeError(f't must hold at least 2 samples, got {n}')
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        first = int(np.argmax(steps <= 0.0))
+        raise ValueError(f't must be strictly increasing; t[{first + 1}] = {times[first + 1]} '
+                         f'follows t[{first}] = {times[first]}. Sort the samples and drop '
+                         f'duplicate time stamps')
+    return times
+
+
+def _series(value, times, name, columns=None):
+    """
+    Return ``value`` as a float array with one row per sample of ``times``.
+
+    :param columns: the required number of columns, or ``None`` to accept shape ``(N,)``
+        or ``(N, k)``.
+    """
+    try:
+        shape = np.shape(value)
+    except ValueError as exc:
+        raise ShapeError(f'{name} must be a rectangular array, got a ragged sequence') from exc
+    if not shape or shape[0] != len(times):
+        rows = shape[0] if shape else 'no'
+        raise ShapeError(f'{name} has {rows} samples but t has {len(times)}; pass one row of '
+                         f'{name} per time sample')
+    if columns is not None:
+        expected = (len(times), columns)
+    elif len(shape) in (1, 2):
+        expected = shape
+    else:
+        raise ShapeError(f'{name} must have shape (N,) or (N, k), got {shape}')
+    return as_array(value, expected, name)
+
+
+def _settling_band(settling_band):
+    band = as_scalar(settling_band, 'settling_band')
+    if not 0.0 < band < 1.0:
+        raise ValueError(f'settling_band must be a fraction in (0, 1) of the step size, e.g. '
+                         f'0.02 for a 2 % band, got {band}')
+    return band
+
+
+def _crossing(times, z, level):
+    """Return the first time ``z`` reaches ``level`` from below, or ``nan`` if it never does."""
+    reached = np.flatnonzero(z >= level)
+    if reached.size == 0:
+        return math.nan
+    i = reached[0]
+    if i == 0:
+        return float(times[0])
+    fraction = (level - z[i - 1]) / (z[i] - z[i - 1])
+    return float(times[i - 1] + fraction * (times[i] - times[i - 1]))
+
+
+def _peak(times, z, i):
+    """
+    Return ``(time, value)`` of the peak at sample ``i``, refined by a parabola.
+
+    The vertex of the parabola through samples ``i - 1, i, i + 1`` lies between its outer
+    samples whenever sample ``i`` is the largest of the three, so the refinement only moves
+    the peak within the sample period; at the ends of the record the sample is returned.
+    """
+    if i == 0 or i == len(z) - 1 or not z[i - 1] <= z[i] >= z[i + 1]:
+        return float(times[i]), float(z[i])
+    t0, t1, t2 = times[i - 1:i + 2]
+    z0, z1, z2 = z[i - 1:i + 2]
+    # Newton divided differences, so uneven sample spacing needs no special case.
+    slope_left = (z1 - z0) / (t1 - t0)
+    slope_right = (z2 - z1) / (t2 - t1)
+    curvature = (slope_right - slope_left) / (t2 - t0)
+    if curvature >= 0.0:
+        return float(t1), float(z1)
+    slope_mid = slope_left + curvature * (t1 - t0)
+    vertex = t1 - slope_mid / (2.0 * curvature)
+    value = z1 + slope_mid * (vertex - t1) + curvature * (vertex - t1) ** 2
+    return float(vertex), float(value)
+
+
+def _first_peak_time(times, z):
+    """Return the time of the highest point of the first excursion above ``z = 1``."""
+    above = z > 1.0
+    start = int(np.argmax(above))
+    back = np.flatnonzero(~above[start:])
+    stop = start + back[0] if back.size else len(z)
+    return _peak(times, z, start + int(np.argmax(z[start:stop])))[0]
+
+
+def _settling_time(times, z, band):
+    """Return the last time ``z`` leaves ``1 +- band``; ``nan`` if it ends outside."""
+    outside = np.flatnonzero(np.abs(z - 1.0) > band)
+    if outside.size == 0:
+        return float(times[0])
+    i = outside[-1]
+    if i == len(z) - 1:
+        return math.nan
+    edge = 1.0 + band if z[i] > 1.0 else 1.0 - band
+    fraction = (z[i] - edge) / (z[i] - z[i + 1])
+    return float(times[i] + fraction * (times[i + 1] - times[i]))
+
+
+def step_info(t, y, y0=None, yf=None, settling_band=0.02):
+    """
+    Return Ogata's step-response metrics of ``y(t)``.
+
+    With ``z = (y - y0) / (yf - y0)`` and times measured from ``t[0]``:
+
+    - ``td`` delay time: first time ``z`` reaches 0.5.
+    - ``tr`` rise time: for a response that overshoots (``max z > 1``), the time ``z`` first
+      reaches 1 (0-100 %); otherwise the time from ``z = 0.1`` to ``z = 0.9`` (10-90 %).
+    - ``tp`` peak time: time of the highest point of the first excursion above ``z = 1``;
+      ``nan`` for a response that never overshoots, whose maximum would only be the end of
+      the record.
+    - ``ts`` settling time: last time ``|z - 1| > settling_band``; 0 if the response never
+      leaves the band, ``nan`` if it is outside the band at the last sample.
+    - ``overshoot_pct``: ``100 (max z - 1)``, or 0 if ``max z <= 1``.
+    - ``final``: ``y[-1]``; ``steady_state_error``: ``yf - y[-1]``, both in units of ``y``.
+
+    ``td`` and ``tr`` are ``nan`` if the levels they need are never reached.
+
+    Ogata measures against the final value ``c(inf)``; pass ``yf=None`` for that. Passing
+    the reference instead measures against the target, so a response with steady-state
+    error that peaks between its final value and the target counts as not overshooting.
+
+    :param t: sample times (s), shape ``(N,)``, strictly increasing, ``N >= 2``.
+    :param y: response, shape ``(N,)``.
+    :param y0: value before the step; defaults to ``y[0]``.
+    :param yf: target value of the step; defaults to ``y[-1]``.
+    :param settling_band: half-width of the settling band as a fraction of ``|yf - y0|``.
+    :raises ValueError: for mismatched lengths, non-increasing ``t``, non-finite values,
+        ``yf == y0``, or a band outside ``(0, 1)``.
+    :raises TypeError: for non-numeric input.
+    """
+    times = _time_vector(t)
+    response = _series(y, times, 'y')
+    if response.ndim != 1:
+        raise ShapeError(f'y must have shape ({len(times)},), got {response.shape}; '
+                         f'call step_info once per signal')
+    band = _settling_band(settling_band)
+    start = float(response[0]) if y0 is None else as_scalar(y0, 'y0')
+    target = float(response[-1]) if yf is None else as_scalar(yf, 'yf')
+    if target == start:
+        raise ValueError(f'the step has zero size: yf = y0 = {start}. Pass the target value '
+                         f'as yf (and the initial value as y0 if y[0] is not it)')
+
+    z = (response - start) / (target - start)
+    elapsed = times - times[0]
+    # Decide on the samples, so that a refined peak above 1 always has a sample above 1.
+    overshoots = bool(np.max(z) > 1.0)
+    peak = _peak(elapsed, z, int(np.argmax(z)))[1]
+    if overshoots:
+        rise = _crossing(elapsed, z, 1.0)
+        peak_time = _first_peak_time(elapsed, z)
+    else:
+        rise = _crossing(elapsed, z, 0.9) - _crossing(elapsed, z, 0.1)
+        peak_time = math.nan
+    return {
+        'td': _crossing(elapsed, z, 0.5),
+        'tr': rise,
+        'tp': peak_time,
+        'ts': _settling_time(elapsed, z, band),
+        'overshoot_pct': 100.0 * (peak - 1.0) if overshoots else 0.0,
+        'final': float(response[-1]),
+        'steady_state_error': target - float(response[-1]),
+    }
+
+
+def step_metrics_per_joint(t, q, q0, q_target, settling_band=0.02):
+    """
+    Apply :func:`step_info` to each joint of a 2-DOF step response.
+
+    :param t: sample times (s), shape ``(N,)``.
+    :param q: joint angles (rad), shape ``(N, 2)``.
+    :param q0: initial angles (rad), shape ``(2,)``, or ``None`` for ``q[0]``.
+    :param q_target: target angles (rad), shape ``(2,)``, or ``None`` for ``q[-1]``.
+    :param settling_band: as in :func:`step_info`.
+    :returns: ``{'joint1': {...}, 'joint2': {...}}``, each with ``td, tr, tp, ts`` (s),
+        ``overshoot_pct`` and ``final_deg`` (the last sample in degrees).
+    """
+    times = _time_vector(t)
+    angles = _series(q, times, 'q', columns=_JOINTS)
+    start = angles[0] if q0 is None else as_array(q0, (_JOINTS,), 'q0')
+    target = angles[-1] if q_target is None else as_array(q_target, (_JOINTS,), 'q_target')
+    result = {}
+    for j in range(_JOINTS):
+        info = step_info(times, angles[:, j], start[j], target[j], settling_band)
+        result[f'joint{j + 1}'] = {
+            'td': info['td'],
+            'tr': info['tr'],
+            'tp': info['tp'],
+            'ts': info['ts'],
+            'overshoot_pct': info['overshoot_pct'],
+            'final_deg': math.degrees(info['final']),
+        }
+    return result
+
+
+def _integral(times, f):
+    """Return the trapezoid-rule integral of ``f`` over ``times`` along the sample axis."""
+    return np.trapezoid(f, times, axis=0)
+
+
+def rms_error(t, e):
+    """
+    Return the time-weighted RMS ``sqrt(1/T integral e^2 dt)`` of each column of ``e``.
+
+    :param t: sample times, shape ``(N,)``; ``T = t[-1] - t[0]``.
+    :param e: error, shape ``(N,)`` or ``(N, k)``.
+    :returns: a float, or an array of ``k`` floats.
+    """
+    times = _time_vector(t)
+    error = _series(e, times, 'e')
+    return np.sqrt(_integral(times, error ** 2) / (times[-1] - times[0]))
+
+
+def peak_abs(x):
+    """Return ``max |x|`` over the samples, per column of ``x`` of shape ``(N,)`` or ``(N, k)``."""
+    try:
+        shape = np.shape(x)
+    except ValueError as exc:
+        raise ShapeError('x must be a rectangular array, got a ragged sequence') from exc
+    values = as_array(x, shape, 'x')
+    if values.ndim not in (1, 2) or len(values) == 0:
+        raise ShapeError(f'x must have shape (N,) or (N, k) with N >= 1, got {values.shape}')
+    return np.max(np.abs(values), axis=0)
+
+
+def iae(t, e):
+    """Return the integral of absolute error ``integral |e| dt`` per column of ``e``."""
+    times = _time_vector(t)
+    return _integral(times, np.abs(_series(e, times, 'e')))
+
+
+def itae(t, e):
+    """Return ``integral t |e| dt`` per column of ``e``, with ``t`` measured from ``t[0]``."""
+    times = _time_vector(t)
+    error = _series(e, times, 'e')
+    elapsed = times - times[0]
+    weight = elapsed if error.ndim == 1 else elapsed[:, np.newaxis]
+    return _integral(times, weight * np.abs(error))
+
+
+def control_energy(t, tau):
+    """Return ``integral tau^T tau dt`` for torques ``tau`` of shape ``(N,)`` or ``(N, k)``."""
+    times = _time_vector(t)
+    torque = _series(tau, times, 'tau')
+    power = torque ** 2 if torque.ndim == 1 else np.sum(torque ** 2, axis=1)
+    return float(_integral(times, power))
+
+
+def tracking_metrics(t, q, q_ref, tau):
+    """
+    Return tracking and effort metrics of a 2-DOF run, with error ``e = q_ref - q``.
+
+    Keys (per-joint values are lists ``[joint1, joint2]``):
+
+    - ``rms_error_deg``: per-joint time-weighted RMS of ``e`` (deg).
+    - ``rms_error_deg_overall``: RMS pooled over both joints,
+      ``sqrt((rms1^2 + rms2^2) / 2)`` (deg).
+    - ``max_error_deg``: per-joint ``max |e|`` (deg).
+    - ``max_error_deg_overall``: the larger of the two (deg).
+    - ``iae``: per-joint ``integral |e| dt`` (rad s).
+    - ``itae``: per-joint ``integral t |e| dt``, ``t`` from ``t[0]`` (rad s^2).
+    - ``control_energy``: ``integral tau^T tau dt`` over both joints (N^2 m^2 s).
+    - ``peak_torque``: per-joint ``max |tau|`` (N m).
+
+    :param t: sample times (s), shape ``(N,)``, strictly increasing.
+    :param q: joint angles (rad), shape ``(N, 2)``.
+    :param q_ref: reference angles (rad), shape ``(N, 2)``.
+    :param tau: joint torques (N m), shape ``(N, 2)``.
+    """
+    times = _time_vector(t)
+    error = (_series(q_ref, times, 'q_ref', columns=_JOINTS)
+             - _series(q, times, 'q', columns=_JOINTS))
+    torque = _series(tau, times, 'tau', columns=_JOINTS)
+    rms_deg = np.degrees(rms_error(times, error))
+    max_deg = np.degrees(peak_abs(error))
+    return {
+        'rms_error_deg': rms_deg.tolist(),
+        'rms_error_deg_overall': float(np.sqrt(np.mean(rms_deg ** 2))),
+        'max_error_deg': max_deg.tolist(),
+        'max_error_deg_overall': float(np.max(max_deg)),
+        'iae': iae(times, error).tolist(),
+        'itae': itae(times, error).tolist(),
+        'control_energy': control_energy(times, torque),
+        'peak_torque': peak_abs(torque).tolist(),
+    }

@@ -1,0 +1,84 @@
+"""PNG figures of closed-loop runs, in the manner of the paper's Figure 7."""
+
+from pathlib import Path
+
+# Figure without pyplot renders with Agg and needs no display (robots, CI).
+from matplotlib.figure import Figure
+import numpy as np
+
+JOINTS = ('joint 1', 'joint 2')
+
+
+def _figure(title, rows):
+    fig = Figure(figsize=(8, 2.6 * rows))
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)
+    fig.suptitle(title)
+    axes[-1, 0].set_xlabel('time (s)')
+    return fig, axes[:, 0]
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_positions(results, path):
+    """Joint angles of every run against the reference (deg)."""
+    fig, axes = _figure('Joint positions', 2)
+    for joint, ax in enumerate(axes):
+        first = next(iter(results.values()))
+        ax.plot(first.t, np.degrees(first.x_ref[:, joint]), 'k--', label='reference')
+        for name, result in results.items():
+            ax.plot(result.t, np.degrees(result.x[:, joint]), label=name)
+        ax.set_ylabel(f'{JOINTS[joint]} (deg)')
+        ax.grid(True)
+        ax.legend(loc='lower right')
+    return _save(fig, path)
+
+
+def plot_velocities(results, path):
+    """Joint rates of every run (deg/s)."""
+    fig, axes = _figure('Joint velocities', 2)
+    for joint, ax in enumerate(axes):
+        for name, result in results.items():
+            ax.plot(result.t, np.degrees(result.x[:, 2 + joint]), label=name)
+        ax.set_ylabel(f'{JOINTS[joint]} (deg/s)')
+        ax.grid(True)
+        ax.legend(loc='upper right')
+    return _save(fig, path)
+
+
+def plot_torques(results, path):
+    """Commanded joint torques of every run (N m)."""
+    fig, axes = _figure('Joint torques', 2)
+    for joint, ax in enumerate(axes):
+        for name, result in results.items():
+            ax.plot(result.t, result.tau[:, joint], label=name)
+        ax.set_ylabel(f'tau {joint + 1} (N m)')
+        ax.grid(True)
+        ax.legend(loc='upper right')
+    return _save(fig, path)
+
+
+def plot_weights(results, path):
+    """The LQR weights q1..q4 and r over time of every run."""
+    labels = ('q1', 'q2', 'q3', 'q4', 'r')
+    fig, axes = _figure('LQR weights Q = diag(q1..q4), R = r I', len(labels))
+    for index, ax in enumerate(axes):
+        for name, result in results.items():
+            series = result.r if index == 4 else result.q_diag[:, index]
+            ax.plot(result.t, series, label=name)
+        ax.set_ylabel(labels[index])
+        ax.grid(True)
+        ax.legend(loc='upper right')
+    return _save(fig, path)
+
+
+def plot_all(results, out_dir, prefix=''):
+    """Write the four figures into ``out_dir``; return their paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [plot(results, out_dir / f'{prefix}{name}.png') for name, plot in (
+        ('positions', plot_positions), ('velocities', plot_velocities),
+        ('torques', plot_torques), ('weights', plot_weights))]
