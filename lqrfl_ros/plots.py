@@ -24,7 +24,7 @@ def _save(fig, path):
 
 
 def plot_positions(results, path):
-    """Joint angles of every run against the reference (deg)."""
+    """Plot the joint angles of every run against the reference (deg)."""
     fig, axes = _figure('Joint positions', 2)
     for joint, ax in enumerate(axes):
         first = next(iter(results.values()))
@@ -38,7 +38,7 @@ def plot_positions(results, path):
 
 
 def plot_velocities(results, path):
-    """Joint rates of every run (deg/s)."""
+    """Plot the joint rates of every run (deg/s)."""
     fig, axes = _figure('Joint velocities', 2)
     for joint, ax in enumerate(axes):
         for name, result in results.items():
@@ -50,7 +50,7 @@ def plot_velocities(results, path):
 
 
 def plot_torques(results, path):
-    """Commanded joint torques of every run (N m)."""
+    """Plot the commanded joint torques of every run (N m)."""
     fig, axes = _figure('Joint torques', 2)
     for joint, ax in enumerate(axes):
         for name, result in results.items():
@@ -62,7 +62,7 @@ def plot_torques(results, path):
 
 
 def plot_weights(results, path):
-    """The LQR weights q1..q4 and r over time of every run."""
+    """Plot the LQR weights q1..q4 and r over time of every run."""
     labels = ('q1', 'q2', 'q3', 'q4', 'r')
     fig, axes = _figure('LQR weights Q = diag(q1..q4), R = r I', len(labels))
     for index, ax in enumerate(axes):

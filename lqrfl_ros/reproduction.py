@@ -1,13 +1,12 @@
 """The paper's Table 4 scenario: a step from rest to 75 / 45 deg, LQR against LQR-FL."""
 
-import numpy as np
-
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.fuzzy import paper_tuner
 from lqrfl_ros.core.lqr_control import LqrController
 from lqrfl_ros.core.metrics import step_metrics_per_joint
 from lqrfl_ros.core.simulation import Rates, simulate
 from lqrfl_ros.core.trajectories import JointStep
+import numpy as np
 
 TARGET_DEG = (75.0, 45.0)
 DURATION = 10.0

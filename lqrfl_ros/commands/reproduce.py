@@ -15,7 +15,7 @@ def register(subparsers):
         'reproduce', help='run the Table 4 step offline and compare with the paper',
         description='Simulate the Table 4 scenario (step from rest to 75 / 45 deg, 10 s) '
                     'for LQR and LQR-FL on the nonlinear arm and print the transient '
-                    'metrics beside the paper\'s Table 4.')
+                    "metrics beside the paper's Table 4.")
     parser.add_argument('--model', choices=MODELS, default='paper',
                         help='linear model the LQR is designed on (default: paper, Eq. 22-23)')
     parser.add_argument('--control-rate', type=float, default=Rates.control,

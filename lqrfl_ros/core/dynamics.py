@@ -1,4 +1,5 @@
-"""Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
+"""
+Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
 
 Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N m), state
 ``x = [q1, q2, dq1, dq2]``. The model is ``M(q) ddq + V(q, dq) dq = tau``.
@@ -9,10 +10,9 @@ paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the unforced arm gain 
 
 from dataclasses import asdict, dataclass, fields
 
-import numpy as np
-
 from lqrfl_ros.core.integration import rk4
 from lqrfl_ros.core.validation import as_array, as_positive
+import numpy as np
 
 
 @dataclass(frozen=True)

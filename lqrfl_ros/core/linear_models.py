@@ -1,4 +1,5 @@
-"""Linear state-space models ``dx = A x + B u`` of the arm for LQR design.
+"""
+Linear state-space models ``dx = A x + B u`` of the arm for LQR design.
 
 Two readings of the paper (see NOTES.md):
 
@@ -9,10 +10,9 @@ Two readings of the paper (see NOTES.md):
   at rest it is ``A = [[0, I], [0, 0]]`` and ``B = [[0], [M(q)^-1]]``.
 """
 
-import numpy as np
-
 from lqrfl_ros.core.dynamics import mass_matrix, mass_matrix_dq2
 from lqrfl_ros.core.validation import as_array
+import numpy as np
 
 MODELS = ('paper', 'exact')
 

@@ -1,13 +1,13 @@
-"""Continuous-time LQR design: ``K = R^-1 B^T P`` with ``P`` from the Riccati equation.
+"""
+Continuous-time LQR design: ``K = R^-1 B^T P`` with ``P`` from the Riccati equation.
 
 The gain comes from python-control's ``lqr``; this module adds the checks that turn a bad
 design into a clear error instead of a silent NaN gain.
 """
 
 import control
-import numpy as np
-
 from lqrfl_ros.core.validation import as_array, as_scalar
+import numpy as np
 
 # Relative tolerances for the symmetry / definiteness and stabilizability checks.
 _SYMMETRY_RTOL = 1e-9

@@ -1,15 +1,15 @@
-"""The LQR tracking law ``tau = -K (x - x_ref)``, with weights that can change online.
+"""
+The LQR tracking law ``tau = -K (x - x_ref)``, with weights that can change online.
 
 One object serves the offline simulation and the ROS controller node, so both compute the
 same torque from the same state.
 """
 
-import numpy as np
-
 from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
 from lqrfl_ros.core.lqr import lqr_gain, weight_matrices
 from lqrfl_ros.core.validation import as_array, as_positive
+import numpy as np
 
 # The paper's baseline weights (Section 4.1): Q = C^T C = diag(1, 1, 0, 0), R = 1.
 NOMINAL_Q_DIAG = (1.0, 1.0, 0.0, 0.0)

@@ -20,9 +20,8 @@ which strict JSON parsers reject.
 
 import math
 
-import numpy as np
-
 from lqrfl_ros.core.validation import as_array, as_scalar, ShapeError
+import numpy as np
 
 _JOINTS = 2
 

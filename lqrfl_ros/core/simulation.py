@@ -1,4 +1,5 @@
-"""Offline closed loop: nonlinear plant + controller + optional fuzzy supervisor + reference.
+"""
+Offline closed loop: nonlinear plant + controller + optional fuzzy supervisor + reference.
 
 The loop runs three clocks, each an integer multiple of the next:
 physics (RK4 steps) >= control (torque updates, zero-order hold) >= supervisor (weight
@@ -7,10 +8,9 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from lqrfl_ros.core.dynamics import rk4_step, saturate
 from lqrfl_ros.core.validation import as_array, as_positive
+import numpy as np
 
 
 class RateError(ValueError):
@@ -60,12 +60,12 @@ class SimResult:
 
     @property
     def q(self):
-        """Joint angles, shape (N, 2)."""
+        """Return the joint angles, shape (N, 2)."""
         return self.x[:, :2]
 
     @property
     def q_ref(self):
-        """Reference joint angles, shape (N, 2)."""
+        """Return the reference joint angles, shape (N, 2)."""
         return self.x_ref[:, :2]
 
 

@@ -1,4 +1,5 @@
-"""Input checks shared by the core: coerce to float arrays, check shapes and finiteness.
+"""
+Input checks shared by the core: coerce to float arrays, check shapes and finiteness.
 
 Every public core function passes its array arguments through here, so a wrong shape or a
 NaN fails early with a message that names the argument and says what was expected.
