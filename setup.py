@@ -25,6 +25,10 @@ setup(
     entry_points={
         'console_scripts': [
             'lqrfl = lqrfl_ros.cli:main',
+            'plant_sim = lqrfl_ros.nodes.plant_sim:main',
+            'ik_trajectory = lqrfl_ros.nodes.ik_trajectory:main',
+            'lqr_controller = lqrfl_ros.nodes.lqr_controller:main',
+            'fuzzy_supervisor = lqrfl_ros.nodes.fuzzy_supervisor:main',
         ],
     },
 )

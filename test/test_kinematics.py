@@ -1,13 +1,12 @@
 """Tests for the arm kinematics: FK/IK round trips, Jacobians, workspace and singularities."""
 
-import numpy as np
-import pytest
-
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.kinematics import (forward_kinematics, in_workspace, inverse_kinematics,
                                        jacobian, jacobian_dot, joint_acceleration,
                                        joint_velocity, SingularityError, WorkspaceError)
 from lqrfl_ros.core.validation import NonFiniteError
+import numpy as np
+import pytest
 
 PARAMS = ArmParams()
 INNER, OUTER = abs(PARAMS.l1 - PARAMS.l2), PARAMS.l1 + PARAMS.l2

@@ -1,8 +1,5 @@
 """Tests for the reference generators and the trajectory factory."""
 
-import numpy as np
-import pytest
-
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.kinematics import (forward_kinematics, jacobian, jacobian_dot,
                                        SingularityError, WorkspaceError)
@@ -11,6 +8,8 @@ from lqrfl_ros.core.trajectories import (CartesianCircle, CartesianFigureEight, 
                                          JointStep, JointWaypoints, quintic_blend,
                                          trajectory_from_config)
 from lqrfl_ros.core.validation import NonFiniteError
+import numpy as np
+import pytest
 
 PARAMS = ArmParams()
 

@@ -1,4 +1,5 @@
-"""Planar kinematics of the 2-DOF arm (paper Eq. 3-4), angles measured from the y axis.
+"""
+Planar kinematics of the 2-DOF arm (paper Eq. 3-4), angles measured from the y axis.
 
 ``x = l1 sin q1 + l2 sin(q1 + q2)``, ``y = l1 cos q1 + l2 cos(q1 + q2)``, so a positive
 angle turns from +y towards +x (clockwise with x drawn to the right and y up).
@@ -11,9 +12,8 @@ Elbow branches are named by the sign of ``q2``: ``'up'`` has ``q2 >= 0`` (the pa
 Table 4 target, ``q2 = 45 deg``, is elbow up) and ``'down'`` has ``q2 <= 0``.
 """
 
-import numpy as np
-
 from lqrfl_ros.core.validation import as_array
+import numpy as np
 
 ELBOWS = ('up', 'down')
 

@@ -1,4 +1,5 @@
-"""Reference generators: joint-space and Cartesian trajectories sampled as joint references.
+"""
+Reference generators: joint-space and Cartesian trajectories sampled as joint references.
 
 Every trajectory has ``sample(t) -> (q_ref, dq_ref, ddq_ref)`` (rad, rad/s, rad/s^2, each of
 shape (2,)) and a ``duration`` (s): the time from ``t = 0`` after which the reference stays
@@ -10,11 +11,10 @@ a fixed elbow branch. They are checked densely at construction, so a path that l
 workspace or nears a singularity is refused before it runs, never mid-run.
 """
 
-import numpy as np
-
 from lqrfl_ros.core.kinematics import (check_elbow, inverse_kinematics, joint_acceleration,
                                        joint_velocity, SingularityError, WorkspaceError)
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
+import numpy as np
 
 # Samples per path (per period for periodic ones) checked at construction; also the grid that
 # keeps q1 continuous when a path winds round the shoulder.
@@ -64,6 +64,14 @@ def _chain(points, boundaries, t):
                          t - boundaries[k])
 
 
+def _hold_ends(evaluate, t, duration):
+    """Return ``evaluate(t)`` inside ``[0, duration]``, else the nearest end with zero rates."""
+    t = as_scalar(t, 't')
+    if 0.0 <= t <= duration:
+        return evaluate(t)
+    return evaluate(0.0 if t < 0.0 else duration)[0], np.zeros(2), np.zeros(2)
+
+
 class Trajectory:
     """
     Base class: clips time to ``[0, duration]`` and holds the ends with zero rates.
@@ -73,11 +81,7 @@ class Trajectory:
 
     def sample(self, t):
         """Return ``(q_ref, dq_ref, ddq_ref)`` at time ``t`` (s)."""
-        t = as_scalar(t, 't')
-        if 0.0 <= t <= self.duration:
-            return self._evaluate(t)
-        q_ref = self._evaluate(0.0 if t < 0.0 else self.duration)[0]
-        return q_ref, np.zeros(2), np.zeros(2)
+        return _hold_ends(self._evaluate, t, self.duration)
 
     def _evaluate(self, t):
         raise NotImplementedError(f'{type(self).__name__} must implement _evaluate(t)')
@@ -174,11 +178,8 @@ class CartesianPath(Trajectory):
 
     def cartesian_sample(self, t):
         """Return ``(p, dp, ddp)`` at ``t``, clipped in time like :meth:`sample`."""
-        t = as_scalar(t, 't')
-        if 0.0 <= t <= self.duration:
-            return tuple(np.asarray(x, dtype=float) for x in self.path(t))
-        p = self.path(0.0 if t < 0.0 else self.duration)[0]
-        return np.asarray(p, dtype=float), np.zeros(2), np.zeros(2)
+        return _hold_ends(lambda time: tuple(np.asarray(x, dtype=float) for x in self.path(time)),
+                          t, self.duration)
 
     def _q1_near(self, t):
         """Return the continuous q1 at ``t`` interpolated from the construction grid."""
@@ -330,3 +331,15 @@ def trajectory_from_config(spec, params):
     if takes_params:
         kwargs['params'] = params
     return builder(**kwargs)
+
+
+def trajectory_types():
+    """Return the trajectory type names :func:`trajectory_from_config` accepts."""
+    return tuple(_FACTORY)
+
+
+def trajectory_keys(kind):
+    """Return ``(required, optional)`` config keys of trajectory type ``kind``."""
+    if kind not in _FACTORY:
+        raise ValueError(f'trajectory type must be one of {sorted(_FACTORY)}, got {kind!r}')
+    return _FACTORY[kind][1], _FACTORY[kind][2]

@@ -1,0 +1,125 @@
+"""
+fuzzy_supervisor: the Mamdani tuner of Q and R (paper Section 3.2, Table 1).
+
+Subscribes ``joint_states`` and ``desired_joint_states``; at ``rate`` evaluates the tuner
+on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
+(Float64MultiArray ``[q1, q2, q3, q4, r]``, transient-local so a late controller gets the
+latest). In lockstep it evaluates on the states whose stamps fall on its period.
+"""
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.simulation import tracking_error
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.messages import InvalidMessage, read_joint_state, weights_message
+from lqrfl_ros.ros.modes import check_mode, period_ns, stamp_ns
+from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.spin import node_main
+
+SPECS = [
+    ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (evaluate on the states "
+                  'stamped at multiples of the period)', read_only=True),
+    ParameterSpec('rate', 100.0, 'evaluation rate (Hz)', lo=0.01, hi=10000.0, read_only=True),
+    ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
+                  '(the paper)'),
+]
+
+
+class FuzzySupervisor(Node):
+    """The fuzzy supervisor node."""
+
+    def __init__(self, **kwargs):
+        super().__init__('fuzzy_supervisor', **kwargs)
+        self.health = Health(self)
+        declare(self, SPECS, self._apply)
+        self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
+        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
+                                 STREAM_QOS)
+        self._lockstep = self._config['mode'] == 'lockstep'
+        self._period_ns = period_ns(self._config['rate'])
+        self._state = None
+        self._reference = None
+        self._references = {}
+        self._evaluated_stamp = None
+        self.updates_published = 0
+        if not self._lockstep:
+            self.create_timer(1.0 / self._config['rate'], self._tick)
+        self.health.set(WARN, 'waiting for joint states and a reference')
+
+    def _apply(self, values):
+        check_mode(values['mode'])
+        path = values['rule_base']
+        tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
+        self._config, self._tuner = dict(values), tuner
+
+    def _read(self, msg, kind):
+        try:
+            return stamp_ns(msg.header.stamp), read_joint_state(msg)
+        except InvalidMessage as exc:
+            self.health.refuse(kind, str(exc))
+            return None
+
+    def _on_state(self, msg):
+        state = self._read(msg, 'joint_state')
+        if state is not None:
+            self._state = state
+            if self._lockstep:
+                self._evaluate_lockstep()
+
+    def _on_reference(self, msg):
+        reference = self._read(msg, 'reference')
+        if reference is None:
+            return
+        if self._lockstep:
+            self._references[reference[0]] = reference[1]
+            self._evaluate_lockstep()
+        else:
+            self._reference = reference
+
+    def _evaluate_lockstep(self):
+        if self._state is None:
+            return
+        stamp, state = self._state
+        if stamp % self._period_ns or stamp == self._evaluated_stamp:
+            return
+        reference = self._references.get(stamp)
+        if reference is None:
+            return
+        self._evaluated_stamp = stamp
+        self._references = {t: r for t, r in self._references.items() if t > stamp}
+        self._evaluate(state, reference)
+
+    def _tick(self):
+        if self._state is not None and self._reference is not None:
+            self._evaluate(self._state[1], self._reference[1])
+
+    def _evaluate(self, state, reference):
+        (q, dq), (q_ref, dq_ref) = state, reference
+        try:
+            q_diag, r = self._tuner.weights_for_joints(*tracking_error(
+                np.concatenate([q, dq]), q_ref, dq_ref))
+        except ValueError as exc:
+            self.health.refuse('evaluation', str(exc))
+            return
+        self._pub.publish(weights_message(q_diag, r))
+        self.updates_published += 1
+        self.health.values['q_diag'] = [round(float(v), 4) for v in q_diag]
+        self.health.values['r'] = round(r, 4)
+        if self.health.level != OK:
+            self.health.set(OK, 'publishing weights')
+
+
+def main(argv=None):
+    """Run fuzzy_supervisor (``ros2 run lqrfl_ros fuzzy_supervisor``)."""
+    return node_main(FuzzySupervisor, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

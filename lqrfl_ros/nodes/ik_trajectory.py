@@ -1,0 +1,144 @@
+"""
+ik_trajectory: the reference, converted to joint space through inverse kinematics.
+
+Publishes ``desired_joint_states`` (JointState: position and velocity) at ``publish_rate``
+(realtime) or once per simulated step on ``/clock`` (lockstep). Subscribes
+``target_point`` (PointStamped in the arm plane, metres) to retarget live: the reference
+then moves there along a joint-space quintic of ``retarget_duration``. An unreachable or
+invalid target is refused with the reason and the current reference is kept.
+"""
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from lqrfl_ros.core.kinematics import check_elbow, ELBOWS, inverse_kinematics
+from lqrfl_ros.core.trajectories import (
+    JointQuintic, trajectory_from_config, trajectory_keys, trajectory_types)
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.diagnostics import Health, OK
+from lqrfl_ros.ros.messages import joint_state
+from lqrfl_ros.ros.modes import check_mode, stamp_ns
+from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.spin import node_main
+
+# One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
+# and only that type's keys are passed on.
+TRAJECTORY_SPECS = [
+    ParameterSpec('q_target_deg', [75.0, 45.0], 'step: target joint angles (deg)'),
+    ParameterSpec('t_step', 0.0, 'step: time of the step (s)', lo=0.0, hi=1e6),
+    ParameterSpec('q_start_deg', [0.0, 0.0], 'step / quintic: start joint angles (deg)'),
+    ParameterSpec('q_goal_deg', [75.0, 45.0], 'quintic: goal joint angles (deg)'),
+    ParameterSpec('duration', 2.0, 'quintic / line: motion time (s)', lo=1e-3, hi=1e6),
+    ParameterSpec('t_start', 0.0, 'quintic: start time (s)', lo=0.0, hi=1e6),
+    ParameterSpec('waypoints_deg', [0.0, 0.0, 75.0, 45.0], 'joint_waypoints: flat '
+                  '[q1, q2, q1, q2, ...] (deg)'),
+    ParameterSpec('segment_durations', [2.0], 'waypoints: time of each segment (s)'),
+    ParameterSpec('p_start', [0.2, 0.4], 'line: start point [x, y] (m)'),
+    ParameterSpec('p_goal', [0.4, 0.2], 'line: goal point [x, y] (m)'),
+    ParameterSpec('center', [0.3, 0.3], 'circle / figure_eight: centre [x, y] (m)'),
+    ParameterSpec('radius', 0.1, 'circle: radius (m)', lo=1e-6, hi=10.0),
+    ParameterSpec('period', 4.0, 'circle / figure_eight: period (s)', lo=1e-3, hi=1e6),
+    ParameterSpec('phase_deg', 0.0, 'circle: start phase (deg)', lo=-360.0, hi=360.0),
+    ParameterSpec('width', 0.2, 'figure_eight: full width (m)', lo=1e-6, hi=10.0),
+    ParameterSpec('height', 0.1, 'figure_eight: full height (m)', lo=1e-6, hi=10.0),
+    ParameterSpec('points', [0.2, 0.4, 0.4, 0.2], 'cartesian_waypoints: flat [x, y, ...] (m)'),
+    ParameterSpec('elbow', 'up', f'IK branch, one of {ELBOWS} (q2 >= 0 is up)'),
+]
+
+SPECS = [
+    ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (one reference per "
+                  '/clock tick, stamped with it)', read_only=True),
+    ParameterSpec('publish_rate', 1000.0, 'reference rate in realtime mode (Hz)',
+                  lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
+    ParameterSpec('retarget_duration', 2.0, 'time to move to a new target_point (s)',
+                  lo=1e-3, hi=1e3),
+] + TRAJECTORY_SPECS + arm_parameter_specs()
+
+
+def trajectory_spec(values):
+    """Return the trajectory_from_config mapping selected by the parameter values."""
+    kind = values['trajectory']
+    required, optional = trajectory_keys(kind)
+    spec = {'type': kind}
+    spec.update({key: values[key] for key in (*required, *optional)})
+    return spec
+
+
+class IkTrajectory(Node):
+    """The reference generator."""
+
+    def __init__(self, **kwargs):
+        super().__init__('ik_trajectory', **kwargs)
+        self.health = Health(self)
+        self._trajectory = None
+        self._origin = None
+        declare(self, SPECS, self._apply)
+        self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
+        self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
+        if self._config['mode'] == 'lockstep':
+            self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
+        else:
+            self.create_timer(1.0 / self._config['publish_rate'], self._tick)
+        self.health.set(OK, f'publishing a {self._config["trajectory"]} reference')
+
+    def _apply(self, values):
+        check_mode(values['mode'])
+        check_elbow(values['elbow'])
+        params = arm_params_from(values)
+        trajectory = trajectory_from_config(trajectory_spec(values), params)
+        self._config, self._params = dict(values), params
+        self._set_trajectory(trajectory)
+
+    def _set_trajectory(self, trajectory):
+        # A new trajectory starts at the current time (the first sample for the first one).
+        self._trajectory = trajectory
+        self._origin = None
+
+    def _time(self, now_ns):
+        if self._origin is None:
+            self._origin = now_ns if self._config['mode'] == 'realtime' else 0
+        return (now_ns - self._origin) * 1e-9
+
+    def _on_target(self, msg):
+        target = np.array([msg.point.x, msg.point.y], dtype=float)
+        try:
+            if not np.all(np.isfinite(target)):
+                raise ValueError(f'target is not finite: {target.tolist()}')
+            q_goal = inverse_kinematics(self._params, target, self._config['elbow'])
+            now_ns = self.get_clock().now().nanoseconds
+            q_now = self._trajectory.sample(self._time(now_ns))[0]
+            move = JointQuintic(q_now, q_goal, self._config['retarget_duration'])
+        except (TypeError, ValueError) as exc:
+            self.health.refuse('target_point', str(exc))
+            return
+        self.get_logger().info(f'retargeting to {target.tolist()} m, q = '
+                               f'{np.degrees(q_goal).round(2).tolist()} deg')
+        self._set_trajectory(move)
+        if self._config['mode'] == 'lockstep':
+            self._origin = now_ns
+
+    def _publish(self, stamp, t):
+        q_ref, dq_ref, _ = self._trajectory.sample(t)
+        self._pub.publish(joint_state(stamp, q_ref, dq_ref))
+
+    def _tick(self):
+        now = self.get_clock().now()
+        self._publish(now.to_msg(), self._time(now.nanoseconds))
+
+    def _on_clock(self, msg):
+        self._publish(msg.clock, self._time(stamp_ns(msg.clock)))
+
+
+def main(argv=None):
+    """Run ik_trajectory (``ros2 run lqrfl_ros ik_trajectory``)."""
+    return node_main(IkTrajectory, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

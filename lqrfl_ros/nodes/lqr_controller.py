@@ -1,0 +1,215 @@
+"""
+lqr_controller: ``tau = -K (x - x_ref)`` for every new joint state.
+
+Subscribes ``joint_states``, ``desired_joint_states`` and ``lqr_weights``; publishes
+``joint_torque_cmd`` (one command per state) and ``lqr_gain`` (2x4, on every redesign).
+Weights arriving on ``lqr_weights`` redesign ``K``; the ``q_diag`` / ``r`` parameters are
+the weights in force until then (plain LQR when no supervisor runs).
+
+Safety: a refused message changes nothing; without a valid state for ``state_timeout`` (steady
+clock) the controller commands zero torque, and when states return it ramps the torque back
+in over ``resume_ramp`` so the arm gets no torque step.
+"""
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from lqrfl_ros.core.linear_models import check_model_name, MODELS
+from lqrfl_ros.core.lqr import LqrDesignError
+from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
+from lqrfl_ros.ros.messages import (
+    gain_message, InvalidMessage, read_joint_state, read_weights, torque_command)
+from lqrfl_ros.ros.modes import check_mode, stamp_ns
+from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.spin import node_main
+
+WATCHDOG_PERIOD = 0.01
+
+SPECS = [
+    ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
+                  'reference with its stamp has arrived)', read_only=True),
+    ParameterSpec('model', 'paper', f'linear model for the design, one of {MODELS}'),
+    ParameterSpec('q_diag', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), each >= 0',
+                  lo=0.0, hi=1e6),
+    ParameterSpec('r', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
+    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the '
+                  'reference message carries no acceleration)'),
+    ParameterSpec('relinearize_period', 0.01, "re-linearization period of the 'exact' model (s)",
+                  lo=1e-4, hi=1e3),
+    ParameterSpec('state_timeout', 0.1, 'zero torque after this long without a valid state '
+                  '(s, steady clock)', lo=1e-3, hi=60.0),
+    ParameterSpec('resume_ramp', 0.2, 'torque ramp-in time after a stale state (s)',
+                  lo=0.0, hi=60.0),
+    ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
+                  '(s) wait for the supervisor\'s weights before answering; 0 = do not wait',
+                  lo=0.0, hi=1e3, read_only=True),
+] + arm_parameter_specs()
+
+
+class LqrControllerNode(Node):
+    """The LQR controller node."""
+
+    def __init__(self, **kwargs):
+        super().__init__('lqr_controller', **kwargs)
+        self.health = Health(self)
+        self._controller = None
+        self._gain_pub = self.create_publisher(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
+        declare(self, SPECS, self._apply)
+        self._lockstep = self._config['mode'] == 'lockstep'
+        self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
+                                                 STREAM_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
+        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
+                                 STREAM_QOS)
+        self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
+                                 LATCHED_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_state_time = None
+        self._last_stamp = None
+        self._stale = False
+        self._resumed_at = None
+        self._state = None
+        self._reference = None
+        self._references = {}
+        self._weights_received = 0
+        self._answered_stamp = None
+        self.commands_sent = 0
+        self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
+        self.health.set(WARN, 'waiting for joint states and a reference')
+
+    def _apply(self, values):
+        check_mode(values['mode'])
+        controller = LqrController(
+            model=check_model_name(values['model']), params=arm_params_from(values),
+            q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
+            relinearize_period=values['relinearize_period'])
+        self._config, self._controller = dict(values), controller
+        self._weights_period_ns = int(round(values['lockstep_weights_period'] * 1e9))
+        self._publish_gain()
+
+    def _publish_gain(self):
+        self._gain_pub.publish(gain_message(self._controller.gain))
+
+    @property
+    def gain(self):
+        """Return the gain in force (2x4)."""
+        return self._controller.gain.copy()
+
+    def _on_weights(self, msg):
+        try:
+            q_diag, r = read_weights(msg)
+            self._controller.set_weights(q_diag, r)
+        except (InvalidMessage, LqrDesignError) as exc:
+            self.health.refuse('weights', str(exc))
+            return
+        self._weights_received += 1
+        self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
+        self.health.values['r'] = round(r, 4)
+        self._publish_gain()
+        if self._lockstep:
+            self._answer_lockstep()
+
+    def _on_reference(self, msg):
+        try:
+            reference = read_joint_state(msg)
+        except InvalidMessage as exc:
+            self.health.refuse('reference', str(exc))
+            return
+        if self._lockstep:
+            self._references[stamp_ns(msg.header.stamp)] = reference
+            self._answer_lockstep()
+        else:
+            self._reference = reference
+
+    def _on_state(self, msg):
+        try:
+            q, dq = read_joint_state(msg)
+        except InvalidMessage as exc:
+            self.health.refuse('joint_state', str(exc))
+            return
+        stamp = stamp_ns(msg.header.stamp)
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            self.health.refuse('joint_state', f'stamp went backward ({stamp} < '
+                                              f'{self._last_stamp} ns)')
+            return
+        self._last_stamp = stamp
+        self._state = (stamp, np.concatenate([q, dq]))
+        self._last_state_time = self._steady.now()
+        if self._stale:
+            self._stale = False
+            self._resumed_at = self._last_state_time
+            self.health.set(OK, 'joint states resumed: ramping torque in')
+        if self._lockstep:
+            self._answer_lockstep()
+        elif self._reference is not None:
+            self._command(stamp, self._state[1], self._reference)
+
+    def _answer_lockstep(self):
+        if self._state is None or self._state[0] == self._answered_stamp:
+            return
+        stamp, x = self._state
+        reference = self._references.get(stamp)
+        if reference is None:
+            return
+        period = self._weights_period_ns
+        if period and stamp % period == 0 and self._weights_received < stamp // period + 1:
+            return
+        self._answered_stamp = stamp
+        self._references = {t: r for t, r in self._references.items() if t > stamp}
+        self._command(stamp, x, reference)
+
+    def _command(self, stamp, x, reference):
+        q_ref, dq_ref = reference
+        try:
+            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, np.zeros(2))
+        except LqrDesignError as exc:
+            # Re-linearization failed: the previous gain stays; hold zero torque this step.
+            self.health.set(ERROR, f'gain redesign failed: {exc}')
+            tau = np.zeros(2)
+        if not np.all(np.isfinite(tau)):
+            self.health.set(ERROR, f'non-finite torque {tau.tolist()}: sending zero')
+            tau = np.zeros(2)
+        tau = tau * self._ramp()
+        self._torque_pub.publish(torque_command(tau))
+        self.commands_sent += 1
+        if self.health.level == WARN and not self._stale:
+            self.health.set(OK, 'controlling')
+
+    def _ramp(self):
+        if self._resumed_at is None or self._config['resume_ramp'] == 0.0:
+            return 1.0
+        elapsed = (self._steady.now() - self._resumed_at).nanoseconds * 1e-9
+        if elapsed >= self._config['resume_ramp']:
+            self._resumed_at = None
+            return 1.0
+        return elapsed / self._config['resume_ramp']
+
+    def _watchdog(self):
+        if self._lockstep or self._last_state_time is None or self._stale:
+            return
+        age = (self._steady.now() - self._last_state_time).nanoseconds * 1e-9
+        if age > self._config['state_timeout']:
+            self._stale = True
+            self._torque_pub.publish(torque_command(np.zeros(2)))
+            self.health.count('stale_state_events')
+            self.health.set(WARN, f'no valid joint state for {age:.3f} s: zero torque')
+
+    def on_shutdown(self):
+        """Command zero torque on the way out."""
+        self._torque_pub.publish(torque_command(np.zeros(2)))
+
+
+def main(argv=None):
+    """Run lqr_controller (``ros2 run lqrfl_ros lqr_controller``)."""
+    return node_main(LqrControllerNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,178 @@
+"""
+plant_sim: the nonlinear arm (Eq. 9) integrated with RK4, publishing its joint states.
+
+Subscribes ``joint_torque_cmd`` (Float64MultiArray, two torques, N m) and holds the latest
+valid command (zero-order hold; zero after ``command_timeout`` without one). Publishes
+``joint_states`` (JointState; effort = the torque applied) at ``publish_rate``.
+
+In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advances one
+publish period only when the controller has answered the previous state.
+"""
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from lqrfl_ros.core.dynamics import rk4_step, saturate
+from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.core.validation import as_array
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_torque_command
+from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
+from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.spin import node_main
+
+# Lockstep start-up: re-send the current state until someone answers it.
+LOCKSTEP_RESEND_PERIOD = 0.2
+
+SPECS = [
+    ParameterSpec('mode', 'realtime', "'realtime' (wall-clock timer) or 'lockstep' (the plant "
+                  'publishes /clock and steps when the controller answers)', read_only=True),
+    ParameterSpec('physics_rate', 1000.0, 'RK4 integration rate (Hz); an integer multiple of '
+                  'publish_rate', lo=1.0, hi=100000.0, read_only=True),
+    ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
+                  lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('initial_state', [0.0, 0.0, 0.0, 0.0],
+                  'initial [q1, q2, dq1, dq2] (rad, rad/s)', read_only=True),
+    ParameterSpec('tau_max', [10.0, 10.0], 'torque limit per joint (N m), always applied',
+                  lo=1e-6, hi=1e6),
+    ParameterSpec('command_timeout', 0.1, 'apply zero torque after this long without a valid '
+                  'command (s, steady clock; realtime mode)', lo=1e-3, hi=60.0),
+    ParameterSpec('disturbance_torque', [0.0, 0.0], 'disturbance torque pulse (N m) added to '
+                  'the command', lo=-1e3, hi=1e3),
+    ParameterSpec('disturbance_start', 0.0, 'start of the disturbance pulse (s of sim time)',
+                  lo=0.0, hi=1e9),
+    ParameterSpec('disturbance_duration', 0.0, 'length of the disturbance pulse (s); 0 = off',
+                  lo=0.0, hi=1e9),
+    ParameterSpec('noise_std', [0.0, 0.0, 0.0, 0.0], 'std of Gaussian noise on the published '
+                  '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=10.0),
+    ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1),
+] + arm_parameter_specs()
+
+
+class PlantSim(Node):
+    """The simulated arm."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant_sim', **kwargs)
+        self.health = Health(self)
+        self._x = None
+        declare(self, SPECS, self._apply)
+        self._rng = np.random.default_rng(self._config['noise_seed'])
+        self._tau = np.zeros(2)
+        self._steps = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_command = None
+        self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
+        self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_command,
+                                 STREAM_QOS)
+        if self._config['mode'] == 'lockstep':
+            self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, STREAM_QOS)
+            self._answered = False
+            self.create_timer(LOCKSTEP_RESEND_PERIOD, self._resend, clock=self._steady)
+            self._publish()
+        else:
+            self.create_timer(1.0 / self._config['publish_rate'], self._tick)
+        self.health.set(OK, f'simulating in {self._config["mode"]} mode')
+
+    def _apply(self, values):
+        config = dict(values)
+        check_mode(config['mode'])
+        params = arm_params_from(values)
+        rates = Rates(physics=config['physics_rate'], control=config['publish_rate'],
+                      supervisor=config['publish_rate'])
+        config['tau_max'] = as_array(config['tau_max'], (2,), 'tau_max')
+        saturate(np.zeros(2), config['tau_max'])
+        config['disturbance_torque'] = as_array(config['disturbance_torque'], (2,),
+                                                'disturbance_torque')
+        config['noise_std'] = as_array(config['noise_std'], (4,), 'noise_std')
+        if np.any(config['noise_std'] < 0.0):
+            raise ValueError('noise_std must be >= 0')
+        x0 = as_array(config['initial_state'], (4,), 'initial_state')
+        self._params, self._rates, self._config = params, rates, config
+        self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
+        if self._x is None:
+            self._x = x0.copy()
+
+    @property
+    def sim_time(self):
+        """Return the simulated time (s): publish periods integrated so far."""
+        return self.sim_time_ns * 1e-9
+
+    @property
+    def sim_time_ns(self):
+        """Return the simulated time in integer nanoseconds (the lockstep time base)."""
+        return self._steps * period_ns(self._rates.control)
+
+    def _disturbance(self, t):
+        c = self._config
+        if c['disturbance_start'] <= t < c['disturbance_start'] + c['disturbance_duration']:
+            return c['disturbance_torque']
+        return np.zeros(2)
+
+    def _on_command(self, msg):
+        try:
+            tau = read_torque_command(msg)
+        except InvalidMessage as exc:
+            self.health.refuse('torque_command', str(exc))
+            return
+        self._tau = saturate(tau, self._config['tau_max'])
+        self._last_command = self._steady.now()
+        if self._config['mode'] == 'lockstep' and not self._answered:
+            self._answered = True
+            self._advance()
+            self._publish()
+
+    def _advance(self):
+        applied = self._tau + self._disturbance(self.sim_time)
+        dt = 1.0 / self._rates.physics
+        for _ in range(self._substeps):
+            self._x = rk4_step(self._params, self._x, applied, dt)
+        self._steps += 1
+
+    def _tick(self):
+        if self._last_command is not None:
+            age = (self._steady.now() - self._last_command).nanoseconds * 1e-9
+            if age > self._config['command_timeout'] and np.any(self._tau != 0.0):
+                self._tau = np.zeros(2)
+                self.health.set(WARN, f'no torque command for {age:.3f} s: applying zero')
+            elif age <= self._config['command_timeout']:
+                self.health.set(OK, 'simulating in realtime mode')
+        self._advance()
+        self._publish()
+
+    def _resend(self):
+        if self._config['mode'] == 'lockstep' and not self._answered:
+            self._publish()
+
+    def _publish(self):
+        noise = self._config['noise_std'] * self._rng.standard_normal(4)
+        measured = self._x + noise if np.any(noise) else self._x
+        if self._config['mode'] == 'lockstep':
+            stamp = ns_to_stamp(self.sim_time_ns)
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+            self._answered = False
+        else:
+            stamp = self.get_clock().now().to_msg()
+        self._state_pub.publish(joint_state(stamp, measured[:2], measured[2:], self._tau))
+        self.health.values['sim_time'] = f'{self.sim_time:.3f}'
+
+    @property
+    def state(self):
+        """Return the true (noise-free) state [q1, q2, dq1, dq2]."""
+        return self._x.copy()
+
+
+def main(argv=None):
+    """Run plant_sim (``ros2 run lqrfl_ros plant_sim``)."""
+    return node_main(PlantSim, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

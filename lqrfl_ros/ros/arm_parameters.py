@@ -1,0 +1,28 @@
+"""The arm's physical parameters as ROS parameters (Table 2 defaults), shared by nodes."""
+
+from dataclasses import fields
+
+from lqrfl_ros.core.dynamics import ArmParams
+from lqrfl_ros.ros.parameters import ParameterSpec
+
+_UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',
+          'iz1': 'kg m^2', 'iz2': 'kg m^2'}
+_MEANING = {'m': 'mass of link', 'l': 'length of link', 'r': 'joint-to-centre-of-mass distance '
+            'of link', 'iz': 'inertia about the centre of mass of link'}
+
+
+def arm_parameter_specs():
+    """Return one ParameterSpec per ArmParams field, prefixed ``arm.``."""
+    defaults = ArmParams()
+    specs = []
+    for field in fields(ArmParams):
+        stem, link = field.name.rstrip('12'), field.name[-1]
+        specs.append(ParameterSpec(
+            f'arm.{field.name}', getattr(defaults, field.name),
+            f'{_MEANING[stem]} {link} ({_UNITS[field.name]}), paper Table 2', lo=1e-9, hi=1e3))
+    return specs
+
+
+def arm_params_from(values):
+    """Return ArmParams from a ``{'arm.m1': ..., ...}`` parameter dict (raises ValueError)."""
+    return ArmParams(**{field.name: values[f'arm.{field.name}'] for field in fields(ArmParams)})

@@ -1,0 +1,58 @@
+"""Per-node health: a level, a reason and counters, published as a DiagnosticArray."""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.topics import DIAGNOSTICS
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+class Health:
+    """
+    Health of one node, published on ``/diagnostics`` once a second.
+
+    ``refuse(kind, reason)`` counts a rejected input and logs the first of each kind (and
+    then every 100th) so a flood of bad messages does not flood the log.
+    """
+
+    def __init__(self, node, period=1.0):
+        self._node = node
+        self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, STREAM_QOS)
+        self.level, self.message = OK, 'running'
+        self.counters = {}
+        self.values = {}
+        self._timer = node.create_timer(period, self.publish)
+
+    def set(self, level, message):
+        """Set the level and reason; log when they change."""
+        if (level, message) != (self.level, self.message):
+            log = self._node.get_logger()
+            {OK: log.info, WARN: log.warning, ERROR: log.error}[level](message)
+        self.level, self.message = level, message
+
+    def count(self, key, amount=1):
+        """Increment counter ``key``."""
+        self.counters[key] = self.counters.get(key, 0) + amount
+
+    def refuse(self, kind, reason):
+        """Count a refused input of ``kind`` and log why."""
+        self.count(f'refused_{kind}')
+        total = self.counters[f'refused_{kind}']
+        if total == 1 or total % 100 == 0:
+            self._node.get_logger().warning(f'refused {kind} (#{total}): {reason}')
+
+    def status(self):
+        """Return the DiagnosticStatus of this node."""
+        pairs = {**{k: str(v) for k, v in self.counters.items()},
+                 **{k: str(v) for k, v in self.values.items()}}
+        return DiagnosticStatus(level=self.level, name=self._node.get_fully_qualified_name(),
+                                message=self.message, hardware_id='lqrfl_ros',
+                                values=[KeyValue(key=k, value=v) for k, v in sorted(pairs.items())])
+
+    def publish(self):
+        """Publish the status now."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        self._publisher.publish(msg)
