@@ -1,52 +1,114 @@
 """Mamdani fuzzy tuner of the LQR weights: ``(e, de) -> (diag(Q), r)`` in microseconds.
 
-Inference (paper Section 3.2): memberships of the clipped inputs, rule firing
-``w = min(mu_e, mu_de)``, each output set cut at the largest firing among its rules
-(implication min, aggregation max), and the centroid of the aggregate
-``f(y) = max_k min(cut_k, mu_k(y))``.
+Inference (paper Section 3.2): memberships ``mu`` of the clipped inputs, rule firing
+``w = min(mu_e, mu_de)``, each output set ``k`` cut at ``c_k``, the largest firing among
+the rules that name it (implication min, aggregation max), and the centroid of the
+aggregate ``f(y) = max_k min(c_k, mu_k(y))``.
 
-The fast path computes that centroid exactly instead of sampling the universe. ``f`` is
-piecewise linear and its kinks lie among: the set breakpoints, the crossings of two set
-edges, and the points where an edge reaches a cut level. The first two are fixed and
-precomputed; the last are ``edge(cut)`` for every edge and cut. ``f`` is linear between
-consecutive candidates, so the trapezoid rule on them integrates it exactly. All five
-outputs are processed at once as rows of numpy arrays. scikit-fuzzy's
-``ControlSystemSimulation`` computes the same centroid on a sampled universe; the two
-differ by O(h^2) for sample spacing h (see ``test/test_fuzzy.py``).
+The centroid is computed exactly, without sampling the output universe:
+
+- Inclusion-exclusion, ``max_k x_k = sum over nonempty T of (-1)^(|T|+1) min_{k in T} x_k``,
+  turns ``f`` into a signed sum of ``min(c_T, mu_T)`` with ``c_T = min_{k in T} c_k`` and
+  ``mu_T = min_{k in T} mu_k``.
+- Each ``mu_T`` is a convex fuzzy set: its level set at height ``t`` is the interval
+  ``[L(t), R(t)]`` with ``L = max_k (a_k + t (b_k - a_k))`` and
+  ``R = min_k (d_k - t (d_k - c_k))``. By the layer-cake formula
+  ``area_T(c) = int_0^c (R - L) dt`` and ``moment_T(c) = int_0^c (R^2 - L^2) / 2 dt``.
+- ``L`` and ``R`` are piecewise linear in ``t`` with breakpoints known in advance. On a
+  piece ``[t0, t1]`` with ``s = clip(c - t0, 0, t1 - t0)`` the piece adds a quadratic in
+  ``s`` to the area and a cubic to the moment, both without a constant term. A call
+  only gathers the cuts, forms ``s, s^2, s^3`` for every piece and multiplies by one
+  precomputed matrix, for all five outputs at once.
+
+scikit-fuzzy's ``ControlSystemSimulation`` computes the same centroid on a sampled
+universe; the two differ by O(h^2) for sample spacing h, about 2e-7 for the paper's rule
+base with 1001 samples (checked in ``test/test_fuzzy.py``).
 """
+
+from itertools import combinations
 
 import numpy as np
 
 from lqrfl_ros.core.rule_base import load_rule_base, paper_rule_base
-from lqrfl_ros.core.validation import as_array, as_scalar
+from lqrfl_ros.core.validation import as_array
+
+POWERS = np.array([1.0, 2.0, 3.0])
 
 
-def _edge_lines(mf):
+def _input_lines(mf):
     """
-    Return the rising and falling edges of ``mf`` as lines ``mu = p + s y``.
+    Return ``(p_rise, s_rise, p_fall, s_fall)``: the edges of ``mf`` as ``mu = p + s x``.
 
-    A vertical edge sits at a range end (the rule base checks that) and every evaluated
-    point lies inside the range, so it becomes the constant line ``mu = 1``.
+    A vertical edge sits at a range end (the rule base checks that) and the inputs are
+    clipped into the range, so it becomes the constant line ``mu = 1``.
     """
     a, b, c, d = mf.corners
     rise = (-a / (b - a), 1.0 / (b - a)) if b > a else (1.0, 0.0)
     fall = (d / (d - c), -1.0 / (d - c)) if d > c else (1.0, 0.0)
-    return rise, fall
+    return rise + fall
 
 
-def _padded(rows, fill):
-    """Stack ragged rows into an array, padding each with its own ``fill(row)``."""
-    width = max(len(row) for row in rows)
-    return np.array([list(row) + [fill(row)] * (width - len(row)) for row in rows])
+def _crossing(line, other):
+    """Return the ``t`` where two lines ``v0 + v1 t`` meet, or None if parallel."""
+    return (other[0] - line[0]) / (line[1] - other[1]) if line[1] != other[1] else None
+
+
+def _at(line, t):
+    return line[0] + line[1] * t
+
+
+def _level_pieces(corners):
+    """
+    Yield ``(t0, t1, area_poly, moment_poly)`` for ``mu_T``, the min of trapezoids.
+
+    On ``[t0, t1]`` the level-set ends are single lines, ``L = l0 + l1 s`` and
+    ``R = r0 + r1 s`` in ``s = t - t0``, with ``R > L``. The polynomials hold the
+    coefficients of ``s, s^2, s^3`` in the integrals of ``R - L`` and ``(R^2 - L^2) / 2``
+    from 0 to ``s``.
+    """
+    lefts = [(a, b - a) for a, b, _, _ in corners]
+    rights = [(d, c - d) for _, _, c, d in corners]
+    lines = lefts + rights
+    ts = {0.0, 1.0}
+    for line, other in combinations(lines, 2):
+        t = _crossing(line, other)
+        if t is not None and 0.0 < t < 1.0:
+            ts.add(t)
+    ts = sorted(ts)
+    for t0, t1 in zip(ts, ts[1:]):
+        mid = (t0 + t1) / 2.0
+        left = max(lefts, key=lambda line: _at(line, mid))
+        right = min(rights, key=lambda line: _at(line, mid))
+        if _at(right, mid) <= _at(left, mid):
+            continue
+        (l0, l1), (r0, r1) = (_at(left, t0), left[1]), (_at(right, t0), right[1])
+        area = (r0 - l0, (r1 - l1) / 2.0, 0.0)
+        moment = ((r0 * r0 - l0 * l0) / 2.0, (r0 * r1 - l0 * l1) / 2.0,
+                  (r1 * r1 - l1 * l1) / 6.0)
+        yield t0, t1, area, moment
+
+
+def _output_pieces(var):
+    """
+    Yield ``(sign, subset, t0, t1, area_poly, moment_poly)`` for output ``var``.
+
+    ``subset`` holds the indices of the sets in ``T``; ``sign`` is the
+    inclusion-exclusion sign. Subsets whose sets do not overlap yield nothing.
+    """
+    for size in range(1, len(var.sets) + 1):
+        for subset in combinations(range(len(var.sets)), size):
+            corners = [var.sets[k].mf.corners for k in subset]
+            for piece in _level_pieces(corners):
+                yield ((-1.0) ** (size + 1), subset) + piece
 
 
 class FuzzyTuner:
     """
-    Fast Mamdani inference for a :class:`~lqrfl_ros.core.rule_base.RuleBase`.
+    Fast, exact Mamdani inference for a :class:`~lqrfl_ros.core.rule_base.RuleBase`.
 
-    Everything that does not depend on the inputs is precomputed here, per output row:
-    edge lines, the rule-to-set masks and the fixed kink candidates. Outputs with fewer
-    sets are padded with copies of their first set that no rule names (cut 0).
+    Everything that does not depend on the inputs is precomputed at construction: input
+    edge lines, the rule-to-cut groups and the area/moment polynomial pieces of every
+    output.
     """
 
     def __init__(self, rule_base):
@@ -54,44 +116,36 @@ class FuzzyTuner:
         self.rule_base = rule_base
         self.selection = rule_base.selection
         e_var, de_var = rule_base.inputs
-        self._input_lines = [np.array([_edge_lines(s.mf) for s in var.sets])
-                             for var in rule_base.inputs]
-        self._input_ranges = [(var.lo, var.hi) for var in rule_base.inputs]
-        self._rule_e = np.array([e_var.set_names.index(rule.e_set)
-                                 for rule in rule_base.rules], dtype=int)
-        self._rule_de = np.array([de_var.set_names.index(rule.de_set)
-                                  for rule in rule_base.rules], dtype=int)
+        self._inputs = [(var.lo, var.hi, [_input_lines(s.mf) for s in var.sets])
+                        for var in rule_base.inputs]
+        # mu is [mu_e..., mu_de..., 0]; a dummy last rule fires on that 0 and joins every
+        # cut group, so no reduceat group is empty (an empty one would copy a neighbour).
+        zero = len(e_var.sets) + len(de_var.sets)
+        rules = rule_base.rules
+        self._rule_e = np.array([e_var.set_names.index(rule.e_set) for rule in rules]
+                                + [zero])
+        self._rule_de = np.array([len(e_var.sets) + de_var.set_names.index(rule.de_set)
+                                  for rule in rules] + [zero])
         outputs = rule_base.outputs
-        corners = _padded([[s.mf.corners for s in var.sets] for var in outputs],
-                          lambda row: row[0])
-        a, b, c, d = np.moveaxis(corners, -1, 0)
-        # Edge positions at level mu: rising a + mu (b - a), falling d - mu (d - c).
-        self._edge_x0 = np.concatenate([a, d], axis=1)
-        self._edge_dx = np.concatenate([b - a, c - d], axis=1)
-        lines = _padded([[_edge_lines(s.mf) for s in var.sets] for var in outputs],
-                        lambda row: row[0])
-        self._line_p = lines[..., 0]
-        self._line_s = lines[..., 1]
-        self._mask = np.zeros(corners.shape[:2] + (len(rule_base.rules),))
-        for index, rule in enumerate(rule_base.rules):
-            for row, (var, set_name) in enumerate(zip(outputs, rule.then)):
-                self._mask[row, var.set_names.index(set_name), index] = 1.0
-        self._lo = np.array([[var.lo] for var in outputs])
-        self._hi = np.array([[var.hi] for var in outputs])
-        self._fixed = _padded([self._fixed_candidates(var) for var in outputs],
-                              lambda row: row[0])
-        self._fallback_q = np.array(rule_base.fallback[:4])
-        self._fallback_r = rule_base.fallback[4]
-
-    @staticmethod
-    def _fixed_candidates(var):
-        """Return the range ends, the set breakpoints and the edge-edge crossings."""
-        points = [var.lo, var.hi] + [x for s in var.sets for x in s.mf.corners]
-        lines = [line for s in var.sets for line in _edge_lines(s.mf) if line[1] != 0.0]
-        points += [(p_j - p_k) / (s_k - s_j)
-                   for k, (p_k, s_k) in enumerate(lines)
-                   for p_j, s_j in lines[k + 1:] if s_k != s_j]
-        return sorted({min(max(x, var.lo), var.hi) for x in points})
+        cut_groups, member_groups, t0, dt, poly = [], [], [], [], []
+        for row, var in enumerate(outputs):
+            offset = len(cut_groups)
+            cut_groups += [[index for index, rule in enumerate(rules) if rule.then[row] == name]
+                           + [len(rules)] for name in var.set_names]
+            for sign, subset, start, stop, area, moment in _output_pieces(var):
+                member_groups.append([offset + k for k in subset])
+                t0.append(start)
+                dt.append(stop - start)
+                # Columns [areas..., moments...]; rows the powers s, s^2, s^3.
+                column = np.zeros((3, 2 * len(outputs)))
+                column[:, row] = np.multiply(sign, area)
+                column[:, len(outputs) + row] = np.multiply(sign, moment)
+                poly.append(column)
+        self._cut_order, self._cut_starts = _groups(cut_groups)
+        self._member_order, self._member_starts = _groups(member_groups)
+        self._t0, self._dt = np.array(t0), np.array(dt)
+        self._poly = np.concatenate(poly)
+        self._fallback = list(rule_base.fallback)
 
     @classmethod
     def from_yaml(cls, path):
@@ -110,27 +164,24 @@ class FuzzyTuner:
             NaN or Inf; callers such as the ROS node catch ValueError and skip the update.
         :raises TypeError: if an input is not a number.
         """
-        inputs = (as_scalar(e, 'e'), as_scalar(de, 'de'))
-        mu_e, mu_de = (
-            np.clip((lines[:, :, 0] + lines[:, :, 1] * min(max(x, lo), hi)).min(axis=1),
-                    0.0, 1.0)
-            for x, lines, (lo, hi) in zip(inputs, self._input_lines, self._input_ranges))
-        firing = np.minimum(mu_e[self._rule_e], mu_de[self._rule_de])
-        cuts = (self._mask * firing).max(axis=2)
-        moving = self._edge_x0[:, :, None] + self._edge_dx[:, :, None] * cuts[:, None, :]
-        y = np.sort(np.concatenate(
-            [self._fixed, np.clip(moving.reshape(len(cuts), -1), self._lo, self._hi)],
-            axis=1), axis=1)
-        mu = (self._line_p[..., None] + self._line_s[..., None] * y[:, None, None, :]).min(2)
-        f = np.maximum(np.minimum(mu, cuts[..., None]).max(axis=1), 0.0)
-        dy = np.diff(y, axis=1)
-        f1, f2, y1, y2 = f[:, :-1], f[:, 1:], y[:, :-1], y[:, 1:]
-        area = (dy * (f1 + f2)).sum(axis=1) / 2.0
-        moment = (dy * (y1 * (2.0 * f1 + f2) + y2 * (f1 + 2.0 * f2))).sum(axis=1) / 6.0
-        if not np.all(area > 0.0):
-            return self._fallback_q.copy(), self._fallback_r
-        centroid = moment / area
-        return centroid[:4], float(centroid[4])
+        mu = []
+        for x, (lo, hi, lines) in zip(as_array((e, de), (2,), '(e, de)').tolist(),
+                                      self._inputs):
+            x = min(max(x, lo), hi)
+            mu += [max(0.0, min(1.0, p_rise + s_rise * x, p_fall + s_fall * x))
+                   for p_rise, s_rise, p_fall, s_fall in lines]
+        mu = np.array(mu + [0.0])
+        firing = np.minimum(mu[self._rule_e], mu[self._rule_de])
+        cuts = np.maximum.reduceat(firing[self._cut_order], self._cut_starts)
+        c_t = np.minimum.reduceat(cuts[self._member_order], self._member_starts)
+        s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
+        sums = ((s[:, None] ** POWERS).ravel() @ self._poly).tolist()
+        area, moment = sums[:len(sums) // 2], sums[len(sums) // 2:]
+        # Every s is exactly 0 when no rule fires, so the areas are exactly 0.
+        if min(area) <= 0.0:
+            return np.array(self._fallback[:4]), self._fallback[4]
+        centroid = [m / a for m, a in zip(moment, area)]
+        return np.array(centroid[:4]), centroid[4]
 
     def select_joint(self, e_vec, de_vec):
         """
@@ -146,11 +197,17 @@ class FuzzyTuner:
             joint = int(abs(e_vec[1]) > abs(e_vec[0]))
         else:
             joint = int(self.selection == 'joint2')
-        return e_vec[joint], de_vec[joint]
+        return float(e_vec[joint]), float(de_vec[joint])
 
     def weights_for_joints(self, e_vec, de_vec):
         """Return :meth:`weights` for the joint picked by :meth:`select_joint`."""
         return self.weights(*self.select_joint(e_vec, de_vec))
+
+
+def _groups(groups):
+    """Flatten index groups for ``ufunc.reduceat``: return ``(order, starts)``."""
+    starts = np.cumsum([0] + [len(group) for group in groups[:-1]])
+    return np.array([index for group in groups for index in group]), starts
 
 
 def paper_tuner():

@@ -27,8 +27,14 @@ class Health:
     def set(self, level, message):
         """Set the level and reason; log when they change."""
         if (level, message) != (self.level, self.message):
+            # rclpy refuses one call site logging at several severities: one line each.
             log = self._node.get_logger()
-            {OK: log.info, WARN: log.warning, ERROR: log.error}[level](message)
+            if level == OK:
+                log.info(message)
+            elif level == WARN:
+                log.warning(message)
+            else:
+                log.error(message)
         self.level, self.message = level, message
 
     def count(self, key, amount=1):

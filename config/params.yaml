@@ -1,0 +1,119 @@
+# Default parameters of the four nodes, in the standard ROS 2 params-file layout.
+# Use with `ros2 run lqrfl_ros <node> --ros-args --params-file config/params.yaml`
+# or `lqrfl run --params-file FILE` (a file of your own may hold only what it changes).
+# test/test_params_file.py checks these values equal the nodes' declared defaults.
+
+/**:
+  ros__parameters:
+    # The arm, paper Table 2 (shared by plant_sim, ik_trajectory, lqr_controller).
+    arm:
+      m1: 0.53  # mass of link 1 (kg), paper Table 2
+      m2: 0.33  # mass of link 2 (kg), paper Table 2
+      l1: 0.26  # length of link 1 (m), paper Table 2
+      l2: 0.38  # length of link 2 (m), paper Table 2
+      r1: 0.13  # joint-to-centre-of-mass distance of link 1 (m), paper Table 2
+      r2: 0.19  # joint-to-centre-of-mass distance of link 2 (m), paper Table 2
+      iz1: 0.013  # inertia about the centre of mass of link 1 (kg m^2), paper Table 2
+      iz2: 0.016  # inertia about the centre of mass of link 2 (kg m^2), paper Table 2
+
+plant_sim:
+  ros__parameters:
+    # 'realtime' (wall-clock timer) or 'lockstep' (the plant publishes /clock and steps when the controller answers)
+    mode: 'realtime'
+    # RK4 integration rate (Hz); an integer multiple of publish_rate
+    physics_rate: 1000.0
+    # joint state rate (Hz) = control rate
+    publish_rate: 1000.0
+    # initial [q1, q2, dq1, dq2] (rad, rad/s)
+    initial_state: [0.0, 0.0, 0.0, 0.0]
+    # torque limit per joint (N m), always applied
+    tau_max: [10.0, 10.0]
+    # apply zero torque after this long without a valid command (s, steady clock; realtime mode)
+    command_timeout: 0.1
+    # disturbance torque pulse (N m) added to the command
+    disturbance_torque: [0.0, 0.0]
+    # start of the disturbance pulse (s of sim time)
+    disturbance_start: 0.0
+    # length of the disturbance pulse (s); 0 = off
+    disturbance_duration: 0.0
+    # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s)
+    noise_std: [0.0, 0.0, 0.0, 0.0]
+    # seed of the measurement noise
+    noise_seed: 0
+
+ik_trajectory:
+  ros__parameters:
+    # 'realtime' (timer) or 'lockstep' (one reference per /clock tick, stamped with it)
+    mode: 'realtime'
+    # reference rate in realtime mode (Hz)
+    publish_rate: 1000.0
+    # trajectory type, one of ['step', 'quintic', 'joint_waypoints', 'line', 'circle', 'figure_eight', 'cartesian_waypoints']
+    trajectory: 'step'
+    # time to move to a new target_point (s)
+    retarget_duration: 2.0
+    # step: target joint angles (deg)
+    q_target_deg: [75.0, 45.0]
+    # step: time of the step (s)
+    t_step: 0.0
+    # step / quintic: start joint angles (deg)
+    q_start_deg: [0.0, 0.0]
+    # quintic: goal joint angles (deg)
+    q_goal_deg: [75.0, 45.0]
+    # quintic / line: motion time (s)
+    duration: 2.0
+    # quintic: start time (s)
+    t_start: 0.0
+    # joint_waypoints: flat [q1, q2, q1, q2, ...] (deg)
+    waypoints_deg: [0.0, 0.0, 75.0, 45.0]
+    # waypoints: time of each segment (s)
+    segment_durations: [2.0]
+    # line: start point [x, y] (m)
+    p_start: [0.2, 0.4]
+    # line: goal point [x, y] (m)
+    p_goal: [0.4, 0.2]
+    # circle / figure_eight: centre [x, y] (m)
+    center: [0.3, 0.3]
+    # circle: radius (m)
+    radius: 0.1
+    # circle / figure_eight: period (s)
+    period: 4.0
+    # circle: start phase (deg)
+    phase_deg: 0.0
+    # figure_eight: full width (m)
+    width: 0.2
+    # figure_eight: full height (m)
+    height: 0.1
+    # cartesian_waypoints: flat [x, y, ...] (m)
+    points: [0.2, 0.4, 0.4, 0.2]
+    # IK branch, one of ('up', 'down') (q2 >= 0 is up)
+    elbow: 'up'
+
+lqr_controller:
+  ros__parameters:
+    # 'realtime' or 'lockstep' (answer a state only once the reference with its stamp has arrived)
+    mode: 'realtime'
+    # linear model for the design, one of ('paper', 'exact')
+    model: 'paper'
+    # diagonal of Q = diag(q1..q4), each >= 0
+    q_diag: [1.0, 1.0, 0.0, 0.0]
+    # R = r I (> 0)
+    r: 1.0
+    # add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the reference message carries no acceleration)
+    feedforward: false
+    # re-linearization period of the 'exact' model (s)
+    relinearize_period: 0.01
+    # zero torque after this long without a valid state (s, steady clock)
+    state_timeout: 0.1
+    # torque ramp-in time after a stale state (s)
+    resume_ramp: 0.2
+    # lockstep only: at multiples of this period (s) wait for the supervisor's weights before answering; 0 = do not wait
+    lockstep_weights_period: 0.0
+
+fuzzy_supervisor:
+  ros__parameters:
+    # 'realtime' (timer) or 'lockstep' (evaluate on the states stamped at multiples of the period)
+    mode: 'realtime'
+    # evaluation rate (Hz)
+    rate: 100.0
+    # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
+    rule_base: ''

@@ -1,0 +1,43 @@
+# Scenarios: a reference, a duration and what the plant does to it. Used by
+# `lqrfl run --scenario NAME` (through the node suite) and `lqrfl experiment` (offline).
+# Trajectory keys are those of lqrfl_ros.core.trajectories.trajectory_from_config
+# (joint angles in degrees, Cartesian in metres). Optional plant keys:
+#   initial_state: [q1, q2, dq1, dq2] in rad, rad/s (default: the reference at t = 0, at rest)
+#   disturbance: {torque: [N m, N m], start: s, duration: s}
+#   noise_std: [q1, q2, dq1, dq2] std of the measurement noise (rad, rad/s)
+#   payload_factor: m2 of the real arm = payload_factor * m2 of the model
+table4:
+  description: paper Table 4, step from rest to 75 / 45 deg
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+quintic:
+  description: smooth joint point-to-point, 0 -> 75 / 45 deg in 2 s
+  duration: 6.0
+  trajectory: {type: quintic, q_start_deg: [0.0, 0.0], q_goal_deg: [75.0, 45.0], duration: 2.0}
+circle:
+  description: Cartesian circle, r = 0.1 m around (0.3, 0.3) m, period 4 s
+  duration: 8.0
+  trajectory: {type: circle, center: [0.3, 0.3], radius: 0.1, period: 4.0}
+figure_eight:
+  description: Cartesian figure-eight 0.2 x 0.1 m around (0.3, 0.3) m, period 6 s
+  duration: 12.0
+  trajectory: {type: figure_eight, center: [0.3, 0.3], width: 0.2, height: 0.1, period: 6.0}
+disturbance:
+  description: Table 4 step with a 0.5 N m, 0.2 s torque pulse on both joints at t = 5 s
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+  disturbance: {torque: [0.5, 0.5], start: 5.0, duration: 0.2}
+noise:
+  description: Table 4 step with measurement noise (0.2 deg, 1 deg/s std)
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+  noise_std: [0.0035, 0.0035, 0.0175, 0.0175]
+payload:
+  description: Table 4 step on an arm whose m2 is 50 % heavier than the model's
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+  payload_factor: 1.5
+boundary:
+  description: Cartesian line to a target 5 mm inside the outer workspace boundary
+  duration: 6.0
+  trajectory: {type: line, p_start: [0.3, 0.3], p_goal: [0.0, 0.635], duration: 3.0}
