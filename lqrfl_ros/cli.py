@@ -3,9 +3,9 @@
 import argparse
 import sys
 
-from lqrfl_ros.commands import reproduce
+from lqrfl_ros.commands import demo, reproduce, run
 
-COMMANDS = (reproduce,)
+COMMANDS = (reproduce, run, demo)
 
 
 def build_parser():

@@ -1,4 +1,5 @@
-"""Mamdani fuzzy tuner of the LQR weights: ``(e, de) -> (diag(Q), r)`` in microseconds.
+"""
+Mamdani fuzzy tuner of the LQR weights: ``(e, de) -> (diag(Q), r)`` in microseconds.
 
 Inference (paper Section 3.2): memberships ``mu`` of the clipped inputs, rule firing
 ``w = min(mu_e, mu_de)``, each output set ``k`` cut at ``c_k``, the largest firing among
@@ -27,24 +28,26 @@ base with 1001 samples (checked in ``test/test_fuzzy.py``).
 
 from itertools import combinations
 
-import numpy as np
-
 from lqrfl_ros.core.rule_base import load_rule_base, paper_rule_base
 from lqrfl_ros.core.validation import as_array
+import numpy as np
 
 POWERS = np.array([1.0, 2.0, 3.0])
 
 
-def _input_lines(mf):
+def _input_edges(mf):
     """
-    Return ``(p_rise, s_rise, p_fall, s_fall)``: the edges of ``mf`` as ``mu = p + s x``.
+    Return ``(a, k_rise, d, k_fall)``, the edges ``(x - a) k_rise`` and ``(d - x) k_fall``.
+
+    In this form a foot gives exactly 0, so a set is silent where its support ends.
 
     A vertical edge sits at a range end (the rule base checks that) and the inputs are
-    clipped into the range, so it becomes the constant line ``mu = 1``.
+    clipped into the range, so it is replaced by a unit-slope edge one unit outside the
+    range, which is >= 1 everywhere inside.
     """
     a, b, c, d = mf.corners
-    rise = (-a / (b - a), 1.0 / (b - a)) if b > a else (1.0, 0.0)
-    fall = (d / (d - c), -1.0 / (d - c)) if d > c else (1.0, 0.0)
+    rise = (a, 1.0 / (b - a)) if b > a else (a - 1.0, 1.0)
+    fall = (d, 1.0 / (d - c)) if d > c else (d + 1.0, 1.0)
     return rise + fall
 
 
@@ -116,7 +119,7 @@ class FuzzyTuner:
         self.rule_base = rule_base
         self.selection = rule_base.selection
         e_var, de_var = rule_base.inputs
-        self._inputs = [(var.lo, var.hi, [_input_lines(s.mf) for s in var.sets])
+        self._inputs = [(var.lo, var.hi, [_input_edges(s.mf) for s in var.sets])
                         for var in rule_base.inputs]
         # mu is [mu_e..., mu_de..., 0]; a dummy last rule fires on that 0 and joins every
         # cut group, so no reduceat group is empty (an empty one would copy a neighbour).
@@ -165,11 +168,11 @@ class FuzzyTuner:
         :raises TypeError: if an input is not a number.
         """
         mu = []
-        for x, (lo, hi, lines) in zip(as_array((e, de), (2,), '(e, de)').tolist(),
+        for x, (lo, hi, edges) in zip(as_array((e, de), (2,), '(e, de)').tolist(),
                                       self._inputs):
             x = min(max(x, lo), hi)
-            mu += [max(0.0, min(1.0, p_rise + s_rise * x, p_fall + s_fall * x))
-                   for p_rise, s_rise, p_fall, s_fall in lines]
+            mu += [max(0.0, min(1.0, (x - a) * k_rise, (d - x) * k_fall))
+                   for a, k_rise, d, k_fall in edges]
         mu = np.array(mu + [0.0])
         firing = np.minimum(mu[self._rule_e], mu[self._rule_de])
         cuts = np.maximum.reduceat(firing[self._cut_order], self._cut_starts)

@@ -1,4 +1,5 @@
-"""The rule base as a scikit-fuzzy ``ControlSystem``: the slow reference for the fast path.
+"""
+The rule base as a scikit-fuzzy ``ControlSystem``: the slow reference for the fast path.
 
 Each variable's universe is ``universe_samples`` evenly spaced points on its range and
 each set is skfuzzy's ``trimf`` / ``trapmf`` sampled there; inference is Mamdani
@@ -7,12 +8,11 @@ each set is skfuzzy's ``trimf`` / ``trapmf`` sampled there; inference is Mamdani
 
 import functools
 
+from lqrfl_ros.core.rule_base import OUTPUT_NAMES, paper_rule_base
+from lqrfl_ros.core.validation import as_scalar
 import numpy as np
 from skfuzzy import control as ctrl
 from skfuzzy import membership
-
-from lqrfl_ros.core.rule_base import OUTPUT_NAMES, paper_rule_base
-from lqrfl_ros.core.validation import as_scalar
 
 SKFUZZY_MF = {'tri': membership.trimf, 'trap': membership.trapmf}
 

@@ -1,4 +1,5 @@
-"""Triangular and trapezoidal membership functions as piecewise-linear breakpoint lists.
+"""
+Triangular and trapezoidal membership functions as piecewise-linear breakpoint lists.
 
 A triangle ``tri(a, b, c)`` is the trapezoid ``trap(a, b, b, c)``; both are stored as the
 breakpoints ``(a, 0), (b, 1), (c, 1), (d, 0)`` of a piecewise-linear function. A vertical
@@ -9,9 +10,8 @@ scikit-fuzzy's ``trimf`` / ``trapmf``. Bad breakpoints raise :class:`MembershipE
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from lqrfl_ros.core.validation import as_array
+import numpy as np
 
 POINT_COUNTS = {'tri': 3, 'trap': 4}
 

@@ -1,4 +1,5 @@
-"""Load and check the fuzzy supervisor's rule base (``config/fuzzy.yaml``).
+"""
+Load and check the fuzzy supervisor's rule base (``config/fuzzy.yaml``).
 
 The result is an immutable :class:`RuleBase`. Every problem raises :class:`RuleBaseError`
 (a ValueError) whose message names the file, the key and what to change, e.g.
@@ -9,10 +10,9 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-import yaml
-
 from lqrfl_ros.config_paths import config_path
 from lqrfl_ros.core.membership import MembershipError, MembershipFunction
+import yaml
 
 INPUT_NAMES = ('e', 'de')
 OUTPUT_NAMES = ('q1', 'q2', 'q3', 'q4', 'r')

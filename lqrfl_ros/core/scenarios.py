@@ -54,6 +54,13 @@ class Scenario:
         """Return the reference trajectory for an arm with ``params``."""
         return trajectory_from_config(dict(self.trajectory), params)
 
+    def initial_state_for(self, reference):
+        """Return ``x0``: the scenario's, or the reference's start at rest."""
+        if self.initial_state is not None:
+            return np.array(self.initial_state)
+        # Every trajectory holds its start before t = 0.
+        return np.concatenate([reference.sample(-1.0)[0], np.zeros(2)])
+
     def plant_params(self, model_params):
         """Return the simulated arm: the model's, with the scenario's payload on link 2."""
         return model_params.with_payload(self.payload_factor)

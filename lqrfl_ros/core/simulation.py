@@ -8,7 +8,7 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass, field
 
-from lqrfl_ros.core.dynamics import rk4_step, saturate
+from lqrfl_ros.core.dynamics import ArmParams, rk4_step, saturate
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -117,3 +117,20 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         for _ in range(per_control):
             x = rk4_step(plant_params, x, applied, dt_physics)
     return SimResult(t_log, x_log, x_ref_log, tau_log, q_log, r_log, gains)
+
+
+def simulate_scenario(scenario, controller, tuner=None, model_params=None, rates=Rates(),
+                      tau_max=None, seed=0):
+    """
+    Run ``controller`` (designed on ``model_params``) through a :class:`Scenario`.
+
+    The simulated arm is the scenario's (for example with a payload); the reference is
+    planned on the model the controller knows.
+    """
+    model_params = model_params if model_params is not None else ArmParams()
+    reference = scenario.reference(model_params)
+    return simulate(scenario.plant_params(model_params), reference, controller,
+                    scenario.duration, rates=rates, tuner=tuner,
+                    x0=scenario.initial_state_for(reference), tau_max=tau_max,
+                    disturbance=scenario.disturbance, noise_std=np.array(scenario.noise_std),
+                    seed=seed)

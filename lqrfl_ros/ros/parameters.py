@@ -10,6 +10,7 @@ changes.
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 
@@ -49,7 +50,12 @@ def declare(node, specs, apply):
         commits the configuration, raising ValueError/TypeError without side effects.
     :raises StartupError: if the declared (params-file) values are refused.
     """
-    node.declare_parameters('', [(spec.name, spec.default, spec.descriptor()) for spec in specs])
+    try:
+        node.declare_parameters('', [(spec.name, spec.default, spec.descriptor())
+                                     for spec in specs])
+    except ParameterException as exc:
+        # A params file with a wrong type or an out-of-range value lands here.
+        raise StartupError(f'{node.get_name()}: invalid parameters: {exc}') from exc
     values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
     try:
         apply(values)

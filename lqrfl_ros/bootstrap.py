@@ -1,0 +1,237 @@
+"""
+The bootstrap: start the four nodes from one configuration, in one process or several.
+
+One process (default): the nodes are composed on one executor, as ros2/examples'
+``composed.py`` does. ``processes=True``: each node runs as its own OS process with the
+same generated params file, which is also how the suite is spread over machines.
+Either way a :class:`~lqrfl_ros.ros.probe.Probe` in this process listens to the topics.
+"""
+
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from lqrfl_ros.config_paths import config_path
+from lqrfl_ros.core.dynamics import ArmParams
+from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, shutdown_nodes, spin_until
+import numpy as np
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+import yaml
+
+NODES = {'plant_sim': PlantSim, 'ik_trajectory': IkTrajectory,
+         'lqr_controller': LqrControllerNode, 'fuzzy_supervisor': FuzzySupervisor}
+CONTROLLERS = ('lqr', 'lqrfl')
+WILDCARD = '/**'
+PROCESS_STOP_TIMEOUT = 10.0
+
+
+class ParamsFileError(ValueError):
+    """A params file that is not in the ``node_name: ros__parameters:`` layout."""
+
+
+@dataclass
+class SuiteConfig:
+    """What ``lqrfl run`` starts."""
+
+    scenario: object
+    controller: str = 'lqrfl'
+    mode: str = 'lockstep'
+    rates: Rates = Rates()
+    model: str = 'paper'
+    params_file: str = None
+    processes: bool = False
+
+    def node_names(self):
+        """Return the nodes this configuration runs (no supervisor for plain LQR)."""
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f'controller must be one of {CONTROLLERS}, got '
+                             f'{self.controller!r}')
+        return [name for name in NODES if name != 'fuzzy_supervisor' or
+                self.controller == 'lqrfl']
+
+
+def _flatten(mapping, prefix=''):
+    flat = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def _nest(flat):
+    nested = {}
+    for key, value in flat.items():
+        *path, leaf = key.split('.')
+        node = nested
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return nested
+
+
+def read_params_file(path):
+    """Return ``{node_name: {param: value}}`` (dotted names) from a ROS 2 params file."""
+    try:
+        with open(path) as stream:
+            data = yaml.safe_load(stream) or {}
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ParamsFileError(f'{path}: expected node names at the top level')
+    params = {}
+    for node, section in data.items():
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            raise ParamsFileError(f'{path}: section {node!r} needs a ros__parameters mapping')
+        params[node.lstrip('/') if node != WILDCARD else WILDCARD] = _flatten(
+            section['ros__parameters'])
+    return params
+
+
+def _coerce(default, value):
+    """Give ``value`` the type of the declared ``default`` (YAML writes 2 for 2.0)."""
+    if isinstance(default, bool) or isinstance(default, str):
+        return value
+    if isinstance(default, float):
+        return float(value)
+    if isinstance(default, list):
+        return [float(v) for v in np.ravel(np.asarray(value, dtype=float))]
+    return value
+
+
+def _scenario_parameters(config):
+    """Return per-node parameters that put the scenario and rates into effect."""
+    scenario, rates = config.scenario, config.rates
+    reference = scenario.reference(ArmParams())
+    trajectory = dict(scenario.trajectory)
+    ik = {'trajectory': trajectory.pop('type'), 'publish_rate': rates.control, **trajectory}
+    plant = {'physics_rate': rates.physics, 'publish_rate': rates.control,
+             'initial_state': scenario.initial_state_for(reference).tolist(),
+             'noise_std': list(scenario.noise_std)}
+    if scenario.disturbance is not None:
+        plant.update({'disturbance_torque': list(scenario.disturbance.torque),
+                      'disturbance_start': scenario.disturbance.start,
+                      'disturbance_duration': scenario.disturbance.duration})
+    controller = {'model': config.model}
+    if config.mode == 'lockstep' and config.controller == 'lqrfl':
+        controller['lockstep_weights_period'] = 1.0 / rates.supervisor
+    return {'plant_sim': plant, 'ik_trajectory': ik, 'lqr_controller': controller,
+            'fuzzy_supervisor': {'rate': rates.supervisor}}
+
+
+def suite_parameters(config):
+    """
+    Return ``{node_name: {param: value}}`` for every node of ``config``.
+
+    Layers, later winning: the package defaults (``config/params.yaml``), the scenario, the
+    user's params file, then the time mode. Wildcard (``/**``) sections are resolved here so
+    every node gets explicit values.
+    """
+    layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config)]
+    if config.params_file:
+        layers.append(read_params_file(config.params_file))
+    result = {}
+    for name in config.node_names():
+        merged = {}
+        for layer in layers:
+            merged.update(layer.get(WILDCARD, {}))
+            merged.update(layer.get(name, {}))
+        specs = {spec.name: spec for spec in sys.modules[NODES[name].__module__].SPECS}
+        merged = {key: _coerce(specs[key].default, value) if key in specs else value
+                  for key, value in merged.items()}
+        merged['mode'] = config.mode
+        merged['use_sim_time'] = config.mode == 'lockstep' and name != 'plant_sim'
+        if name == 'plant_sim':
+            # The scenario's payload is on the real arm only, not on the controller's model.
+            merged['arm.m2'] = merged['arm.m2'] * config.scenario.payload_factor
+        result[name] = merged
+    return result
+
+
+def write_params_file(parameters, path):
+    """Write ``{node: {param: value}}`` as a ROS 2 params file; return the path."""
+    data = {node: {'ros__parameters': _nest(values)} for node, values in parameters.items()}
+    Path(path).write_text(yaml.safe_dump(data, sort_keys=True))
+    return path
+
+
+def localhost_only():
+    """Keep discovery on this machine unless the user chose otherwise."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def _initial_weights(parameters):
+    controller = parameters['lqr_controller']
+    return np.array(controller['q_diag']), float(controller['r'])
+
+
+def run_suite(config, duration=None, recorder_path=None, on_spin=None):
+    """
+    Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
+
+    :param recorder_path: write every topic into this MCAP file.
+    :param on_spin: called with the probe after each executor step (live views).
+    """
+    from lqrfl_ros.ros.probe import Probe
+    localhost_only()
+    parameters = suite_parameters(config)
+    workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
+    params_path = write_params_file(parameters, Path(workdir.name) / 'params.yaml')
+    ros_args = ['--ros-args', '--params-file', str(params_path)]
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    stop = install_stop_handlers()
+    nodes, children = [], []
+    try:
+        probe = Probe(duration, _initial_weights(parameters))
+        nodes.append(probe)
+        if recorder_path:
+            from lqrfl_ros.ros.recorder import McapRecorder
+            nodes.append(McapRecorder(recorder_path))
+        if config.processes:
+            children = [subprocess.Popen([sys.executable, '-m', NODES[name].__module__,
+                                          *ros_args]) for name in parameters]
+        else:
+            nodes.extend(NODES[name](cli_args=ros_args) for name in parameters)
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        spin_until(executor, stop, until=lambda: probe.done() or _exited(children) or (
+            on_spin is not None and on_spin(probe)))
+    finally:
+        _stop_children(children)
+        shutdown_nodes(nodes)
+        rclpy.try_shutdown()
+        workdir.cleanup()
+    failed = [child.args[2] for child in children if child.returncode not in (0, -2)]
+    if failed:
+        raise RuntimeError(f'node process(es) failed: {failed}')
+    return probe
+
+
+def _exited(children):
+    return any(child.poll() is not None for child in children)
+
+
+def _stop_children(children):
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + PROCESS_STOP_TIMEOUT
+    for child in children:
+        try:
+            child.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
