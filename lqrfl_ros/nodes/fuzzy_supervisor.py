@@ -7,11 +7,6 @@ on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
 latest). In lockstep it evaluates on the states whose stamps fall on its period.
 """
 
-import numpy as np
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.simulation import tracking_error
 from lqrfl_ros.ros import topics
@@ -21,6 +16,10 @@ from lqrfl_ros.ros.modes import check_mode, period_ns, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (evaluate on the states "
@@ -51,7 +50,7 @@ class FuzzySupervisor(Node):
         self.updates_published = 0
         if not self._lockstep:
             self.create_timer(1.0 / self._config['rate'], self._tick)
-        self.health.set(WARN, 'waiting for joint states and a reference')
+        self.health.report(WARN, 'waiting for joint states and a reference')
 
     def _apply(self, values):
         check_mode(values['mode'])
@@ -113,7 +112,7 @@ class FuzzySupervisor(Node):
         self.health.values['q_diag'] = [round(float(v), 4) for v in q_diag]
         self.health.values['r'] = round(r, 4)
         if self.health.level != OK:
-            self.health.set(OK, 'publishing weights')
+            self.health.report(OK, 'publishing weights')
 
 
 def main(argv=None):

@@ -8,12 +8,7 @@ then moves there along a joint-space quintic of ``retarget_duration``. An unreac
 invalid target is refused with the reason and the current reference is kept.
 """
 
-import numpy as np
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
-
 from lqrfl_ros.core.kinematics import check_elbow, ELBOWS, inverse_kinematics
 from lqrfl_ros.core.trajectories import (
     JointQuintic, trajectory_from_config, trajectory_keys, trajectory_types)
@@ -25,6 +20,10 @@ from lqrfl_ros.ros.modes import check_mode, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
 
 # One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
 # and only that type's keys are passed on.
@@ -85,7 +84,7 @@ class IkTrajectory(Node):
             self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
-        self.health.set(OK, f'publishing a {self._config["trajectory"]} reference')
+        self.health.report(OK, f'publishing a {self._config["trajectory"]} reference')
 
     def _apply(self, values):
         check_mode(values['mode'])

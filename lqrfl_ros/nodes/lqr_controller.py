@@ -11,12 +11,6 @@ clock) the controller commands zero torque, and when states return it ramps the 
 in over ``resume_ramp`` so the arm gets no torque step.
 """
 
-import numpy as np
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from lqrfl_ros.core.linear_models import check_model_name, MODELS
 from lqrfl_ros.core.lqr import LqrDesignError
 from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
@@ -29,6 +23,11 @@ from lqrfl_ros.ros.modes import check_mode, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 WATCHDOG_PERIOD = 0.01
 
@@ -48,7 +47,7 @@ SPECS = [
     ParameterSpec('resume_ramp', 0.2, 'torque ramp-in time after a stale state (s)',
                   lo=0.0, hi=60.0),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
-                  '(s) wait for the supervisor\'s weights before answering; 0 = do not wait',
+                  "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
 ] + arm_parameter_specs()
 
@@ -82,7 +81,7 @@ class LqrControllerNode(Node):
         self._answered_stamp = None
         self.commands_sent = 0
         self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
-        self.health.set(WARN, 'waiting for joint states and a reference')
+        self.health.report(WARN, 'waiting for joint states and a reference')
 
     def _apply(self, values):
         check_mode(values['mode'])
@@ -145,7 +144,7 @@ class LqrControllerNode(Node):
         if self._stale:
             self._stale = False
             self._resumed_at = self._last_state_time
-            self.health.set(OK, 'joint states resumed: ramping torque in')
+            self.health.report(OK, 'joint states resumed: ramping torque in')
         if self._lockstep:
             self._answer_lockstep()
         elif self._reference is not None:
@@ -171,16 +170,16 @@ class LqrControllerNode(Node):
             tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, np.zeros(2))
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
-            self.health.set(ERROR, f'gain redesign failed: {exc}')
+            self.health.report(ERROR, f'gain redesign failed: {exc}')
             tau = np.zeros(2)
         if not np.all(np.isfinite(tau)):
-            self.health.set(ERROR, f'non-finite torque {tau.tolist()}: sending zero')
+            self.health.report(ERROR, f'non-finite torque {tau.tolist()}: sending zero')
             tau = np.zeros(2)
         tau = tau * self._ramp()
         self._torque_pub.publish(torque_command(tau))
         self.commands_sent += 1
         if self.health.level == WARN and not self._stale:
-            self.health.set(OK, 'controlling')
+            self.health.report(OK, 'controlling')
 
     def _ramp(self):
         if self._resumed_at is None or self._config['resume_ramp'] == 0.0:
@@ -199,7 +198,7 @@ class LqrControllerNode(Node):
             self._stale = True
             self._torque_pub.publish(torque_command(np.zeros(2)))
             self.health.count('stale_state_events')
-            self.health.set(WARN, f'no valid joint state for {age:.3f} s: zero torque')
+            self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')
 
     def on_shutdown(self):
         """Command zero torque on the way out."""

@@ -9,13 +9,6 @@ In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advance
 publish period only when the controller has answered the previous state.
 """
 
-import numpy as np
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from lqrfl_ros.core.dynamics import rk4_step, saturate
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
@@ -27,6 +20,12 @@ from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 # Lockstep start-up: re-send the current state until someone answers it.
 LOCKSTEP_RESEND_PERIOD = 0.2
@@ -79,7 +78,7 @@ class PlantSim(Node):
             self._publish()
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
-        self.health.set(OK, f'simulating in {self._config["mode"]} mode')
+        self.health.report(OK, f'simulating in {self._config["mode"]} mode')
 
     def _apply(self, values):
         config = dict(values)
@@ -141,9 +140,9 @@ class PlantSim(Node):
             age = (self._steady.now() - self._last_command).nanoseconds * 1e-9
             if age > self._config['command_timeout'] and np.any(self._tau != 0.0):
                 self._tau = np.zeros(2)
-                self.health.set(WARN, f'no torque command for {age:.3f} s: applying zero')
+                self.health.report(WARN, f'no torque command for {age:.3f} s: applying zero')
             elif age <= self._config['command_timeout']:
-                self.health.set(OK, 'simulating in realtime mode')
+                self.health.report(OK, 'simulating in realtime mode')
         self._advance()
         self._publish()
 

@@ -1,7 +1,6 @@
 """Per-node health: a level, a reason and counters, published as a DiagnosticArray."""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.topics import DIAGNOSTICS
 
@@ -24,7 +23,7 @@ class Health:
         self.values = {}
         self._timer = node.create_timer(period, self.publish)
 
-    def set(self, level, message):
+    def report(self, level, message):
         """Set the level and reason; log when they change."""
         if (level, message) != (self.level, self.message):
             # rclpy refuses one call site logging at several severities: one line each.
@@ -54,7 +53,8 @@ class Health:
                  **{k: str(v) for k, v in self.values.items()}}
         return DiagnosticStatus(level=self.level, name=self._node.get_fully_qualified_name(),
                                 message=self.message, hardware_id='lqrfl_ros',
-                                values=[KeyValue(key=k, value=v) for k, v in sorted(pairs.items())])
+                                values=[KeyValue(key=k, value=v)
+                                        for k, v in sorted(pairs.items())])
 
     def publish(self):
         """Publish the status now."""

@@ -95,4 +95,3 @@ def read_weights(msg):
 def gain_message(gain):
     """Return the 2x4 gain row-major with its layout (rows: joints, columns: state)."""
     return float_array(gain, [('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
-

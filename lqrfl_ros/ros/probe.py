@@ -6,17 +6,16 @@ metrics of a ROS run are computed from the messages, not from inside the nodes. 
 measures, on a steady clock, how soon each state is answered by a torque command.
 """
 
-import numpy as np
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from lqrfl_ros.core.simulation import SimResult
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import InvalidMessage, read_joint_state, read_weights
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 
 class Probe(Node):

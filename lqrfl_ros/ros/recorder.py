@@ -23,6 +23,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -30,9 +32,6 @@ from rosgraph_msgs.msg import Clock
 from rosidl_parser import definition
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 
 # Every topic of the suite and its message type.
 SUITE_TOPICS = {

@@ -11,11 +11,10 @@ import signal
 import sys
 import threading
 
+from lqrfl_ros.ros.parameters import StartupError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-
-from lqrfl_ros.ros.parameters import StartupError
 
 SPIN_TIMEOUT = 0.05
 
