@@ -3,9 +3,9 @@
 import argparse
 import sys
 
-from lqrfl_ros.commands import demo, reproduce, run
+from lqrfl_ros.commands import demo, experiment, reproduce, run
 
-COMMANDS = (reproduce, run, demo)
+COMMANDS = (reproduce, run, demo, experiment)
 
 
 def build_parser():

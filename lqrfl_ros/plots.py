@@ -82,3 +82,16 @@ def plot_all(results, out_dir, prefix=''):
     return [plot(results, out_dir / f'{prefix}{name}.png') for name, plot in (
         ('positions', plot_positions), ('velocities', plot_velocities),
         ('torques', plot_torques), ('weights', plot_weights))]
+
+
+def plot_errors(results, path):
+    """Plot the tracking error ``q_ref - q`` of every run (deg)."""
+    fig, axes = _figure('Tracking error q_ref - q', 2)
+    for joint, ax in enumerate(axes):
+        for name, result in results.items():
+            ax.plot(result.t, np.degrees(result.x_ref[:, joint] - result.x[:, joint]),
+                    label=name)
+        ax.set_ylabel(f'e{joint + 1} (deg)')
+        ax.grid(True)
+        ax.legend(loc='upper right')
+    return _save(fig, path)

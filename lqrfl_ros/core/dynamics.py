@@ -9,6 +9,7 @@ paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the unforced arm gain 
 """
 
 from dataclasses import asdict, dataclass, fields
+import math
 
 from lqrfl_ros.core.integration import rk4
 from lqrfl_ros.core.validation import as_array, as_positive
@@ -61,26 +62,42 @@ class ArmParams:
         return ArmParams(**values)
 
 
-def _coupling(params, q2):
-    """Return ``m2 l1 r2 cos(q2)``, the configuration-dependent inertia coupling."""
-    return params.m2 * params.l1 * params.r2 * np.cos(q2)
+def inertia_constants(params):
+    """
+    Return ``(alpha, beta, delta)`` with ``M = [[alpha + 2 beta c2, delta + beta c2], [., delta]]``.
+
+    ``alpha = m1 r1^2 + m2 (l1^2 + r2^2) + Iz1 + Iz2``, ``beta = m2 l1 r2``,
+    ``delta = m2 r2^2 + Iz2``; ``V dq = beta sin(q2) [-2 dq1 dq2 - dq2^2, dq1^2]``.
+    """
+    alpha = (params.m1 * params.r1 ** 2 + params.m2 * (params.l1 ** 2 + params.r2 ** 2)
+             + params.iz1 + params.iz2)
+    return alpha, params.m2 * params.l1 * params.r2, params.m2 * params.r2 ** 2 + params.iz2
+
+
+def _accelerations(constants, q2, dq1, dq2, tau1, tau2):
+    """Return ``ddq = M^-1 (tau - V dq)`` in scalar closed form (the hot path of RK4)."""
+    alpha, beta, delta = constants
+    c, h = math.cos(q2), beta * math.sin(q2)
+    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    rhs1 = tau1 + h * (2.0 * dq1 * dq2 + dq2 * dq2)
+    rhs2 = tau2 - h * dq1 * dq1
+    det = m11 * delta - m12 * m12
+    return (delta * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
 
 
 def mass_matrix(params, q):
     """Return the 2x2 inertia matrix ``M(q)`` of Eq. 9."""
     q = as_array(q, (2,), 'q')
-    c = _coupling(params, q[1])
-    m22 = params.m2 * params.r2 ** 2 + params.iz2
-    m12 = m22 + c
-    m11 = (params.m1 * params.r1 ** 2 + params.m2 * (params.l1 ** 2 + params.r2 ** 2)
-           + 2.0 * c + params.iz1 + params.iz2)
-    return np.array([[m11, m12], [m12, m22]])
+    alpha, beta, delta = inertia_constants(params)
+    c = math.cos(q[1])
+    m12 = delta + beta * c
+    return np.array([[alpha + 2.0 * beta * c, m12], [m12, delta]])
 
 
 def mass_matrix_dq2(params, q):
     """Return ``dM/dq2``; ``M`` does not depend on ``q1``."""
     q = as_array(q, (2,), 'q')
-    h = params.m2 * params.l1 * params.r2 * np.sin(q[1])
+    h = inertia_constants(params)[1] * math.sin(q[1])
     return -h * np.array([[2.0, 1.0], [1.0, 0.0]])
 
 
@@ -92,15 +109,17 @@ def coriolis_matrix(params, q, dq):
     """
     q = as_array(q, (2,), 'q')
     dq = as_array(dq, (2,), 'dq')
-    h = params.m2 * params.l1 * params.r2 * np.sin(q[1])
+    h = inertia_constants(params)[1] * math.sin(q[1])
     return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
 
 
 def forward_dynamics(params, q, dq, tau):
     """Return joint accelerations ``ddq = M(q)^-1 (tau - V(q, dq) dq)``."""
+    q = as_array(q, (2,), 'q')
+    dq = as_array(dq, (2,), 'dq')
     tau = as_array(tau, (2,), 'tau')
-    rhs = tau - coriolis_matrix(params, q, dq) @ np.asarray(dq, dtype=float)
-    return np.linalg.solve(mass_matrix(params, q), rhs)
+    return np.array(_accelerations(inertia_constants(params), q[1], dq[0], dq[1], tau[0],
+                                   tau[1]))
 
 
 def inverse_dynamics(params, q, dq, ddq):
@@ -121,19 +140,46 @@ def kinetic_energy(params, x):
     return 0.5 * x[2:] @ mass_matrix(params, x[:2]) @ x[2:]
 
 
-def saturate(tau, tau_max):
-    """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
-    tau = as_array(tau, (2,), 'tau')
+def torque_limit(tau_max):
+    """Return ``tau_max`` (a scalar or one per joint) as a checked array, or None for none."""
     if tau_max is None:
-        return tau
+        return None
     limit = as_array(np.broadcast_to(tau_max, (2,)), (2,), 'tau_max')
     if np.any(limit <= 0.0):
         raise ValueError(f'tau_max must be > 0, got {limit.tolist()}')
-    return np.clip(tau, -limit, limit)
+    return limit
+
+
+def saturate(tau, tau_max):
+    """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
+    tau = as_array(tau, (2,), 'tau')
+    limit = torque_limit(tau_max)
+    return tau if limit is None else np.clip(tau, -limit, limit)
+
+
+def make_stepper(params, dt):
+    """
+    Return ``step(x, tau) -> x_next``: one RK4 step of ``dt`` under constant ``tau``.
+
+    The fast path for simulation loops: ``params`` and ``dt`` are checked once here, and
+    ``step`` takes and returns plain sequences of floats without re-checking them, so the
+    caller must pass finite values (``rk4_step`` is the checked version).
+    """
+    constants = inertia_constants(params)
+    dt = as_positive(dt, 'dt')
+
+    def step(x, tau):
+        tau1, tau2 = tau
+
+        def derivative(state):
+            return (state[2], state[3],
+                    *_accelerations(constants, state[1], state[2], state[3], tau1, tau2))
+        return rk4(derivative, x, dt)
+    return step
 
 
 def rk4_step(params, x, tau, dt):
     """Advance the state by ``dt`` with classical RK4, holding ``tau`` (zero-order hold)."""
     tau = as_array(tau, (2,), 'tau')
-    return rk4(lambda state: state_derivative(params, state, tau), as_array(x, (4,), 'x'),
-               as_positive(dt, 'dt'))
+    x = as_array(x, (4,), 'x')
+    return np.array(make_stepper(params, dt)(x.tolist(), tau.tolist()))

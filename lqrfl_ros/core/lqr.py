@@ -8,10 +8,12 @@ design into a clear error instead of a silent NaN gain.
 import control
 from lqrfl_ros.core.validation import as_array, as_scalar
 import numpy as np
+from scipy.linalg.lapack import dgesv
 
 # Relative tolerances for the symmetry / definiteness and stabilizability checks.
 _SYMMETRY_RTOL = 1e-9
 _RANK_RTOL = 1e-9
+_EYE2 = np.eye(2)
 
 
 class LqrDesignError(ValueError):
@@ -19,10 +21,22 @@ class LqrDesignError(ValueError):
 
 
 def weight_matrices(q_diag, r):
-    """Return ``(Q, R) = (diag(q_diag), r I2)``, the paper's weight structure (NOTES.md)."""
-    q_diag = as_array(q_diag, (4,), 'q_diag')
-    r = as_scalar(r, 'r')
-    return np.diag(q_diag), r * np.eye(2)
+    """
+    Return ``(Q, R) = (diag(q_diag), r I2)``, the paper's weight structure (NOTES.md).
+
+    :raises LqrDesignError: unless every ``q_i >= 0`` and ``r > 0``, all finite.
+    """
+    try:
+        q_diag = as_array(q_diag, (4,), 'q_diag')
+        r = as_scalar(r, 'r')
+    except (TypeError, ValueError) as exc:
+        raise LqrDesignError(str(exc)) from exc
+    if q_diag.min() < 0.0:
+        raise LqrDesignError(f'Q must be positive semidefinite: q_diag {q_diag.tolist()} has a '
+                             'negative entry')
+    if r <= 0.0:
+        raise LqrDesignError(f'R must be positive definite: r = {r} must be > 0')
+    return np.diag(q_diag), r * _EYE2
 
 
 def is_stabilizable(a, b):
@@ -103,3 +117,88 @@ def riccati_residual(a, b, q, r, p):
 def closed_loop_poles(a, b, k):
     """Return the eigenvalues of ``A - B K``."""
     return np.linalg.eigvals(np.asarray(a) - np.asarray(b) @ np.asarray(k))
+
+
+def lyapunov_operator_basis(n):
+    """
+    Return ``E`` (n^4 x n^2) with ``(E vec(A)).reshape(n^2, n^2) vec(P) = vec(A^T P + P A)``.
+
+    Row-major ``vec``; entry ``((i, j), (k, l))`` of the operator is
+    ``A[k, i] delta_jl + delta_ik A[l, j]``. Precomputing ``E`` turns building the operator
+    for a new ``A`` into one small matrix product.
+    """
+    basis = np.zeros((n, n, n, n, n, n))
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                basis[i, j, k, j, k, i] += 1.0
+                basis[i, j, i, k, k, j] += 1.0
+    return basis.reshape(n ** 4, n ** 2)
+
+
+class WarmRiccati:
+    """
+    Continuous Riccati solutions for a fixed ``(A, B)`` and changing ``(Q, R)``, warm-started.
+
+    Newton-Kleinman: from a stabilizing gain ``K_i``, solve the Lyapunov equation
+    ``(A - B K_i)^T P + P (A - B K_i) + Q + K_i^T R K_i = 0`` and set
+    ``K_{i+1} = R^-1 B^T P``. Started from the previous solution, whose gain stabilizes the
+    same ``(A, B)``, it converges quadratically, so a small weight change costs one or two
+    4x4 Lyapunov solves (done as one 16x16 linear solve) instead of a full Schur-based CARE.
+    A step below ``step_tol`` (relative) leaves an error of order ``step_tol^2``.
+    """
+
+    def __init__(self, a, b, q, r, step_tol=1e-4, max_iter=30):
+        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        self.gain, self.p = lqr_gain(self.a, self.b, q, r)
+        self.step_tol, self.max_iter = step_tol, max_iter
+        n = self.a.shape[0]
+        self._n = n
+        self._basis = lyapunov_operator_basis(n)
+        self.iterations = 0
+        self._verify = False
+
+    def retarget(self, a, b):
+        """
+        Switch to a new ``(A, B)`` (a re-linearization), warm-starting from the old solution.
+
+        The old gain need not stabilize the new model, so the next solve checks the
+        closed loop and falls back to a full design if the warm start went astray.
+        """
+        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        self._verify = True
+
+    def _lyapunov(self, ac, w):
+        """Solve ``Ac^T P + P Ac + W = 0`` for ``P``."""
+        n2 = self._n * self._n
+        operator = (self._basis @ ac.reshape(-1)).reshape(n2, n2)
+        # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
+        _, _, p, info = dgesv(operator, -w.reshape(-1))
+        if info != 0:
+            return np.full((self._n, self._n), np.nan)
+        return p.reshape(self._n, self._n)
+
+    def solve(self, q, r):
+        """
+        Return ``(K, P)`` for weights ``Q``, ``R``; the state moves to the new solution.
+
+        Falls back to :func:`lqr_gain` (with its full checks and error messages) if the
+        iteration does not converge, e.g. for weights that leave a mode unobserved.
+        """
+        r_inv_bt = dgesv(r, self.b.T)[2]
+        gain, p = self.gain, self.p
+        for iteration in range(1, self.max_iter + 1):
+            ac = self.a - self.b @ gain
+            p_next = self._lyapunov(ac, q + gain.T @ r @ gain)
+            step = np.abs(p_next - p).max()
+            p, gain = p_next, r_inv_bt @ p_next
+            # NaN (a singular Lyapunov operator) fails this test too and ends in the fallback.
+            if step <= self.step_tol * np.abs(p).max():
+                if self._verify and closed_loop_poles(self.a, self.b, gain).real.max() >= 0.0:
+                    break
+                self.gain, self.p, self.iterations, self._verify = gain, p, iteration, False
+                return gain, p
+        self.gain, self.p = lqr_gain(self.a, self.b, q, r)
+        self._verify = False
+        self.iterations = self.max_iter
+        return self.gain, self.p

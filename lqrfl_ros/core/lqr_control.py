@@ -7,7 +7,7 @@ same torque from the same state.
 
 from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
-from lqrfl_ros.core.lqr import lqr_gain, weight_matrices
+from lqrfl_ros.core.lqr import weight_matrices, WarmRiccati
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -35,27 +35,39 @@ class LqrController:
         self._next_relinearize = -np.inf
         self.a, self.b = paper_model() if model == 'paper' else exact_model(
             self.params, [0.0, 0.0])
-        self.gain = None
-        self.set_weights(q_diag, r)
+        q, r_matrix = weight_matrices(q_diag, r)
+        self._riccati = WarmRiccati(self.a, self.b, q, r_matrix)
+        self._commit(q, r_matrix)
+
+    def _commit(self, q, r_matrix):
+        self.gain = self._riccati.gain
+        self.q_diag, self.r = q.diagonal().copy(), float(r_matrix[0, 0])
 
     def set_weights(self, q_diag, r):
         """Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``; raises LqrDesignError."""
         q, r_matrix = weight_matrices(q_diag, r)
-        self.gain, _ = lqr_gain(self.a, self.b, q, r_matrix)
-        self.q_diag, self.r = np.diag(q).copy(), float(r_matrix[0, 0])
+        self._riccati.solve(q, r_matrix)
+        self._commit(q, r_matrix)
         return self.gain
 
     def set_operating_point(self, q, dq, ddq):
         """Re-linearize the ``exact`` model about ``(q, dq, ddq)`` and redesign ``K``."""
         a, b = exact_model(self.params, q, dq, ddq)
+        previous = self._riccati.a, self._riccati.b
+        self._riccati.retarget(a, b)
         q_w, r_w = weight_matrices(self.q_diag, self.r)
-        self.gain, _ = lqr_gain(a, b, q_w, r_w)
+        try:
+            self._riccati.solve(q_w, r_w)
+        except ValueError:
+            self._riccati.retarget(*previous)
+            raise
         self.a, self.b = a, b
+        self.gain = self._riccati.gain
 
     def torque(self, t, x, q_ref, dq_ref, ddq_ref):
         """Return the joint torques for measured state ``x`` and the reference at time ``t``."""
         x = as_array(x, (4,), 'x')
-        x_ref = np.concatenate([as_array(q_ref, (2,), 'q_ref'), as_array(dq_ref, (2,), 'dq_ref')])
+        x_ref = as_array(np.concatenate((q_ref, dq_ref)), (4,), 'x_ref = [q_ref, dq_ref]')
         if self.model == 'exact' and t >= self._next_relinearize:
             self.set_operating_point(q_ref, dq_ref, ddq_ref)
             self._next_relinearize = t + self.relinearize_period

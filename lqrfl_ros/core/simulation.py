@@ -8,7 +8,7 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass, field
 
-from lqrfl_ros.core.dynamics import ArmParams, rk4_step, saturate
+from lqrfl_ros.core.dynamics import ArmParams, make_stepper, torque_limit
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -88,34 +88,44 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     duration = as_positive(duration, 'duration')
     per_control = Rates.ratio(rates.physics, rates.control, 'physics', 'control')
     per_supervisor = Rates.ratio(rates.control, rates.supervisor, 'control', 'supervisor')
-    dt_physics = 1.0 / rates.physics
+    step = make_stepper(plant_params, 1.0 / rates.physics)
     n_steps = int(round(duration * rates.control)) + 1
     if x0 is None:
         x0 = np.concatenate([reference.sample(0.0)[0], np.zeros(2)])
     x = as_array(x0, (4,), 'x0').copy()
     noise_std = as_array(np.broadcast_to(noise_std, (4,)), (4,), 'noise_std')
+    noisy = bool(noise_std.any())
+    limit = torque_limit(tau_max)
     rng = np.random.default_rng(seed)
 
     t_log = np.arange(n_steps) / rates.control
     x_log, x_ref_log = np.empty((n_steps, 4)), np.empty((n_steps, 4))
     tau_log, q_log, r_log = np.empty((n_steps, 2)), np.empty((n_steps, 4)), np.empty(n_steps)
     gains = []
+    logs_weights = hasattr(controller, 'q_diag')
+    if not logs_weights:
+        q_log[:], r_log[:] = np.nan, np.nan
     for k, t in enumerate(t_log):
         q_ref, dq_ref, ddq_ref = reference.sample(t)
-        x_meas = x + noise_std * rng.standard_normal(4) if noise_std.any() else x
+        x_meas = x + noise_std * rng.standard_normal(4) if noisy else x
         if tuner is not None and k % per_supervisor == 0:
             q_diag, r = tuner.weights_for_joints(*tracking_error(x_meas, q_ref, dq_ref))
             controller.set_weights(q_diag, r)
-        tau = saturate(controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref), tau_max)
+        tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
+        if limit is not None:
+            tau = np.clip(tau, -limit, limit)
         gain = getattr(controller, 'gain', None)
         if gain is not None and (not gains or gains[-1][1] is not gain):
             gains.append((t, gain))
-        x_log[k], x_ref_log[k], tau_log[k] = x, np.concatenate([q_ref, dq_ref]), tau
-        q_log[k] = getattr(controller, 'q_diag', np.full(4, np.nan))
-        r_log[k] = getattr(controller, 'r', np.nan)
-        applied = tau if disturbance is None else tau + disturbance(t)
+        x_log[k], tau_log[k] = x, tau
+        x_ref_log[k, :2], x_ref_log[k, 2:] = q_ref, dq_ref
+        if logs_weights:
+            q_log[k], r_log[k] = controller.q_diag, controller.r
+        applied = (tau if disturbance is None else tau + disturbance(t)).tolist()
+        state = x.tolist()
         for _ in range(per_control):
-            x = rk4_step(plant_params, x, applied, dt_physics)
+            state = step(state, applied)
+        x = np.array(state)
     return SimResult(t_log, x_log, x_ref_log, tau_log, q_log, r_log, gains)
 
 

@@ -5,7 +5,11 @@ Every public core function passes its array arguments through here, so a wrong s
 NaN fails early with a message that names the argument and says what was expected.
 """
 
+import math
+
 import numpy as np
+
+_SMALL = 16
 
 
 class ShapeError(ValueError):
@@ -34,9 +38,16 @@ def as_array(value, shape, name, finite=True):
         raise TypeError(f'{name} must be numeric, got {value!r}') from exc
     if array.shape != tuple(shape):
         raise ShapeError(f'{name} must have shape {tuple(shape)}, got {array.shape}')
-    if finite and not np.all(np.isfinite(array)):
+    if finite and not _all_finite(array):
         raise NonFiniteError(f'{name} must be finite, got {array.tolist()}')
     return array
+
+
+def _all_finite(array):
+    # Small arrays sit on every control step: plain Python beats a numpy reduction there.
+    if array.size <= _SMALL:
+        return all(map(math.isfinite, array.ravel().tolist()))
+    return bool(np.isfinite(array).all())
 
 
 def as_scalar(value, name, finite=True):

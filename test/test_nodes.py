@@ -1,0 +1,578 @@
+"""
+The four nodes, each alone on an executor, driven by the probe node of ``ros_harness``.
+
+Every wait polls with a generous timeout (``ros_harness.TIMEOUT``) and no assertion is on
+timing, so the tests hold on a loaded machine.
+"""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+
+from geometry_msgs.msg import PointStamped
+from lqrfl_ros.core.dynamics import ArmParams, mass_matrix
+from lqrfl_ros.core.fuzzy import paper_tuner
+from lqrfl_ros.core.kinematics import forward_kinematics, inverse_kinematics
+from lqrfl_ros.core.lqr_control import LqrController
+from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
+from lqrfl_ros.ros.modes import stamp_ns
+from lqrfl_ros.ros.parameters import StartupError
+from lqrfl_ros.ros.qos import LATCHED_QOS
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import stamp, TIMEOUT
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+NODES = [
+    (PlantSim, plant_sim.SPECS),
+    (IkTrajectory, ik_trajectory.SPECS),
+    (LqrControllerNode, lqr_controller.SPECS),
+    (FuzzySupervisor, fuzzy_supervisor.SPECS),
+]
+
+
+def overrides(**values):
+    """Return ``parameter_overrides`` from keyword arguments (``arm_m1`` -> ``arm.m1``)."""
+    return [Parameter(name.replace('arm_', 'arm.'), value=value)
+            for name, value in values.items()]
+
+
+def state_msg(t, q, dq, names=JOINT_NAMES):
+    """Return a JointState stamped ``t`` seconds with ``names`` in the given order."""
+    msg = joint_state(stamp(t), q, dq)
+    msg.name = list(names)
+    return msg
+
+
+def torque_msg(values):
+    """Return a raw torque command (no validation, so bad ones can be sent)."""
+    msg = Float64MultiArray()
+    msg.data = [float(v) for v in values]
+    return msg
+
+
+def data(msg):
+    """Return a Float64MultiArray's data as an ndarray."""
+    return np.array(msg.data, dtype=float)
+
+
+# --------------------------------------------------------------------------- plant_sim
+
+
+@pytest.mark.ros
+def test_plant_publishes_joint_states(ros):
+    ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0)))
+    states = ros.inbox(JointState, topics.JOINT_STATES)
+    assert ros.spin_until(lambda: len(states) >= 5)
+    for msg in states:
+        assert list(msg.name) == ['joint1', 'joint2']
+        assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 2
+        assert stamp_ns(msg.header.stamp) > 0
+    stamps = [stamp_ns(msg.header.stamp) for msg in states]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])), stamps
+
+
+@pytest.mark.ros
+def test_plant_accelerates_along_the_torque(ros):
+    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0,
+                                                           command_timeout=30.0)))
+    states = ros.inbox(JointState, topics.JOINT_STATES)
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    tau = np.array([0.5, 0.0])
+    # From rest ddq = M(0)^-1 tau: joint 1 forward, joint 2 backward (the coupling).
+    direction = np.sign(np.linalg.solve(mass_matrix(ArmParams(), [0.0, 0.0]), tau))
+    assert direction.tolist() == [1.0, -1.0]
+    assert ros.publish_until(commands, torque_msg(tau),
+                             lambda: abs(plant.state[2]) > 0.05, period=0.2)
+    x = plant.state
+    assert np.sign(x[2:]).tolist() == direction.tolist()
+    assert np.sign(x[:2]).tolist() == direction.tolist()
+    assert ros.spin_until(lambda: states and states.latest.velocity[0] > 0.05)
+    assert_allclose(states.latest.effort, tau, atol=0.0)
+
+
+@pytest.mark.ros
+def test_plant_clips_torque_to_tau_max(ros):
+    ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0, tau_max=[3.0, 2.0],
+                                                   command_timeout=30.0)))
+    states = ros.inbox(JointState, topics.JOINT_STATES)
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+
+    def clipped():
+        return bool(states) and list(states.latest.effort) == [3.0, -2.0]
+    assert ros.publish_until(commands, torque_msg([1e6, -1e6]), clipped, period=0.2)
+
+
+@pytest.mark.ros
+def test_plant_refuses_bad_torque_commands(ros):
+    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0)))
+    states = ros.inbox(JointState, topics.JOINT_STATES)
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    assert ros.wait_matched(commands)
+    bad = [[math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0], [1.0], [1.0, 2.0, 3.0], []]
+    for values in bad:
+        commands.publish(torque_msg(values))
+    refused = plant.health.counters
+    assert ros.spin_until(lambda: refused.get('refused_torque_command', 0) == len(bad))
+    count = len(states)
+    assert ros.spin_until(lambda: len(states) >= count + 3)
+    assert np.all(np.isfinite(plant.state))
+    assert_allclose(plant.state, np.zeros(4), atol=0.0)
+    for msg in states:
+        assert np.all(np.isfinite(np.concatenate([msg.position, msg.velocity, msg.effort])))
+        assert list(msg.effort) == [0.0, 0.0]
+
+
+@pytest.mark.ros
+def test_plant_lockstep_steps_once_per_torque(ros):
+    rate = 100.0
+    period = int(round(1e9 / rate))
+    plant = ros.add(PlantSim(parameter_overrides=overrides(mode='lockstep', publish_rate=rate)))
+    states = ros.inbox(JointState, topics.JOINT_STATES)
+    clocks = ros.inbox(ClockMsg, topics.CLOCK)
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    # Unanswered, the plant re-sends its first state (t = 0) and does not advance.
+    assert ros.wait_matched(commands, states.subscription, clocks.subscription)
+    assert ros.spin_until(lambda: len(states) >= 1 and len(clocks) >= 1)
+    assert plant.sim_time_ns == 0
+    assert stamp_ns(states.latest.header.stamp) == 0
+    for k in range(1, 4):
+        commands.publish(torque_msg([0.1, 0.0]))
+        assert ros.spin_until(lambda: plant.sim_time_ns >= k * period)
+        assert plant.sim_time_ns == k * period
+        assert plant.sim_time == pytest.approx(k / rate, abs=1e-12)
+    # A burst of three commands: exactly three more steps.
+    for _ in range(3):
+        commands.publish(torque_msg([0.1, 0.0]))
+    assert ros.spin_until(lambda: plant.sim_time_ns >= 6 * period)
+    # A refused command does not advance the plant; nothing advances it on its own.
+    commands.publish(torque_msg([math.nan, 0.0]))
+    assert ros.spin_until(lambda: plant.health.counters.get('refused_torque_command') == 1)
+    ros.spin_for(0.5)
+    assert plant.sim_time_ns == 6 * period
+    assert ros.spin_until(lambda: stamp_ns(states.latest.header.stamp) == 6 * period)
+    state_stamps = sorted({stamp_ns(msg.header.stamp) for msg in states})
+    clock_stamps = sorted({stamp_ns(msg.clock) for msg in clocks})
+    assert state_stamps == clock_stamps == [k * period for k in range(7)]
+    assert plant.state[2] > 0.0
+
+
+# ------------------------------------------------------------------------ lqr_controller
+
+X = np.array([0.1, -0.2, 0.3, 0.05])
+Q_REF = np.array([0.5, 0.4])
+DQ_REF = np.array([0.0, 0.1])
+
+
+def expected_torque(x, gain=None):
+    """Return ``-K (x - x_ref)`` for the reference ``Q_REF, DQ_REF``."""
+    gain = LqrController().gain if gain is None else gain
+    return -gain @ (np.asarray(x) - np.concatenate([Q_REF, DQ_REF]))
+
+
+class ControllerRig:
+    """A controller node with a state and a reference publisher and a torque inbox."""
+
+    def __init__(self, ros, **params):
+        values = {'state_timeout': 60.0, 'resume_ramp': 0.0}
+        values.update(params)
+        self.ros = ros
+        self.node = ros.add(LqrControllerNode(parameter_overrides=overrides(**values)))
+        self.states = ros.publisher(JointState, topics.JOINT_STATES)
+        self.references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+        self.torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+        self.t = 1.0
+        assert ros.wait_matched(self.states, self.references, self.torques.subscription)
+        self.references.publish(state_msg(0.0, Q_REF, DQ_REF))
+        # The state may overtake the reference: send it until a command comes back.
+        assert ros.publish_until(self.states, lambda: self.state(X),
+                                 lambda: len(self.torques) > 0, period=0.1)
+
+    def state(self, x, names=JOINT_NAMES, t=None):
+        """Return the next state message (stamps increase unless ``t`` is given)."""
+        self.t += 0.01
+        x = np.asarray(x, dtype=float)
+        return state_msg(self.t if t is None else t, x[:2], x[2:], names)
+
+    def answer(self, msg):
+        """Send ``msg`` and return the torque that answers it."""
+        count = len(self.torques)
+        self.states.publish(msg)
+        assert self.ros.spin_until(lambda: len(self.torques) > count)
+        assert len(self.torques) == count + 1
+        return data(self.torques.latest)
+
+
+@pytest.mark.ros
+def test_controller_torque_is_minus_k_times_error(ros):
+    rig = ControllerRig(ros)
+    assert_allclose(data(rig.torques[0]), expected_torque(X), atol=1e-9)
+    x = np.array([0.7, 0.1, -0.2, 0.4])
+    assert_allclose(rig.answer(rig.state(x)), expected_torque(x), atol=1e-9)
+    assert_allclose(rig.node.gain, LqrController().gain, atol=1e-12)
+    layout = rig.torques.latest.layout.dim
+    assert [(d.label, d.size) for d in layout] == [('joint1,joint2', 2)]
+
+
+@pytest.mark.ros
+def test_controller_publishes_latched_gain(ros):
+    node = ros.add(LqrControllerNode())
+    # Subscribed after the node published: transient local delivers the gain anyway.
+    gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
+    assert ros.spin_until(lambda: len(gains) >= 1)
+    msg = gains.latest
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [
+        ('joint', 2, 8), ('state:q1,q2,dq1,dq2', 4, 4)]
+    assert_allclose(np.reshape(msg.data, (2, 4)), LqrController().gain, atol=1e-12)
+    assert_allclose(node.gain, LqrController().gain, atol=1e-12)
+
+
+@pytest.mark.ros
+def test_controller_weights_redesign_the_gain(ros):
+    node = ros.add(LqrControllerNode())
+    weights = ros.publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
+    q_diag, r = [40.0, 30.0, 2.0, 1.0], 0.2
+    expected = LqrController(q_diag=q_diag, r=r).gain
+    assert not np.allclose(expected, node.gain)
+    weights.publish(weights_message(q_diag, r))
+    assert ros.spin_until(lambda: np.allclose(node.gain, expected, rtol=0.0, atol=1e-9))
+    assert ros.spin_until(lambda: gains and np.allclose(
+        np.reshape(gains.latest.data, (2, 4)), expected, rtol=0.0, atol=1e-9))
+
+    bad = [[1.0, 1.0, 0.0, 0.0],              # four values
+           [1.0, 1.0, 0.0, 0.0, 1.0, 1.0],    # six values
+           [1.0, -1.0, 0.0, 0.0, 1.0],        # negative q
+           [math.nan, 1.0, 0.0, 0.0, 1.0],    # NaN
+           [1.0, 1.0, 0.0, 0.0, math.inf],    # Inf
+           [1.0, 1.0, 0.0, 0.0, 0.0],         # r = 0
+           [1.0, 1.0, 0.0, 0.0, -1.0]]        # r < 0
+    for n, values in enumerate(bad, start=1):
+        # One at a time: the latched reader keeps only the newest message.
+        weights.publish(torque_msg(values))
+        assert ros.spin_until(lambda: node.health.counters.get('refused_weights') == n), values
+        assert_allclose(node.gain, expected, atol=0.0)
+
+
+@pytest.mark.ros
+def test_controller_refuses_bad_joint_states(ros):
+    rig = ControllerRig(ros)
+    t_last = rig.t
+    bad = [
+        rig.state([math.nan, 0.0, 0.0, 0.0]),
+        rig.state([0.0, 0.0, math.inf, 0.0]),
+        state_msg(rig.t + 0.001, [0.1], [0.0, 0.0]),                     # short position
+        state_msg(rig.t + 0.002, [0.1, 0.2], [0.0, 0.0, 0.0]),           # long velocity
+        state_msg(rig.t + 0.003, [0.1, 0.2], [0.0, 0.0], ['joint1', 'joint3']),
+        state_msg(rig.t + 0.004, [0.1], [0.0], ['joint1']),              # joint2 missing
+        state_msg(rig.t + 0.005, [0.1, 0.2], [0.0, 0.0], ['joint1', 'joint1']),
+        state_msg(rig.t + 0.006, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0],
+                  ['joint1', 'joint2', 'joint3']),
+        state_msg(t_last - 0.5, X[:2], X[2:]),                           # stamp backward
+    ]
+    count = len(rig.torques)
+    for msg in bad:
+        rig.states.publish(msg)
+    counters = rig.node.health.counters
+    assert ros.spin_until(lambda: counters.get('refused_joint_state') == len(bad)), counters
+    # The next good state is answered, and it is the only answer since the bad ones.
+    x = np.array([0.2, 0.3, 0.0, 0.0])
+    marker = state_msg(rig.t + 1.0, x[:2], x[2:])
+    rig.states.publish(marker)
+    assert ros.spin_until(lambda: len(rig.torques) > count)
+    ros.spin_for(0.2)
+    assert len(rig.torques) == count + 1
+    assert_allclose(data(rig.torques.latest), expected_torque(x), atol=1e-9)
+    assert counters.get('refused_joint_state') == len(bad)
+
+
+@pytest.mark.ros
+def test_controller_reorders_joint_names(ros):
+    rig = ControllerRig(ros)
+    x = np.array([0.3, -0.4, 0.2, -0.1])
+    swapped = state_msg(rig.t + 0.01, x[1::-1], x[:1:-1], ['joint2', 'joint1'])
+    rig.t += 0.01
+    assert_allclose(rig.answer(swapped), expected_torque(x), atol=1e-9)
+    # A reference in the other order too.
+    rig.references.publish(state_msg(0.0, Q_REF[::-1], DQ_REF[::-1], ['joint2', 'joint1']))
+    ros.spin_for(0.2)
+    assert_allclose(rig.answer(rig.state(x)), expected_torque(x), atol=1e-9)
+    assert 'refused_joint_state' not in rig.node.health.counters
+    assert 'refused_reference' not in rig.node.health.counters
+
+
+@pytest.mark.ros
+def test_controller_refuses_bad_parameter_changes(ros):
+    node = ros.add(LqrControllerNode())
+    gain = node.gain
+    for name, value in [('r', -1.0), ('r', 0.0), ('q_diag', [1.0, 1.0]),
+                        ('q_diag', [1.0, -1.0, 0.0, 0.0]), ('model', 'foo')]:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, (name, value)
+        assert result.reason, (name, value)
+        assert_allclose(node.gain, gain, atol=0.0)
+    assert node.get_parameter('r').value == 1.0
+    assert node.get_parameter('model').value == 'paper'
+    result = node.set_parameters([Parameter('r', value=0.5)])[0]
+    assert result.successful, result.reason
+    assert_allclose(node.gain, LqrController(r=0.5).gain, atol=1e-9)
+    assert not np.allclose(node.gain, gain)
+
+
+@pytest.mark.ros
+def test_controller_zero_torque_on_stale_state(ros):
+    rig = ControllerRig(ros, resume_ramp=0.2)
+    full = expected_torque(X)
+    assert_allclose(data(rig.torques[0]), full, atol=1e-9)
+    # No more states: after state_timeout the watchdog commands zero torque.
+    assert rig.node.set_parameters([Parameter('state_timeout', value=0.05)])[0].successful
+    count = len(rig.torques)
+    assert ros.spin_until(lambda: len(rig.torques) > count)
+    assert list(rig.torques.latest.data) == [0.0, 0.0]
+    assert rig.node.health.counters.get('stale_state_events') == 1
+    # States return: the torque ramps back in, never above the full value.
+    assert rig.node.set_parameters([Parameter('state_timeout', value=60.0)])[0].successful
+    tau = rig.answer(rig.state(X))
+    assert np.all(np.abs(tau) <= np.abs(full) + 1e-12)
+    assert ros.publish_until(rig.states, lambda: rig.state(X), lambda: np.allclose(
+        data(rig.torques.latest), full, rtol=0.0, atol=1e-9), period=0.05)
+    assert rig.node.health.counters.get('stale_state_events') == 1
+
+
+@pytest.mark.ros
+def test_controller_on_shutdown_commands_zero_torque(ros):
+    rig = ControllerRig(ros)
+    assert np.any(data(rig.torques.latest) != 0.0)
+    count = len(rig.torques)
+    rig.node.on_shutdown()
+    assert ros.spin_until(lambda: len(rig.torques) > count)
+    assert list(rig.torques.latest.data) == [0.0, 0.0]
+
+
+# ------------------------------------------------------------------------- ik_trajectory
+
+STEP_TARGET = np.radians([75.0, 45.0])
+
+
+def position(msg):
+    """Return a reference's joint positions."""
+    return np.array(msg.position, dtype=float)
+
+
+@pytest.mark.ros
+def test_ik_publishes_the_step_reference(ros):
+    ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0)))
+    refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+    assert ros.spin_until(lambda: len(refs) >= 3)
+    for msg in refs:
+        assert list(msg.name) == ['joint1', 'joint2']
+        assert_allclose(position(msg), STEP_TARGET, atol=1e-12)
+        assert_allclose(msg.velocity, [0.0, 0.0], atol=1e-12)
+        assert stamp_ns(msg.header.stamp) > 0
+
+
+@pytest.mark.ros
+def test_ik_retargets_to_a_reachable_point(ros):
+    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
+                                                              retarget_duration=0.2)))
+    refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    assert ros.wait_matched(targets)
+    assert ros.spin_until(lambda: len(refs) >= 1)
+    goal = inverse_kinematics(ArmParams(), [0.3, 0.3], 'up')
+    assert not np.allclose(goal, STEP_TARGET, atol=1e-3)
+    target = PointStamped()
+    target.point.x, target.point.y = 0.3, 0.3
+    targets.publish(target)
+    assert ros.spin_until(lambda: np.allclose(position(refs.latest), goal, rtol=0.0,
+                                              atol=1e-9))
+    assert_allclose(refs.latest.velocity, [0.0, 0.0], atol=1e-9)
+    # It got there from the old reference (no jump straight to the goal is required).
+    assert_allclose(position(refs[0]), STEP_TARGET, atol=1e-12)
+    assert 'refused_target_point' not in node.health.counters
+
+
+@pytest.mark.ros
+def test_ik_refuses_unreachable_and_nan_targets(ros):
+    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
+                                                              retarget_duration=0.2)))
+    refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    assert ros.wait_matched(targets)
+    for x, y in [(5.0, 0.0), (math.nan, 0.3), (0.3, math.inf), (0.0, 0.0)]:
+        target = PointStamped()
+        target.point.x, target.point.y = x, y
+        targets.publish(target)
+    assert ros.spin_until(lambda: node.health.counters.get('refused_target_point') == 4)
+    count = len(refs)
+    assert ros.spin_until(lambda: len(refs) >= count + 5)
+    for msg in refs:
+        assert_allclose(position(msg), STEP_TARGET, atol=1e-12)
+
+
+@pytest.mark.ros
+def test_ik_circle_and_refused_change(ros):
+    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
+                                                              trajectory='circle')))
+    refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+    params = ArmParams()
+
+    def radii(messages):
+        return [np.linalg.norm(forward_kinematics(params, position(msg)) - [0.3, 0.3])
+                for msg in messages]
+    assert ros.spin_until(lambda: len(refs) >= 5)
+    assert_allclose(radii(refs), 0.1, atol=1e-9)
+    # A circle that leaves the workspace is refused; the old one stays.
+    result = node.set_parameters([Parameter('radius', value=1.0)])[0]
+    assert not result.successful
+    assert 'annulus' in result.reason
+    assert node.get_parameter('radius').value == 0.1
+    count = len(refs)
+    assert ros.spin_until(lambda: len(refs) >= count + 5)
+    assert_allclose(radii(refs[count:]), 0.1, atol=1e-9)
+    result = node.set_parameters([Parameter('trajectory', value='spiral')])[0]
+    assert not result.successful
+    assert node.get_parameter('trajectory').value == 'circle'
+
+
+# ---------------------------------------------------------------------- fuzzy_supervisor
+
+
+@pytest.mark.ros
+def test_supervisor_publishes_tuned_weights(ros):
+    node = ros.add(FuzzySupervisor())
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    weights = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    q, dq = np.array([0.1, 0.2]), np.array([0.0, 0.1])
+    q_ref, dq_ref = np.array([0.5, 0.3]), np.array([0.0, 0.0])
+    assert ros.wait_matched(states, references)
+    references.publish(state_msg(1.0, q_ref, dq_ref))
+    states.publish(state_msg(1.0, q, dq))
+    assert ros.spin_until(lambda: len(weights) >= 1)
+    q_diag, r = paper_tuner().weights_for_joints(q_ref - q, dq_ref - dq)
+    expected = list(q_diag) + [r]
+    for msg in weights:
+        assert len(msg.data) == 5
+        assert_allclose(msg.data, expected, rtol=0.0, atol=1e-12)
+    assert [(d.label, d.size) for d in weights.latest.layout.dim] == [('q1,q2,q3,q4,r', 5)]
+    assert node.updates_published >= 1
+
+    # Transient local: a subscriber created after the last publication still gets it.
+    ros.executor.remove_node(node)
+    late = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    assert ros.spin_until(lambda: len(late) >= 1)
+    assert_allclose(late.latest.data, expected, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.ros
+def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
+    missing = tmp_path / 'missing.yaml'
+    with pytest.raises(StartupError, match=str(missing)):
+        FuzzySupervisor(parameter_overrides=overrides(rule_base=str(missing)))
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('inputs: [unclosed\n')
+    with pytest.raises(StartupError, match=str(broken)):
+        FuzzySupervisor(parameter_overrides=overrides(rule_base=str(broken)))
+
+
+# ---------------------------------------------------------------------------- start-up
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('node_class, params', [
+    (PlantSim, {'arm_m1': -1.0}),
+    (PlantSim, {'publish_rate': 300.0}),
+    (PlantSim, {'tau_max': [1.0]}),
+    (PlantSim, {'mode': 'fast'}),
+    (PlantSim, {'physics_rate': 'fast'}),
+    (IkTrajectory, {'arm_m1': -1.0}),
+    (IkTrajectory, {'elbow': 'sideways'}),
+    (IkTrajectory, {'trajectory': 'circle', 'radius': 1.0}),
+    (LqrControllerNode, {'mode': 'fast'}),
+    (LqrControllerNode, {'arm_l2': -0.1}),
+    (LqrControllerNode, {'q_diag': [1.0, 1.0]}),
+    (LqrControllerNode, {'r': 0.0}),
+    (FuzzySupervisor, {'mode': 'fast'}),
+    (FuzzySupervisor, {'rate': -1.0}),
+])
+def test_invalid_startup_parameter_is_a_startup_error(ros, node_class, params):
+    with pytest.raises(StartupError) as error:
+        node_class(parameter_overrides=overrides(**params))
+    # One line naming the node, not a traceback from deep inside.
+    message = str(error.value)
+    assert message.split(':')[0] in {'plant_sim', 'ik_trajectory', 'lqr_controller',
+                                     'fuzzy_supervisor'}, message
+    assert '\n' not in message
+
+
+def run_module(module, *ros_args, timeout=60.0):
+    """Run ``python -m module --ros-args ...``; return the CompletedProcess."""
+    return subprocess.run([sys.executable, '-m', module, '--ros-args', *ros_args],
+                          cwd=REPO, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('module, ros_args', [
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'arm.m1:=-1.0']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'publish_rate:=300.0']),
+    ('lqrfl_ros.nodes.lqr_controller', ['-p', 'mode:=fast']),
+    ('lqrfl_ros.nodes.ik_trajectory', ['-p', 'elbow:=sideways']),
+    ('lqrfl_ros.nodes.fuzzy_supervisor', ['-p', 'rule_base:=/nonexistent/rules.yaml']),
+])
+def test_node_main_exits_1_with_one_error_line(module, ros_args):
+    result = run_module(module, *ros_args)
+    assert result.returncode == 1, result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith('error:')]
+    assert len(errors) == 1, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+
+
+@pytest.mark.ros
+def test_controller_process_sigterm_sends_zero_torque(ros):
+    gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
+    torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    process = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.nodes.lqr_controller'],
+                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        # Running: its latched gain arrived and its torque publisher matched the probe.
+        assert ros.spin_until(lambda: len(gains) >= 1 and
+                              torques.subscription.get_publisher_count() >= 1, 2 * TIMEOUT)
+        process.send_signal(signal.SIGTERM)
+        assert ros.spin_until(lambda: process.poll() is not None, 2 * TIMEOUT)
+        stdout, stderr = process.communicate(timeout=TIMEOUT)
+        assert process.returncode == 0, stderr
+        assert ros.spin_until(lambda: len(torques) >= 1)
+        assert list(torques.latest.data) == [0.0, 0.0]
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+
+
+# ------------------------------------------------------------------------- descriptions
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('node_class, specs', NODES)
+def test_every_parameter_has_a_description(ros, node_class, specs):
+    node = ros.add(node_class())
+    for spec in specs:
+        description = node.describe_parameter(spec.name).description
+        assert description.strip(), spec.name
+        assert description == spec.description

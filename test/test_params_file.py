@@ -1,0 +1,94 @@
+"""
+config/params.yaml holds exactly the nodes' declared defaults, and every node starts with it.
+
+The first tests are plain Python (the SPECS lists against the YAML); the last one starts each
+node with ``--params-file`` and reads its parameters back.
+"""
+
+import os
+
+from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.plant_sim import PlantSim
+import pytest
+import yaml
+
+PARAMS_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           'config', 'params.yaml')
+
+NODES = {
+    'plant_sim': (PlantSim, plant_sim.SPECS),
+    'ik_trajectory': (IkTrajectory, ik_trajectory.SPECS),
+    'lqr_controller': (LqrControllerNode, lqr_controller.SPECS),
+    'fuzzy_supervisor': (FuzzySupervisor, fuzzy_supervisor.SPECS),
+}
+
+
+def flatten(mapping, prefix=''):
+    """Return nested parameters as ``{'arm.m1': ..., ...}``, the way ROS names them."""
+    flat = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            flat.update(flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def load_file():
+    """Return the params file as ``{section: {name: value}}`` (sections: '/**', nodes)."""
+    with open(PARAMS_FILE) as stream:
+        data = yaml.safe_load(stream)
+    return {section: flatten(body['ros__parameters']) for section, body in data.items()}
+
+
+def file_values(node_name):
+    """Return the values ``node_name`` gets from the file: its section plus ``/**``."""
+    sections = load_file()
+    declared = {spec.name for spec in NODES[node_name][1]}
+    values = {name: value for name, value in sections.get('/**', {}).items()
+              if name in declared}
+    values.update(sections[node_name])
+    return values
+
+
+def same_type(a, b):
+    """Return whether ``a`` and ``b`` have the same ROS parameter type (float vs int, ...)."""
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(type(x) is type(y) for x, y in zip(a, b))
+    return type(a) is type(b)
+
+
+def test_file_has_a_section_per_node_and_a_shared_arm():
+    sections = load_file()
+    assert set(sections) == {'/**', *NODES}
+    assert sorted(sections['/**']) == sorted(f'arm.{name}' for name in
+                                             ('m1', 'm2', 'l1', 'l2', 'r1', 'r2', 'iz1', 'iz2'))
+
+
+def test_shared_section_is_declared_by_a_node():
+    declared = {spec.name for _, specs in NODES.values() for spec in specs}
+    assert set(load_file()['/**']) <= declared
+
+
+@pytest.mark.parametrize('node_name', sorted(NODES))
+def test_file_values_are_the_declared_defaults(node_name):
+    defaults = {spec.name: spec.default for spec in NODES[node_name][1]}
+    values = file_values(node_name)
+    assert sorted(values) == sorted(defaults)
+    for name, default in defaults.items():
+        assert values[name] == default, name
+        # A 0 where a double is declared would be refused by rclpy at start-up.
+        assert same_type(values[name], default), (name, values[name], default)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('node_name', sorted(NODES))
+def test_node_starts_with_the_params_file(ros, node_name):
+    node_class, specs = NODES[node_name]
+    node = ros.add(node_class(cli_args=['--ros-args', '--params-file', PARAMS_FILE]))
+    values = file_values(node_name)
+    for spec in specs:
+        assert node.get_parameter(spec.name).value == values[spec.name], spec.name
