@@ -194,7 +194,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None):
     stop = install_stop_handlers()
     nodes, children = [], []
     try:
-        probe = Probe(duration, _initial_weights(parameters))
+        probe = Probe(duration, _initial_weights(parameters),
+                      measure_latency=config.mode == 'realtime')
         nodes.append(probe)
         if recorder_path:
             from lqrfl_ros.ros.recorder import McapRecorder

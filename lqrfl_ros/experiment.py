@@ -257,7 +257,8 @@ def _thinned(result):
                      result.tau[::every], result.q_diag[::every], result.r[::every])
 
 
-def _simulate(experiment, scenario, spec):
+def simulate_run(experiment, scenario, spec):
+    """Simulate one run; return ``(SimResult, GainRecorder, controller)``."""
     controller, tuner = make_controller(spec.name, experiment.model_params, **spec.options)
     recorder = GainRecorder(controller)
     result = simulate_scenario(scenario, recorder, tuner=tuner,
@@ -274,7 +275,7 @@ def run_metrics(experiment, scenario, spec):
     a step reference, ``disturbance`` for a scenario with a torque pulse,
     ``saturation_pct`` (share of samples with a torque at the limit) and ``stability``.
     """
-    result, recorder, controller = _simulate(experiment, scenario, spec)
+    result, recorder, controller = simulate_run(experiment, scenario, spec)
     metrics = tracking_metrics(result.t, result.q, result.q_ref, result.tau)
     step = _step_target(scenario)
     if step is not None:
@@ -282,7 +283,7 @@ def run_metrics(experiment, scenario, spec):
         metrics['step'] = step_metrics_per_joint(result.t[after], result.q[after],
                                                  result.q[after][0], step[0])
     if scenario.disturbance is not None:
-        twin, _, _ = _simulate(experiment, replace(scenario, disturbance=None), spec)
+        twin, _, _ = simulate_run(experiment, replace(scenario, disturbance=None), spec)
         metrics['disturbance'] = _disturbance_metrics(scenario, result, twin)
     limit = np.inf if experiment.tau_max is None else experiment.tau_max
     at_limit = np.any(np.abs(result.tau) >= limit * (1.0 - 1e-12), axis=1)

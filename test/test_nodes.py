@@ -398,9 +398,18 @@ def test_ik_retargets_to_a_reachable_point(ros):
     target = PointStamped()
     target.point.x, target.point.y = 0.3, 0.3
     targets.publish(target)
-    assert ros.spin_until(lambda: np.allclose(position(refs.latest), goal, rtol=0.0,
-                                              atol=1e-9))
-    assert_allclose(refs.latest.velocity, [0.0, 0.0], atol=1e-9)
+
+    def arrived():
+        # Past retarget_duration the move holds the goal at rest.
+        return (np.allclose(position(refs.latest), goal, rtol=0.0, atol=1e-9)
+                and np.allclose(refs.latest.velocity, 0.0, rtol=0.0, atol=1e-9))
+    assert ros.spin_until(arrived)
+    moving = [msg for msg in refs if not np.allclose(position(msg), STEP_TARGET, atol=1e-9)
+              and not np.allclose(position(msg), goal, atol=1e-9)]
+    if moving:  # Samples on the way (if any came at this rate) lie between the two.
+        lo, hi = np.minimum(STEP_TARGET, goal), np.maximum(STEP_TARGET, goal)
+        for msg in moving:
+            assert np.all(position(msg) >= lo - 1e-9) and np.all(position(msg) <= hi + 1e-9)
     # It got there from the old reference (no jump straight to the goal is required).
     assert_allclose(position(refs[0]), STEP_TARGET, atol=1e-12)
     assert 'refused_target_point' not in node.health.counters
@@ -458,8 +467,8 @@ def test_supervisor_publishes_tuned_weights(ros):
     states = ros.publisher(JointState, topics.JOINT_STATES)
     references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
     weights = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
-    q, dq = np.array([0.1, 0.2]), np.array([0.0, 0.1])
-    q_ref, dq_ref = np.array([0.5, 0.3]), np.array([0.0, 0.0])
+    q, dq = np.array([0.1, 0.2]), np.array([0.3, 0.1])
+    q_ref, dq_ref = np.array([0.5, 0.3]), np.array([-0.2, 0.0])
     assert ros.wait_matched(states, references)
     references.publish(state_msg(1.0, q_ref, dq_ref))
     states.publish(state_msg(1.0, q, dq))

@@ -2,7 +2,7 @@
 ik_trajectory: the reference, converted to joint space through inverse kinematics.
 
 Publishes ``desired_joint_states`` (JointState: position and velocity) at ``publish_rate``
-(realtime) or once per simulated step on ``/clock`` (lockstep). Subscribes
+(realtime) or, in lockstep, once per plant step with the stamp of that step's joint state. Subscribes
 ``target_point`` (PointStamped in the arm plane, metres) to retarget live: the reference
 then moves there along a joint-space quintic of ``retarget_duration``. An unreachable or
 invalid target is refused with the reason and the current reference is kept.
@@ -22,7 +22,6 @@ from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 # One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
@@ -51,7 +50,7 @@ TRAJECTORY_SPECS = [
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (one reference per "
-                  '/clock tick, stamped with it)', read_only=True),
+                  'joint state, stamped with its simulated time)', read_only=True),
     ParameterSpec('publish_rate', 1000.0, 'reference rate in realtime mode (Hz)',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
@@ -80,8 +79,9 @@ class IkTrajectory(Node):
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
+        self._last_stamp = None
         if self._config['mode'] == 'lockstep':
-            self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
+            self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
         self.health.report(OK, f'publishing a {self._config["trajectory"]} reference')
@@ -130,8 +130,11 @@ class IkTrajectory(Node):
         now = self.get_clock().now()
         self._publish(now.to_msg(), self._time(now.nanoseconds))
 
-    def _on_clock(self, msg):
-        self._publish(msg.clock, self._time(stamp_ns(msg.clock)))
+    def _on_state(self, msg):
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp != self._last_stamp:  # a lockstep re-send needs no second reference
+            self._last_stamp = stamp
+            self._publish(msg.header.stamp, self._time(stamp))
 
 
 def main(argv=None):

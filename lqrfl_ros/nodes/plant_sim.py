@@ -9,7 +9,7 @@ In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advance
 publish period only when the controller has answered the previous state.
 """
 
-from lqrfl_ros.core.dynamics import rk4_step, saturate
+from lqrfl_ros.core.dynamics import make_stepper, torque_limit
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -37,6 +37,9 @@ SPECS = [
                   'publish_rate', lo=1.0, hi=100000.0, read_only=True),
     ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
                   lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
+                  'of publish_rate. Joint states carry every step\'s stamp', lo=0.01,
+                  hi=10000.0, read_only=True),
     ParameterSpec('initial_state', [0.0, 0.0, 0.0, 0.0],
                   'initial [q1, q2, dq1, dq2] (rad, rad/s)', read_only=True),
     ParameterSpec('tau_max', [10.0, 10.0], 'torque limit per joint (N m), always applied',
@@ -75,7 +78,7 @@ class PlantSim(Node):
             self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, STREAM_QOS)
             self._answered = False
             self.create_timer(LOCKSTEP_RESEND_PERIOD, self._resend, clock=self._steady)
-            self._publish()
+            self._publish(with_clock=True)
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
         self.health.report(OK, f'simulating in {self._config["mode"]} mode')
@@ -86,8 +89,7 @@ class PlantSim(Node):
         params = arm_params_from(values)
         rates = Rates(physics=config['physics_rate'], control=config['publish_rate'],
                       supervisor=config['publish_rate'])
-        config['tau_max'] = as_array(config['tau_max'], (2,), 'tau_max')
-        saturate(np.zeros(2), config['tau_max'])
+        config['tau_max'] = torque_limit(as_array(config['tau_max'], (2,), 'tau_max'))
         config['disturbance_torque'] = as_array(config['disturbance_torque'], (2,),
                                                 'disturbance_torque')
         config['noise_std'] = as_array(config['noise_std'], (4,), 'noise_std')
@@ -96,6 +98,8 @@ class PlantSim(Node):
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
+        self._step = make_stepper(params, 1.0 / rates.physics)
+        self._clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
         if self._x is None:
             self._x = x0.copy()
 
@@ -121,7 +125,8 @@ class PlantSim(Node):
         except InvalidMessage as exc:
             self.health.refuse('torque_command', str(exc))
             return
-        self._tau = saturate(tau, self._config['tau_max'])
+        limit = self._config['tau_max']
+        self._tau = np.clip(tau, -limit, limit)
         self._last_command = self._steady.now()
         if self._config['mode'] == 'lockstep' and not self._answered:
             self._answered = True
@@ -129,10 +134,11 @@ class PlantSim(Node):
             self._publish()
 
     def _advance(self):
-        applied = self._tau + self._disturbance(self.sim_time)
-        dt = 1.0 / self._rates.physics
+        applied = (self._tau + self._disturbance(self.sim_time)).tolist()
+        state = self._x.tolist()
         for _ in range(self._substeps):
-            self._x = rk4_step(self._params, self._x, applied, dt)
+            state = self._step(state, applied)
+        self._x = np.array(state)
         self._steps += 1
 
     def _tick(self):
@@ -148,14 +154,17 @@ class PlantSim(Node):
 
     def _resend(self):
         if self._config['mode'] == 'lockstep' and not self._answered:
-            self._publish()
+            self._publish(with_clock=True)
 
-    def _publish(self):
+    def _publish(self, with_clock=False):
         noise = self._config['noise_std'] * self._rng.standard_normal(4)
         measured = self._x + noise if np.any(noise) else self._x
         if self._config['mode'] == 'lockstep':
             stamp = ns_to_stamp(self.sim_time_ns)
-            self._clock_pub.publish(ClockMsg(clock=stamp))
+            # Every node's sim clock follows /clock; the controller keys on state stamps, so
+            # a slower /clock saves three callbacks a step without changing the loop.
+            if with_clock or self._steps % self._clock_every == 0:
+                self._clock_pub.publish(ClockMsg(clock=stamp))
             self._answered = False
         else:
             stamp = self.get_clock().now().to_msg()

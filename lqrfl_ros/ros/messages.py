@@ -6,12 +6,15 @@ Every ``read_*`` function checks what a subscriber must not trust and raises
 good value instead of acting on NaN, a wrong length or a wrong joint.
 """
 
+import math
+
 import numpy as np
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 JOINT_NAMES = ('joint1', 'joint2')
 WEIGHT_LABELS = ('q1', 'q2', 'q3', 'q4', 'r')
+_NAMES_IN_ORDER = list(JOINT_NAMES)
 
 
 class InvalidMessage(ValueError):
@@ -30,12 +33,13 @@ def joint_state(stamp, position, velocity, effort=()):
 
 
 def _finite_vector(values, name, length):
+    # Runs on every message at 1 kHz: Python floats and math.isfinite beat numpy here.
+    values = list(values)
     if len(values) != length:
         raise InvalidMessage(f'{name} has {len(values)} values, expected {length}')
-    vector = np.array(values, dtype=float)
-    if not np.all(np.isfinite(vector)):
-        raise InvalidMessage(f'{name} is not finite: {vector.tolist()}')
-    return vector
+    if not all(map(math.isfinite, values)):
+        raise InvalidMessage(f'{name} is not finite: {values}')
+    return np.array(values)
 
 
 def read_joint_state(msg):
@@ -46,6 +50,9 @@ def read_joint_state(msg):
     names, wrong lengths and non-finite values are refused.
     """
     names = list(msg.name)
+    if names == _NAMES_IN_ORDER:
+        return _finite_vector(msg.position, 'position', 2), _finite_vector(msg.velocity,
+                                                                            'velocity', 2)
     if len(set(names)) != len(names):
         raise InvalidMessage(f'duplicate joint names {names}')
     if sorted(names) != sorted(JOINT_NAMES):
@@ -56,20 +63,29 @@ def read_joint_state(msg):
     return position[order], velocity[order]
 
 
-def float_array(values, dims):
-    """Return a Float64MultiArray with ``dims`` = [(label, size), ...] as its layout."""
-    msg = Float64MultiArray()
+def array_layout(dims):
+    """Return the MultiArrayLayout for ``dims`` = [(label, size), ...], row-major."""
+    layout = MultiArrayLayout()
     stride = int(np.prod([size for _, size in dims]))
     for label, size in dims:
-        msg.layout.dim.append(MultiArrayDimension(label=label, size=size, stride=stride))
+        layout.dim.append(MultiArrayDimension(label=label, size=size, stride=stride))
         stride //= size
-    msg.data = [float(v) for v in np.ravel(values)]
-    return msg
+    return layout
+
+
+def float_array(values, layout):
+    """Return a Float64MultiArray of ``values`` (flattened) with ``layout``."""
+    return Float64MultiArray(layout=layout, data=np.ravel(values).tolist())
+
+
+_TORQUE_LAYOUT = array_layout([('joint1,joint2', 2)])
+_WEIGHTS_LAYOUT = array_layout([(','.join(WEIGHT_LABELS), 5)])
+_GAIN_LAYOUT = array_layout([('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
 
 
 def torque_command(tau):
     """Return the torque command for ``joint1, joint2`` (N m)."""
-    return float_array(tau, [('joint1,joint2', 2)])
+    return float_array(tau, _TORQUE_LAYOUT)
 
 
 def read_torque_command(msg):
@@ -79,7 +95,7 @@ def read_torque_command(msg):
 
 def weights_message(q_diag, r):
     """Return ``[q1, q2, q3, q4, r]`` with its labels in the layout."""
-    return float_array(list(q_diag) + [r], [(','.join(WEIGHT_LABELS), 5)])
+    return float_array(list(q_diag) + [r], _WEIGHTS_LAYOUT)
 
 
 def read_weights(msg):
@@ -94,4 +110,4 @@ def read_weights(msg):
 
 def gain_message(gain):
     """Return the 2x4 gain row-major with its layout (rows: joints, columns: state)."""
-    return float_array(gain, [('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
+    return float_array(gain, _GAIN_LAYOUT)

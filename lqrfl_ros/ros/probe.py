@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 class Probe(Node):
     """Record the loop until the plant's clock has covered ``duration`` seconds."""
 
-    def __init__(self, duration=None, initial_weights=None, **kwargs):
+    def __init__(self, duration=None, initial_weights=None, measure_latency=True, **kwargs):
         super().__init__('lqrfl_probe', **kwargs)
         self.duration = duration
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -34,8 +34,9 @@ class Probe(Node):
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS)
-        self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_torque,
-                                 STREAM_QOS)
+        if measure_latency:
+            self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD,
+                                     self._on_torque, STREAM_QOS)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
 

@@ -42,8 +42,11 @@ def install_stop_handlers():
 
 def spin_until(executor, stop, until=None):
     """Spin ``executor`` until ``stop`` is set, ``until()`` is true or ROS shuts down."""
-    while not stop.is_set() and rclpy.ok() and (until is None or not until()):
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    try:
+        while not stop.is_set() and (until is None or not until()):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except ExternalShutdownException:
+        pass
 
 
 def shutdown_nodes(nodes):
