@@ -23,7 +23,7 @@ from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.linear_models import exact_model
 from lqrfl_ros.core.metrics import step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.scenarios import load_scenarios
-from lqrfl_ros.core.simulation import Rates, simulate_scenario, SimResult
+from lqrfl_ros.core.simulation import Rates, SimResult, simulate_scenario
 from lqrfl_ros.core.stability import updates_stability
 import numpy as np
 import yaml
@@ -198,8 +198,9 @@ class GainRecorder:
         """Return the wrapped controller's torque, recording a changed gain."""
         tau = self.controller.torque(t, x, q_ref, dq_ref, ddq_ref)
         gain = getattr(self.controller, 'gain', None)
-        if gain is not None and (not self.updates or not np.array_equal(self.updates[-1][1],
-                                                                         gain)):
+        # By value: a gain redesigned in place is still a new gain.
+        changed = not self.updates or not np.array_equal(self.updates[-1][1], gain)
+        if gain is not None and changed:
             self.updates.append((t, np.array(gain), np.array(self.controller.a),
                                  np.array(self.controller.b),
                                  tuple(np.array(v) for v in (q_ref, dq_ref, ddq_ref))))

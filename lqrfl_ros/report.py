@@ -6,6 +6,7 @@ value of each column in bold, links to the plots and a generated summary of who 
 what. ``results.json`` holds every metric of every run, NaN written as ``null``.
 """
 
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
 import math
@@ -59,9 +60,14 @@ DISTURBANCE_COLUMNS = (
     Column('pulse dev. (deg)', _get('disturbance', 'peak_deviation_deg')),
     Column('recovery (s)', _get('disturbance', 'recovery_s')),
 )
-TRACKING_COLUMNS = (
+ERROR_COLUMNS = (
     Column('RMS e (deg)', _get('rms_error_deg_overall')),
+)
+# The largest error of a step is the step itself: shown for the other references only.
+PEAK_ERROR_COLUMNS = (
     Column('max e (deg)', _get('max_error_deg_overall')),
+)
+TRACKING_COLUMNS = (
     Column('IAE (rad s)', lambda m: sum(m['iae'])),
     Column('ITAE (rad s^2)', lambda m: sum(m['itae'])),
     Column('energy (N^2 m^2 s)', _get('control_energy')),
@@ -78,12 +84,13 @@ Columns: `ts`, `OS` settling time (2 % band) and overshoot per joint of a step (
 not settled within the run); `pulse dev.` the largest joint deviation from the same
 controller's undisturbed run and `recovery` the time from the end of the pulse until
 that deviation stays within {RECOVERY_BAND_DEG} deg; `RMS e`, `max e` the tracking error
-`q_ref - q` over both joints; `IAE`, `ITAE` summed over the joints; `energy` the integral
-of `tau^T tau`; `sat.` the share of samples with a torque at the limit; `min zeta` the
-least damping ratio of `A - B K` over every gain update on the model it was designed for
-and `unstable` the updates unstable there; `... arm` the same on the simulated arm's
-Jacobian about the reference at each update (frozen-time; n/a for computed torque, whose
-law is not `-K (x - x_ref)`). Bold: the best value of the column."""
+`q_ref - q` over both joints (no `max e` for a step, where it is the step itself); `IAE`,
+`ITAE` summed over the joints; `energy` the integral of `tau^T tau`; `sat.` the share of
+samples with a torque at the limit; `min zeta` the least damping ratio of `A - B K` over
+every gain update on the model it was designed for and `unstable` the updates unstable
+there; `... arm` the same on the simulated arm's Jacobian about the reference at each
+update (frozen-time; n/a for computed torque, whose law is not `-K (x - x_ref)`). Bold:
+the best value of the column."""
 
 
 def _format(value):
@@ -100,9 +107,10 @@ def _finite(value):
 
 def columns_for(scenario):
     """Return the report columns of ``scenario``: step and pulse ones where they apply."""
-    step = STEP_COLUMNS if scenario.trajectory.get('type') == 'step' else ()
+    is_step = scenario.trajectory.get('type') == 'step'
     pulse = DISTURBANCE_COLUMNS if scenario.disturbance is not None else ()
-    return step + pulse + TRACKING_COLUMNS
+    return ((STEP_COLUMNS if is_step else ()) + pulse + ERROR_COLUMNS
+            + (() if is_step else PEAK_ERROR_COLUMNS) + TRACKING_COLUMNS)
 
 
 def _best(values, better):
@@ -133,27 +141,33 @@ def scenario_table(scenario, runs):
     return '\n'.join(lines)
 
 
-def _winner(runs, value):
-    """Return ``(best_run, best, runner_up_run, runner_up)`` by the lowest ``value``."""
-    scored = sorted(((value(run.metrics), index) for index, run in enumerate(runs)
-                     if not run.error and _finite(value(run.metrics))))
+def _leaders(runs, value):
+    """
+    Return ``(tied, best, other, second)`` by the lowest ``value``, or None.
+
+    ``tied`` are the runs whose value prints like the best one; ``other`` is the best of
+    the rest (None if there is no rest) and ``second`` its value.
+    """
+    scored = sorted((value(run.metrics), index) for index, run in enumerate(runs)
+                    if not run.error and _finite(value(run.metrics)))
     if not scored:
         return None
-    best, first = scored[0]
-    if len(scored) == 1:
-        return runs[first], best, None, None
-    second, index = scored[1]
-    return runs[first], best, runs[index], second
+    best = scored[0][0]
+    tied = [runs[index] for score, index in scored if _format(score) == _format(best)]
+    rest = scored[len(tied):]
+    if not rest:
+        return tied, best, None, None
+    return tied, best, runs[rest[0][1]], rest[0][0]
 
 
 def _lead_text(what, unit, found):
-    run, best, other, second = found
-    text = f'{what}: **{run.controller}** ({_format(best)} {unit}'
+    tied, best, other, second = found
+    names = ' = '.join(f'**{run.controller}**' for run in tied)
+    text = f'{what}: {names} ({_format(best)} {unit}'
     if other is None:
         return text + ')'
-    if second > 0.0:
-        text += f', {100.0 * (second - best) / second:.0f} % below'
-    return text + f'; next {other.controller} at {_format(second)} {unit})'
+    below = f'{_format(100.0 * (second - best) / second)} % below ' if second > 0.0 else ''
+    return text + f', {below}the next, {other.controller} at {_format(second)} {unit})'
 
 
 def _by_scenario(runs):
@@ -174,11 +188,13 @@ def summary(runs):
                                    _slower_settling),
                                   ('least control energy', 'N^2 m^2 s',
                                    _get('control_energy'))):
-            found = _winner(group, value)
-            if found is not None:
-                leads.append(_lead_text(what, unit, found))
-                if what == 'lowest RMS error':
-                    wins[found[0].controller] = wins.get(found[0].controller, 0) + 1
+            found = _leaders(group, value)
+            if found is None:
+                continue
+            leads.append(_lead_text(what, unit, found))
+            if what == 'lowest RMS error':
+                for run in found[0]:
+                    wins[run.controller] = wins.get(run.controller, 0) + 1
         lines.append(f'- **{scenario}**: ' + '; '.join(leads) + '.')
     if wins:
         ranking = ', '.join(f'{name} {count}' for name, count in
@@ -251,23 +267,32 @@ def results_json(experiment, runs):
     })
 
 
-def write_plots(runs, out_dir):
-    """Write the plots of each scenario into ``out_dir``; return ``{scenario: {kind: path}}``."""
+def plot_scenario(scenario, traces, out_dir):
+    """Write the plots of one scenario's ``{controller: SimResult}``; return kind -> path."""
+    # Controllers without LQR weights (the baselines) log NaN ones: leave them out there.
+    weighted = {name: trace for name, trace in traces.items() if np.any(np.isfinite(trace.r))}
+    written = {}
+    for kind, plot in PLOTS:
+        series = weighted if kind == 'weights' else traces
+        if series:
+            written[kind] = plot(series, Path(out_dir) / f'{scenario}_{kind}.png')
+    return written
+
+
+def write_plots(runs, out_dir, jobs=1):
+    """Write every scenario's plots into ``out_dir`` on ``jobs`` processes."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = {}
-    for scenario, group in _by_scenario(runs).items():
-        traces = {run.controller: run.trace for run in group if run.trace is not None}
-        if not traces:
-            continue
-        weighted = {name: trace for name, trace in traces.items()
-                    if np.any(np.isfinite(trace.r))}
-        written[scenario] = {}
-        for kind, plot in PLOTS:
-            series = weighted if kind == 'weights' else traces
-            if series:
-                written[scenario][kind] = plot(series, out_dir / f'{scenario}_{kind}.png')
-    return written
+    traces = {}
+    for run in runs:
+        if run.trace is not None:
+            traces.setdefault(run.scenario, {})[run.controller] = run.trace
+    if jobs == 1:
+        return {name: plot_scenario(name, group, out_dir) for name, group in traces.items()}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {name: pool.submit(plot_scenario, name, group, out_dir)
+                   for name, group in traces.items()}
+        return {name: future.result() for name, future in futures.items()}
 
 
 def report_markdown(experiment, runs, plots, command=None, wall_time=None):
@@ -303,11 +328,11 @@ def report_markdown(experiment, runs, plots, command=None, wall_time=None):
     return '\n'.join(lines) + '\n'
 
 
-def write_report(experiment, runs, out_dir, command=None, wall_time=None):
+def write_report(experiment, runs, out_dir, command=None, wall_time=None, jobs=1):
     """Write ``report.md``, ``results.json`` and ``plots/`` into ``out_dir``; return paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    plots = write_plots(runs, out_dir / 'plots')
+    plots = write_plots(runs, out_dir / 'plots', jobs)
     report = out_dir / 'report.md'
     report.write_text(report_markdown(experiment, runs, plots, command, wall_time))
     results = out_dir / 'results.json'

@@ -7,7 +7,7 @@ from lqrfl_ros.cli import main
 from lqrfl_ros.core.controllers import CONTROLLER_NAMES
 from lqrfl_ros.core.linear_models import exact_model
 from lqrfl_ros.core.scenarios import load_scenarios
-from lqrfl_ros.experiment import (ExperimentError, experiment_from_dict, GainRecorder,
+from lqrfl_ros.experiment import (experiment_from_dict, ExperimentError, GainRecorder,
                                   load_experiment, progress_bar, run_experiment, run_one,
                                   simulate_run)
 from lqrfl_ros.report import write_report
@@ -36,7 +36,7 @@ def batch(tmp_path_factory):
     experiment = experiment_from_dict(quick(), source='quick')
     runs = run_experiment(experiment, jobs=2, progress=None)
     out = tmp_path_factory.mktemp('experiment')
-    write_report(experiment, runs, out, command='lqrfl experiment', wall_time=1.0)
+    write_report(experiment, runs, out, command='lqrfl experiment', wall_time=1.0, jobs=2)
     return experiment, runs, out
 
 
@@ -81,13 +81,14 @@ def test_same_seed_same_numbers_on_one_or_two_workers(batch):
     experiment, runs, _ = batch
     subset = experiment.select(['noise', 'circle'], ['lqrfl_paper', 'pd'])
     again = run_experiment(subset, jobs=1, progress=None)
-    previous = {(run.scenario, run.controller): run.metrics for run in runs}
+    # Compared as JSON text, where NaN (a step that never peaks) equals itself.
+    previous = {(run.scenario, run.controller): json.dumps(run.metrics) for run in runs}
     for run in again:
-        assert run.metrics == previous[(run.scenario, run.controller)]
+        assert json.dumps(run.metrics) == previous[(run.scenario, run.controller)]
     other_seed = experiment_from_dict(quick(seed=4, scenarios=['noise'],
                                             controllers=['lqrfl_paper']))
     changed = run_experiment(other_seed, jobs=1, progress=None)[0]
-    assert changed.metrics != previous[('noise', 'lqrfl_paper')]
+    assert json.dumps(changed.metrics) != previous[('noise', 'lqrfl_paper')]
 
 
 def test_disturbance_is_rejected():

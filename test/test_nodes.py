@@ -555,18 +555,28 @@ def test_node_main_exits_1_with_one_error_line(module, ros_args):
 def test_controller_process_sigterm_sends_zero_torque(ros):
     gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
     torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
-    process = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.nodes.lqr_controller'],
-                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    # A long state_timeout: the only zero torque can come from the shutdown.
+    process = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.nodes.lqr_controller',
+                                '--ros-args', '-p', 'state_timeout:=60.0'],
+                               cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                text=True)
     try:
-        # Running: its latched gain arrived and its torque publisher matched the probe.
-        assert ros.spin_until(lambda: len(gains) >= 1 and
-                              torques.subscription.get_publisher_count() >= 1, 2 * TIMEOUT)
+        # Running: its latched gain arrived and it answers a state (so its torque writer
+        # has matched the probe's reader, not only the other way round).
+        assert ros.spin_until(lambda: len(gains) >= 1, 2 * TIMEOUT)
+        assert ros.wait_matched(states, references, torques.subscription)
+        references.publish(state_msg(0.0, Q_REF, DQ_REF))
+        assert ros.publish_until(states, state_msg(1.0, X[:2], X[2:]),
+                                 lambda: len(torques) > 0, 2 * TIMEOUT, period=0.2)
+        assert_allclose(data(torques.latest), expected_torque(X), atol=1e-9)
+        count = len(torques)
         process.send_signal(signal.SIGTERM)
         assert ros.spin_until(lambda: process.poll() is not None, 2 * TIMEOUT)
-        stdout, stderr = process.communicate(timeout=TIMEOUT)
+        _, stderr = process.communicate(timeout=TIMEOUT)
         assert process.returncode == 0, stderr
-        assert ros.spin_until(lambda: len(torques) >= 1)
+        assert ros.spin_until(lambda: len(torques) > count), stderr
         assert list(torques.latest.data) == [0.0, 0.0]
     finally:
         if process.poll() is None:

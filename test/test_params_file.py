@@ -77,7 +77,9 @@ def test_shared_section_is_declared_by_a_node():
 def test_file_values_are_the_declared_defaults(node_name):
     defaults = {spec.name: spec.default for spec in NODES[node_name][1]}
     values = file_values(node_name)
-    assert sorted(values) == sorted(defaults)
+    missing, extra = sorted(set(defaults) - set(values)), sorted(set(values) - set(defaults))
+    assert not missing and not extra, (f'config/params.yaml lacks {node_name} parameters '
+                                       f'{missing} and has undeclared ones {extra}')
     for name, default in defaults.items():
         assert values[name] == default, name
         # A 0 where a double is declared would be refused by rclpy at start-up.
@@ -87,8 +89,9 @@ def test_file_values_are_the_declared_defaults(node_name):
 @pytest.mark.ros
 @pytest.mark.parametrize('node_name', sorted(NODES))
 def test_node_starts_with_the_params_file(ros, node_name):
-    node_class, specs = NODES[node_name]
+    node_class = NODES[node_name][0]
     node = ros.add(node_class(cli_args=['--ros-args', '--params-file', PARAMS_FILE]))
     values = file_values(node_name)
-    for spec in specs:
-        assert node.get_parameter(spec.name).value == values[spec.name], spec.name
+    assert values
+    for name, value in values.items():
+        assert node.get_parameter(name).value == value, name

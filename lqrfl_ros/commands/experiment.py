@@ -46,7 +46,8 @@ def run(args):
     start = time.perf_counter()
     runs = run_experiment(experiment, jobs=args.jobs)
     wall_time = time.perf_counter() - start
-    paths = write_report(experiment, runs, args.out, rerun_command(args), wall_time)
+    paths = write_report(experiment, runs, args.out, rerun_command(args), wall_time,
+                         args.jobs)
     print(summary(runs))
     print(f'\n{len(runs)} runs in {wall_time:.1f} s; wrote {paths[0]}, {paths[1]} and '
           f'{len(paths) - 2} plots')

@@ -64,8 +64,9 @@ class ArmParams:
 
 def inertia_constants(params):
     """
-    Return ``(alpha, beta, delta)`` with ``M = [[alpha + 2 beta c2, delta + beta c2], [., delta]]``.
+    Return the constants ``(alpha, beta, delta)`` of the inertia matrix.
 
+    ``M = [[alpha + 2 beta c2, delta + beta c2], [delta + beta c2, delta]]`` with
     ``alpha = m1 r1^2 + m2 (l1^2 + r2^2) + Iz1 + Iz2``, ``beta = m2 l1 r2``,
     ``delta = m2 r2^2 + Iz2``; ``V dq = beta sin(q2) [-2 dq1 dq2 - dq2^2, dq1^2]``.
     """

@@ -7,7 +7,7 @@ same torque from the same state.
 
 from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
-from lqrfl_ros.core.lqr import weight_matrices, WarmRiccati
+from lqrfl_ros.core.lqr import WarmRiccati, weight_matrices
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 

@@ -2,8 +2,8 @@
 ik_trajectory: the reference, converted to joint space through inverse kinematics.
 
 Publishes ``desired_joint_states`` (JointState: position and velocity) at ``publish_rate``
-(realtime) or, in lockstep, once per plant step with the stamp of that step's joint state. Subscribes
-``target_point`` (PointStamped in the arm plane, metres) to retarget live: the reference
+(realtime) or, in lockstep, once per plant step with the stamp of that step's joint state.
+Subscribes ``target_point`` (PointStamped in the arm plane, metres) to retarget live: the reference
 then moves there along a joint-space quintic of ``retarget_duration``. An unreachable or
 invalid target is refused with the reason and the current reference is kept.
 """
@@ -79,7 +79,6 @@ class IkTrajectory(Node):
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
-        self._last_stamp = None
         if self._config['mode'] == 'lockstep':
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
         else:
@@ -131,10 +130,9 @@ class IkTrajectory(Node):
         self._publish(now.to_msg(), self._time(now.nanoseconds))
 
     def _on_state(self, msg):
-        stamp = stamp_ns(msg.header.stamp)
-        if stamp != self._last_stamp:  # a lockstep re-send needs no second reference
-            self._last_stamp = stamp
-            self._publish(msg.header.stamp, self._time(stamp))
+        # A re-sent state (lockstep start-up) is answered again: the first reference may have
+        # gone out before the controller had matched this publisher.
+        self._publish(msg.header.stamp, self._time(stamp_ns(msg.header.stamp)))
 
 
 def main(argv=None):

@@ -25,11 +25,13 @@ from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 WATCHDOG_PERIOD = 0.01
+SHUTDOWN_ACK_TIMEOUT = 0.5
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
@@ -160,6 +162,9 @@ class LqrControllerNode(Node):
         period = self._weights_period_ns
         if period and stamp % period == 0 and self._weights_received < stamp // period + 1:
             return
+        if self._torque_pub.get_subscription_count() == 0:
+            # Nobody would get the answer; the plant re-sends the state until someone does.
+            return
         self._answered_stamp = stamp
         self._references = {t: r for t, r in self._references.items() if t > stamp}
         self._command(stamp, x, reference)
@@ -201,8 +206,9 @@ class LqrControllerNode(Node):
             self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')
 
     def on_shutdown(self):
-        """Command zero torque on the way out."""
+        """Command zero torque on the way out, and wait (briefly) until it is delivered."""
         self._torque_pub.publish(torque_command(np.zeros(2)))
+        self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
 
 
 def main(argv=None):

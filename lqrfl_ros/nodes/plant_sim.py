@@ -38,7 +38,7 @@ SPECS = [
     ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
-                  'of publish_rate. Joint states carry every step\'s stamp', lo=0.01,
+                  "of publish_rate. Joint states carry every step's stamp", lo=0.01,
                   hi=10000.0, read_only=True),
     ParameterSpec('initial_state', [0.0, 0.0, 0.0, 0.0],
                   'initial [q1, q2, dq1, dq2] (rad, rad/s)', read_only=True),
@@ -67,6 +67,7 @@ class PlantSim(Node):
         self._x = None
         declare(self, SPECS, self._apply)
         self._rng = np.random.default_rng(self._config['noise_seed'])
+        self._measured = None
         self._tau = np.zeros(2)
         self._steps = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -156,9 +157,17 @@ class PlantSim(Node):
         if self._config['mode'] == 'lockstep' and not self._answered:
             self._publish(with_clock=True)
 
+    def _measure(self):
+        # One noise draw per step, in step order (a re-send repeats the step's measurement),
+        # so a seeded run draws the same sequence as the offline simulation.
+        if self._measured is None or self._measured[0] != self._steps:
+            std = self._config['noise_std']
+            x = self._x + std * self._rng.standard_normal(4) if std.any() else self._x
+            self._measured = (self._steps, x)
+        return self._measured[1]
+
     def _publish(self, with_clock=False):
-        noise = self._config['noise_std'] * self._rng.standard_normal(4)
-        measured = self._x + noise if np.any(noise) else self._x
+        measured = self._measure()
         if self._config['mode'] == 'lockstep':
             stamp = ns_to_stamp(self.sim_time_ns)
             # Every node's sim clock follows /clock; the controller keys on state stamps, so

@@ -51,8 +51,8 @@ def read_joint_state(msg):
     """
     names = list(msg.name)
     if names == _NAMES_IN_ORDER:
-        return _finite_vector(msg.position, 'position', 2), _finite_vector(msg.velocity,
-                                                                            'velocity', 2)
+        return (_finite_vector(msg.position, 'position', 2),
+                _finite_vector(msg.velocity, 'velocity', 2))
     if len(set(names)) != len(names):
         raise InvalidMessage(f'duplicate joint names {names}')
     if sorted(names) != sorted(JOINT_NAMES):

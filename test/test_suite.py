@@ -1,0 +1,151 @@
+"""
+The four nodes together: lockstep through the ROS graph equals the offline loop.
+
+The bootstrap (``run_suite``) composes the nodes on one executor, or starts one process
+per node; either way the run is rebuilt from the topics by a probe node and compared with
+``simulate_scenario`` at the same rates.
+"""
+
+import json
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+from lqrfl_ros.bootstrap import run_suite, suite_parameters, SuiteConfig
+from lqrfl_ros.cli import main
+from lqrfl_ros.core.scenarios import get_scenario
+from lqrfl_ros.core.simulation import Rates, simulate_scenario
+from lqrfl_ros.reproduction import make_controller, table4_metrics
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
+NAMES = {'lqr': 'LQR', 'lqrfl': 'LQR-FL'}
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _offline(scenario, controller):
+    control, tuner = make_controller(NAMES[controller])
+    # The plant node's default torque limit is 10 N m; the offline run uses the same.
+    return simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0)
+
+
+def _compare(ros, offline, measured_equal=True):
+    n = len(ros.t)
+    assert n > 100
+    assert_allclose(ros.t, offline.t[:n], atol=1e-12, rtol=0)
+    # tau[k] is reported by the plant with state k + 1, so the last one is not known yet.
+    assert_allclose(ros.tau[:-1], offline.tau[:n - 1], atol=1e-12, rtol=0)
+    if measured_equal:
+        assert_allclose(ros.x, offline.x[:n], atol=1e-12, rtol=0)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_table4_lockstep_through_the_graph_equals_offline():
+    scenario = get_scenario('table4')
+    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    ros = run_suite(config, duration=scenario.duration).result()
+    offline = _offline(scenario, 'lqrfl')
+    _compare(ros, offline)
+    assert_allclose(np.degrees(ros.q[-1]), [75.0, 45.0], atol=0.5)
+    ours = table4_metrics({'LQR-FL': ros})['LQR-FL']
+    reference = table4_metrics({'LQR-FL': offline})['LQR-FL']
+    for joint in ('joint1', 'joint2'):
+        for key in ('td', 'tr', 'ts', 'final_deg'):
+            assert_allclose(ours[joint][key], reference[joint][key], atol=1e-9)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('scenario_name, controller', [('circle', 'lqr'),
+                                                       ('disturbance', 'lqrfl')])
+def test_other_scenarios_lockstep_equal_offline(scenario_name, controller):
+    scenario = get_scenario(scenario_name)
+    config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
+                         rates=RATES)
+    _compare(run_suite(config, duration=2.0).result(), _offline(scenario, controller))
+
+
+@pytest.mark.ros
+def test_measurement_noise_draws_the_offline_sequence():
+    # The probe sees the noisy measurement, the offline log the true state: the torques,
+    # computed from the same noisy measurements, must agree exactly.
+    scenario = get_scenario('noise')
+    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    ros = run_suite(config, duration=1.0).result()
+    _compare(ros, _offline(scenario, 'lqrfl'), measured_equal=False)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_one_process_per_node_gives_the_same_result():
+    scenario = get_scenario('table4')
+    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES,
+                         processes=True)
+    _compare(run_suite(config, duration=2.0).result(), _offline(scenario, 'lqrfl'))
+
+
+def test_parameters_layer_scenario_user_file_and_mode(tmp_path):
+    user = tmp_path / 'mine.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    arm: {m1: 0.6}\n'
+                    'lqr_controller:\n  ros__parameters:\n    r: 2\n    mode: realtime\n')
+    config = SuiteConfig(scenario=get_scenario('payload'), controller='lqr', mode='lockstep',
+                         params_file=str(user))
+    params = suite_parameters(config)
+    assert set(params) == {'plant_sim', 'ik_trajectory', 'lqr_controller'}
+    controller = params['lqr_controller']
+    assert controller['r'] == 2.0 and isinstance(controller['r'], float)
+    assert params['lqr_controller']['mode'] == 'lockstep'  # the time mode always wins
+    assert params['plant_sim']['arm.m1'] == 0.6 == params['lqr_controller']['arm.m1']
+    # The payload is on the simulated arm only.
+    assert_allclose(params['plant_sim']['arm.m2'], 1.5 * 0.33, atol=1e-15)
+    assert params['lqr_controller']['arm.m2'] == 0.33
+    assert params['ik_trajectory']['use_sim_time'] and not params['plant_sim']['use_sim_time']
+
+
+def test_bad_params_file_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('lqr_controller:\n  r: 2\n')
+    assert main(['run', '--duration', '1', '--params-file', str(bad)]) == 2
+    assert 'needs a ros__parameters mapping' in capsys.readouterr().err
+
+
+@pytest.mark.ros
+def test_run_command_writes_the_reproduce_json_layout(tmp_path):
+    out = tmp_path / 'run.json'
+    assert main(['run', '--controller', 'lqr', '--duration', '1', '--control-rate', '200',
+                 '--supervisor-rate', '20', '--json', str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert set(data) == {'LQR'} and set(data['LQR']) == {'joint1', 'joint2'}
+    assert set(data['LQR']['joint1']) == {'td', 'tr', 'tp', 'ts', 'overshoot_pct',
+                                          'final_deg'}
+
+
+@pytest.mark.slow
+def test_colcon_build_lays_out_the_executables(tmp_path):
+    colcon = Path(sys.executable).with_name('colcon')
+    if not colcon.exists():
+        pytest.fail('colcon is missing from the venv: make venv installs requirements-dev.txt')
+    source = tmp_path / 'src' / 'lqrfl_ros'
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
+        '.venv', '.git', 'build', 'install', 'log', 'out', '*.egg-info', '__pycache__'))
+    result = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    lib = tmp_path / 'install' / 'lqrfl_ros' / 'lib' / 'lqrfl_ros'
+    for exe in ('plant_sim', 'ik_trajectory', 'lqr_controller', 'fuzzy_supervisor', 'lqrfl'):
+        assert os.access(lib / exe, os.X_OK), exe
+    share = tmp_path / 'install' / 'lqrfl_ros' / 'share'
+    assert (share / 'lqrfl_ros' / 'config' / 'params.yaml').is_file()
+    assert (share / 'ament_index' / 'resource_index' / 'packages' / 'lqrfl_ros').is_file()
+    # Installed, the package finds its config through the ament index, not the source tree.
+    site = next((tmp_path / 'install' / 'lqrfl_ros' / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, PYTHONPATH=str(site),
+               AMENT_PREFIX_PATH=str(tmp_path / 'install' / 'lqrfl_ros'))
+    found = subprocess.run([sys.executable, '-c', 'from lqrfl_ros.config_paths import '
+                            'config_dir; print(config_dir())'], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=60)
+    assert found.stdout.strip() == str(share / 'lqrfl_ros' / 'config'), found.stderr
