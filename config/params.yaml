@@ -106,6 +106,8 @@ lqr_controller:
     relinearize_period: 0.01
     # zero torque after this long without a valid state (s, steady clock)
     state_timeout: 0.1
+    # report the supervisor lost after this long without weights (s, steady clock); the last valid weights stay in force
+    weights_timeout: 1.0
     # torque ramp-in time after a stale state (s)
     resume_ramp: 0.2
     # lockstep only: at multiples of this period (s) wait for the supervisor's weights before answering; 0 = do not wait

@@ -46,6 +46,9 @@ SPECS = [
                   lo=1e-4, hi=1e3),
     ParameterSpec('state_timeout', 0.1, 'zero torque after this long without a valid state '
                   '(s, steady clock)', lo=1e-3, hi=60.0),
+    ParameterSpec('weights_timeout', 1.0, 'report the supervisor lost after this long without '
+                  'weights (s, steady clock); the last valid weights stay in force',
+                  lo=1e-3, hi=3600.0),
     ParameterSpec('resume_ramp', 0.2, 'torque ramp-in time after a stale state (s)',
                   lo=0.0, hi=60.0),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
@@ -80,6 +83,8 @@ class LqrControllerNode(Node):
         self._reference = None
         self._references = {}
         self._weights_received = 0
+        self._last_weights_time = None
+        self._supervisor_lost = False
         self._answered_stamp = None
         self.commands_sent = 0
         self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
@@ -111,6 +116,10 @@ class LqrControllerNode(Node):
             self.health.refuse('weights', str(exc))
             return
         self._weights_received += 1
+        self._last_weights_time = self._steady.now()
+        if self._supervisor_lost:
+            self._supervisor_lost = False
+            self.health.report(OK, 'supervisor weights resumed')
         self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
         self.health.values['r'] = round(r, 4)
         self._publish_gain()
@@ -183,7 +192,7 @@ class LqrControllerNode(Node):
         tau = tau * self._ramp()
         self._torque_pub.publish(torque_command(tau))
         self.commands_sent += 1
-        if self.health.level == WARN and not self._stale:
+        if self.health.level == WARN and not (self._stale or self._supervisor_lost):
             self.health.report(OK, 'controlling')
 
     def _ramp(self):
@@ -196,9 +205,20 @@ class LqrControllerNode(Node):
         return elapsed / self._config['resume_ramp']
 
     def _watchdog(self):
-        if self._lockstep or self._last_state_time is None or self._stale:
+        if self._lockstep:
+            return  # in lockstep the loop waits for every node by design
+        now = self._steady.now()
+        if self._last_weights_time is not None and not self._supervisor_lost:
+            silent = (now - self._last_weights_time).nanoseconds * 1e-9
+            if silent > self._config['weights_timeout']:
+                self._supervisor_lost = True
+                self.health.count('supervisor_lost_events')
+                self.health.report(WARN, f'no weights for {silent:.3f} s: supervisor lost, '
+                                         f'keeping q_diag={self._controller.q_diag.tolist()}, '
+                                         f'r={self._controller.r}')
+        if self._last_state_time is None or self._stale:
             return
-        age = (self._steady.now() - self._last_state_time).nanoseconds * 1e-9
+        age = (now - self._last_state_time).nanoseconds * 1e-9
         if age > self._config['state_timeout']:
             self._stale = True
             self._torque_pub.publish(torque_command(np.zeros(2)))
