@@ -47,8 +47,8 @@ ik_trajectory:
   ros__parameters:
     # 'realtime' (timer) or 'lockstep' (one reference per /clock tick, stamped with it)
     mode: 'realtime'
-    # reference rate in realtime mode (Hz)
-    publish_rate: 1000.0
+    # reference rate in realtime mode (Hz); the controller holds it with its velocity in between
+    publish_rate: 100.0
     # trajectory type, one of ['step', 'quintic', 'joint_waypoints', 'line', 'circle', 'figure_eight', 'cartesian_waypoints']
     trajectory: 'step'
     # time to move to a new target_point (s)

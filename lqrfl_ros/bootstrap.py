@@ -116,7 +116,7 @@ def _scenario_parameters(config):
     scenario, rates = config.scenario, config.rates
     reference = scenario.reference(ArmParams())
     trajectory = dict(scenario.trajectory)
-    ik = {'trajectory': trajectory.pop('type'), 'publish_rate': rates.control, **trajectory}
+    ik = {'trajectory': trajectory.pop('type'), **trajectory}
     plant = {'physics_rate': rates.physics, 'publish_rate': rates.control,
              'initial_state': scenario.initial_state_for(reference).tolist(),
              'noise_std': list(scenario.noise_std)}
@@ -177,12 +177,14 @@ def _initial_weights(parameters):
     return np.array(controller['q_diag']), float(controller['r'])
 
 
-def run_suite(config, duration=None, recorder_path=None, on_spin=None):
+def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True):
     """
     Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
 
     :param recorder_path: write every topic into this MCAP file.
     :param on_spin: called with the probe after each executor step (live views).
+    :param record: keep every state and reference for ``probe.result()``; False listens to
+        ``/diagnostics`` only (benchmarks).
     """
     from lqrfl_ros.ros.probe import Probe
     localhost_only()
@@ -194,8 +196,7 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None):
     stop = install_stop_handlers()
     nodes, children = [], []
     try:
-        probe = Probe(duration, _initial_weights(parameters),
-                      measure_latency=config.mode == 'realtime')
+        probe = Probe(duration, _initial_weights(parameters), record=record)
         nodes.append(probe)
         if recorder_path:
             from lqrfl_ros.ros.recorder import McapRecorder

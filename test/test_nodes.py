@@ -19,7 +19,7 @@ from lqrfl_ros.core.lqr_control import LqrController
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
-from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.lqr_controller import hold_reference, LqrControllerNode, MAX_HOLD
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
@@ -179,9 +179,15 @@ DQ_REF = np.array([0.0, 0.1])
 
 
 def expected_torque(x, gain=None):
-    """Return ``-K (x - x_ref)`` for the reference ``Q_REF, DQ_REF``."""
+    """
+    Return ``-K (x - x_ref)`` for the reference ``Q_REF, DQ_REF``.
+
+    The rig stamps the reference at 0 s and the states from 1 s on, so the controller's
+    first-order hold has reached its limit: ``q_ref = Q_REF + MAX_HOLD DQ_REF``.
+    """
     gain = LqrController().gain if gain is None else gain
-    return -gain @ (np.asarray(x) - np.concatenate([Q_REF, DQ_REF]))
+    x_ref = np.concatenate([Q_REF + MAX_HOLD * DQ_REF, DQ_REF])
+    return -gain @ (np.asarray(x) - x_ref)
 
 
 class ControllerRig:
@@ -226,6 +232,14 @@ def test_controller_torque_is_minus_k_times_error(ros):
     assert_allclose(rig.node.gain, LqrController().gain, atol=1e-12)
     layout = rig.torques.latest.layout.dim
     assert [(d.label, d.size) for d in layout] == [('joint1,joint2', 2)]
+
+
+def test_reference_hold_extrapolates_with_the_velocity_within_a_limit():
+    q_ref, dq_ref = np.array([0.5, 0.4]), np.array([1.0, -2.0])
+    for elapsed, used in ((0.02, 0.02), (-0.5, 0.0), (5.0, MAX_HOLD)):
+        q, dq = hold_reference(1_000_000_000, (q_ref, dq_ref), 1_000_000_000 + elapsed * 1e9)
+        assert_allclose(q, q_ref + used * dq_ref, atol=1e-12)
+        assert_allclose(dq, dq_ref, atol=0.0)
 
 
 @pytest.mark.ros

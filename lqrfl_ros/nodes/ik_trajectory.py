@@ -51,7 +51,8 @@ TRAJECTORY_SPECS = [
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (one reference per "
                   'joint state, stamped with its simulated time)', read_only=True),
-    ParameterSpec('publish_rate', 1000.0, 'reference rate in realtime mode (Hz)',
+    ParameterSpec('publish_rate', 100.0, 'reference rate in realtime mode (Hz); the controller '
+                  'holds it with its velocity in between',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
     ParameterSpec('retarget_duration', 2.0, 'time to move to a new target_point (s)',

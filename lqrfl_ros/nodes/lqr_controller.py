@@ -32,6 +32,7 @@ from std_msgs.msg import Float64MultiArray
 
 WATCHDOG_PERIOD = 0.01
 SHUTDOWN_ACK_TIMEOUT = 0.5
+MAX_HOLD = 0.1
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
@@ -55,6 +56,19 @@ SPECS = [
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
 ] + arm_parameter_specs()
+
+
+def hold_reference(stamp, reference, now):
+    """
+    Return the reference extrapolated to ``now`` with its velocity (first-order hold).
+
+    The reference node may publish slower than the state; holding it with its velocity
+    keeps a moving reference from lagging by up to one reference period. The hold is
+    limited to ``MAX_HOLD`` so a stalled reference node does not send the arm away.
+    """
+    q_ref, dq_ref = reference
+    elapsed = min(max((now - stamp) * 1e-9, 0.0), MAX_HOLD)
+    return q_ref + dq_ref * elapsed, dq_ref
 
 
 class LqrControllerNode(Node):
@@ -136,7 +150,7 @@ class LqrControllerNode(Node):
             self._references[stamp_ns(msg.header.stamp)] = reference
             self._answer_lockstep()
         else:
-            self._reference = reference
+            self._reference = (stamp_ns(msg.header.stamp), reference)
 
     def _on_state(self, msg):
         try:
@@ -159,7 +173,7 @@ class LqrControllerNode(Node):
         if self._lockstep:
             self._answer_lockstep()
         elif self._reference is not None:
-            self._command(stamp, self._state[1], self._reference)
+            self._command(stamp, self._state[1], hold_reference(*self._reference, stamp))
 
     def _answer_lockstep(self):
         if self._state is None or self._state[0] == self._answered_stamp:

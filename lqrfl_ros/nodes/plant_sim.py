@@ -15,6 +15,7 @@ from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.loop_timing import LoopTiming
 from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_torque_command
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
@@ -72,6 +73,8 @@ class PlantSim(Node):
         self._steps = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_command = None
+        self.timing = LoopTiming()
+        self.health.add_source(self._health_values)
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
         self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_command,
                                  STREAM_QOS)
@@ -129,6 +132,7 @@ class PlantSim(Node):
         limit = self._config['tau_max']
         self._tau = np.clip(tau, -limit, limit)
         self._last_command = self._steady.now()
+        self.timing.command_received(self._last_command.nanoseconds)
         if self._config['mode'] == 'lockstep' and not self._answered:
             self._answered = True
             self._advance()
@@ -178,7 +182,13 @@ class PlantSim(Node):
         else:
             stamp = self.get_clock().now().to_msg()
         self._state_pub.publish(joint_state(stamp, measured[:2], measured[2:], self._tau))
-        self.health.values['sim_time'] = f'{self.sim_time:.3f}'
+        self.timing.state_sent(self._steady.now().nanoseconds)
+
+    def _health_values(self):
+        stats = self.timing.stats()
+        return {'sim_time': f'{self.sim_time:.3f}',
+                **{f'loop_{key}': 'n/a' if value is None else f'{value:.4f}'
+                   for key, value in stats.items()}}
 
     @property
     def state(self):

@@ -21,6 +21,7 @@ class Health:
         self.level, self.message = OK, 'running'
         self.counters = {}
         self.values = {}
+        self._sources = []
         self._timer = node.create_timer(period, self.publish)
 
     def report(self, level, message):
@@ -35,6 +36,10 @@ class Health:
             else:
                 log.error(message)
         self.level, self.message = level, message
+
+    def add_source(self, values):
+        """Add a callable whose ``{key: value}`` joins the status each time it is built."""
+        self._sources.append(values)
 
     def count(self, key, amount=1):
         """Increment counter ``key``."""
@@ -51,6 +56,8 @@ class Health:
         """Return the DiagnosticStatus of this node."""
         pairs = {**{k: str(v) for k, v in self.counters.items()},
                  **{k: str(v) for k, v in self.values.items()}}
+        for source in self._sources:
+            pairs.update({k: str(v) for k, v in source().items()})
         return DiagnosticStatus(level=self.level, name=self._node.get_fully_qualified_name(),
                                 message=self.message, hardware_id='lqrfl_ros',
                                 values=[KeyValue(key=k, value=v)

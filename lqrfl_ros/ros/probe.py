@@ -1,42 +1,47 @@
 """
 A listening node that turns the suite's topics back into a :class:`SimResult`.
 
-It subscribes exactly what a user would echo (states, reference, torques, weights), so the
-metrics of a ROS run are computed from the messages, not from inside the nodes. It also
-measures, on a steady clock, how soon each state is answered by a torque command.
+It subscribes exactly what a user would echo (states, reference, weights, diagnostics), so
+the metrics of a ROS run are computed from the messages, not from inside the nodes. Loop
+timing comes from the plant's own diagnostics, measured where the answer is needed.
 """
 
+from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.simulation import SimResult
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import InvalidMessage, read_joint_state, read_weights
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 
 class Probe(Node):
-    """Record the loop until the plant's clock has covered ``duration`` seconds."""
+    """
+    Record the loop until the plant's clock has covered ``duration`` seconds.
 
-    def __init__(self, duration=None, initial_weights=None, measure_latency=True, **kwargs):
+    With ``record=False`` it only listens to ``/diagnostics`` (the plant reports its
+    simulated time there once a second): what a benchmark needs without adding a
+    subscriber to every 1 kHz stream.
+    """
+
+    def __init__(self, duration=None, initial_weights=None, record=True, **kwargs):
         super().__init__('lqrfl_probe', **kwargs)
-        self.duration = duration
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.duration, self.record = duration, record
         self._states, self._references = [], []
         # Weights in force before any arrive on the topic (the controller's parameters).
         self._weights = initial_weights or (np.full(4, np.nan), np.nan)
         self._weights_log = []
-        self._pending = None
-        self.latencies_ns, self.states_answered = [], 0
+        self.diagnostics = {}
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
+                                 STREAM_QOS)
+        if not record:
+            return
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS)
-        if measure_latency:
-            self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD,
-                                     self._on_torque, STREAM_QOS)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
 
@@ -48,7 +53,6 @@ class Probe(Node):
         stamp = stamp_ns(msg.header.stamp)
         if self._states and stamp <= self._states[-1][0]:
             return  # a lockstep re-send of a state already recorded
-        self._pending = self._steady.now().nanoseconds
         effort = np.array(msg.effort if len(msg.effort) == 2 else (np.nan, np.nan))
         self._states.append((stamp, q, dq, effort))
         self._weights_log.append(self._weights)
@@ -60,11 +64,9 @@ class Probe(Node):
             return
         self._references.append((stamp_ns(msg.header.stamp), q, dq))
 
-    def _on_torque(self, msg):
-        if self._pending is not None:
-            self.latencies_ns.append(self._steady.now().nanoseconds - self._pending)
-            self.states_answered += 1
-            self._pending = None
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            self.diagnostics[status.name] = {pair.key: pair.value for pair in status.values}
 
     def _on_weights(self, msg):
         try:
@@ -79,6 +81,8 @@ class Probe(Node):
 
     def elapsed(self):
         """Return the plant time covered so far (s)."""
+        if not self.record:
+            return float(self.diagnostics.get('/plant_sim', {}).get('sim_time', 0.0))
         if len(self._states) < 2:
             return 0.0
         return (self._states[-1][0] - self._states[0][0]) * 1e-9
@@ -109,12 +113,9 @@ class Probe(Node):
         r = np.array([w[1] for w in self._weights_log])
         return SimResult((stamps - stamps[0]) * 1e-9, x, x_ref, tau, q_diag, r)
 
-    def latency_stats(self):
-        """Return served share (%) and state-to-torque latency p50 / p99 (ms)."""
-        latencies = np.array(self.latencies_ns) * 1e-6
-        served = 100.0 * self.states_answered / max(len(self._states), 1)
-        if latencies.size == 0:
-            return {'served_pct': served, 'latency_p50_ms': None, 'latency_p99_ms': None}
-        return {'served_pct': served,
-                'latency_p50_ms': float(np.percentile(latencies, 50)),
-                'latency_p99_ms': float(np.percentile(latencies, 99))}
+    def plant_loop_timing(self):
+        """Return the plant's last reported loop timing (served %, latency p50 / p99 ms)."""
+        values = self.diagnostics.get('/plant_sim', {})
+        return {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
+                      else float(values[f'loop_{key}']))
+                for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
