@@ -3,9 +3,9 @@
 import argparse
 import sys
 
-from lqrfl_ros.commands import demo, experiment, reproduce, run
+from lqrfl_ros.commands import bench, demo, experiment, monitor, reproduce, run
 
-COMMANDS = (reproduce, run, demo, experiment)
+COMMANDS = (reproduce, run, demo, monitor, experiment, bench)
 
 
 def build_parser():

@@ -8,7 +8,7 @@ same torque from the same state.
 from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
 from lqrfl_ros.core.lqr import WarmRiccati, weight_matrices
-from lqrfl_ros.core.validation import as_array, as_positive
+from lqrfl_ros.core.validation import as_array, as_positive, ShapeError
 import numpy as np
 
 # The paper's baseline weights (Section 4.1): Q = C^T C = diag(1, 1, 0, 0), R = 1.
@@ -67,7 +67,9 @@ class LqrController:
     def torque(self, t, x, q_ref, dq_ref, ddq_ref):
         """Return the joint torques for measured state ``x`` and the reference at time ``t``."""
         x = as_array(x, (4,), 'x')
-        x_ref = as_array(np.concatenate((q_ref, dq_ref)), (4,), 'x_ref = [q_ref, dq_ref]')
+        x_ref = np.concatenate((q_ref, dq_ref))
+        if x_ref.shape != (4,):
+            raise ShapeError(f'q_ref and dq_ref must have 2 values each, got {x_ref.size} in all')
         if self.model == 'exact' and t >= self._next_relinearize:
             self.set_operating_point(q_ref, dq_ref, ddq_ref)
             self._next_relinearize = t + self.relinearize_period

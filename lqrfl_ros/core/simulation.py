@@ -109,8 +109,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         q_ref, dq_ref, ddq_ref = reference.sample(t)
         x_meas = x + noise_std * rng.standard_normal(4) if noisy else x
         if tuner is not None and k % per_supervisor == 0:
-            q_diag, r = tuner.weights_for_joints(*tracking_error(x_meas, q_ref, dq_ref))
-            controller.set_weights(q_diag, r)
+            controller.set_weights(*tuner.weights_for_joints(*tracking_error(
+                x_meas, q_ref, dq_ref)))
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
         if limit is not None:
             tau = np.clip(tau, -limit, limit)

@@ -6,6 +6,8 @@ the metrics of a ROS run are computed from the messages, not from inside the nod
 timing comes from the plant's own diagnostics, measured where the answer is needed.
 """
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.simulation import SimResult
 from lqrfl_ros.ros import topics
@@ -53,6 +55,9 @@ class Probe(Node):
         stamp = stamp_ns(msg.header.stamp)
         if self._states and stamp <= self._states[-1][0]:
             return  # a lockstep re-send of a state already recorded
+        self._last_wall = time.monotonic()
+        if not self._states:
+            self._first_wall = self._last_wall
         effort = np.array(msg.effort if len(msg.effort) == 2 else (np.nan, np.nan))
         self._states.append((stamp, q, dq, effort))
         self._weights_log.append(self._weights)
@@ -86,6 +91,10 @@ class Probe(Node):
         if len(self._states) < 2:
             return 0.0
         return (self._states[-1][0] - self._states[0][0]) * 1e-9
+
+    def loop_wall_seconds(self):
+        """Return the wall time from the first to the last recorded state (s)."""
+        return self._last_wall - self._first_wall if self._states else 0.0
 
     def done(self):
         """Return True once ``duration`` seconds of plant time have been recorded."""

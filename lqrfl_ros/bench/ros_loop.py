@@ -1,0 +1,33 @@
+"""The suite's ROS loop: realtime at 1 kHz / 500 Hz, one process or one per node; lockstep."""
+
+import time
+
+from lqrfl_ros.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.core.scenarios import get_scenario
+from lqrfl_ros.core.simulation import Rates
+
+
+def realtime_loop(rate, processes, seconds):
+    """
+    Return the plant's loop timing for the LQR-FL suite in realtime at ``rate``.
+
+    The circle keeps every node busy (moving reference, changing weights). The figures are
+    the plant's own, over its last 2000 states, reported on ``/diagnostics``.
+    """
+    config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl', mode='realtime',
+                         rates=Rates(physics=rate, control=rate, supervisor=100.0),
+                         processes=processes)
+    probe = run_suite(config, duration=seconds, record=False)
+    return probe.plant_loop_timing()
+
+
+def lockstep_wall(duration=None):
+    """Return wall seconds of the Table 4 LQR-FL run through the graph at 1 kHz."""
+    scenario = get_scenario('table4')
+    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep',
+                         rates=Rates(physics=1000.0, control=1000.0, supervisor=100.0))
+    start = time.perf_counter()
+    probe = run_suite(config, duration=duration or scenario.duration)
+    total = time.perf_counter() - start
+    return {'total_wall_s': total, 'loop_wall_s': probe.loop_wall_seconds(),
+            'simulated_s': probe.elapsed()}
