@@ -49,6 +49,8 @@ START_TIMEOUT = 60.0
 LOOP_TIMEOUT = 90.0
 STOP_TIMEOUT = 30.0
 OK, WARN = DiagnosticStatus.OK, DiagnosticStatus.WARN
+# The controller's warm-started redesign agrees with a fresh design to about 1e-8.
+GAIN_TOL = {'rtol': 1e-6, 'atol': 1e-7}
 # Marks the test's own bad messages on the topics the watcher records.
 FUZZ = 'fuzz'
 
@@ -273,7 +275,7 @@ def test_supervisor_lost_warns_keeps_the_last_weights_and_recovers(ros):
         weights.publish(weights_message(q_diag, r))
         ros.spin_for(0.05)
     last = LqrController(q_diag=sequence[-1][0], r=sequence[-1][1]).gain
-    assert ros.spin_until(lambda: np.allclose(node.gain, last, rtol=0.0, atol=1e-9))
+    assert ros.spin_until(lambda: np.allclose(node.gain, last, **GAIN_TOL))
     # A stall of this loaded machine may already have counted a loss: count from here.
     before = node.health.counters.get('supervisor_lost_events', 0)
 
@@ -288,13 +290,13 @@ def test_supervisor_lost_warns_keeps_the_last_weights_and_recovers(ros):
     assert loop.values('lqr_controller')['q_diag'] == str(sequence[-1][0])
     ros.spin_for(0.5)
     assert node.health.counters['supervisor_lost_events'] == before + 1
-    assert_allclose(node.gain, last, rtol=0.0, atol=1e-9)
+    assert_allclose(node.gain, last, **GAIN_TOL)
 
     # It is back: OK again and its new weights are in force; the count stays.
     q_diag, r = [20.0, 10.0, 1.0, 0.5], 0.3
     assert ros.publish_until(weights, weights_message(q_diag, r),
                              lambda: loop.reports('lqr_controller', OK), period=0.1)
-    assert_allclose(node.gain, LqrController(q_diag=q_diag, r=r).gain, rtol=0.0, atol=1e-9)
+    assert_allclose(node.gain, LqrController(q_diag=q_diag, r=r).gain, **GAIN_TOL)
     assert loop.values('lqr_controller')['supervisor_lost_events'] == str(before + 1)
 
 
@@ -329,7 +331,7 @@ def test_controller_stays_warn_until_states_and_weights_are_both_back(ros):
     assert loop.reports('lqr_controller', WARN), loop.summary()
     # Weights come back first: still WARN while no valid state arrives.
     new_gain = LqrController(q_diag=new[0], r=new[1]).gain
-    assert feed(lambda: np.allclose(node.gain, new_gain, rtol=0.0, atol=1e-9), new,
+    assert feed(lambda: np.allclose(node.gain, new_gain, **GAIN_TOL), new,
                 send_states=False)
     loop.forget('lqr_controller')
     assert feed(lambda: loop.status('lqr_controller') is not None, new, send_states=False)

@@ -133,7 +133,11 @@ class LqrControllerNode(Node):
         self._last_weights_time = self._steady.now()
         if self._supervisor_lost:
             self._supervisor_lost = False
-            self.health.report(OK, 'supervisor weights resumed')
+            if self._stale:
+                self.health.report(WARN, 'supervisor weights resumed; still no valid joint '
+                                         'state: zero torque')
+            else:
+                self.health.report(OK, 'supervisor weights resumed')
         self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
         self.health.values['r'] = round(r, 4)
         self._publish_gain()
@@ -169,7 +173,11 @@ class LqrControllerNode(Node):
         if self._stale:
             self._stale = False
             self._resumed_at = self._last_state_time
-            self.health.report(OK, 'joint states resumed: ramping torque in')
+            if self._supervisor_lost:
+                self.health.report(WARN, 'joint states resumed: ramping torque in; supervisor '
+                                         'still lost, keeping the last weights')
+            else:
+                self.health.report(OK, 'joint states resumed: ramping torque in')
         if self._lockstep:
             self._answer_lockstep()
         elif self._reference is not None:
