@@ -23,42 +23,42 @@ def _save(fig, path):
     return path
 
 
+def _plot_joints(results, path, title, series, unit, reference=None):
+    """Plot ``series(result)[:, joint]`` of every run per joint, optionally a reference."""
+    fig, axes = _figure(title, 2)
+    for joint, ax in enumerate(axes):
+        if reference is not None:
+            first = next(iter(results.values()))
+            ax.plot(first.t, reference(first)[:, joint], 'k--', label='reference')
+        for name, result in results.items():
+            ax.plot(result.t, series(result)[:, joint], label=name)
+        ax.set_ylabel(f'{JOINTS[joint]} ({unit})')
+        ax.grid(True)
+        ax.legend(loc='best')
+    return _save(fig, path)
+
+
 def plot_positions(results, path):
     """Plot the joint angles of every run against the reference (deg)."""
-    fig, axes = _figure('Joint positions', 2)
-    for joint, ax in enumerate(axes):
-        first = next(iter(results.values()))
-        ax.plot(first.t, np.degrees(first.x_ref[:, joint]), 'k--', label='reference')
-        for name, result in results.items():
-            ax.plot(result.t, np.degrees(result.x[:, joint]), label=name)
-        ax.set_ylabel(f'{JOINTS[joint]} (deg)')
-        ax.grid(True)
-        ax.legend(loc='lower right')
-    return _save(fig, path)
+    return _plot_joints(results, path, 'Joint positions', lambda r: np.degrees(r.q), 'deg',
+                        reference=lambda r: np.degrees(r.q_ref))
 
 
 def plot_velocities(results, path):
     """Plot the joint rates of every run (deg/s)."""
-    fig, axes = _figure('Joint velocities', 2)
-    for joint, ax in enumerate(axes):
-        for name, result in results.items():
-            ax.plot(result.t, np.degrees(result.x[:, 2 + joint]), label=name)
-        ax.set_ylabel(f'{JOINTS[joint]} (deg/s)')
-        ax.grid(True)
-        ax.legend(loc='upper right')
-    return _save(fig, path)
+    return _plot_joints(results, path, 'Joint velocities', lambda r: np.degrees(r.x[:, 2:]),
+                        'deg/s')
 
 
 def plot_torques(results, path):
     """Plot the commanded joint torques of every run (N m)."""
-    fig, axes = _figure('Joint torques', 2)
-    for joint, ax in enumerate(axes):
-        for name, result in results.items():
-            ax.plot(result.t, result.tau[:, joint], label=name)
-        ax.set_ylabel(f'tau {joint + 1} (N m)')
-        ax.grid(True)
-        ax.legend(loc='upper right')
-    return _save(fig, path)
+    return _plot_joints(results, path, 'Joint torques', lambda r: r.tau, 'N m')
+
+
+def plot_errors(results, path):
+    """Plot the tracking error ``q_ref - q`` of every run (deg)."""
+    return _plot_joints(results, path, 'Tracking error q_ref - q',
+                        lambda r: np.degrees(r.q_ref - r.q), 'deg')
 
 
 def plot_weights(results, path):
@@ -82,16 +82,3 @@ def plot_all(results, out_dir, prefix=''):
     return [plot(results, out_dir / f'{prefix}{name}.png') for name, plot in (
         ('positions', plot_positions), ('velocities', plot_velocities),
         ('torques', plot_torques), ('weights', plot_weights))]
-
-
-def plot_errors(results, path):
-    """Plot the tracking error ``q_ref - q`` of every run (deg)."""
-    fig, axes = _figure('Tracking error q_ref - q', 2)
-    for joint, ax in enumerate(axes):
-        for name, result in results.items():
-            ax.plot(result.t, np.degrees(result.x_ref[:, joint] - result.x[:, joint]),
-                    label=name)
-        ax.set_ylabel(f'e{joint + 1} (deg)')
-        ax.grid(True)
-        ax.legend(loc='upper right')
-    return _save(fig, path)

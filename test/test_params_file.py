@@ -7,13 +7,13 @@ node with ``--params-file`` and reads its parameters back.
 
 import os
 
+from lqrfl_ros.bootstrap import read_params_file
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
 import pytest
-import yaml
 
 PARAMS_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                            'config', 'params.yaml')
@@ -26,22 +26,9 @@ NODES = {
 }
 
 
-def flatten(mapping, prefix=''):
-    """Return nested parameters as ``{'arm.m1': ..., ...}``, the way ROS names them."""
-    flat = {}
-    for key, value in mapping.items():
-        if isinstance(value, dict):
-            flat.update(flatten(value, f'{prefix}{key}.'))
-        else:
-            flat[f'{prefix}{key}'] = value
-    return flat
-
-
 def load_file():
     """Return the params file as ``{section: {name: value}}`` (sections: '/**', nodes)."""
-    with open(PARAMS_FILE) as stream:
-        data = yaml.safe_load(stream)
-    return {section: flatten(body['ros__parameters']) for section, body in data.items()}
+    return read_params_file(PARAMS_FILE)
 
 
 def file_values(node_name):

@@ -3,8 +3,7 @@
 import json
 from pathlib import Path
 
-from lqrfl_ros.core.linear_models import MODELS
-from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.commands.options import add_model_and_rates, rates_from
 from lqrfl_ros.plots import plot_all
 from lqrfl_ros.reproduction import comparison_table, json_metrics, run_table4, table4_metrics
 
@@ -16,14 +15,7 @@ def register(subparsers):
         description='Simulate the Table 4 scenario (step from rest to 75 / 45 deg, 10 s) '
                     'for LQR and LQR-FL on the nonlinear arm and print the transient '
                     "metrics beside the paper's Table 4.")
-    parser.add_argument('--model', choices=MODELS, default='paper',
-                        help='linear model the LQR is designed on (default: paper, Eq. 22-23)')
-    parser.add_argument('--control-rate', type=float, default=Rates.control,
-                        help='control rate in Hz (default: %(default)s)')
-    parser.add_argument('--supervisor-rate', type=float, default=Rates.supervisor,
-                        help='fuzzy supervisor rate in Hz (default: %(default)s)')
-    parser.add_argument('--physics-rate', type=float, default=Rates.physics,
-                        help='plant integration rate in Hz (default: %(default)s)')
+    add_model_and_rates(parser)
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
     parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
     parser.set_defaults(run=run)
@@ -31,8 +23,7 @@ def register(subparsers):
 
 def run(args):
     """Run both controllers, print the comparison, write the requested outputs."""
-    rates = Rates(physics=args.physics_rate, control=args.control_rate,
-                  supervisor=args.supervisor_rate)
+    rates = rates_from(args)
     results = run_table4(model=args.model, rates=rates)
     metrics = table4_metrics(results)
     print(f'Table 4 step, model={args.model}, rates (Hz): physics {rates.physics:g}, '

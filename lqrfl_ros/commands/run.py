@@ -4,10 +4,9 @@ import json
 from pathlib import Path
 
 from lqrfl_ros.bootstrap import CONTROLLERS, run_suite, SuiteConfig
-from lqrfl_ros.core.linear_models import MODELS
+from lqrfl_ros.commands.options import add_model_and_rates, rates_from
 from lqrfl_ros.core.metrics import tracking_metrics
 from lqrfl_ros.core.scenarios import get_scenario, load_scenarios
-from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.plots import plot_all
 from lqrfl_ros.reproduction import comparison_table, json_metrics, table4_metrics
 from lqrfl_ros.ros.modes import MODES
@@ -23,14 +22,7 @@ def add_suite_arguments(parser):
     parser.add_argument('--mode', choices=MODES, default='lockstep',
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
-    parser.add_argument('--model', choices=MODELS, default='paper',
-                        help='linear model of the LQR design (default: %(default)s)')
-    parser.add_argument('--control-rate', type=float, default=Rates.control,
-                        help='state / control rate in Hz (default: %(default)s)')
-    parser.add_argument('--supervisor-rate', type=float, default=Rates.supervisor,
-                        help='fuzzy supervisor rate in Hz (default: %(default)s)')
-    parser.add_argument('--physics-rate', type=float, default=Rates.physics,
-                        help='plant integration rate in Hz (default: %(default)s)')
+    add_model_and_rates(parser)
     parser.add_argument('--params-file', metavar='FILE',
                         help='ROS 2 params file (node_name: ros__parameters:) applied on top '
                              'of config/params.yaml')
@@ -62,8 +54,7 @@ def suite_config(args, controller):
     """Return the SuiteConfig the shared options describe."""
     return SuiteConfig(
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
-        rates=Rates(physics=args.physics_rate, control=args.control_rate,
-                    supervisor=args.supervisor_rate),
+        rates=rates_from(args),
         model=args.model, params_file=args.params_file, processes=args.processes)
 
 

@@ -243,6 +243,9 @@ class LqrControllerNode(Node):
         age = (now - self._last_state_time).nanoseconds * 1e-9
         if age > self._config['state_timeout']:
             self._stale = True
+            # Order stamps afresh: one state stamped in the future must not lock the real
+            # states out for good (they would all be refused as going backward).
+            self._last_stamp = None
             self._torque_pub.publish(torque_command(np.zeros(2)))
             self.health.count('stale_state_events')
             self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')

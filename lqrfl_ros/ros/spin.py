@@ -61,8 +61,13 @@ def shutdown_nodes(nodes):
 
 def node_main(node_class, argv=None):
     """Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line."""
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv if argv is not None else sys.argv,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:
+        # rcl refused the command line, e.g. a params file that is not valid YAML (RCLError).
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
     stop = install_stop_handlers()
     nodes = []
     try:
