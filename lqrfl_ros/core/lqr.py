@@ -178,13 +178,8 @@ class WarmRiccati:
             return np.full((self._n, self._n), np.nan)
         return p.reshape(self._n, self._n)
 
-    def solve(self, q, r):
-        """
-        Return ``(K, P)`` for weights ``Q``, ``R``; the state moves to the new solution.
-
-        Falls back to :func:`lqr_gain` (with its full checks and error messages) if the
-        iteration does not converge, e.g. for weights that leave a mode unobserved.
-        """
+    def _newton_kleinman(self, q, r):
+        """Iterate from the current solution; on convergence store it and return True."""
         r_inv_bt = dgesv(r, self.b.T)[2]
         gain, p = self.gain, self.p
         for iteration in range(1, self.max_iter + 1):
@@ -197,7 +192,21 @@ class WarmRiccati:
                 if self._verify and closed_loop_poles(self.a, self.b, gain).real.max() >= 0.0:
                     break
                 self.gain, self.p, self.iterations, self._verify = gain, p, iteration, False
-                return gain, p
+                return True
+        return False
+
+    def solve(self, q, r):
+        """
+        Return ``(K, P)`` for weights ``Q``, ``R``; the state moves to the new solution.
+
+        Falls back to :func:`lqr_gain` (with its full checks and error messages) if the
+        iteration does not converge, e.g. for weights that leave a mode unobserved.
+        """
+        # Extreme weights can make the iteration diverge to Inf/NaN; that is detected and
+        # ends in the full design below, so numpy's overflow warnings are noise here.
+        with np.errstate(over='ignore', invalid='ignore'):
+            if self._newton_kleinman(q, r):
+                return self.gain, self.p
         self.gain, self.p = lqr_gain(self.a, self.b, q, r)
         self._verify = False
         self.iterations = self.max_iter

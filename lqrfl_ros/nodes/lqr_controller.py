@@ -218,13 +218,15 @@ class LqrControllerNode(Node):
             self.health.report(OK, 'controlling')
 
     def _ramp(self):
-        if self._resumed_at is None or self._config['resume_ramp'] == 0.0:
+        if self._resumed_at is None:
             return 1.0
         elapsed = (self._steady.now() - self._resumed_at).nanoseconds * 1e-9
-        if elapsed >= self._config['resume_ramp']:
+        ramp = self._config['resume_ramp']
+        if elapsed >= ramp:
             self._resumed_at = None
+            self.health.report(OK, 'controlling')
             return 1.0
-        return elapsed / self._config['resume_ramp']
+        return elapsed / ramp
 
     def _watchdog(self):
         if self._lockstep:
