@@ -5,11 +5,10 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import joint_state, weights_message
+from lqrfl_ros.ros.messages import header_stamp_ns, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.recorder import (
-    generated_msg_text, header_stamp_ns, McapRecorder, message_definition, SEPARATOR,
-    SUITE_TOPICS, type_name)
+    generated_msg_text, McapRecorder, message_definition, SEPARATOR, SUITE_TOPICS, type_name)
 from lqrfl_ros.ros.spin import make_executor
 from mcap.reader import make_reader
 from mcap.writer import Writer

@@ -21,13 +21,18 @@ def realtime_loop(rate, processes, seconds):
     return probe.plant_loop_timing()
 
 
-def lockstep_wall(duration=None):
-    """Return wall seconds of the Table 4 LQR-FL run through the graph at 1 kHz."""
+def lockstep_wall(record, duration=None):
+    """
+    Return wall seconds of the Table 4 LQR-FL run through the graph at 1 kHz.
+
+    ``record``: with the probe recording every state and reference (what ``lqrfl demo``
+    does), or listening to ``/clock`` only (the suite alone).
+    """
     scenario = get_scenario('table4')
     config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep',
                          rates=Rates(physics=1000.0, control=1000.0, supervisor=100.0))
     start = time.perf_counter()
-    probe = run_suite(config, duration=duration or scenario.duration)
+    probe = run_suite(config, duration=duration or scenario.duration, record=record)
     total = time.perf_counter() - start
     return {'total_wall_s': total, 'loop_wall_s': probe.loop_wall_seconds(),
             'simulated_s': probe.elapsed()}

@@ -90,11 +90,14 @@ def run(args):
             details[f'{key}_bare_rclpy'] = baseline
             rows.append(_loop_row(key, figures[key], baseline))
         print('lockstep...', flush=True)
-        lockstep = lockstep_wall()
-        figures['lockstep_wall_s'], details['lockstep'] = lockstep['loop_wall_s'], lockstep
+        lockstep = lockstep_wall(record=False)
+        recorded = lockstep_wall(record=True)
+        figures['lockstep_wall_s'] = lockstep['loop_wall_s']
+        details['lockstep'], details['lockstep_recorded'] = lockstep, recorded
         rows.append(('lockstep_wall_s', f'{lockstep["loop_wall_s"]:.2f} s loop '
                      f'({lockstep["total_wall_s"]:.2f} s with start-up) for '
-                     f'{lockstep["simulated_s"]:.1f} s', '10 s of real time'))
+                     f'{lockstep["simulated_s"]:.1f} s; {recorded["loop_wall_s"]:.2f} s with '
+                     'every state and reference recorded (lqrfl demo)', '10 s of real time'))
 
     machine = f'{platform.processor() or platform.machine()}, {os.cpu_count()} cores, ' \
               f'Python {platform.python_version()}'

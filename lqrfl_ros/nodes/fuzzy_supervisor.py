@@ -4,20 +4,23 @@ fuzzy_supervisor: the Mamdani tuner of Q and R (paper Section 3.2, Table 1).
 Subscribes ``joint_states`` and ``desired_joint_states``; at ``rate`` evaluates the tuner
 on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
 (Float64MultiArray ``[q1, q2, q3, q4, r]``, transient-local so a late controller gets the
-latest). In lockstep it evaluates on the states whose stamps fall on its period.
+latest). In lockstep it evaluates on the states whose stamps fall on its period, and
+reads only those.
 """
 
 from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.simulation import tracking_error
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
-from lqrfl_ros.ros.messages import InvalidMessage, read_joint_state, weights_message
+from lqrfl_ros.ros.messages import (
+    header_stamp_ns, InvalidMessage, read_joint_state, weights_message)
 from lqrfl_ros.ros.modes import check_mode, period_ns, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -38,11 +41,14 @@ class FuzzySupervisor(Node):
         self.health = Health(self)
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
-        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])
+        # In lockstep only the messages stamped on a tick matter: take them serialized and
+        # decode those alone (a JointState costs more to build than the fuzzy step).
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
+                                 raw=self._lockstep)
+        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
+                                 STREAM_QOS, raw=self._lockstep)
         self._state = None
         self._reference = None
         self._references = {}
@@ -59,6 +65,11 @@ class FuzzySupervisor(Node):
         self._config, self._tuner = dict(values), tuner
 
     def _read(self, msg, kind):
+        if self._lockstep:
+            stamp = header_stamp_ns(msg)
+            if stamp is None or stamp % self._period_ns:
+                return None
+            msg = deserialize_message(msg, JointState)
         try:
             return stamp_ns(msg.header.stamp), read_joint_state(msg)
         except InvalidMessage as exc:

@@ -15,8 +15,8 @@ from lqrfl_ros.core.trajectories import (
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import joint_state
-from lqrfl_ros.ros.modes import check_mode, stamp_ns
+from lqrfl_ros.ros.messages import header_stamp_ns, joint_state
+from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
@@ -81,7 +81,9 @@ class IkTrajectory(Node):
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
         if self._config['mode'] == 'lockstep':
-            self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
+            # Only the stamp is needed: take the state serialized and read the stamp alone.
+            self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
+                                     raw=True)
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
         self.health.report(OK, f'publishing a {self._config["trajectory"]} reference')
@@ -130,10 +132,12 @@ class IkTrajectory(Node):
         now = self.get_clock().now()
         self._publish(now.to_msg(), self._time(now.nanoseconds))
 
-    def _on_state(self, msg):
+    def _on_state(self, data):
         # A re-sent state (lockstep start-up) is answered again: the first reference may have
         # gone out before the controller had matched this publisher.
-        self._publish(msg.header.stamp, self._time(stamp_ns(msg.header.stamp)))
+        stamp = header_stamp_ns(data)
+        if stamp is not None:
+            self._publish(ns_to_stamp(stamp), self._time(stamp))
 
 
 def main(argv=None):

@@ -7,6 +7,7 @@ good value instead of acting on NaN, a wrong length or a wrong joint.
 """
 
 import math
+import struct
 
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -40,6 +41,19 @@ def _finite_vector(values, name, length):
     if not all(map(math.isfinite, values)):
         raise InvalidMessage(f'{name} is not finite: {values}')
     return np.array(values)
+
+
+def header_stamp_ns(data):
+    """
+    Return the header stamp (ns) of a serialized message whose first field is a Header.
+
+    ``data`` is CDR: a 4-byte encapsulation (byte 1: 0 big, 1 little endian), then
+    ``int32 sec, uint32 nanosec``. Returns None when the bytes are too short.
+    """
+    if len(data) < 12:
+        return None
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def read_joint_state(msg):

@@ -11,11 +11,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.simulation import SimResult
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import InvalidMessage, read_joint_state, read_weights
+from lqrfl_ros.ros.messages import (
+    header_stamp_ns, InvalidMessage, read_joint_state, read_weights)
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -25,8 +28,8 @@ class Probe(Node):
     Record the loop until the plant's clock has covered ``duration`` seconds.
 
     With ``record=False`` it only listens to ``/diagnostics`` (the plant reports its
-    simulated time there once a second): what a benchmark needs without adding a
-    subscriber to every 1 kHz stream.
+    simulated time there once a second) and ``/clock`` (lockstep, 100 Hz): what a
+    benchmark needs without adding a subscriber to every 1 kHz stream.
     """
 
     def __init__(self, duration=None, initial_weights=None, record=True, **kwargs):
@@ -39,35 +42,41 @@ class Probe(Node):
         self.diagnostics = {}
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
+        self._clock_ns = 0
+        self._first_wall = self._last_wall = None
         if not record:
+            self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
             return
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
+                                 raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
 
-    def _on_state(self, msg):
-        try:
-            q, dq = read_joint_state(msg)
-        except InvalidMessage:
-            return
-        stamp = stamp_ns(msg.header.stamp)
-        if self._states and stamp <= self._states[-1][0]:
+    # States and references are kept serialized and decoded in result(): building a
+    # JointState per message would make the probe the slowest node of a lockstep run.
+    def _on_state(self, data):
+        stamp = header_stamp_ns(data)
+        if stamp is None or (self._states and stamp <= self._states[-1][0]):
             return  # a lockstep re-send of a state already recorded
-        self._last_wall = time.monotonic()
-        if not self._states:
-            self._first_wall = self._last_wall
-        effort = np.array(msg.effort if len(msg.effort) == 2 else (np.nan, np.nan))
-        self._states.append((stamp, q, dq, effort))
+        self._mark_wall()
+        self._states.append((stamp, data))
         self._weights_log.append(self._weights)
 
-    def _on_reference(self, msg):
-        try:
-            q, dq = read_joint_state(msg)
-        except InvalidMessage:
-            return
-        self._references.append((stamp_ns(msg.header.stamp), q, dq))
+    def _mark_wall(self):
+        self._last_wall = time.monotonic()
+        if self._first_wall is None:
+            self._first_wall = self._last_wall
+
+    def _on_clock(self, msg):
+        self._clock_ns = stamp_ns(msg.clock)
+        self._mark_wall()
+
+    def _on_reference(self, data):
+        stamp = header_stamp_ns(data)
+        if stamp is not None:
+            self._references.append((stamp, data))
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
@@ -87,14 +96,15 @@ class Probe(Node):
     def elapsed(self):
         """Return the plant time covered so far (s)."""
         if not self.record:
-            return float(self.diagnostics.get('/plant_sim', {}).get('sim_time', 0.0))
+            reported = float(self.diagnostics.get('/plant_sim', {}).get('sim_time', 0.0))
+            return max(reported, self._clock_ns * 1e-9)
         if len(self._states) < 2:
             return 0.0
         return (self._states[-1][0] - self._states[0][0]) * 1e-9
 
     def loop_wall_seconds(self):
-        """Return the wall time from the first to the last recorded state (s)."""
-        return self._last_wall - self._first_wall if self._states else 0.0
+        """Return the wall time from the first to the last state (or /clock tick) seen (s)."""
+        return 0.0 if self._first_wall is None else self._last_wall - self._first_wall
 
     def done(self):
         """Return True once ``duration`` seconds of plant time have been recorded."""
@@ -107,19 +117,25 @@ class Probe(Node):
         ``tau[k]`` is the torque applied after state ``k``: the plant reports it as the
         effort of state ``k + 1``.
         """
-        if len(self._states) < 2 or not self._references:
+        states = [(stamp, _decode(data), weights) for (stamp, data), weights
+                  in zip(self._states, self._weights_log)]
+        states = [(stamp, msg, weights) for stamp, msg, weights in states if msg is not None]
+        references = [(stamp, _decode(data)) for stamp, data in self._references]
+        references = [(stamp, msg) for stamp, msg in references if msg is not None]
+        if len(states) < 2 or not references:
             raise RuntimeError('too few messages were recorded to build a result')
-        stamps = np.array([s[0] for s in self._states])
-        x = np.array([np.concatenate([s[1], s[2]]) for s in self._states])
-        effort = np.array([s[3] for s in self._states])
+        stamps = np.array([stamp for stamp, _, _ in states])
+        x = np.array([np.concatenate(read_joint_state(msg)) for _, msg, _ in states])
+        effort = np.array([msg.effort if len(msg.effort) == 2 else (np.nan, np.nan)
+                           for _, msg, _ in states])
         tau = np.vstack([effort[1:], effort[-1:]])
-        ref_stamps = np.array([r[0] for r in self._references])
+        ref_stamps = np.array([stamp for stamp, _ in references])
         order = np.argsort(ref_stamps, kind='stable')
         index = np.searchsorted(ref_stamps[order], stamps, side='right') - 1
-        refs = [self._references[order[max(i, 0)]] for i in index]
-        x_ref = np.array([np.concatenate([r[1], r[2]]) for r in refs])
-        q_diag = np.array([w[0] for w in self._weights_log])
-        r = np.array([w[1] for w in self._weights_log])
+        x_ref = np.array([np.concatenate(read_joint_state(references[order[max(i, 0)]][1]))
+                          for i in index])
+        q_diag = np.array([weights[0] for _, _, weights in states])
+        r = np.array([weights[1] for _, _, weights in states])
         return SimResult((stamps - stamps[0]) * 1e-9, x, x_ref, tau, q_diag, r)
 
     def plant_loop_timing(self):
@@ -128,3 +144,13 @@ class Probe(Node):
         return {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
                       else float(values[f'loop_{key}']))
                 for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
+
+
+def _decode(data):
+    """Return the JointState in ``data`` if it is valid, else None (the probe only listens)."""
+    msg = deserialize_message(data, JointState)
+    try:
+        read_joint_state(msg)
+    except InvalidMessage:
+        return None
+    return msg

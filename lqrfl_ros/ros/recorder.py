@@ -16,7 +16,6 @@ import importlib
 import os
 from pathlib import Path
 import queue
-import struct
 import sys
 import threading
 import time
@@ -24,6 +23,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.messages import header_stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
@@ -213,19 +213,6 @@ def _starts_with_header(msg_type):
     first = msg_type.SLOT_TYPES[0] if msg_type.SLOT_TYPES else None
     return (isinstance(first, definition.NamespacedType)
             and (first.namespaces[0], first.name) == _HEADER)
-
-
-def header_stamp_ns(data):
-    """
-    Return the header stamp (ns) of a serialized message whose first field is a Header.
-
-    ``data`` is CDR: a 4-byte encapsulation (byte 1: 0 big, 1 little endian), then
-    ``int32 sec, uint32 nanosec``. Returns None when the bytes are too short.
-    """
-    if len(data) < 12:
-        return None
-    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class McapRecorder(Node):
