@@ -6,6 +6,7 @@ node with ``--params-file`` and reads its parameters back.
 """
 
 import os
+from pathlib import Path
 
 from lqrfl_ros.bootstrap import read_params_file
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
@@ -82,3 +83,10 @@ def test_node_starts_with_the_params_file(ros, node_name):
     assert values
     for name, value in values.items():
         assert node.get_parameter(name).value == value, name
+
+
+def test_readme_documents_every_parameter():
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    for name, (_, specs) in NODES.items():
+        for spec in specs:
+            assert f'`{spec.name}`' in readme, f'README does not document {name}.{spec.name}'
