@@ -1,8 +1,8 @@
 """The paper's Table 4 scenario: a step from rest to 75 / 45 deg, LQR against LQR-FL."""
 
+from lqrfl_ros.core import controllers
 from lqrfl_ros.core.dynamics import ArmParams
-from lqrfl_ros.core.fuzzy import paper_tuner
-from lqrfl_ros.core.lqr_control import LqrController
+from lqrfl_ros.core.linear_models import check_model_name
 from lqrfl_ros.core.metrics import step_metrics_per_joint
 from lqrfl_ros.core.simulation import Rates, simulate
 from lqrfl_ros.core.trajectories import JointStep
@@ -31,8 +31,8 @@ def make_controller(name, model='paper', params=None):
     """Return ``(controller, tuner)`` for ``'LQR'`` (fixed weights) or ``'LQR-FL'``."""
     if name not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {name!r}')
-    tuner = paper_tuner() if name == 'LQR-FL' else None
-    return LqrController(model=model, params=params), tuner
+    registered = f'{"lqrfl" if name == "LQR-FL" else "lqr"}_{check_model_name(model)}'
+    return controllers.make_controller(registered, params if params is not None else ArmParams())
 
 
 def run_table4(model='paper', rates=Rates(), params=None):
