@@ -23,6 +23,7 @@ from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.ros.probe import Probe, SuiteError
 from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, shutdown_nodes, spin_until
 import numpy as np
 import rclpy
@@ -186,7 +187,6 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks).
     """
-    from lqrfl_ros.ros.probe import Probe
     localhost_only()
     parameters = suite_parameters(config)
     workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
@@ -218,7 +218,7 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         workdir.cleanup()
     failed = [child.args[2] for child in children if child.returncode not in (0, -2)]
     if failed:
-        raise RuntimeError(f'node process(es) failed: {failed}')
+        raise SuiteError(f'node process(es) failed: {failed} (see the log above)')
     return probe
 
 

@@ -4,6 +4,7 @@ import argparse
 import sys
 
 from lqrfl_ros.commands import bench, demo, experiment, monitor, reproduce, run
+from lqrfl_ros.ros.probe import SuiteError
 
 COMMANDS = (reproduce, run, demo, monitor, experiment, bench)
 
@@ -25,7 +26,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args) or 0
-    except (ValueError, TypeError, OSError) as exc:
+    except (ValueError, TypeError, OSError, SuiteError) as exc:
         print(f'lqrfl {args.command}: error: {exc}', file=sys.stderr)
         return 2
 

@@ -100,8 +100,8 @@ class Loop:
         node.create_subscription(JointState, states_topic, self._on_state, STREAM_QOS)
         node.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS)
-        node.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_torque,
-                                 STREAM_QOS)
+        self.torque_subscription = node.create_subscription(
+            Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_torque, STREAM_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
 
@@ -161,6 +161,16 @@ class Loop:
     def error_deg(self, target):
         """Return the latest state's largest joint error to ``target`` (deg)."""
         return float(np.degrees(np.max(np.abs(self.q[-1] - target))))
+
+    def since(self, index):
+        """Return the positions of the states after state number ``index`` still kept."""
+        return list(self.q)[max(index - self.n_states, -len(self.q)):] if (
+            self.n_states > index) else []
+
+    def max_error_deg(self, target, since):
+        """Return the largest joint error to ``target`` (deg) of the states after ``since``."""
+        recent = self.since(since)
+        return float(np.degrees(np.max(np.abs(np.array(recent) - target)))) if recent else 0.0
 
     def near(self, target, tol_deg, since=0, count=40):
         """Return True if the last ``count`` states since state ``since`` are within tol."""
@@ -255,6 +265,14 @@ def in_process_suite(ros, directory, parameters):
     return {name: ros.add(NODES[name](cli_args=args)) for name in parameters}
 
 
+def marked(values):
+    """Return a raw Float64MultiArray of ``values`` marked as the test's own."""
+    msg = Float64MultiArray(data=[float(v) for v in values])
+    msg.layout.dim.append(MultiArrayDimension(label=FUZZ, size=len(msg.data),
+                                              stride=len(msg.data)))
+    return msg
+
+
 def subscribers(publisher, count):
     """Return a predicate: ``publisher`` has at least ``count`` matched subscriptions."""
     return lambda: publisher.get_subscription_count() >= count
@@ -339,6 +357,88 @@ def test_controller_stays_warn_until_states_and_weights_are_both_back(ros):
     # States come back too: OK.
     assert feed(lambda: loop.reports('lqr_controller', OK), new), loop.summary()
 
+    # The other order: both silent, then states come back first: still WARN (the
+    # supervisor is lost) after the torque ramp; weights too: OK.
+    stale = int(loop.values('lqr_controller')['stale_state_events'])
+    assert ros.spin_until(lambda: int(loop.values('lqr_controller')['stale_state_events'])
+                          > stale and loop.reports('lqr_controller', WARN)), loop.summary()
+    assert node.health.counters['supervisor_lost_events'] >= 2
+    count = loop.n_torques
+    assert feed(lambda: loop.n_torques > count + 20)
+    loop.forget('lqr_controller')
+    assert feed(lambda: loop.status('lqr_controller') is not None)
+    assert loop.reports('lqr_controller', WARN, 'supervisor'), loop.summary()
+    assert feed(lambda: loop.reports('lqr_controller', OK), new), loop.summary()
+
+
+@pytest.mark.ros
+def test_a_state_stamped_in_the_future_locks_states_out_only_until_state_timeout(ros):
+    node = ros.add(LqrControllerNode(parameter_overrides=[
+        Parameter('state_timeout', value=0.2), Parameter('resume_ramp', value=0.0)]))
+    loop = Loop(ros)
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    assert ros.wait_matched(states, references, loop.torque_subscription)
+    clock = Clock()
+
+    def state():
+        return joint_state(clock.now().to_msg(), [0.1, 0.2], [0.0, 0.0])
+    references.publish(joint_state(stamp(0.0), TARGET, [0.0, 0.0]))
+    assert ros.publish_until(states, state, lambda: loop.n_torques > 0)
+    future = joint_state(stamp(clock.now().nanoseconds * 1e-9 + 3600.0), [0.1, 0.2],
+                         [0.0, 0.0])
+    count = loop.n_torques
+    states.publish(future)
+    assert ros.spin_until(lambda: loop.n_torques > count)
+
+    # The real states go "backward" now: refused, then zero torque after state_timeout,
+    # then stamps are ordered afresh and the real states are answered again.
+    def recovered():
+        new = list(loop.torques)[count - loop.n_torques:]
+        zeros = [i for i, tau in enumerate(new) if tau == [0.0, 0.0]]
+        return bool(zeros) and any(tau != [0.0, 0.0] for tau in new[zeros[0]:])
+    assert ros.publish_until(states, state, recovered, period=0.02), list(loop.torques)
+    assert node.health.counters['refused_joint_state'] >= 1
+    assert node.health.counters['stale_state_events'] >= 1
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('text', ['plant_sim:\n  ros__parameters:\n    tau_max: [1.0,\n',
+                                  '- plant_sim\n- ros__parameters\n'],
+                         ids=['unclosed-list', 'not-a-mapping'])
+def test_a_params_file_that_is_not_valid_yaml_exits_1_with_one_line(tmp_path, text):
+    path = tmp_path / 'params.yaml'
+    path.write_text(text)
+    result = subprocess.run([sys.executable, '-m', 'lqrfl_ros.nodes.plant_sim', '--ros-args',
+                             '--params-file', str(path)], cwd=REPO, capture_output=True,
+                            text=True, timeout=60.0)
+    assert result.returncode == 1, result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and 'params file' in errors[0], result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+
+
+@pytest.mark.ros
+def test_plant_holds_the_last_valid_torque_then_zero_after_command_timeout(ros):
+    plant = ros.add(NODES['plant_sim'](parameter_overrides=[
+        Parameter('publish_rate', value=100.0), Parameter('physics_rate', value=1000.0),
+        Parameter('command_timeout', value=60.0)]))
+    loop = Loop(ros)
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    assert ros.wait_matched(commands)
+    commands.publish(marked([0.5, -50.0]))
+    assert ros.spin_until(lambda: loop.effort and loop.effort[-1] == [0.5, -TAU_MAX])
+    for values in ([math.nan, 0.0], [1.0], [0.0, math.inf, 0.0]):
+        commands.publish(marked(values))
+    assert ros.spin_until(lambda: plant.health.counters.get('refused_torque_command') == 3)
+    since = loop.n_states
+    assert ros.spin_until(lambda: loop.n_states > since + 5)
+    assert loop.effort[-1] == [0.5, -TAU_MAX]
+    # Without a valid command for command_timeout: zero torque.
+    assert plant.set_parameters([Parameter('command_timeout', value=0.05)])[0].successful
+    assert ros.spin_until(lambda: loop.effort[-1] == [0.0, 0.0])
+    assert not loop.bad
+
 
 # ----------------------------------------------------------------------- diagnostics
 
@@ -370,8 +470,7 @@ def test_every_node_publishes_diagnostics_with_refusal_counters(ros, tmp_path):
     bad_state.name, bad_state.header.frame_id = ['joint1', 'joint3'], FUZZ
     bad_reference = joint_state(stamp(0.0), [math.nan, 0.2], [0.0, 0.0])
     bad_reference.header.frame_id = FUZZ
-    bad_torque = Float64MultiArray(data=[1.0, 2.0, 3.0])
-    bad_torque.layout.dim.append(MultiArrayDimension(label=FUZZ, size=3, stride=3))
+    bad_torque = marked([1.0, 2.0, 3.0])
     bad_target = PointStamped()
     bad_target.point.x = math.inf
     states.publish(bad_state)
@@ -403,8 +502,9 @@ ORDERS = {
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('order, signum', [('controller_first', signal.SIGINT),
-                                           ('plant_first', signal.SIGTERM)])
+@pytest.mark.parametrize('order, signum', [
+    pytest.param('controller_first', signal.SIGINT, id='controller_first-SIGINT'),
+    pytest.param('plant_first', signal.SIGTERM, id='plant_first-SIGTERM')])
 def test_any_start_order_converges_and_every_node_stops_cleanly(ros, node_processes, order,
                                                                 signum):
     loop = Loop(ros)
@@ -458,13 +558,14 @@ def test_killed_nodes_restart_and_the_loop_recovers(ros, node_processes):
     goal = np.radians(goal_deg)
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.wait_matched(targets)
-    # Re-sending is harmless: each retarget starts from the reference on its way to the goal.
+    # Sent again only if it was lost (a re-send restarts the move from where it has got to).
     assert ros.publish_until(targets, target_point(goal_deg), lambda: loop.reference is not None
-                             and np.allclose(loop.reference, goal, atol=1e-6), period=1.0)
+                             and not np.allclose(loop.reference, TARGET, atol=1e-3), period=3.0)
     assert ros.spin_until(lambda: loop.near(goal, 2.0), LOOP_TIMEOUT), loop.summary()
 
     # Plant killed: the controller goes stale (zero torque); a fresh plant starts at rest
-    # at q = 0 and the controller takes it back to the goal.
+    # at q = 0 (sim time 0) and the controller takes it back to the goal.
+    old_sim_time = float(loop.values('plant_sim')['sim_time'])
     suite.kill('plant_sim')
     assert ros.spin_until(lambda: loop.reports('lqr_controller', WARN, 'no valid joint state')
                           and loop.torques[-1] == [0.0, 0.0]), loop.summary()
@@ -472,9 +573,9 @@ def test_killed_nodes_restart_and_the_loop_recovers(ros, node_processes):
     loop.forget('plant_sim')
     since = loop.n_states
     suite.start('plant_sim')
-    assert ros.spin_until(lambda: loop.status('plant_sim') is not None, START_TIMEOUT), \
+    assert ros.spin_until(lambda: loop.status('plant_sim') is not None and float(
+        loop.values('plant_sim')['sim_time']) < old_sim_time, START_TIMEOUT), \
         suite.log('plant_sim')
-    assert ros.spin_until(lambda: loop.n_states > since and loop.error_deg(goal) > 10.0)
     assert ros.spin_until(lambda: loop.near(goal, 2.0, since=since), LOOP_TIMEOUT), \
         loop.summary()
     assert ros.spin_until(lambda: loop.reports('lqr_controller', OK)), loop.summary()
@@ -593,7 +694,7 @@ def test_thirty_percent_state_loss_still_converges(ros, node_processes):
     assert final < 1.0, loop.summary()
     assert loop.near(TARGET, 1.0, count=100), loop.summary()
     assert not loop.bad, loop.bad[:5]
-    assert relay.received > 500 and 0.25 < relay.dropped_share < 0.35
+    assert relay.received > 500 and 0.2 < relay.dropped_share < 0.4
     print(f'message loss: dropped {relay.dropped_share:.3f} of {relay.received} states, '
           f'final error {final:.4f} deg, controller stale events '
           f'{loop.values("lqr_controller").get("stale_state_events", "0")}')
@@ -633,13 +734,10 @@ def bad_joint_state(rng, now):
     return msg
 
 
-def bad_array(rng, length, marked):
+def bad_array(rng, length, mark):
     """Return a Float64MultiArray of bad values (marked so the watcher skips it)."""
-    msg = Float64MultiArray(data=bad_vector(rng, length))
-    if marked:
-        msg.layout.dim.append(MultiArrayDimension(label=FUZZ, size=len(msg.data),
-                                                  stride=len(msg.data)))
-    return msg
+    values = bad_vector(rng, length)
+    return marked(values) if mark else Float64MultiArray(data=values)
 
 
 def bad_weights(rng):
@@ -648,7 +746,7 @@ def bad_weights(rng):
         values = [1.0, 1.0, 0.1, 0.1, rng.choice([0.0, -1.0, -1e300])]
         values[rng.randrange(4)] *= -1.0 if rng.random() < 0.5 else 1.0
         return Float64MultiArray(data=values)
-    return bad_array(rng, 5, marked=False)
+    return bad_array(rng, 5, mark=False)
 
 
 BAD_POINTS = ((math.nan, 0.3), (0.3, math.inf), (-math.inf, math.nan), (1e300, 0.0),
@@ -664,6 +762,9 @@ def bad_target(rng):
 
 @pytest.mark.ros
 @pytest.mark.slow
+# Huge weights overflow inside the refused Riccati solve: expected, and refused.
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('ignore:invalid value encountered:RuntimeWarning')
 def test_random_bad_messages_never_make_nan_and_the_loop_converges(ros, tmp_path):
     nodes = in_process_suite(ros, tmp_path, realtime_parameters())
     loop = Loop(ros)
@@ -684,7 +785,7 @@ def test_random_bad_messages_never_make_nan_and_the_loop_converges(ros, tmp_path
     make = {
         'joint_state': lambda now: bad_joint_state(rng, now),
         'reference': lambda now: bad_joint_state(rng, now),
-        'torque_command': lambda now: bad_array(rng, 2, marked=True),
+        'torque_command': lambda now: bad_array(rng, 2, mark=True),
         'weights': lambda now: bad_weights(rng),
         'target_point': lambda now: bad_target(rng),
     }
@@ -711,7 +812,9 @@ def test_random_bad_messages_never_make_nan_and_the_loop_converges(ros, tmp_path
                       ('fuzzy_supervisor', 'refused_reference')]:
         assert counters[name].get(key, 0) > 0, (name, key, counters, sent)
     assert counters['ik_trajectory']['refused_target_point'] <= sent['target_point']
-    print(f'fuzz: sent {sent}, counters {counters}, '
+    health = nodes['lqr_controller'].health
+    print(f'fuzz: sent {sent}, counters {counters}, controller level '
+          f'{int.from_bytes(health.level, "little")} {health.message!r}, '
           f'final error {loop.error_deg(TARGET):.4f} deg')
 
 

@@ -202,19 +202,21 @@ class LqrControllerNode(Node):
 
     def _command(self, stamp, x, reference):
         q_ref, dq_ref = reference
+        problem = None
         try:
             tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, np.zeros(2))
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
-            self.health.report(ERROR, f'gain redesign failed: {exc}')
-            tau = np.zeros(2)
+            problem, tau = f'gain redesign failed: {exc}', np.zeros(2)
         if not np.all(np.isfinite(tau)):
-            self.health.report(ERROR, f'non-finite torque {tau.tolist()}: sending zero')
-            tau = np.zeros(2)
+            problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
         tau = tau * self._ramp()
         self._torque_pub.publish(torque_command(tau))
         self.commands_sent += 1
-        if self.health.level == WARN and not (self._stale or self._supervisor_lost):
+        if problem is not None:
+            self.health.count('zero_torque_errors')
+            self.health.report(ERROR, problem)
+        elif self.health.level != OK and not (self._stale or self._supervisor_lost):
             self.health.report(OK, 'controlling')
 
     def _ramp(self):
@@ -224,7 +226,8 @@ class LqrControllerNode(Node):
         ramp = self._config['resume_ramp']
         if elapsed >= ramp:
             self._resumed_at = None
-            self.health.report(OK, 'controlling')
+            if not self._supervisor_lost:
+                self.health.report(OK, 'controlling')
             return 1.0
         return elapsed / ramp
 

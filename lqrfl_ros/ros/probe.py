@@ -23,6 +23,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 
+class SuiteError(RuntimeError):
+    """A suite run that could not complete (a node process failed, too few messages)."""
+
+
 class Probe(Node):
     """
     Record the loop until the plant's clock has covered ``duration`` seconds.
@@ -123,7 +127,8 @@ class Probe(Node):
         references = [(stamp, _decode(data)) for stamp, data in self._references]
         references = [(stamp, msg) for stamp, msg in references if msg is not None]
         if len(states) < 2 or not references:
-            raise RuntimeError('too few messages were recorded to build a result')
+            raise SuiteError('too few messages were recorded to build a result: did every node '
+                             'start? (see the log above)')
         stamps = np.array([stamp for stamp, _, _ in states])
         x = np.array([np.concatenate(read_joint_state(msg)) for _, msg, _ in states])
         effort = np.array([msg.effort if len(msg.effort) == 2 else (np.nan, np.nan)
