@@ -26,6 +26,8 @@ plant_sim:
     publish_rate: 1000.0
     # lockstep: /clock rate (Hz of simulated time); a divisor of publish_rate. Joint states carry every step's stamp
     clock_rate: 100.0
+    # lockstep: publish the first state only once this many subscribers of joint_states are matched
+    lockstep_wait_subscribers: 1
     # initial [q1, q2, dq1, dq2] (rad, rad/s)
     initial_state: [0.0, 0.0, 0.0, 0.0]
     # torque limit per joint (N m), always applied

@@ -112,7 +112,7 @@ def _coerce(default, value):
     return value
 
 
-def _scenario_parameters(config):
+def _scenario_parameters(config, record):
     """Return per-node parameters that put the scenario and rates into effect."""
     scenario, rates = config.scenario, config.rates
     reference = scenario.reference(ArmParams())
@@ -120,7 +120,9 @@ def _scenario_parameters(config):
     ik = {'trajectory': trajectory.pop('type'), **trajectory}
     plant = {'physics_rate': rates.physics, 'publish_rate': rates.control,
              'initial_state': scenario.initial_state_for(reference).tolist(),
-             'noise_std': list(scenario.noise_std)}
+             'noise_std': list(scenario.noise_std),
+             # Every other node subscribes the states, and so does a recording probe.
+             'lockstep_wait_subscribers': len(config.node_names()) - 1 + int(record)}
     if scenario.disturbance is not None:
         plant.update({'disturbance_torque': list(scenario.disturbance.torque),
                       'disturbance_start': scenario.disturbance.start,
@@ -132,7 +134,7 @@ def _scenario_parameters(config):
             'fuzzy_supervisor': {'rate': rates.supervisor}}
 
 
-def suite_parameters(config):
+def suite_parameters(config, record=False):
     """
     Return ``{node_name: {param: value}}`` for every node of ``config``.
 
@@ -140,7 +142,7 @@ def suite_parameters(config):
     user's params file, then the time mode. Wildcard (``/**``) sections are resolved here so
     every node gets explicit values.
     """
-    layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config)]
+    layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config, record)]
     if config.params_file:
         layers.append(read_params_file(config.params_file))
     result = {}
@@ -188,7 +190,7 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         ``/diagnostics`` only (benchmarks).
     """
     localhost_only()
-    parameters = suite_parameters(config)
+    parameters = suite_parameters(config, record)
     workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
     params_path = write_params_file(parameters, Path(workdir.name) / 'params.yaml')
     ros_args = ['--ros-args', '--params-file', str(params_path)]
@@ -211,12 +213,14 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
             executor.add_node(node)
         spin_until(executor, stop, until=lambda: probe.done() or _exited(children) or (
             on_spin is not None and on_spin(probe)))
+        # A node that ended before it was asked to is a failed run, whatever it printed.
+        failed = [f'{child.args[2]} (exit {child.poll()})' for child in children
+                  if child.poll() is not None]
     finally:
         _stop_children(children)
         shutdown_nodes(nodes)
         rclpy.try_shutdown()
         workdir.cleanup()
-    failed = [child.args[2] for child in children if child.returncode not in (0, -2)]
     if failed:
         raise SuiteError(f'node process(es) failed: {failed} (see the log above)')
     return probe
@@ -235,5 +239,7 @@ def _stop_children(children):
         try:
             child.wait(timeout=max(deadline - time.monotonic(), 0.1))
         except subprocess.TimeoutExpired:
+            print(f'lqrfl: {child.args[2]} did not stop within {PROCESS_STOP_TIMEOUT} s of '
+                  'SIGINT; killed it', file=sys.stderr)
             child.kill()
             child.wait()

@@ -41,6 +41,9 @@ SPECS = [
     ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
                   "of publish_rate. Joint states carry every step's stamp", lo=0.01,
                   hi=10000.0, read_only=True),
+    ParameterSpec('lockstep_wait_subscribers', 1, 'lockstep: publish the first state only once '
+                  'this many subscribers of joint_states are matched', lo=0, hi=1000,
+                  read_only=True),
     ParameterSpec('initial_state', [0.0, 0.0, 0.0, 0.0],
                   'initial [q1, q2, dq1, dq2] (rad, rad/s)', read_only=True),
     ParameterSpec('tau_max', [10.0, 10.0], 'torque limit per joint (N m), always applied',
@@ -82,7 +85,7 @@ class PlantSim(Node):
             self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, STREAM_QOS)
             self._answered = False
             self.create_timer(LOCKSTEP_RESEND_PERIOD, self._resend, clock=self._steady)
-            self._publish(with_clock=True)
+            self._resend()
         else:
             self.create_timer(1.0 / self._config['publish_rate'], self._tick)
         self.health.report(OK, f'simulating in {self._config["mode"]} mode')
@@ -158,7 +161,10 @@ class PlantSim(Node):
         self._publish()
 
     def _resend(self):
-        if self._config['mode'] == 'lockstep' and not self._answered:
+        # The first state waits for every listener, so that none of them misses the start.
+        ready = (self._steps > 0 or self._state_pub.get_subscription_count()
+                 >= self._config['lockstep_wait_subscribers'])
+        if not self._answered and ready:
             self._publish(with_clock=True)
 
     def _measure(self):
