@@ -3,7 +3,6 @@
 import argparse
 import io
 import math
-import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -19,11 +18,11 @@ from lqrfl_ros.ros.spin import make_executor
 from numpy.testing import assert_allclose
 import pytest
 import rclpy
+from ros_harness import spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-TIMEOUT = 30.0
 DEG = math.pi / 180.0
 
 
@@ -87,15 +86,6 @@ def test_cli_parser():
     assert parser.parse_args(['monitor']).period == 0.5
     with pytest.raises(SystemExit):
         parser.parse_args(['monitor', '--period', '0'])
-
-
-def spin_until(executor, condition, timeout=TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
 
 
 @pytest.mark.ros

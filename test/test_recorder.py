@@ -17,20 +17,10 @@ from numpy.testing import assert_allclose
 import pytest
 import rclpy
 from rclpy.serialization import serialize_message
+from ros_harness import spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-TIMEOUT = 30.0
-
-
-def spin_until(executor, condition, timeout=TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
 
 
 def test_type_name_and_definition():
