@@ -1,6 +1,7 @@
 """The paper's Table 4 scenario: a step from rest to 75 / 45 deg, LQR against LQR-FL."""
 
 from lqrfl_ros.core import controllers
+from lqrfl_ros.core.arm_config import load_arm_params
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.linear_models import check_model_name
 from lqrfl_ros.core.metrics import step_metrics_per_joint
@@ -37,7 +38,8 @@ def make_controller(name, model='paper', params=None):
 
 def run_table4(model='paper', rates=Rates(), params=None):
     """Simulate both controllers on the Table 4 step; return ``{name: SimResult}``."""
-    params = params if params is not None else ArmParams()
+    # The arm of config/params.yaml, the one the node suite simulates.
+    params = params if params is not None else load_arm_params()
     results = {}
     for name in CONTROLLERS:
         controller, tuner = make_controller(name, model, params)

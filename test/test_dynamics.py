@@ -1,5 +1,6 @@
 """Physics of the arm model: inertia properties, passivity, energy under RK4."""
 
+from lqrfl_ros.core.arm_config import ArmConfigError, load_arm_params
 from lqrfl_ros.core.dynamics import (
     ArmParams, coriolis_matrix, forward_dynamics, inverse_dynamics, kinetic_energy, mass_matrix,
     mass_matrix_dq2, rk4_step, saturate)
@@ -94,3 +95,16 @@ def test_bad_inputs_raise_clear_errors():
         ArmParams.from_dict({'mass': 1.0})
     with pytest.raises(ValueError, match='dt must be > 0'):
         rk4_step(PARAMS, np.zeros(4), [0.0, 0.0], 0.0)
+
+
+def test_arm_params_load_from_the_params_file(tmp_path):
+    assert load_arm_params() == ArmParams()  # config/params.yaml holds Table 2
+    custom = tmp_path / 'arm.yaml'
+    custom.write_text('/**:\n  ros__parameters:\n    arm: {m2: 0.5, l2: 0.4}\n')
+    assert load_arm_params(custom) == ArmParams(m2=0.5, l2=0.4)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    arm: {m2: -0.5}\n')
+    with pytest.raises(ArmConfigError, match='ArmParams.m2 must be > 0'):
+        load_arm_params(bad)
+    with pytest.raises(ArmConfigError, match='cannot read'):
+        load_arm_params(tmp_path / 'missing.yaml')
