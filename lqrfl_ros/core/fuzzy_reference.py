@@ -53,8 +53,3 @@ def _variable(kind, var, samples):
 def paper_reference():
     """Return the :class:`ReferenceTuner` of the package's ``config/fuzzy.yaml``."""
     return ReferenceTuner(paper_rule_base())
-
-
-def reference_weights(e, de):
-    """Return skfuzzy's ``(q_diag, r)`` for the paper's rule base."""
-    return paper_reference().weights(e, de)

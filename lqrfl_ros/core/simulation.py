@@ -8,7 +8,7 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass, field
 
-from lqrfl_ros.core.dynamics import ArmParams, make_stepper, torque_limit
+from lqrfl_ros.core.dynamics import ArmParams, make_stepper, saturate, torque_limit
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -113,7 +113,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
                 x_meas, q_ref, dq_ref)))
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
         if limit is not None:
-            tau = np.clip(tau, -limit, limit)
+            tau = saturate(tau, limit)
         gain = getattr(controller, 'gain', None)
         if gain is not None and (not gains or gains[-1][1] is not gain):
             gains.append((t, gain))

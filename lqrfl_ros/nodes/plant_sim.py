@@ -9,7 +9,7 @@ In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advance
 publish period only when the controller has answered the previous state.
 """
 
-from lqrfl_ros.core.dynamics import make_stepper, torque_limit
+from lqrfl_ros.core.dynamics import make_stepper, saturate, torque_limit
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -132,8 +132,7 @@ class PlantSim(Node):
         except InvalidMessage as exc:
             self.health.refuse('torque_command', str(exc))
             return
-        limit = self._config['tau_max']
-        self._tau = np.clip(tau, -limit, limit)
+        self._tau = saturate(tau, self._config['tau_max'])
         self._last_command = self._steady.now()
         self.timing.command_received(self._last_command.nanoseconds)
         if self._config['mode'] == 'lockstep' and not self._answered:

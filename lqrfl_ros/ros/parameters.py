@@ -11,7 +11,6 @@ changes.
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.exceptions import ParameterException
-from rclpy.parameter import Parameter
 
 
 class ParameterSpec:
@@ -78,9 +77,3 @@ def declare(node, specs, apply):
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
-
-
-def set_parameter(node, name, value):
-    """Set one parameter through the node's own validation; return (ok, reason)."""
-    result = node.set_parameters([Parameter(name, value=value)])[0]
-    return result.successful, result.reason

@@ -92,11 +92,6 @@ class Probe(Node):
         except InvalidMessage:
             return
 
-    @property
-    def states_seen(self):
-        """Return how many valid joint states arrived."""
-        return len(self._states)
-
     def elapsed(self):
         """Return the plant time covered so far (s)."""
         if not self.record:
