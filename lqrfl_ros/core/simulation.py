@@ -105,7 +105,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     logs_weights = hasattr(controller, 'q_diag')
     if not logs_weights:
         q_log[:], r_log[:] = np.nan, np.nan
-    for k, t in enumerate(t_log):
+    # Python floats: numpy scalars make every arithmetic step below slower.
+    for k, t in enumerate(t_log.tolist()):
         q_ref, dq_ref, ddq_ref = reference.sample(t)
         x_meas = x + noise_std * rng.standard_normal(4) if noisy else x
         if tuner is not None and k % per_supervisor == 0:
