@@ -116,24 +116,22 @@ class Probe(Node):
         ``tau[k]`` is the torque applied after state ``k``: the plant reports it as the
         effort of state ``k + 1``.
         """
-        states = [(stamp, _decode(data), weights) for (stamp, data), weights
-                  in zip(self._states, self._weights_log)]
-        states = [(stamp, msg, weights) for stamp, msg, weights in states if msg is not None]
-        references = [(stamp, _decode(data)) for stamp, data in self._references]
-        references = [(stamp, msg) for stamp, msg in references if msg is not None]
+        states = [(stamp, decoded, weights) for (stamp, data), weights
+                  in zip(self._states, self._weights_log)
+                  if (decoded := _decode(data)) is not None]
+        references = [(stamp, decoded) for stamp, data in self._references
+                      if (decoded := _decode(data)) is not None]
         if len(states) < 2 or not references:
             raise SuiteError('too few messages were recorded to build a result: did every node '
                              'start? (see the log above)')
         stamps = np.array([stamp for stamp, _, _ in states])
-        x = np.array([np.concatenate(read_joint_state(msg)) for _, msg, _ in states])
-        effort = np.array([msg.effort if len(msg.effort) == 2 else (np.nan, np.nan)
-                           for _, msg, _ in states])
+        x = np.array([decoded[0] for _, decoded, _ in states])
+        effort = np.array([decoded[1] for _, decoded, _ in states])
         tau = np.vstack([effort[1:], effort[-1:]])
         ref_stamps = np.array([stamp for stamp, _ in references])
         order = np.argsort(ref_stamps, kind='stable')
         index = np.searchsorted(ref_stamps[order], stamps, side='right') - 1
-        x_ref = np.array([np.concatenate(read_joint_state(references[order[max(i, 0)]][1]))
-                          for i in index])
+        x_ref = np.array([references[order[max(i, 0)]][1][0] for i in index])
         q_diag = np.array([weights[0] for _, _, weights in states])
         r = np.array([weights[1] for _, _, weights in states])
         return SimResult((stamps - stamps[0]) * 1e-9, x, x_ref, tau, q_diag, r)
@@ -147,10 +145,14 @@ class Probe(Node):
 
 
 def _decode(data):
-    """Return the JointState in ``data`` if it is valid, else None (the probe only listens)."""
+    """
+    Return ``([q, dq], effort)`` of a serialized JointState, or None if it is invalid.
+
+    The probe only listens: an invalid message is left out, not refused.
+    """
     msg = deserialize_message(data, JointState)
     try:
-        read_joint_state(msg)
+        x = np.concatenate(read_joint_state(msg))
     except InvalidMessage:
         return None
-    return msg
+    return x, np.array(msg.effort if len(msg.effort) == 2 else (np.nan, np.nan))
