@@ -1,9 +1,11 @@
 """LQR design: Riccati residual, stability, a closed-form case, refusal of bad problems."""
 
+import control
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.linear_models import exact_model, paper_model
 from lqrfl_ros.core.lqr import (
-    closed_loop_poles, lqr_gain, LqrDesignError, riccati_residual, weight_matrices)
+    closed_loop_poles, lqr_gain, LqrDesignError, lyapunov_operator_basis, riccati_residual,
+    WarmRiccati, weight_matrices)
 from lqrfl_ros.core.lqr_control import LqrController
 import numpy as np
 from numpy.testing import assert_allclose
@@ -67,3 +69,71 @@ def test_controller_torque_is_minus_k_times_error():
     x, q_ref = np.array([0.1, -0.2, 0.3, 0.0]), np.array([0.5, 0.4])
     tau = controller.torque(0.0, x, q_ref, np.zeros(2), np.zeros(2))
     assert_allclose(tau, -controller.gain @ (x - np.concatenate([q_ref, [0, 0]])), atol=1e-15)
+
+
+def weight_sequence(count=200):
+    """A slow sweep of the paper's weights, like the supervisor's output at 1 kHz."""
+    s = np.linspace(0.0, 1.0, count)
+    q_diags = np.column_stack([1.0 + 0.2 * s, 1.0 + 0.1 * s ** 2, 0.1 + 0.3 * s, 0.2 * s])
+    return q_diags, 0.9 + 0.2 * np.sin(3.0 * s)
+
+
+@pytest.mark.parametrize('model', ['paper', 'exact'])
+def test_warm_riccati_tracks_control_lqr(model):
+    a, b = paper_model() if model == 'paper' else exact_model(ArmParams(), [0.3, 0.9])
+    q_diags, rs = weight_sequence()
+    solver = WarmRiccati(a, b, q_diags[0], rs[0])
+    for q_diag, r in zip(q_diags, rs):
+        k, p = solver.solve(q_diag, r)
+        q, r_m = weight_matrices(q_diag, r)
+        k_ref, _, _ = control.lqr(a, b, q, r_m)
+        # Stopping at a relative step of 1e-4 leaves an error of order 1e-8.
+        assert_allclose(k, k_ref, rtol=0, atol=1e-7 * np.abs(k_ref).max())
+        assert_allclose(riccati_residual(a, b, q, r_m, p), np.zeros((4, 4)), atol=1e-6)
+        assert solver.iterations <= 2
+
+
+def test_warm_riccati_after_a_jump_and_a_refused_design():
+    a, b = paper_model()
+    solver = WarmRiccati(a, b, [1.0, 1.0, 0.0, 0.0], 1.0)
+    # A jump by six decades takes many Newton steps; the result is still the full design.
+    k, _ = solver.solve([1e6, 1e6, 1e3, 1e3], 1e-3)
+    k_ref = lqr_gain(a, b, *weight_matrices([1e6, 1e6, 1e3, 1e3], 1e-3))[0]
+    assert_allclose(k, k_ref, rtol=0, atol=1e-8 * np.abs(k_ref).max())
+    # Q = 0 leaves the unstable mode unweighted: the fallback refuses it with its reason.
+    before = solver.gain.copy()
+    with pytest.raises(LqrDesignError, match='does not stabilize'):
+        solver.solve([0.0, 0.0, 0.0, 0.0], 1.0)
+    assert_allclose(solver.gain, before, atol=0)
+
+
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('ignore:invalid value encountered:RuntimeWarning')
+def test_warm_riccati_never_returns_a_non_finite_gain():
+    a, b = paper_model()
+    solver = WarmRiccati(a, b, [1.0, 1.0, 0.0, 0.0], 1.0)
+    for q_diag, r in [([1e300, 1e300, 1e300, 1e300], 1e-300), ([1.0, 1.0, 0.0, 0.0], 1e-300)]:
+        try:
+            k, p = solver.solve(q_diag, r)
+        except LqrDesignError:
+            continue
+        assert np.all(np.isfinite(k)) and np.all(np.isfinite(p))
+
+
+def test_warm_riccati_retarget_follows_the_new_model():
+    params = ArmParams()
+    a0, b0 = exact_model(params, [0.0, 0.0])
+    solver = WarmRiccati(a0, b0, [1.0, 1.0, 0.1, 0.1], 1.0)
+    for q2 in np.linspace(0.0, 2.5, 11):
+        a, b = exact_model(params, [0.0, q2], [1.0, -0.5], [0.5, 0.2])
+        solver.retarget(a, b)
+        k, _ = solver.solve([1.0, 1.0, 0.1, 0.1], 1.0)
+        q, r_m = weight_matrices([1.0, 1.0, 0.1, 0.1], 1.0)
+        assert_allclose(k, lqr_gain(a, b, q, r_m)[0], rtol=0, atol=1e-6)
+
+
+def test_lyapunov_operator_basis_builds_the_lyapunov_operator():
+    rng = np.random.default_rng(3)
+    ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
+    operator = (lyapunov_operator_basis(4) @ ac.reshape(-1)).reshape(16, 16)
+    assert_allclose(operator @ p.reshape(-1), (ac.T @ p + p @ ac).reshape(-1), atol=1e-12)

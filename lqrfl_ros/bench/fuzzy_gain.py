@@ -5,7 +5,7 @@ from lqrfl_ros.bench.timing import median_seconds
 from lqrfl_ros.core.fuzzy import paper_tuner
 from lqrfl_ros.core.fuzzy_reference import paper_reference
 from lqrfl_ros.core.linear_models import paper_model
-from lqrfl_ros.core.lqr import lqr_gain, WarmRiccati, weight_matrices
+from lqrfl_ros.core.lqr import check_weights, lqr_gain, WarmRiccati, weight_matrices
 import numpy as np
 
 
@@ -36,14 +36,15 @@ def gain_update(q_diags, rs):
     LQR-FL run), so the warm start sees realistic step-to-step changes.
     """
     a, b = paper_model()
-    sequence = [weight_matrices(q_diag, r) for q_diag, r in zip(q_diags, rs)]
+    sequence = [check_weights(q_diag, r) for q_diag, r in zip(q_diags, rs)]
     solver = WarmRiccati(a, b, *sequence[0])
     warm = median_seconds(solver.solve, sequence)
-    full = median_seconds(lambda q, r: control.lqr(a, b, q, r), sequence[::20])
+    matrices = [weight_matrices(q_diag, r) for q_diag, r in sequence[::20]]
+    full = median_seconds(lambda q, r: control.lqr(a, b, q, r), matrices)
     errors = []
-    for q, r in sequence[::100]:
-        exact = lqr_gain(a, b, q, r)[0]
-        errors.append(np.abs(solver.solve(q, r)[0] - exact).max() / np.abs(exact).max())
+    for q_diag, r in sequence[::100]:
+        exact = lqr_gain(a, b, *weight_matrices(q_diag, r))[0]
+        errors.append(np.abs(solver.solve(q_diag, r)[0] - exact).max() / np.abs(exact).max())
     return {'warm_ms': warm * 1e3, 'control_lqr_ms': full * 1e3, 'speedup': full / warm,
             'max_relative_error': float(max(errors)),
             'method': 'warm-started Newton-Kleinman (16x16 Lyapunov solve per step)'}

@@ -17,38 +17,51 @@ The centroid is computed exactly, without sampling the output universe:
   ``area_T(c) = int_0^c (R - L) dt`` and ``moment_T(c) = int_0^c (R^2 - L^2) / 2 dt``.
 - ``L`` and ``R`` are piecewise linear in ``t`` with breakpoints known in advance. On a
   piece ``[t0, t1]`` with ``s = clip(c - t0, 0, t1 - t0)`` the piece adds a quadratic in
-  ``s`` to the area and a cubic to the moment, both without a constant term. A call
-  only gathers the cuts, forms ``s, s^2, s^3`` for every piece and multiplies by one
-  precomputed matrix, for all five outputs at once.
+  ``s`` to the area and a cubic to the moment, both without a constant term.
+
+A call fires only the rules whose two input sets are both active (four at most when
+neighbouring sets overlap pairwise), gathers the cuts, forms ``s, s^2, s^3`` for every
+piece and multiplies by one precomputed matrix, for all five outputs at once.
 
 scikit-fuzzy's ``ControlSystemSimulation`` computes the same centroid on a sampled
 universe; the two differ by O(h^2) for sample spacing h, about 2e-7 for the paper's rule
 base with 1001 samples (checked in ``test/test_fuzzy.py``).
 """
 
+from bisect import bisect_right
 from itertools import combinations
 
 from lqrfl_ros.core.rule_base import load_rule_base, paper_rule_base
 from lqrfl_ros.core.validation import as_array
 import numpy as np
 
-POWERS = np.array([1.0, 2.0, 3.0])
 
-
-def _input_edges(mf):
+def _input_pieces(var):
     """
-    Return ``(a, k_rise, d, k_fall)``, the edges ``(x - a) k_rise`` and ``(d - x) k_fall``.
+    Return ``(breaks, pieces)``: between two breaks every membership of ``var`` is linear.
 
-    In this form a foot gives exactly 0, so a set is silent where its support ends.
-
-    A vertical edge sits at a range end (the rule base checks that) and the inputs are
-    clipped into the range, so it is replaced by a unit-slope edge one unit outside the
-    range, which is >= 1 everywhere inside.
+    ``pieces[bisect_right(breaks, x)]`` lists ``(set index, base, anchor, slope)`` for the
+    sets that are nonzero inside the interval holding ``x``, whose membership there is
+    ``base + (x - anchor) slope``; an edge is anchored at its foot, so it is exactly 0
+    where the support ends. A vertical edge sits at a range end (the rule base checks
+    that), where the clipped input never crosses it.
     """
-    a, b, c, d = mf.corners
-    rise = (a, 1.0 / (b - a)) if b > a else (a - 1.0, 1.0)
-    fall = (d, 1.0 / (d - c)) if d > c else (d + 1.0, 1.0)
-    return rise + fall
+    corners = [fuzzy_set.mf.corners for fuzzy_set in var.sets]
+    breaks = sorted({point for points in corners for point in points if var.lo < point < var.hi})
+    bounds = [var.lo] + breaks + [var.hi]
+    pieces = []
+    for left, right in zip(bounds, bounds[1:]):
+        mid = (left + right) / 2.0
+        piece = []
+        for index, (a, b, c, d) in enumerate(corners):
+            if a < mid < b:
+                piece.append((index, 0.0, a, 1.0 / (b - a)))
+            elif b <= mid <= c:
+                piece.append((index, 1.0, 0.0, 0.0))
+            elif c < mid < d:
+                piece.append((index, 0.0, d, -1.0 / (d - c)))
+        pieces.append(tuple(piece))
+    return breaks, pieces
 
 
 def _crossing(line, other):
@@ -119,22 +132,19 @@ class FuzzyTuner:
         self.rule_base = rule_base
         self.selection = rule_base.selection
         e_var, de_var = rule_base.inputs
-        self._inputs = [(var.lo, var.hi, [_input_edges(s.mf) for s in var.sets])
-                        for var in rule_base.inputs]
-        # mu is [mu_e..., mu_de..., 0]; a dummy last rule fires on that 0 and joins every
-        # cut group, so no reduceat group is empty (an empty one would copy a neighbour).
-        zero = len(e_var.sets) + len(de_var.sets)
-        rules = rule_base.rules
-        self._rule_e = np.array([e_var.set_names.index(rule.e_set) for rule in rules]
-                                + [zero])
-        self._rule_de = np.array([len(e_var.sets) + de_var.set_names.index(rule.de_set)
-                                  for rule in rules] + [zero])
+        self._inputs = [(var.lo, var.hi, *_input_pieces(var)) for var in rule_base.inputs]
         outputs = rule_base.outputs
-        cut_groups, member_groups, t0, dt, poly = [], [], [], [], []
-        for row, var in enumerate(outputs):
-            offset = len(cut_groups)
-            cut_groups += [[index for index, rule in enumerate(rules) if rule.then[row] == name]
-                           + [len(rules)] for name in var.set_names]
+        # Cut k belongs to one set of one output; _then[i][j] lists the cuts that the rule
+        # (e set i, de set j) raises, one per output, or is None where no rule is written.
+        cut_offsets = np.cumsum([0] + [len(var.sets) for var in outputs]).tolist()
+        self._cut_count = cut_offsets[-1]
+        self._then = [[None] * len(de_var.sets) for _ in e_var.sets]
+        for rule in rule_base.rules:
+            self._then[e_var.set_names.index(rule.e_set)][de_var.set_names.index(
+                rule.de_set)] = tuple(offset + var.set_names.index(name) for offset, var, name
+                                      in zip(cut_offsets, outputs, rule.then))
+        member_groups, t0, dt, poly = [], [], [], []
+        for row, (offset, var) in enumerate(zip(cut_offsets, outputs)):
             for sign, subset, start, stop, area, moment in _output_pieces(var):
                 member_groups.append([offset + k for k in subset])
                 t0.append(start)
@@ -144,10 +154,10 @@ class FuzzyTuner:
                 column[:, row] = np.multiply(sign, area)
                 column[:, len(outputs) + row] = np.multiply(sign, moment)
                 poly.append(column)
-        self._cut_order, self._cut_starts = _groups(cut_groups)
         self._member_order, self._member_starts = _groups(member_groups)
         self._t0, self._dt = np.array(t0), np.array(dt)
-        self._poly = np.concatenate(poly)
+        # Rows ordered [s of every piece, s^2 of every piece, s^3 of every piece].
+        self._poly = np.stack(poly, axis=1).reshape(3 * len(poly), -1)
         self._fallback = list(rule_base.fallback)
 
     @classmethod
@@ -167,18 +177,25 @@ class FuzzyTuner:
             NaN or Inf; callers such as the ROS node catch ValueError and skip the update.
         :raises TypeError: if an input is not a number.
         """
-        mu = []
-        for x, (lo, hi, edges) in zip(as_array((e, de), (2,), '(e, de)').tolist(),
-                                      self._inputs):
-            x = min(max(x, lo), hi)
-            mu += [max(0.0, min(1.0, (x - a) * k_rise, (d - x) * k_fall))
-                   for a, k_rise, d, k_fall in edges]
-        mu = np.array(mu + [0.0])
-        firing = np.minimum(mu[self._rule_e], mu[self._rule_de])
-        cuts = np.maximum.reduceat(firing[self._cut_order], self._cut_starts)
-        c_t = np.minimum.reduceat(cuts[self._member_order], self._member_starts)
+        e, de = as_array((e, de), (2,), '(e, de)').tolist()
+        return self._infer(e, de)
+
+    def _infer(self, e, de):
+        """Return :meth:`weights` for finite floats ``e``, ``de``."""
+        cuts = [0.0] * self._cut_count
+        de_active = _active_sets(de, *self._inputs[1])
+        for i, mu_e in _active_sets(e, *self._inputs[0]):
+            then = self._then[i]
+            for j, mu_de in de_active:
+                if then[j] is not None:
+                    firing = min(mu_e, mu_de)
+                    for k in then[j]:
+                        if firing > cuts[k]:
+                            cuts[k] = firing
+        c_t = np.minimum.reduceat(np.array(cuts)[self._member_order], self._member_starts)
         s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
-        sums = ((s[:, None] ** POWERS).ravel() @ self._poly).tolist()
+        s2 = s * s
+        sums = np.concatenate((s, s2, s2 * s)).dot(self._poly).tolist()
         area, moment = sums[:len(sums) // 2], sums[len(sums) // 2:]
         # Every s is exactly 0 when no rule fires, so the areas are exactly 0.
         if min(area) <= 0.0:
@@ -194,17 +211,24 @@ class FuzzyTuner:
         ``joint2``: that joint. Both joints must be finite, so a NaN in the unused joint
         still raises ``NonFiniteError``.
         """
-        e_vec = as_array(e_vec, (2,), 'e_vec')
-        de_vec = as_array(de_vec, (2,), 'de_vec')
+        e_vec = as_array(e_vec, (2,), 'e_vec').tolist()
+        de_vec = as_array(de_vec, (2,), 'de_vec').tolist()
         if self.selection == 'max_abs':
             joint = int(abs(e_vec[1]) > abs(e_vec[0]))
         else:
             joint = int(self.selection == 'joint2')
-        return float(e_vec[joint]), float(de_vec[joint])
+        return e_vec[joint], de_vec[joint]
 
     def weights_for_joints(self, e_vec, de_vec):
         """Return :meth:`weights` for the joint picked by :meth:`select_joint`."""
-        return self.weights(*self.select_joint(e_vec, de_vec))
+        return self._infer(*self.select_joint(e_vec, de_vec))
+
+
+def _active_sets(x, lo, hi, breaks, pieces):
+    """Return ``[(index, mu), ...]`` of the sets active at ``x`` clipped to the range."""
+    x = min(max(x, lo), hi)
+    return [(index, base + (x - anchor) * slope)
+            for index, base, anchor, slope in pieces[bisect_right(breaks, x)]]
 
 
 def _groups(groups):

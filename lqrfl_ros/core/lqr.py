@@ -5,6 +5,9 @@ The gain comes from python-control's ``lqr``; this module adds the checks that t
 design into a clear error instead of a silent NaN gain.
 """
 
+import functools
+import math
+
 import control
 from lqrfl_ros.core.validation import as_array, as_scalar
 import numpy as np
@@ -20,22 +23,28 @@ class LqrDesignError(ValueError):
     """The LQR problem is ill-posed: bad weights, or (A, B) not stabilizable."""
 
 
-def weight_matrices(q_diag, r):
+def check_weights(q_diag, r):
     """
-    Return ``(Q, R) = (diag(q_diag), r I2)``, the paper's weight structure (NOTES.md).
+    Return ``(q_diag, r)`` as a new float array of 4 values and a float, the paper's weights.
 
     :raises LqrDesignError: unless every ``q_i >= 0`` and ``r > 0``, all finite.
     """
     try:
-        q_diag = as_array(q_diag, (4,), 'q_diag')
+        q_diag = as_array(q_diag, (4,), 'q_diag').copy()
         r = as_scalar(r, 'r')
     except (TypeError, ValueError) as exc:
         raise LqrDesignError(str(exc)) from exc
-    if q_diag.min() < 0.0:
+    if min(q_diag.tolist()) < 0.0:
         raise LqrDesignError(f'Q must be positive semidefinite: q_diag {q_diag.tolist()} has a '
                              'negative entry')
     if r <= 0.0:
         raise LqrDesignError(f'R must be positive definite: r = {r} must be > 0')
+    return q_diag, r
+
+
+def weight_matrices(q_diag, r):
+    """Return ``(Q, R) = (diag(q_diag), r I2)`` (NOTES.md), checked by :func:`check_weights`."""
+    q_diag, r = check_weights(q_diag, r)
     return np.diag(q_diag), r * _EYE2
 
 
@@ -119,6 +128,7 @@ def closed_loop_poles(a, b, k):
     return np.linalg.eigvals(np.asarray(a) - np.asarray(b) @ np.asarray(k))
 
 
+@functools.lru_cache(maxsize=None)
 def lyapunov_operator_basis(n):
     """
     Return ``E`` (n^4 x n^2) with ``(E vec(A)).reshape(n^2, n^2) vec(P) = vec(A^T P + P A)``.
@@ -133,30 +143,41 @@ def lyapunov_operator_basis(n):
             for k in range(n):
                 basis[i, j, k, j, k, i] += 1.0
                 basis[i, j, i, k, k, j] += 1.0
-    return basis.reshape(n ** 4, n ** 2)
+    basis = basis.reshape(n ** 4, n ** 2)
+    basis.flags.writeable = False  # shared by every caller through the cache
+    return basis
 
 
 class WarmRiccati:
     """
-    Continuous Riccati solutions for a fixed ``(A, B)`` and changing ``(Q, R)``, warm-started.
+    Continuous Riccati solutions for a fixed ``(A, B)`` and changing weights, warm-started.
 
+    The weights have the paper's structure, ``Q = diag(q_diag)`` and ``R = r I``.
     Newton-Kleinman: from a stabilizing gain ``K_i``, solve the Lyapunov equation
-    ``(A - B K_i)^T P + P (A - B K_i) + Q + K_i^T R K_i = 0`` and set
-    ``K_{i+1} = R^-1 B^T P``. Started from the previous solution, whose gain stabilizes the
+    ``(A - B K_i)^T P + P (A - B K_i) + Q + r K_i^T K_i = 0`` and set
+    ``K_{i+1} = B^T P / r``. Started from the previous solution, whose gain stabilizes the
     same ``(A, B)``, it converges quadratically, so a small weight change costs one or two
     4x4 Lyapunov solves (done as one 16x16 linear solve) instead of a full Schur-based CARE.
     A step below ``step_tol`` (relative) leaves an error of order ``step_tol^2``.
     """
 
-    def __init__(self, a, b, q, r, step_tol=1e-4, max_iter=30):
-        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        self.gain, self.p = lqr_gain(self.a, self.b, q, r)
+    def __init__(self, a, b, q_diag, r, step_tol=1e-4, max_iter=30):
         self.step_tol, self.max_iter = step_tol, max_iter
-        n = self.a.shape[0]
-        self._n = n
-        self._basis = lyapunov_operator_basis(n)
+        self._set_model(a, b)
+        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r))
         self.iterations = 0
         self._verify = False
+
+    def _set_model(self, a, b):
+        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        n = self.a.shape[0]
+        basis = lyapunov_operator_basis(n)
+        # The Lyapunov operator of A - B K is affine in K, because vec(B K) = (B kron I) vec(K):
+        # building it for a new gain is one matrix-vector product.
+        self._operator_a = (basis @ self.a.reshape(-1)).reshape(n * n, n * n)
+        self._operator_bk = basis @ np.kron(self.b, np.eye(n))
+        self._bt = self.b.T.copy()
+        self._q_entries = np.arange(n) * (n + 1)
 
     def retarget(self, a, b):
         """
@@ -165,49 +186,59 @@ class WarmRiccati:
         The old gain need not stabilize the new model, so the next solve checks the
         closed loop and falls back to a full design if the warm start went astray.
         """
-        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        self._set_model(a, b)
         self._verify = True
 
-    def _lyapunov(self, ac, w):
-        """Solve ``Ac^T P + P Ac + W = 0`` for ``P``."""
-        n2 = self._n * self._n
-        operator = (self._basis @ ac.reshape(-1)).reshape(n2, n2)
-        # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
-        _, _, p, info = dgesv(operator, -w.reshape(-1))
-        if info != 0:
-            return np.full((self._n, self._n), np.nan)
-        return p.reshape(self._n, self._n)
-
-    def _newton_kleinman(self, q, r):
+    def _newton_kleinman(self, q_diag, r):
         """Iterate from the current solution; on convergence store it and return True."""
-        r_inv_bt = dgesv(r, self.b.T)[2]
+        n = self.a.shape[0]
+        bt_over_r = self._bt * (1.0 / r)
         gain, p = self.gain, self.p
         for iteration in range(1, self.max_iter + 1):
-            ac = self.a - self.b @ gain
-            p_next = self._lyapunov(ac, q + gain.T @ r @ gain)
-            step = np.abs(p_next - p).max()
-            p, gain = p_next, r_inv_bt @ p_next
-            # NaN (a singular Lyapunov operator) fails this test too and ends in the fallback.
-            if step <= self.step_tol * np.abs(p).max():
-                if self._verify and closed_loop_poles(self.a, self.b, gain).real.max() >= 0.0:
-                    break
-                self.gain, self.p, self.iterations, self._verify = gain, p, iteration, False
-                return True
+            # ndarray.dot, not @: for arrays this small matmul's dispatch costs twice as much.
+            operator = self._operator_a - self._operator_bk.dot(gain.reshape(-1)).reshape(
+                n * n, n * n)
+            rhs = gain.T.dot(gain).reshape(-1) * -r
+            rhs[self._q_entries] -= q_diag
+            # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
+            _, _, p_next, info = dgesv(operator, rhs, overwrite_a=1, overwrite_b=1)
+            if info != 0:
+                return False
+            values = p_next.tolist()
+            # A sum is non-finite if any term is NaN or Inf; the max below would skip a NaN.
+            if not math.isfinite(sum(values)):
+                return False
+            # Max-norms over Python floats: cheaper than two numpy reductions at this size.
+            step = max(map(abs, (p_next - p.reshape(-1)).tolist()))
+            p = p_next.reshape(n, n)
+            gain = bt_over_r.dot(p)
+            if step <= self.step_tol * max(map(abs, values)):
+                return self._accept(gain, p, iteration)
         return False
 
-    def solve(self, q, r):
-        """
-        Return ``(K, P)`` for weights ``Q``, ``R``; the state moves to the new solution.
+    def _accept(self, gain, p, iterations):
+        """Store a converged iterate unless its gain overflowed or fails the stability check."""
+        if not math.isfinite(sum(gain.reshape(-1).tolist())):
+            return False
+        if self._verify and closed_loop_poles(self.a, self.b, gain).real.max() >= 0.0:
+            return False
+        self.gain, self.p, self.iterations, self._verify = gain, p, iterations, False
+        return True
 
-        Falls back to :func:`lqr_gain` (with its full checks and error messages) if the
-        iteration does not converge, e.g. for weights that leave a mode unobserved.
+    def solve(self, q_diag, r):
+        """
+        Return ``(K, P)`` for ``Q = diag(q_diag)``, ``R = r I``; the state moves there.
+
+        The weights must have passed :func:`check_weights`. Falls back to
+        :func:`lqr_gain` (with its full checks and error messages) if the iteration does
+        not converge, e.g. for weights that leave a mode unobserved.
         """
         # Extreme weights can make the iteration diverge to Inf/NaN; that is detected and
         # ends in the full design below, so numpy's overflow warnings are noise here.
         with np.errstate(over='ignore', invalid='ignore'):
-            if self._newton_kleinman(q, r):
+            if self._newton_kleinman(q_diag, r):
                 return self.gain, self.p
-        self.gain, self.p = lqr_gain(self.a, self.b, q, r)
+        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r))
         self._verify = False
         self.iterations = self.max_iter
         return self.gain, self.p

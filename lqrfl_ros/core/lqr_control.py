@@ -7,7 +7,7 @@ same torque from the same state.
 
 from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
-from lqrfl_ros.core.lqr import WarmRiccati, weight_matrices
+from lqrfl_ros.core.lqr import check_weights, WarmRiccati
 from lqrfl_ros.core.validation import as_array, as_positive, ShapeError
 import numpy as np
 
@@ -35,19 +35,15 @@ class LqrController:
         self._next_relinearize = -np.inf
         self.a, self.b = paper_model() if model == 'paper' else exact_model(
             self.params, [0.0, 0.0])
-        q, r_matrix = weight_matrices(q_diag, r)
-        self._riccati = WarmRiccati(self.a, self.b, q, r_matrix)
-        self._commit(q, r_matrix)
-
-    def _commit(self, q, r_matrix):
-        self.gain = self._riccati.gain
-        self.q_diag, self.r = q.diagonal().copy(), float(r_matrix[0, 0])
+        q_diag, r = check_weights(q_diag, r)
+        self._riccati = WarmRiccati(self.a, self.b, q_diag, r)
+        self.gain, self.q_diag, self.r = self._riccati.gain, q_diag, r
 
     def set_weights(self, q_diag, r):
         """Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``; raises LqrDesignError."""
-        q, r_matrix = weight_matrices(q_diag, r)
-        self._riccati.solve(q, r_matrix)
-        self._commit(q, r_matrix)
+        q_diag, r = check_weights(q_diag, r)
+        self.gain = self._riccati.solve(q_diag, r)[0]
+        self.q_diag, self.r = q_diag, r
         return self.gain
 
     def set_operating_point(self, q, dq, ddq):
@@ -55,9 +51,8 @@ class LqrController:
         a, b = exact_model(self.params, q, dq, ddq)
         previous = self._riccati.a, self._riccati.b
         self._riccati.retarget(a, b)
-        q_w, r_w = weight_matrices(self.q_diag, self.r)
         try:
-            self._riccati.solve(q_w, r_w)
+            self._riccati.solve(self.q_diag, self.r)
         except ValueError:
             self._riccati.retarget(*previous)
             raise
@@ -73,7 +68,7 @@ class LqrController:
         if self.model == 'exact' and t >= self._next_relinearize:
             self.set_operating_point(q_ref, dq_ref, ddq_ref)
             self._next_relinearize = t + self.relinearize_period
-        tau = -self.gain @ (x - x_ref)
+        tau = self.gain.dot(x_ref - x)
         if self.feedforward:
             tau = tau + inverse_dynamics(self.params, x_ref[:2], x_ref[2:], ddq_ref)
         return tau

@@ -52,6 +52,9 @@ def _all_finite(array):
 
 def as_scalar(value, name, finite=True):
     """Return ``value`` as a Python float, or raise like :func:`as_array`."""
+    # Python floats arrive on every control step; they skip the array round trip.
+    if type(value) is float and (math.isfinite(value) or not finite):
+        return value
     return float(as_array(value, (), name, finite))
 
 
