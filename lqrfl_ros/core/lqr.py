@@ -193,7 +193,7 @@ class WarmRiccati:
         """Iterate from the current solution; on convergence store it and return True."""
         n = self.a.shape[0]
         bt_over_r = self._bt * (1.0 / r)
-        gain, p = self.gain, self.p
+        gain, p_flat = self.gain, self.p.reshape(-1)
         for iteration in range(1, self.max_iter + 1):
             # ndarray.dot, not @: for arrays this small matmul's dispatch costs twice as much.
             operator = self._operator_a - self._operator_bk.dot(gain.reshape(-1)).reshape(
@@ -202,18 +202,15 @@ class WarmRiccati:
             rhs[self._q_entries] -= q_diag
             # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
             _, _, p_next, info = dgesv(operator, rhs, overwrite_a=1, overwrite_b=1)
-            if info != 0:
-                return False
             values = p_next.tolist()
             # A sum is non-finite if any term is NaN or Inf; the max below would skip a NaN.
-            if not math.isfinite(sum(values)):
+            if info != 0 or not math.isfinite(sum(values)):
                 return False
             # Max-norms over Python floats: cheaper than two numpy reductions at this size.
-            step = max(map(abs, (p_next - p.reshape(-1)).tolist()))
-            p = p_next.reshape(n, n)
-            gain = bt_over_r.dot(p)
+            step = max(map(abs, (p_next - p_flat).tolist()))
+            p_flat, gain = p_next, bt_over_r.dot(p_next.reshape(n, n))
             if step <= self.step_tol * max(map(abs, values)):
-                return self._accept(gain, p, iteration)
+                return self._accept(gain, p_next.reshape(n, n), iteration)
         return False
 
     def _accept(self, gain, p, iterations):
