@@ -72,7 +72,7 @@ def test_controller_torque_is_minus_k_times_error():
 
 
 def weight_sequence(count=200):
-    """A slow sweep of the paper's weights, like the supervisor's output at 1 kHz."""
+    """Return a slow sweep of the paper's weights, like the supervisor's output at 1 kHz."""
     s = np.linspace(0.0, 1.0, count)
     q_diags = np.column_stack([1.0 + 0.2 * s, 1.0 + 0.1 * s ** 2, 0.1 + 0.3 * s, 0.2 * s])
     return q_diags, 0.9 + 0.2 * np.sin(3.0 * s)
