@@ -24,6 +24,7 @@ from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros.probe import Probe, SuiteError
+from lqrfl_ros.ros.realtime import check_priority, realtime_priority
 from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, shutdown_nodes, spin_until
 import numpy as np
 import rclpy
@@ -34,6 +35,8 @@ NODES = {'plant_sim': PlantSim, 'ik_trajectory': IkTrajectory,
          'lqr_controller': LqrControllerNode, 'fuzzy_supervisor': FuzzySupervisor}
 CONTROLLERS = ('lqr', 'lqrfl')
 WILDCARD = '/**'
+# The nodes between a state going out and its torque coming back.
+CRITICAL_NODES = ('plant_sim', 'lqr_controller')
 PROCESS_STOP_TIMEOUT = 10.0
 
 
@@ -52,6 +55,12 @@ class SuiteConfig:
     model: str = 'paper'
     params_file: str = None
     processes: bool = False
+    # SCHED_FIFO priority of the state-to-torque path (0: normal scheduling); with
+    # processes=True it applies to the plant and controller processes only.
+    rt_priority: int = 0
+    # processes=True only: pin the plant and the controller to one CPU each (the first two
+    # this process may use).
+    pin_cpus: bool = False
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for plain LQR)."""
@@ -190,6 +199,29 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         ``/diagnostics`` only (benchmarks).
     """
     localhost_only()
+    check_priority(config.rt_priority)
+    if config.pin_cpus and not (config.processes and len(os.sched_getaffinity(0)) >= 2):
+        raise ValueError('pinning the plant and the controller to CPUs of their own needs '
+                         'processes=True (--processes) and at least two CPUs')
+    # In one process the whole suite is on the critical path.
+    with realtime_priority(0 if config.processes else config.rt_priority) as problem:
+        if problem:
+            print(f'warning: {problem}', file=sys.stderr)
+        return _run_suite(config, duration, recorder_path, on_spin, record)
+
+
+def _node_command(name, config, ros_args):
+    options = []
+    if name in CRITICAL_NODES:
+        if config.rt_priority:
+            options += ['--rt-priority', str(config.rt_priority)]
+        if config.pin_cpus:
+            cpus = sorted(os.sched_getaffinity(0))
+            options += ['--cpus', str(cpus[CRITICAL_NODES.index(name)])]
+    return [sys.executable, '-m', NODES[name].__module__, *options, *ros_args]
+
+
+def _run_suite(config, duration, recorder_path, on_spin, record):
     parameters = suite_parameters(config, record)
     workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
     params_path = write_params_file(parameters, Path(workdir.name) / 'params.yaml')
@@ -204,8 +236,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
             from lqrfl_ros.ros.recorder import McapRecorder
             nodes.append(McapRecorder(recorder_path))
         if config.processes:
-            children = [subprocess.Popen([sys.executable, '-m', NODES[name].__module__,
-                                          *ros_args]) for name in parameters]
+            children = [subprocess.Popen(_node_command(name, config, ros_args))
+                        for name in parameters]
         else:
             nodes.extend(NODES[name](cli_args=ros_args) for name in parameters)
         executor = make_executor()

@@ -5,20 +5,30 @@ import time
 from lqrfl_ros.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.ros.realtime import realtime_priority
 
 
-def realtime_loop(rate, processes, seconds):
+def realtime_loop(rate, processes, seconds, rt_priority=0):
     """
     Return the plant's loop timing for the LQR-FL suite in realtime at ``rate``.
 
     The circle keeps every node busy (moving reference, changing weights). The figures are
-    the plant's own, over its last 2000 states, reported on ``/diagnostics``.
+    the plant's own, over its last 2000 states, reported on ``/diagnostics``. With
+    ``rt_priority`` the critical path runs under SCHED_FIFO, and with ``processes`` the
+    plant and the controller are also pinned to one CPU each.
     """
     config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl', mode='realtime',
                          rates=Rates(physics=rate, control=rate, supervisor=100.0),
-                         processes=processes)
+                         processes=processes, rt_priority=rt_priority,
+                         pin_cpus=bool(rt_priority) and processes)
     probe = run_suite(config, duration=seconds, record=False)
     return probe.plant_loop_timing()
+
+
+def fifo_permitted(priority):
+    """Return True if this process may run under SCHED_FIFO ``priority``."""
+    with realtime_priority(priority) as problem:
+        return problem is None
 
 
 def lockstep_wall(record, duration=None):

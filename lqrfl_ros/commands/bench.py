@@ -30,16 +30,27 @@ def register(subparsers):
                         help='plant seconds per realtime ROS measurement (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
+    parser.add_argument('--rt-priority', type=int, default=50, metavar='N',
+                        help='SCHED_FIFO priority of the realtime loop measurements, used '
+                             'when permitted (default: %(default)s, as ros2_control; 0: '
+                             'normal scheduling only)')
     parser.set_defaults(run=run)
 
 
-def _loop_row(name, measured, baseline):
-    def cell(stats):
-        p50, p99 = stats['latency_p50_ms'], stats['latency_p99_ms']
-        if p50 is None:
-            return f'{stats["served_pct"]:.2f} % served, no answers'
-        return f'{stats["served_pct"]:.2f} % served, p50 {p50:.3f} ms, p99 {p99:.3f} ms'
-    return name, cell(measured), cell(baseline)
+def _loop_cell(stats):
+    p50, p99 = stats['latency_p50_ms'], stats['latency_p99_ms']
+    if p50 is None:
+        return f'{stats["served_pct"]:.2f} % served, no answers'
+    return f'{stats["served_pct"]:.2f} % served, p50 {p50:.3f} ms, p99 {p99:.3f} ms'
+
+
+def _loop_row(name, measured, normal, baseline):
+    how = 'normal scheduling'
+    if measured['rt_priority']:
+        how = f'SCHED_FIFO {measured["rt_priority"]}' + (
+            ', plant and controller pinned' if measured['pinned_cpus'] else '')
+        how += f'; normal scheduling: {_loop_cell(normal)}'
+    return name, f'{_loop_cell(measured)} ({how})', f'bare rclpy: {_loop_cell(baseline)}'
 
 
 def run(args):
@@ -80,15 +91,25 @@ def run(args):
 
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure
-        from lqrfl_ros.bench.ros_loop import lockstep_wall, realtime_loop
+        from lqrfl_ros.bench.ros_loop import fifo_permitted, lockstep_wall, realtime_loop
+        # The figures under the issue's keys come from the deployment one would choose: the
+        # critical path under SCHED_FIFO (and pinned, with processes) when the machine
+        # allows it. Normal scheduling is measured too and reported beside it.
+        priority = args.rt_priority if fifo_permitted(args.rt_priority) else 0
         for key, rate, processes in (('ros_inprocess_1khz', 1000.0, False),
                                      ('ros_processes_500hz', 500.0, True),
                                      ('ros_processes_1khz', 1000.0, True)):
             print(f'{key}...', flush=True)
-            figures[key] = realtime_loop(rate, processes, args.seconds)
+            normal = realtime_loop(rate, processes, args.seconds)
+            details[f'{key}_normal_priority'] = normal
+            if priority:
+                figures[key] = {**realtime_loop(rate, processes, args.seconds, priority),
+                                'rt_priority': priority, 'pinned_cpus': processes}
+            else:
+                figures[key] = {**normal, 'rt_priority': 0, 'pinned_cpus': False}
             baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)
             details[f'{key}_bare_rclpy'] = baseline
-            rows.append(_loop_row(key, figures[key], baseline))
+            rows.append(_loop_row(key, figures[key], normal, baseline))
         print('lockstep...', flush=True)
         lockstep = lockstep_wall(record=False)
         recorded = lockstep_wall(record=True)

@@ -28,6 +28,14 @@ def add_suite_arguments(parser):
                              'of config/params.yaml')
     parser.add_argument('--processes', action='store_true',
                         help='run every node in its own OS process (as on several machines)')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority 1..99 for the state-to-torque path: the '
+                             'whole suite, or with --processes the plant and controller '
+                             'processes (needs CAP_SYS_NICE or ulimit -r; default: normal '
+                             'scheduling)')
+    parser.add_argument('--pin-cpus', action='store_true',
+                        help='with --processes: pin the plant and the controller to one CPU '
+                             'each')
 
 
 def register(subparsers):
@@ -55,7 +63,8 @@ def suite_config(args, controller):
     return SuiteConfig(
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args),
-        model=args.model, params_file=args.params_file, processes=args.processes)
+        model=args.model, params_file=args.params_file, processes=args.processes,
+        rt_priority=args.rt_priority, pin_cpus=args.pin_cpus)
 
 
 def scenario_metrics(scenario, results):

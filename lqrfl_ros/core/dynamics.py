@@ -145,7 +145,7 @@ def torque_limit(tau_max):
     """Return ``tau_max`` (a scalar or one per joint) as a checked array, or None for none."""
     if tau_max is None:
         return None
-    limit = as_array(np.broadcast_to(tau_max, (2,)), (2,), 'tau_max')
+    limit = as_array([tau_max, tau_max] if np.ndim(tau_max) == 0 else tau_max, (2,), 'tau_max')
     if np.any(limit <= 0.0):
         raise ValueError(f'tau_max must be > 0, got {limit.tolist()}')
     return limit
@@ -155,7 +155,7 @@ def saturate(tau, tau_max):
     """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
     tau = as_array(tau, (2,), 'tau')
     limit = torque_limit(tau_max)
-    return tau if limit is None else np.clip(tau, -limit, limit)
+    return tau if limit is None else np.minimum(np.maximum(tau, -limit), limit)
 
 
 def make_stepper(params, dt):

@@ -11,6 +11,9 @@ clock) the controller commands zero torque, and when states return it ramps the 
 in over ``resume_ramp`` so the arm gets no torque step.
 """
 
+import math
+import time
+
 from lqrfl_ros.core.linear_models import check_model_name, MODELS
 from lqrfl_ros.core.lqr import LqrDesignError
 from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
@@ -88,6 +91,8 @@ class LqrControllerNode(Node):
                                  STREAM_QOS)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
+        # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
+        # reads, without the microseconds a Clock.now() costs at 1 kHz.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_state_time = None
         self._last_stamp = None
@@ -130,7 +135,7 @@ class LqrControllerNode(Node):
             self.health.refuse('weights', str(exc))
             return
         self._weights_received += 1
-        self._last_weights_time = self._steady.now()
+        self._last_weights_time = time.monotonic_ns()
         if self._supervisor_lost:
             self._supervisor_lost = False
             if self._stale:
@@ -169,7 +174,7 @@ class LqrControllerNode(Node):
             return
         self._last_stamp = stamp
         self._state = (stamp, np.concatenate([q, dq]))
-        self._last_state_time = self._steady.now()
+        self._last_state_time = time.monotonic_ns()
         if self._stale:
             self._stale = False
             self._resumed_at = self._last_state_time
@@ -208,7 +213,7 @@ class LqrControllerNode(Node):
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
             problem, tau = f'gain redesign failed: {exc}', np.zeros(2)
-        if not np.all(np.isfinite(tau)):
+        if not all(map(math.isfinite, tau.tolist())):
             problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
         tau = tau * self._ramp()
         self._torque_pub.publish(torque_command(tau))
@@ -222,7 +227,7 @@ class LqrControllerNode(Node):
     def _ramp(self):
         if self._resumed_at is None:
             return 1.0
-        elapsed = (self._steady.now() - self._resumed_at).nanoseconds * 1e-9
+        elapsed = (time.monotonic_ns() - self._resumed_at) * 1e-9
         ramp = self._config['resume_ramp']
         if elapsed >= ramp:
             self._resumed_at = None
@@ -234,9 +239,9 @@ class LqrControllerNode(Node):
     def _watchdog(self):
         if self._lockstep:
             return  # in lockstep the loop waits for every node by design
-        now = self._steady.now()
+        now = time.monotonic_ns()
         if self._last_weights_time is not None and not self._supervisor_lost:
-            silent = (now - self._last_weights_time).nanoseconds * 1e-9
+            silent = (now - self._last_weights_time) * 1e-9
             if silent > self._config['weights_timeout']:
                 self._supervisor_lost = True
                 self.health.count('supervisor_lost_events')
@@ -245,7 +250,7 @@ class LqrControllerNode(Node):
                                          f'r={self._controller.r}')
         if self._last_state_time is None or self._stale:
             return
-        age = (now - self._last_state_time).nanoseconds * 1e-9
+        age = (now - self._last_state_time) * 1e-9
         if age > self._config['state_timeout']:
             self._stale = True
             # Order stamps afresh: one state stamped in the future must not lock the real

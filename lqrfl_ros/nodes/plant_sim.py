@@ -9,6 +9,8 @@ In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advance
 publish period only when the controller has answered the previous state.
 """
 
+import time
+
 from lqrfl_ros.core.dynamics import make_stepper, saturate, torque_limit
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
@@ -74,6 +76,8 @@ class PlantSim(Node):
         self._measured = None
         self._tau = np.zeros(2)
         self._steps = 0
+        # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
+        # reads, without the microseconds a Clock.now() costs at 1 kHz.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_command = None
         self.timing = LoopTiming()
@@ -133,8 +137,8 @@ class PlantSim(Node):
             self.health.refuse('torque_command', str(exc))
             return
         self._tau = saturate(tau, self._config['tau_max'])
-        self._last_command = self._steady.now()
-        self.timing.command_received(self._last_command.nanoseconds)
+        self._last_command = time.monotonic_ns()
+        self.timing.command_received(self._last_command)
         if self._config['mode'] == 'lockstep' and not self._answered:
             self._answered = True
             self._advance()
@@ -150,7 +154,7 @@ class PlantSim(Node):
 
     def _tick(self):
         if self._last_command is not None:
-            age = (self._steady.now() - self._last_command).nanoseconds * 1e-9
+            age = (time.monotonic_ns() - self._last_command) * 1e-9
             if age > self._config['command_timeout'] and np.any(self._tau != 0.0):
                 self._tau = np.zeros(2)
                 self.health.report(WARN, f'no torque command for {age:.3f} s: applying zero')
@@ -187,7 +191,7 @@ class PlantSim(Node):
         else:
             stamp = self.get_clock().now().to_msg()
         self._state_pub.publish(joint_state(stamp, measured[:2], measured[2:], self._tau))
-        self.timing.state_sent(self._steady.now().nanoseconds)
+        self.timing.state_sent(time.monotonic_ns())
 
     def _health_values(self):
         stats = self.timing.stats()

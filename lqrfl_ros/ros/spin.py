@@ -7,14 +7,19 @@ wheels; so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM the
 which also lets the controller publish a zero torque before the context goes down.
 """
 
+import argparse
+from pathlib import Path
 import signal
 import sys
 import threading
 
 from lqrfl_ros.ros.parameters import StartupError
+from lqrfl_ros.ros.realtime import (
+    check_priority, parse_cpus, PriorityError, set_cpu_affinity, set_realtime_priority)
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 SPIN_TIMEOUT = 0.05
 
@@ -59,13 +64,46 @@ def shutdown_nodes(nodes):
         node.destroy_node()
 
 
+def node_arguments(argv):
+    """
+    Parse a node's own options (those outside ``--ros-args ... --``) from ``argv``.
+
+    ``--rt-priority N`` runs the process under SCHED_FIFO priority N and ``--cpus 0,1``
+    pins it to those CPUs (see ``realtime``).
+    """
+    parser = argparse.ArgumentParser(prog=Path(argv[0]).name if argv else None,
+                                     description='A lqrfl_ros node; ROS arguments go after '
+                                                 '--ros-args.')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority 1..99 for this process (default: normal '
+                             'scheduling)')
+    parser.add_argument('--cpus', type=parse_cpus, default=set(), metavar='LIST',
+                        help='pin this process to these CPU ids, e.g. 1 or 0,2 (default: any)')
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        check_priority(args.rt_priority)
+    except PriorityError as exc:
+        parser.error(str(exc))
+    return args
+
+
 def node_main(node_class, argv=None):
     """Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line."""
+    argv = argv if argv is not None else sys.argv
     try:
-        rclpy.init(args=argv if argv is not None else sys.argv,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        options = node_arguments(argv)
     except RuntimeError as exc:
-        # rcl refused the command line, e.g. a params file that is not valid YAML (RCLError).
+        # rcl refused the ROS arguments, e.g. a params file that is not valid YAML.
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+    # Before rclpy.init, so that the middleware's threads inherit policy and affinity.
+    for problem in (set_realtime_priority(options.rt_priority),
+                    set_cpu_affinity(options.cpus)):
+        if problem:
+            print(f'warning: {problem}', file=sys.stderr)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
     stop = install_stop_handlers()
