@@ -252,7 +252,7 @@ def _disturbance_metrics(scenario, result, twin):
 
 
 def _thinned(result):
-    """Return ``result`` with at most about :data:`PLOT_SAMPLES` samples and no gains."""
+    """Return ``result`` with at most about :data:`PLOT_SAMPLES` samples."""
     every = max(1, len(result.t) // PLOT_SAMPLES)
     return SimResult(result.t[::every], result.x[::every], result.x_ref[::every],
                      result.tau[::every], result.q_diag[::every], result.r[::every])

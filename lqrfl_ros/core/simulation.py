@@ -6,7 +6,7 @@ physics (RK4 steps) >= control (torque updates, zero-order hold) >= supervisor (
 updates). The ROS node suite runs the same pieces, one per node.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from lqrfl_ros.core.dynamics import ArmParams, make_stepper, saturate, torque_limit
 from lqrfl_ros.core.validation import as_array, as_positive
@@ -56,7 +56,6 @@ class SimResult:
     tau: np.ndarray
     q_diag: np.ndarray
     r: np.ndarray
-    gains: list = field(default_factory=list)
 
     @property
     def q(self):
@@ -101,7 +100,6 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     t_log = np.arange(n_steps) / rates.control
     x_log, x_ref_log = np.empty((n_steps, 4)), np.empty((n_steps, 4))
     tau_log, q_log, r_log = np.empty((n_steps, 2)), np.empty((n_steps, 4)), np.empty(n_steps)
-    gains = []
     logs_weights = hasattr(controller, 'q_diag')
     if not logs_weights:
         q_log[:], r_log[:] = np.nan, np.nan
@@ -115,9 +113,6 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
         if limit is not None:
             tau = saturate(tau, limit)
-        gain = getattr(controller, 'gain', None)
-        if gain is not None and (not gains or gains[-1][1] is not gain):
-            gains.append((t, gain))
         x_log[k], tau_log[k] = x, tau
         x_ref_log[k, :2], x_ref_log[k, 2:] = q_ref, dq_ref
         if logs_weights:
@@ -127,7 +122,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         for _ in range(per_control):
             state = step(state, applied)
         x = np.array(state)
-    return SimResult(t_log, x_log, x_ref_log, tau_log, q_log, r_log, gains)
+    return SimResult(t_log, x_log, x_ref_log, tau_log, q_log, r_log)
 
 
 def simulate_scenario(scenario, controller, tuner=None, model_params=None, rates=Rates(),
