@@ -14,7 +14,7 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
 
     The circle keeps every node busy (moving reference, changing weights). The figures are
     the plant's own, over its last 2000 states, reported on ``/diagnostics``. With
-    ``rt_priority`` the critical path runs under SCHED_FIFO, and with ``processes`` the
+    ``rt_priority`` the critical path runs under SCHED_FIFO; with ``processes`` too, the
     plant and the controller are also pinned to one CPU each.
     """
     config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl', mode='realtime',

@@ -31,9 +31,10 @@ def register(subparsers):
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
     parser.add_argument('--rt-priority', type=int, default=50, metavar='N',
-                        help='SCHED_FIFO priority of the realtime loop measurements, used '
-                             'when permitted (default: %(default)s, as ros2_control; 0: '
-                             'normal scheduling only)')
+                        help='SCHED_FIFO priority of the plant and controller processes in '
+                             'the one-process-per-node measurements, used when permitted '
+                             '(default: %(default)s, as ros2_control; 0: normal scheduling '
+                             'only)')
     parser.set_defaults(run=run)
 
 
@@ -92,19 +93,20 @@ def run(args):
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure
         from lqrfl_ros.bench.ros_loop import fifo_permitted, lockstep_wall, realtime_loop
-        # The figures under the keys come from the deployment one would choose: the
-        # critical path under SCHED_FIFO (and pinned, with processes) when the machine
-        # allows it. Normal scheduling is measured too and reported beside it.
+        # With one process per node the figures under the keys come from the
+        # deployment one would choose: the plant and the controller under SCHED_FIFO and
+        # pinned, when the machine allows it; normal scheduling is measured beside it. In
+        # one process there is no other process of the suite to preempt.
         priority = args.rt_priority if fifo_permitted(args.rt_priority) else 0
         for key, rate, processes in (('ros_inprocess_1khz', 1000.0, False),
                                      ('ros_processes_500hz', 500.0, True),
                                      ('ros_processes_1khz', 1000.0, True)):
             print(f'{key}...', flush=True)
             normal = realtime_loop(rate, processes, args.seconds)
-            details[f'{key}_normal_priority'] = normal
-            if priority:
+            if priority and processes:
+                details[f'{key}_normal_priority'] = normal
                 figures[key] = {**realtime_loop(rate, processes, args.seconds, priority),
-                                'rt_priority': priority, 'pinned_cpus': processes}
+                                'rt_priority': priority, 'pinned_cpus': True}
             else:
                 figures[key] = {**normal, 'rt_priority': 0, 'pinned_cpus': False}
             baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)

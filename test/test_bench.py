@@ -1,0 +1,48 @@
+"""``lqrfl bench`` runs and reports what it measured; no timing is asserted (a loaded CI)."""
+
+import json
+
+from lqrfl_ros.bench.offline import offline_speed
+from lqrfl_ros.cli import main
+from lqrfl_ros.commands.bench import _loop_row, TARGETS
+import pytest
+
+
+def test_offline_fast_and_reference_loops_agree():
+    offline = offline_speed(reference_horizon=0.02)
+    # solve_ivp at rtol 1e-9 against RK4 at 1 ms, same supervisor and gains to ~1e-8.
+    assert offline['agreement_rad'] < 1e-6
+    assert len(offline['result'].t) == 10001
+    assert offline['wall_s'] > 0.0 and offline['reference_ms_per_step'] > 0.0
+
+
+@pytest.mark.slow
+def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
+    path = tmp_path / 'bench.json'
+    assert main(['bench', '--skip-ros', '--json', str(path)]) == 0
+    figures = json.loads(path.read_text())
+    for key in ('fuzzy_speedup', 'gain_update_ms_median', 'offline_realtime_factor',
+                'offline_speedup_vs_reference'):
+        assert figures[key] > 0.0, key
+    assert figures['details']['fuzzy']['max_abs_difference'] < 1e-6
+    assert figures['details']['gain']['max_relative_error'] < 1e-6
+    assert 'cores' in figures['machine']
+    table = capsys.readouterr().out
+    for key in ('fuzzy_speedup', 'offline_realtime_factor'):
+        assert f'| {key} |' in table and TARGETS[key] in table
+
+
+def test_loop_rows_name_the_scheduling_and_the_baseline():
+    stats = {'served_pct': 99.7, 'latency_p50_ms': 0.4, 'latency_p99_ms': 0.8}
+    normal = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}
+    name, measured, baseline = _loop_row(
+        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True}, normal, stats)
+    assert name == 'ros_processes_1khz'
+    assert measured.startswith('99.70 % served, p50 0.400 ms, p99 0.800 ms (SCHED_FIFO 50, '
+                               'plant and controller pinned; normal scheduling: 97.00 %')
+    assert baseline.startswith('bare rclpy: 99.70 % served')
+    _, measured, _ = _loop_row('ros_inprocess_1khz',
+                               {**normal, 'rt_priority': 0, 'pinned_cpus': False}, normal,
+                               {'served_pct': 0.0, 'latency_p50_ms': None,
+                                'latency_p99_ms': None})
+    assert measured.endswith('(normal scheduling)')
