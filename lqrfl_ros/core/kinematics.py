@@ -115,14 +115,22 @@ def _regular_jacobian(params, q):
     return jacobian(params, q)
 
 
+def _solve_jacobian(params, q, v):
+    """Return ``J(q)^-1 v`` by the 2x2 inverse, or raise SingularityError near a singularity."""
+    (a, b), (c, d) = _regular_jacobian(params, q).tolist()
+    v1, v2 = v.tolist()
+    # det J = -l1 l2 sin(q2), nonzero once _regular_jacobian has accepted q.
+    det = a * d - b * c
+    return np.array([(d * v1 - b * v2) / det, (a * v2 - c * v1) / det])
+
+
 def joint_velocity(params, q, dp):
     """
     Return the joint rates ``dq = J^-1 dp`` that move the end effector at ``dp`` (m/s).
 
     :raises SingularityError: if ``q`` is within :data:`SINGULARITY_TOL` of a singularity.
     """
-    dp = as_array(dp, (2,), 'dp')
-    return np.linalg.solve(_regular_jacobian(params, q), dp)
+    return _solve_jacobian(params, q, as_array(dp, (2,), 'dp'))
 
 
 def joint_acceleration(params, q, dq, ddp):
@@ -133,5 +141,4 @@ def joint_acceleration(params, q, dq, ddp):
     """
     ddp = as_array(ddp, (2,), 'ddp')
     dq = as_array(dq, (2,), 'dq')
-    return np.linalg.solve(_regular_jacobian(params, q),
-                           ddp - jacobian_dot(params, q, dq) @ dq)
+    return _solve_jacobian(params, q, ddp - jacobian_dot(params, q, dq) @ dq)
