@@ -4,7 +4,7 @@ import json
 
 from lqrfl_ros.bench.offline import offline_speed
 from lqrfl_ros.cli import main
-from lqrfl_ros.commands.bench import _loop_row, TARGETS
+from lqrfl_ros.commands.bench import _loop_row, median_run, TARGETS
 import pytest
 
 
@@ -36,13 +36,23 @@ def test_loop_rows_name_the_scheduling_and_the_baseline():
     stats = {'served_pct': 99.7, 'latency_p50_ms': 0.4, 'latency_p99_ms': 0.8}
     normal = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}
     name, measured, baseline = _loop_row(
-        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True}, normal, stats)
+        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True, 'runs': 3},
+        normal, stats)
     assert name == 'ros_processes_1khz'
-    assert measured.startswith('99.70 % served, p50 0.400 ms, p99 0.800 ms (SCHED_FIFO 50, '
-                               'plant and controller pinned; normal scheduling: 97.00 %')
+    assert measured.startswith('99.70 % served, p50 0.400 ms, p99 0.800 ms (median of 3 runs, '
+                               'SCHED_FIFO 50, plant and controller pinned; normal '
+                               'scheduling: 97.00 %')
     assert baseline.startswith('bare rclpy: 99.70 % served')
     _, measured, _ = _loop_row('ros_inprocess_1khz',
-                               {**normal, 'rt_priority': 0, 'pinned_cpus': False}, normal,
+                               {**normal, 'rt_priority': 0, 'pinned_cpus': False, 'runs': 1},
+                               normal,
                                {'served_pct': 0.0, 'latency_p50_ms': None,
                                 'latency_p99_ms': None})
-    assert measured.endswith('(normal scheduling)')
+    assert measured.endswith('(one run, normal scheduling)')
+
+
+def test_median_run_is_the_middle_served_share():
+    runs = [{'served_pct': value} for value in (99.6, 93.5, 99.8)]
+    assert median_run(runs)['served_pct'] == 99.6
+    assert median_run(runs[:2])['served_pct'] == 93.5
+    assert median_run(runs[:1])['served_pct'] == 99.6

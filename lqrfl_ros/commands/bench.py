@@ -30,12 +30,21 @@ def register(subparsers):
                         help='plant seconds per realtime ROS measurement (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
+    parser.add_argument('--repeats', type=int, default=3, metavar='N',
+                        help='runs of each realtime ROS measurement; the median run is '
+                             'reported, every run is in the JSON details (default: '
+                             '%(default)s)')
     parser.add_argument('--rt-priority', type=int, default=50, metavar='N',
                         help='SCHED_FIFO priority of the plant and controller processes in '
                              'the one-process-per-node measurements, used when permitted '
                              '(default: %(default)s, as ros2_control; 0: normal scheduling '
                              'only)')
     parser.set_defaults(run=run)
+
+
+def median_run(runs):
+    """Return the run with the median served share (the lower middle of an even count)."""
+    return sorted(runs, key=lambda run: run['served_pct'])[(len(runs) - 1) // 2]
 
 
 def _loop_cell(stats):
@@ -46,9 +55,10 @@ def _loop_cell(stats):
 
 
 def _loop_row(name, measured, normal, baseline):
-    how = 'normal scheduling'
+    runs = f'median of {measured["runs"]} runs' if measured['runs'] > 1 else 'one run'
+    how = f'{runs}, normal scheduling'
     if measured['rt_priority']:
-        how = f'SCHED_FIFO {measured["rt_priority"]}' + (
+        how = f'{runs}, SCHED_FIFO {measured["rt_priority"]}' + (
             ', plant and controller pinned' if measured['pinned_cpus'] else '')
         how += f'; normal scheduling: {_loop_cell(normal)}'
     return name, f'{_loop_cell(measured)} ({how})', f'bare rclpy: {_loop_cell(baseline)}'
@@ -103,12 +113,15 @@ def run(args):
                                      ('ros_processes_1khz', 1000.0, True)):
             print(f'{key}...', flush=True)
             normal = realtime_loop(rate, processes, args.seconds)
-            if priority and processes:
+            fifo = priority if processes else 0
+            runs = [normal] if not fifo else []
+            runs += [realtime_loop(rate, processes, args.seconds, fifo)
+                     for _ in range(args.repeats - len(runs))]
+            details[f'{key}_runs'] = runs
+            if fifo:
                 details[f'{key}_normal_priority'] = normal
-                figures[key] = {**realtime_loop(rate, processes, args.seconds, priority),
-                                'rt_priority': priority, 'pinned_cpus': True}
-            else:
-                figures[key] = {**normal, 'rt_priority': 0, 'pinned_cpus': False}
+            figures[key] = {**median_run(runs), 'rt_priority': fifo, 'pinned_cpus': bool(fifo),
+                            'runs': len(runs)}
             baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)
             details[f'{key}_bare_rclpy'] = baseline
             rows.append(_loop_row(key, figures[key], normal, baseline))
