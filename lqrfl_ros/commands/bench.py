@@ -31,9 +31,9 @@ def register(subparsers):
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
     parser.add_argument('--repeats', type=int, default=3, metavar='N',
-                        help='runs of each realtime ROS measurement; the median run is '
-                             'reported, every run is in the JSON details (default: '
-                             '%(default)s)')
+                        help='runs of each realtime and lockstep ROS measurement; the '
+                             'median run is reported, every run is in the JSON details '
+                             '(default: %(default)s)')
     parser.add_argument('--rt-priority', type=int, default=50, metavar='N',
                         help='SCHED_FIFO priority of the plant and controller processes in '
                              'the one-process-per-node measurements, used when permitted '
@@ -126,12 +126,14 @@ def run(args):
             details[f'{key}_bare_rclpy'] = baseline
             rows.append(_loop_row(key, figures[key], normal, baseline))
         print('lockstep...', flush=True)
-        lockstep = lockstep_wall(record=False)
+        runs = sorted((lockstep_wall(record=False) for _ in range(args.repeats)),
+                      key=lambda run: run['loop_wall_s'])
+        lockstep = runs[(len(runs) - 1) // 2]
         recorded = lockstep_wall(record=True)
         figures['lockstep_wall_s'] = lockstep['loop_wall_s']
-        details['lockstep'], details['lockstep_recorded'] = lockstep, recorded
-        rows.append(('lockstep_wall_s', f'{lockstep["loop_wall_s"]:.2f} s loop '
-                     f'({lockstep["total_wall_s"]:.2f} s with start-up) for '
+        details['lockstep_runs'], details['lockstep_recorded'] = runs, recorded
+        rows.append(('lockstep_wall_s', f'{lockstep["loop_wall_s"]:.2f} s loop, median of '
+                     f'{len(runs)} ({lockstep["total_wall_s"]:.2f} s with start-up) for '
                      f'{lockstep["simulated_s"]:.1f} s; {recorded["loop_wall_s"]:.2f} s with '
                      'every state and reference recorded (lqrfl demo)', '10 s of real time'))
 
