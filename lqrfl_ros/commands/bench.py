@@ -42,9 +42,9 @@ def register(subparsers):
     parser.set_defaults(run=run)
 
 
-def median_run(runs):
-    """Return the run with the median served share (the lower middle of an even count)."""
-    return sorted(runs, key=lambda run: run['served_pct'])[(len(runs) - 1) // 2]
+def median_run(runs, key='served_pct'):
+    """Return the run with the median ``key`` (the lower middle of an even count)."""
+    return sorted(runs, key=lambda run: run[key])[(len(runs) - 1) // 2]
 
 
 def _loop_cell(stats):
@@ -126,9 +126,8 @@ def run(args):
             details[f'{key}_bare_rclpy'] = baseline
             rows.append(_loop_row(key, figures[key], normal, baseline))
         print('lockstep...', flush=True)
-        runs = sorted((lockstep_wall(record=False) for _ in range(args.repeats)),
-                      key=lambda run: run['loop_wall_s'])
-        lockstep = runs[(len(runs) - 1) // 2]
+        runs = [lockstep_wall(record=False) for _ in range(args.repeats)]
+        lockstep = median_run(runs, 'loop_wall_s')
         recorded = lockstep_wall(record=True)
         figures['lockstep_wall_s'] = lockstep['loop_wall_s']
         details['lockstep_runs'], details['lockstep_recorded'] = runs, recorded
