@@ -243,8 +243,8 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        spin_until(executor, stop, until=lambda: probe.done() or _exited(children) or (
-            on_spin is not None and on_spin(probe)))
+        spin_until(executor, stop, until=lambda: probe.done() or (
+            children and _exited(children)) or (on_spin is not None and on_spin(probe)))
         # A node that ended before it was asked to is a failed run, whatever it printed.
         failed = [f'{child.args[2]} (exit {child.poll()})' for child in children
                   if child.poll() is not None]

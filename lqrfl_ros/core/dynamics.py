@@ -155,7 +155,12 @@ def saturate(tau, tau_max):
     """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
     tau = as_array(tau, (2,), 'tau')
     limit = torque_limit(tau_max)
-    return tau if limit is None else np.minimum(np.maximum(tau, -limit), limit)
+    return tau if limit is None else clip_torque(tau, limit)
+
+
+def clip_torque(tau, limit):
+    """Clip the 2 torques ``tau`` to ``[-limit_i, limit_i]``, both already checked."""
+    return np.minimum(np.maximum(tau, -limit), limit)
 
 
 def make_stepper(params, dt):

@@ -11,7 +11,7 @@ publish period only when the controller has answered the previous state.
 
 import time
 
-from lqrfl_ros.core.dynamics import make_stepper, saturate, torque_limit
+from lqrfl_ros.core.dynamics import clip_torque, make_stepper, torque_limit
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -136,7 +136,8 @@ class PlantSim(Node):
         except InvalidMessage as exc:
             self.health.refuse('torque_command', str(exc))
             return
-        self._tau = saturate(tau, self._config['tau_max'])
+        # read_torque_command checked tau, _apply the limit.
+        self._tau = clip_torque(tau, self._config['tau_max'])
         self._last_command = time.monotonic_ns()
         self.timing.command_received(self._last_command)
         if self._config['mode'] == 'lockstep' and not self._answered:

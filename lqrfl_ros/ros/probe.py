@@ -47,6 +47,9 @@ class Probe(Node):
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
         self._clock_ns = 0
+        # Plant time covered so far (s), kept current by the callbacks: done() is asked
+        # after every executor step.
+        self._elapsed = 0.0
         self._first_wall = self._last_wall = None
         if not record:
             self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
@@ -67,6 +70,7 @@ class Probe(Node):
         self._mark_wall()
         self._states.append((stamp, data))
         self._weights_log.append(self._weights)
+        self._elapsed = (stamp - self._states[0][0]) * 1e-9
 
     def _mark_wall(self):
         self._last_wall = time.monotonic()
@@ -76,6 +80,7 @@ class Probe(Node):
     def _on_clock(self, msg):
         self._clock_ns = stamp_ns(msg.clock)
         self._mark_wall()
+        self._elapsed = max(self._elapsed, self._clock_ns * 1e-9)
 
     def _on_reference(self, data):
         stamp = header_stamp_ns(data)
@@ -85,6 +90,11 @@ class Probe(Node):
     def _on_diagnostics(self, msg):
         for status in msg.status:
             self.diagnostics[status.name] = {pair.key: pair.value for pair in status.values}
+        if not self.record:
+            # The plant reports its simulated time once a second.
+            reported = self.diagnostics.get('/plant_sim', {}).get('sim_time')
+            if reported is not None:
+                self._elapsed = max(self._elapsed, float(reported))
 
     def _on_weights(self, msg):
         try:
@@ -94,12 +104,7 @@ class Probe(Node):
 
     def elapsed(self):
         """Return the plant time covered so far (s)."""
-        if not self.record:
-            reported = float(self.diagnostics.get('/plant_sim', {}).get('sim_time', 0.0))
-            return max(reported, self._clock_ns * 1e-9)
-        if len(self._states) < 2:
-            return 0.0
-        return (self._states[-1][0] - self._states[0][0]) * 1e-9
+        return self._elapsed
 
     def loop_wall_seconds(self):
         """Return the wall time from the first to the last state (or /clock tick) seen (s)."""
