@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 RATES = Rates(physics=1000.0, control=1000.0, supervisor=1000.0)
 
 
-def fast_run(repeats=3):
+def fast_run(repeats=5):
     """Return the best wall time of the 10 s Table 4 LQR-FL run and that run's result."""
     best, result = np.inf, None
     for _ in range(repeats):
