@@ -10,7 +10,12 @@ reachable annulus ``|l1 - l2| <= r <= l1 + l2``.
 
 Elbow branches are named by the sign of ``q2``: ``'up'`` has ``q2 >= 0`` (the paper's
 Table 4 target, ``q2 = 45 deg``, is elbow up) and ``'down'`` has ``q2 <= 0``.
+
+The reference node evaluates these at its publish rate, so the scalar trigonometry is done
+on Python floats with ``math`` (numpy's per-call cost dominates at this size).
 """
+
+import math
 
 from lqrfl_ros.core.validation import as_array
 import numpy as np
@@ -36,28 +41,28 @@ class SingularityError(ValueError):
 
 def forward_kinematics(params, q):
     """Return the end-effector position ``[x, y]`` (m) for joint angles ``q`` (rad)."""
-    q = as_array(q, (2,), 'q')
-    q12 = q[0] + q[1]
-    return np.array([params.l1 * np.sin(q[0]) + params.l2 * np.sin(q12),
-                     params.l1 * np.cos(q[0]) + params.l2 * np.cos(q12)])
+    q1, q2 = as_array(q, (2,), 'q').tolist()
+    q12 = q1 + q2
+    return np.array([params.l1 * math.sin(q1) + params.l2 * math.sin(q12),
+                     params.l1 * math.cos(q1) + params.l2 * math.cos(q12)])
 
 
 def jacobian(params, q):
     """Return the 2x2 Jacobian ``J(q) = dp/dq`` of :func:`forward_kinematics`."""
-    q = as_array(q, (2,), 'q')
-    q12 = q[0] + q[1]
-    c1, s1 = params.l1 * np.cos(q[0]), params.l1 * np.sin(q[0])
-    c12, s12 = params.l2 * np.cos(q12), params.l2 * np.sin(q12)
+    q1, q2 = as_array(q, (2,), 'q').tolist()
+    q12 = q1 + q2
+    c1, s1 = params.l1 * math.cos(q1), params.l1 * math.sin(q1)
+    c12, s12 = params.l2 * math.cos(q12), params.l2 * math.sin(q12)
     return np.array([[c1 + c12, c12], [-s1 - s12, -s12]])
 
 
 def jacobian_dot(params, q, dq):
     """Return ``dJ/dt`` along the joint motion ``dq`` (rad/s)."""
-    q = as_array(q, (2,), 'q')
-    dq = as_array(dq, (2,), 'dq')
-    q12, dq12 = q[0] + q[1], dq[0] + dq[1]
-    c1, s1 = params.l1 * np.cos(q[0]) * dq[0], params.l1 * np.sin(q[0]) * dq[0]
-    c12, s12 = params.l2 * np.cos(q12) * dq12, params.l2 * np.sin(q12) * dq12
+    q1, q2 = as_array(q, (2,), 'q').tolist()
+    dq1, dq2 = as_array(dq, (2,), 'dq').tolist()
+    q12, dq12 = q1 + q2, dq1 + dq2
+    c1, s1 = params.l1 * math.cos(q1) * dq1, params.l1 * math.sin(q1) * dq1
+    c12, s12 = params.l2 * math.cos(q12) * dq12, params.l2 * math.sin(q12) * dq12
     return np.array([[-s1 - s12, -s12], [-c1 - c12, -c12]])
 
 
@@ -68,7 +73,7 @@ def _annulus(params):
 
 def in_workspace(params, p):
     """Return whether ``p`` lies in the annulus ``|l1 - l2| <= r <= l1 + l2`` (within tol)."""
-    r = np.hypot(*as_array(p, (2,), 'p'))
+    r = math.hypot(*as_array(p, (2,), 'p').tolist())
     inner, outer = _annulus(params)
     return bool(inner - WORKSPACE_TOL <= r <= outer + WORKSPACE_TOL)
 
@@ -96,21 +101,23 @@ def inverse_kinematics(params, p, elbow='up'):
         raise WorkspaceError(f'target p={p.tolist()} m is at distance {np.hypot(*p):.6g} m '
                              f'from the shoulder, outside the reachable annulus '
                              f'[{inner:.6g}, {outer:.6g}] m; move it into the annulus')
-    cos_q2 = (p @ p - params.l1 ** 2 - params.l2 ** 2) / (2.0 * params.l1 * params.l2)
-    q2 = np.arccos(np.clip(cos_q2, -1.0, 1.0))
+    x, y = p.tolist()
+    cos_q2 = (x * x + y * y - params.l1 ** 2 - params.l2 ** 2) / (2.0 * params.l1 * params.l2)
+    q2 = math.acos(min(max(cos_q2, -1.0), 1.0))
     if elbow == 'down':
         q2 = -q2
-    q1 = np.arctan2(p[0], p[1]) - np.arctan2(params.l2 * np.sin(q2),
-                                             params.l1 + params.l2 * np.cos(q2))
-    return np.array([(q1 + np.pi) % (2.0 * np.pi) - np.pi, q2])
+    q1 = math.atan2(x, y) - math.atan2(params.l2 * math.sin(q2),
+                                       params.l1 + params.l2 * math.cos(q2))
+    return np.array([(q1 + math.pi) % (2.0 * math.pi) - math.pi, q2])
 
 
 def _regular_jacobian(params, q):
     """Return ``J(q)``, or raise SingularityError if ``|sin q2|`` is below the tolerance."""
     q = as_array(q, (2,), 'q')
-    if abs(np.sin(q[1])) < SINGULARITY_TOL:
+    sin_q2 = abs(math.sin(q[1]))
+    if sin_q2 < SINGULARITY_TOL:
         raise SingularityError(f'q={q.tolist()} rad is singular (|sin q2| = '
-                               f'{abs(np.sin(q[1])):.3g} < {SINGULARITY_TOL}): the arm is '
+                               f'{sin_q2:.3g} < {SINGULARITY_TOL}): the arm is '
                                f'stretched or folded; keep q2 away from 0 and pi')
     return jacobian(params, q)
 

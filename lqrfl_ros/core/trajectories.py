@@ -11,6 +11,8 @@ a fixed elbow branch. They are checked densely at construction, so a path that l
 workspace or nears a singularity is refused before it runs, never mid-run.
 """
 
+import math
+
 from lqrfl_ros.core.kinematics import (check_elbow, inverse_kinematics, joint_acceleration,
                                        joint_velocity, SingularityError, WorkspaceError)
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
@@ -234,10 +236,10 @@ class CartesianCircle(CartesianPath):
         super().__init__(self._point, params, elbow, period=period)
 
     def _point(self, t):
-        w = 2.0 * np.pi / self.period
+        w = 2.0 * math.pi / self.period
         angle = w * t + self.phase
-        unit = np.array([np.cos(angle), np.sin(angle)])
-        tangent = np.array([-unit[1], unit[0]])
+        cos, sin = math.cos(angle), math.sin(angle)
+        unit, tangent = np.array([cos, sin]), np.array([-sin, cos])
         return (self.center + self.radius * unit, self.radius * w * tangent,
                 -self.radius * w ** 2 * unit)
 
