@@ -11,18 +11,12 @@ from lqrfl_ros.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite,
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.ros import realtime
 from lqrfl_ros.ros.realtime import (
-    check_priority, parse_cpus, PriorityError, realtime_priority, set_cpu_affinity,
-    set_realtime_priority)
+    check_priority, fifo_permitted, parse_cpus, PriorityError, realtime_priority,
+    set_cpu_affinity, set_realtime_priority)
 from lqrfl_ros.ros.spin import node_arguments
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def fifo_permitted():
-    """Return True if this process may use SCHED_FIFO (root, CAP_SYS_NICE or rtprio)."""
-    with realtime_priority(1) as problem:
-        return problem is None
 
 
 @pytest.mark.parametrize('priority', [0, 1, 50, 99])
@@ -118,7 +112,7 @@ def middleware_threads(policies):
 
 @pytest.mark.ros
 def test_node_process_runs_every_thread_under_fifo():
-    if not fifo_permitted():
+    if not fifo_permitted(1):
         pytest.skip('SCHED_FIFO is not permitted here; the refusal is tested above')
     process = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.nodes.plant_sim',
                                 '--rt-priority', '20', '--ros-args'], cwd=REPO,

@@ -5,7 +5,6 @@ import time
 from lqrfl_ros.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
-from lqrfl_ros.ros.realtime import realtime_priority
 
 
 def realtime_loop(rate, processes, seconds, rt_priority=0):
@@ -23,12 +22,6 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
                          pin_cpus=bool(rt_priority) and processes)
     probe = run_suite(config, duration=seconds, record=False)
     return probe.plant_loop_timing()
-
-
-def fifo_permitted(priority):
-    """Return True if this process may run under SCHED_FIFO ``priority``."""
-    with realtime_priority(priority) as problem:
-        return problem is None
 
 
 def lockstep_wall(record, duration=None):

@@ -102,7 +102,8 @@ def run(args):
 
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure
-        from lqrfl_ros.bench.ros_loop import fifo_permitted, lockstep_wall, realtime_loop
+        from lqrfl_ros.bench.ros_loop import lockstep_wall, realtime_loop
+        from lqrfl_ros.ros.realtime import fifo_permitted
         # With one process per node the figures under the keys come from the
         # deployment one would choose: the plant and the controller under SCHED_FIFO and
         # pinned, when the machine allows it; normal scheduling is measured beside it. In

@@ -8,7 +8,7 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass
 
-from lqrfl_ros.core.dynamics import ArmParams, make_stepper, saturate, torque_limit
+from lqrfl_ros.core.dynamics import ArmParams, clip_torque, make_stepper, torque_limit
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -112,7 +112,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
                 x_meas, q_ref, dq_ref)))
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
         if limit is not None:
-            tau = saturate(tau, limit)
+            # The limit was checked once above; only the controller's output is checked here.
+            tau = clip_torque(as_array(tau, (2,), 'tau'), limit)
         x_log[k], tau_log[k] = x, tau
         x_ref_log[k, :2], x_ref_log[k, 2:] = q_ref, dq_ref
         if logs_weights:

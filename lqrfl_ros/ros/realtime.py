@@ -57,6 +57,12 @@ def realtime_priority(priority):
             os.sched_setscheduler(0, policy, param)
 
 
+def fifo_permitted(priority):
+    """Return True if this process may run under SCHED_FIFO ``priority``; nothing stays changed."""
+    with realtime_priority(priority) as problem:
+        return problem is None
+
+
 def parse_cpus(text):
     """Return the CPU ids of ``text`` (``'1'`` or ``'0,2'``) as a set, or raise ValueError."""
     try:
