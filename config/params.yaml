@@ -26,6 +26,8 @@ plant_sim:
     publish_rate: 1000.0
     # lockstep: /clock rate (Hz of simulated time); a divisor of publish_rate. Joint states carry every step's stamp
     clock_rate: 100.0
+    # realtime: offset (s) of the state ticks from whole multiples of the publish period on the system clock
+    tick_phase: 0.0
     # lockstep: publish the first state only once this many subscribers of joint_states are matched
     lockstep_wait_subscribers: 1
     # initial [q1, q2, dq1, dq2] (rad, rad/s)
@@ -51,6 +53,8 @@ ik_trajectory:
     mode: 'realtime'
     # reference rate in realtime mode (Hz); the controller holds it with its velocity in between
     publish_rate: 100.0
+    # realtime: offset (s) of the reference ticks from whole multiples of the period on the system clock
+    tick_phase: 0.0004
     # trajectory type, one of ['step', 'quintic', 'joint_waypoints', 'line', 'circle', 'figure_eight', 'cartesian_waypoints']
     trajectory: 'step'
     # time to move to a new target_point (s)
@@ -121,5 +125,7 @@ fuzzy_supervisor:
     mode: 'realtime'
     # evaluation rate (Hz)
     rate: 100.0
+    # realtime: offset (s) of the evaluations from whole multiples of the period on the system clock
+    tick_phase: 0.0054
     # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
     rule_base: ''

@@ -523,15 +523,18 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (PlantSim, {'tau_max': [1.0]}),
     (PlantSim, {'mode': 'fast'}),
     (PlantSim, {'physics_rate': 'fast'}),
+    (PlantSim, {'tick_phase': 0.001}),  # not less than the 1 ms publish period
     (IkTrajectory, {'arm_m1': -1.0}),
     (IkTrajectory, {'elbow': 'sideways'}),
     (IkTrajectory, {'trajectory': 'circle', 'radius': 1.0}),
+    (IkTrajectory, {'tick_phase': 0.02}),
     (LqrControllerNode, {'mode': 'fast'}),
     (LqrControllerNode, {'arm_l2': -0.1}),
     (LqrControllerNode, {'q_diag': [1.0, 1.0]}),
     (LqrControllerNode, {'r': 0.0}),
     (FuzzySupervisor, {'mode': 'fast'}),
     (FuzzySupervisor, {'rate': -1.0}),
+    (FuzzySupervisor, {'rate': 200.0, 'tick_phase': 0.0054}),
 ])
 def test_invalid_startup_parameter_is_a_startup_error(ros, node_class, params):
     with pytest.raises(StartupError) as error:

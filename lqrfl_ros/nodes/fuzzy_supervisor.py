@@ -17,6 +17,7 @@ from lqrfl_ros.ros.messages import (
 from lqrfl_ros.ros.modes import check_mode, period_ns, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, SUPERVISOR_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.node import Node
@@ -28,6 +29,9 @@ SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (evaluate on the states "
                   'stamped at multiples of the period)', read_only=True),
     ParameterSpec('rate', 100.0, 'evaluation rate (Hz)', lo=0.01, hi=10000.0, read_only=True),
+    ParameterSpec('tick_phase', SUPERVISOR_PHASE, 'realtime: offset (s) of the evaluations from '
+                  'whole multiples of the period on the system clock (see README, Timing)',
+                  lo=0.0, hi=100.0, read_only=True),
     ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
                   '(the paper)'),
 ]
@@ -38,7 +42,7 @@ class FuzzySupervisor(Node):
 
     def __init__(self, **kwargs):
         super().__init__('fuzzy_supervisor', **kwargs)
-        self.health = Health(self)
+        self.health = Health(self, HEALTH_PHASES['fuzzy_supervisor'])
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
@@ -55,11 +59,12 @@ class FuzzySupervisor(Node):
         self._evaluated_stamp = None
         self.updates_published = 0
         if not self._lockstep:
-            self.create_timer(1.0 / self._config['rate'], self._tick)
+            PhasedTimer(self, 1.0 / self._config['rate'], self._tick, self._config['tick_phase'])
         self.health.report(WARN, 'waiting for joint states and a reference')
 
     def _apply(self, values):
         check_mode(values['mode'])
+        check_phase(values['tick_phase'], 1.0 / values['rate'])
         path = values['rule_base']
         tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
         self._config, self._tuner = dict(values), tuner

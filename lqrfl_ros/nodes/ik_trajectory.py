@@ -19,6 +19,7 @@ from lqrfl_ros.ros.messages import header_stamp_ns, joint_state
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFERENCE_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.node import Node
@@ -54,6 +55,9 @@ SPECS = [
     ParameterSpec('publish_rate', 100.0, 'reference rate in realtime mode (Hz); the controller '
                   'holds it with its velocity in between',
                   lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('tick_phase', REFERENCE_PHASE, 'realtime: offset (s) of the reference ticks '
+                  'from whole multiples of the period on the system clock (see README, Timing)',
+                  lo=0.0, hi=1.0, read_only=True),
     ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
     ParameterSpec('retarget_duration', 2.0, 'time to move to a new target_point (s)',
                   lo=1e-3, hi=1e3),
@@ -74,7 +78,7 @@ class IkTrajectory(Node):
 
     def __init__(self, **kwargs):
         super().__init__('ik_trajectory', **kwargs)
-        self.health = Health(self)
+        self.health = Health(self, HEALTH_PHASES['ik_trajectory'])
         self._trajectory = None
         self._origin = None
         declare(self, SPECS, self._apply)
@@ -85,12 +89,14 @@ class IkTrajectory(Node):
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
                                      raw=True)
         else:
-            self.create_timer(1.0 / self._config['publish_rate'], self._tick)
+            PhasedTimer(self, 1.0 / self._config['publish_rate'], self._tick,
+                        self._config['tick_phase'])
         self.health.report(OK, f'publishing a {self._config["trajectory"]} reference')
 
     def _apply(self, values):
         check_mode(values['mode'])
         check_elbow(values['elbow'])
+        check_phase(values['tick_phase'], 1.0 / values['publish_rate'])
         params = arm_params_from(values)
         trajectory = trajectory_from_config(trajectory_spec(values), params)
         self._config, self._params = dict(values), params

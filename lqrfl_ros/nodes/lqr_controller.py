@@ -25,6 +25,7 @@ from lqrfl_ros.ros.messages import (
 from lqrfl_ros.ros.modes import check_mode, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.schedule import HEALTH_PHASES
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -79,7 +80,7 @@ class LqrControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('lqr_controller', **kwargs)
-        self.health = Health(self)
+        self.health = Health(self, HEALTH_PHASES['lqr_controller'])
         self._controller = None
         self._gain_pub = self.create_publisher(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
         declare(self, SPECS, self._apply)

@@ -22,6 +22,7 @@ from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_torque_comm
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, PLANT_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -40,6 +41,9 @@ SPECS = [
                   'publish_rate', lo=1.0, hi=100000.0, read_only=True),
     ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
                   lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('tick_phase', PLANT_PHASE, 'realtime: offset (s) of the state ticks from whole '
+                  'multiples of the publish period on the system clock (see README, Timing)',
+                  lo=0.0, hi=1.0, read_only=True),
     ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
                   "of publish_rate. Joint states carry every step's stamp", lo=0.01,
                   hi=10000.0, read_only=True),
@@ -69,7 +73,7 @@ class PlantSim(Node):
 
     def __init__(self, **kwargs):
         super().__init__('plant_sim', **kwargs)
-        self.health = Health(self)
+        self.health = Health(self, HEALTH_PHASES['plant_sim'])
         self._x = None
         declare(self, SPECS, self._apply)
         self._rng = np.random.default_rng(self._config['noise_seed'])
@@ -91,7 +95,8 @@ class PlantSim(Node):
             self.create_timer(LOCKSTEP_RESEND_PERIOD, self._resend, clock=self._steady)
             self._resend()
         else:
-            self.create_timer(1.0 / self._config['publish_rate'], self._tick)
+            PhasedTimer(self, 1.0 / self._config['publish_rate'], self._tick,
+                        self._config['tick_phase'])
         self.health.report(OK, f'simulating in {self._config["mode"]} mode')
 
     def _apply(self, values):
@@ -110,6 +115,7 @@ class PlantSim(Node):
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
         self._step = make_stepper(params, 1.0 / rates.physics)
+        check_phase(config['tick_phase'], 1.0 / rates.control)
         self._clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
         if self._x is None:
             self._x = x0.copy()

@@ -2,6 +2,7 @@
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.schedule import PhasedTimer
 from lqrfl_ros.ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -11,18 +12,20 @@ class Health:
     """
     Health of one node, published on ``/diagnostics`` once a second.
 
+    It goes out ``phase`` seconds past each whole second of the node clock (see ``schedule``).
+
     ``refuse(kind, reason)`` counts a rejected input and logs the first of each kind (and
     then every 100th) so a flood of bad messages does not flood the log.
     """
 
-    def __init__(self, node, period=1.0):
+    def __init__(self, node, phase, period=1.0):
         self._node = node
         self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, STREAM_QOS)
         self.level, self.message = OK, 'running'
         self.counters = {}
         self.values = {}
         self._sources = []
-        self._timer = node.create_timer(period, self.publish)
+        self._timer = PhasedTimer(node, period, self.publish, phase)
 
     def report(self, level, message):
         """Set the level and reason; log when they change."""

@@ -35,7 +35,8 @@ class LoopTiming:
         """Return ``served_pct``, ``latency_p50_ms``, ``latency_p99_ms`` over the window."""
         if not self._latencies:
             return {'served_pct': 0.0, 'latency_p50_ms': None, 'latency_p99_ms': None}
-        latencies = np.array(self._latencies) * 1e-6
-        return {'served_pct': 100.0 * sum(self._served) / len(self._served),
-                'latency_p50_ms': float(np.percentile(latencies, 50)),
-                'latency_p99_ms': float(np.percentile(latencies, 99))}
+        # Once a second in the plant's thread: one percentile call over a float array.
+        latencies = np.fromiter(self._latencies, dtype=float, count=len(self._latencies))
+        p50, p99 = np.percentile(latencies, (50.0, 99.0)) * 1e-6
+        return {'served_pct': 100.0 * self._served.count(True) / len(self._served),
+                'latency_p50_ms': float(p50), 'latency_p99_ms': float(p99)}
