@@ -57,3 +57,16 @@ def test_phased_timer_ticks_on_its_phase(ros):
     due = clock.now().nanoseconds + timer.timer.time_until_next_call()
     offset = (due - phase_ns + period_ns // 2) % period_ns - period_ns // 2
     assert timer.phase_error_ns - 0.2 * MS <= offset <= timer.phase_error_ns + 2 * MS
+
+
+@pytest.mark.ros
+def test_a_stale_start_up_call_long_before_the_instant_starts_nothing(ros):
+    # The EventsExecutor can deliver an expiry queued before a re-arm; it must be ignored.
+    node = ros.add(rclpy.create_node('phased_timer_stale'))
+    now = node.get_clock().now().nanoseconds
+    period_ns = 10_000 * MS
+    timer = PhasedTimer(node, period_ns * 1e-9, lambda: None,
+                        ((now + period_ns // 2) % period_ns) * 1e-9)
+    timer._start()
+    assert timer.phase_error_ns is None and timer.attempts == 1
+    assert timer.timer.is_canceled()

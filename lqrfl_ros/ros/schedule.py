@@ -25,7 +25,9 @@ HEALTH_PHASES = {'plant_sim': 0.0024, 'lqr_controller': 0.0034,
 # The start-up timer fires this long before the first phased tick and waits out the rest,
 # so the tick does not inherit the executor's wake-up latency.
 START_LEAD_NS = 500_000
-# A start later than this re-arms for the next instant, up to MAX_START_ATTEMPTS times.
+# A start further than this from its instant re-arms for the next one, up to
+# MAX_START_ATTEMPTS times (the first is late whenever the executor starts spinning after the
+# node is built).
 START_TOLERANCE_NS = 100_000
 MAX_START_ATTEMPTS = 5
 
@@ -76,16 +78,20 @@ class PhasedTimer:
         return (self._target_ns - START_LEAD_NS - now) * 1e-9
 
     def _start(self):
-        self._starter.cancel()
-        give_up_ns = time.monotonic_ns() + 2 * START_LEAD_NS
         now = self._clock.now().nanoseconds
+        # The EventsExecutor queues a call for every expiry, so a start-up timer that expired
+        # again while the executor was busy is called once more after it was re-armed.
+        if self.phase_error_ns is not None or now < self._target_ns - 2 * START_LEAD_NS:
+            return
+        give_up_ns = time.monotonic_ns() + 2 * START_LEAD_NS
         while now < self._target_ns and time.monotonic_ns() < give_up_ns:
             now = self._clock.now().nanoseconds
         late = now - self._target_ns
-        if late > START_TOLERANCE_NS and self.attempts < MAX_START_ATTEMPTS:
+        if abs(late) > START_TOLERANCE_NS and self.attempts < MAX_START_ATTEMPTS:
             # reset() counts the new delay from now.
             self._starter.timer_period_ns = self._delay_to_start() * 1e9
             self._starter.reset()
             return
+        self._starter.cancel()
         self.timer.reset()
         self.phase_error_ns = late
