@@ -51,7 +51,7 @@ def test_phased_timer_ticks_on_its_phase(ros):
                         phase_ns * 1e-9)
     assert ros.spin_until(lambda: len(calls) >= 5)
     assert timer.phase_error_ns is not None
-    assert timer.phase_error_ns <= START_TOLERANCE_NS or timer.attempts == MAX_START_ATTEMPTS
+    assert abs(timer.phase_error_ns) <= START_TOLERANCE_NS or timer.attempts == MAX_START_ATTEMPTS
     # rcl schedules every call from the previous due time: the next one is still on phase
     # (plus the start's lateness, plus what reading the clock costs under load).
     due = clock.now().nanoseconds + timer.timer.time_until_next_call()
