@@ -53,10 +53,10 @@ class PhasedTimer:
     """
     A periodic timer of ``node`` whose calls fall at ``k * period + phase`` on its clock.
 
-    A one-shot start-up timer fires ``START_LEAD_NS`` before the first such instant; its
-    callback waits out the rest (bounded on the steady clock too, so a sim-time clock that
-    stands still cannot hold it) and starts the periodic timer, which from
-    then on keeps the phase: rcl schedules each call from the previous due time.
+    A start-up timer fires ``START_LEAD_NS`` before the first such instant; its callback
+    waits out the rest (bounded on the steady clock too, so a sim-time clock that stands
+    still cannot hold it), starts the periodic timer and cancels itself. From then on the
+    periodic timer keeps the phase: rcl schedules each call from the previous due time.
     ``phase_error_ns`` is how late the periodic timer started (None until it has).
     """
 
