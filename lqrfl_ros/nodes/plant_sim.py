@@ -112,11 +112,13 @@ class PlantSim(Node):
         if np.any(config['noise_std'] < 0.0):
             raise ValueError('noise_std must be >= 0')
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
+        check_phase(config['tick_phase'], 1.0 / rates.control)
+        clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
+        # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
         self._step = make_stepper(params, 1.0 / rates.physics)
-        check_phase(config['tick_phase'], 1.0 / rates.control)
-        self._clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
+        self._clock_every = clock_every
         if self._x is None:
             self._x = x0.copy()
 

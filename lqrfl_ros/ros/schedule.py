@@ -67,7 +67,6 @@ class PhasedTimer:
         self.timer = node.create_timer(period, callback, autostart=False)
         self.attempts = 0
         self.phase_error_ns = None
-        self._target_ns = None
         self._starter = node.create_timer(self._delay_to_start(), self._start)
 
     def _delay_to_start(self):
