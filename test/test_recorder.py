@@ -5,7 +5,7 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import header_stamp_ns, joint_state, weights_message
+from lqrfl_ros.ros.messages import joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.recorder import (
     generated_msg_text, McapRecorder, message_definition, SEPARATOR, SUITE_TOPICS, type_name)
@@ -37,12 +37,6 @@ def test_type_name_and_definition():
     assert generated_msg_text(Time) == 'int32 sec\nuint32 nanosec\n'
     with pytest.raises(TypeError):
         message_definition(int)
-
-
-def test_header_stamp_of_cdr():
-    data = serialize_message(joint_state(Time(sec=12, nanosec=345), [0.0, 0.0], [0.0, 0.0]))
-    assert header_stamp_ns(data) == 12_000_000_345
-    assert header_stamp_ns(b'\x00\x01') is None
 
 
 @pytest.mark.parametrize('search_paths', [None, ()], ids=['msg_files', 'generated'])

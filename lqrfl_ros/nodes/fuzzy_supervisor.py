@@ -11,17 +11,16 @@ reads only those.
 from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.simulation import tracking_error
 from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
-from lqrfl_ros.ros.messages import (
-    header_stamp_ns, InvalidMessage, read_joint_state, weights_message)
-from lqrfl_ros.ros.modes import check_mode, period_ns, stamp_ns
+from lqrfl_ros.ros.messages import InvalidMessage, weights_message
+from lqrfl_ros.ros.modes import check_mode, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, SUPERVISOR_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -47,12 +46,12 @@ class FuzzySupervisor(Node):
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])
-        # In lockstep only the messages stamped on a tick matter: take them serialized and
-        # decode those alone (a JointState costs more to build than the fuzzy step).
+        # Serialized: a JointState costs more to build than the fuzzy step, and in lockstep
+        # only the messages stamped on a tick are read at all.
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
-                                 raw=self._lockstep)
+                                 raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS, raw=self._lockstep)
+                                 STREAM_QOS, raw=True)
         self._state = None
         self._reference = None
         self._references = {}
@@ -69,14 +68,13 @@ class FuzzySupervisor(Node):
         tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
         self._config, self._tuner = dict(values), tuner
 
-    def _read(self, msg, kind):
+    def _read(self, data, kind):
         if self._lockstep:
-            stamp = header_stamp_ns(msg)
+            stamp = header_stamp_ns(data)
             if stamp is None or stamp % self._period_ns:
                 return None
-            msg = deserialize_message(msg, JointState)
         try:
-            return stamp_ns(msg.header.stamp), read_joint_state(msg)
+            return read_serialized_joint_state(data)
         except InvalidMessage as exc:
             self.health.refuse(kind, str(exc))
             return None

@@ -14,8 +14,9 @@ from lqrfl_ros.core.trajectories import (
     JointQuintic, trajectory_from_config, trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.cdr import header_stamp_ns
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import header_stamp_ns, joint_state
+from lqrfl_ros.ros.messages import joint_state
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS

@@ -19,10 +19,10 @@ from lqrfl_ros.core.lqr import LqrDesignError
 from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.cdr import read_serialized_joint_state
 from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
-from lqrfl_ros.ros.messages import (
-    gain_message, InvalidMessage, read_joint_state, read_weights, torque_command)
-from lqrfl_ros.ros.modes import check_mode, stamp_ns
+from lqrfl_ros.ros.messages import gain_message, InvalidMessage, read_weights, torque_command
+from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import HEALTH_PHASES
@@ -87,9 +87,11 @@ class LqrControllerNode(Node):
         self._lockstep = self._config['mode'] == 'lockstep'
         self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
                                                  STREAM_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS)
+        # Serialized: reading the fields from the bytes costs a fifth of building the message.
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
+                                 raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
         # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
@@ -150,25 +152,24 @@ class LqrControllerNode(Node):
         if self._lockstep:
             self._answer_lockstep()
 
-    def _on_reference(self, msg):
+    def _on_reference(self, data):
         try:
-            reference = read_joint_state(msg)
+            stamp, reference = read_serialized_joint_state(data)
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
         if self._lockstep:
-            self._references[stamp_ns(msg.header.stamp)] = reference
+            self._references[stamp] = reference
             self._answer_lockstep()
         else:
-            self._reference = (stamp_ns(msg.header.stamp), reference)
+            self._reference = (stamp, reference)
 
-    def _on_state(self, msg):
+    def _on_state(self, data):
         try:
-            q, dq = read_joint_state(msg)
+            stamp, (q, dq) = read_serialized_joint_state(data)
         except InvalidMessage as exc:
             self.health.refuse('joint_state', str(exc))
             return
-        stamp = stamp_ns(msg.header.stamp)
         if self._last_stamp is not None and stamp < self._last_stamp:
             self.health.refuse('joint_state', f'stamp went backward ({stamp} < '
                                               f'{self._last_stamp} ns)')

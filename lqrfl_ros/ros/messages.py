@@ -7,7 +7,6 @@ good value instead of acting on NaN, a wrong length or a wrong joint.
 """
 
 import math
-import struct
 
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -43,19 +42,6 @@ def _finite_vector(values, name, length):
     return np.array(values)
 
 
-def header_stamp_ns(data):
-    """
-    Return the header stamp (ns) of a serialized message whose first field is a Header.
-
-    ``data`` is CDR: a 4-byte encapsulation (byte 1: 0 big, 1 little endian), then
-    ``int32 sec, uint32 nanosec``. Returns None when the bytes are too short.
-    """
-    if len(data) < 12:
-        return None
-    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
 def read_joint_state(msg):
     """
     Return ``(q, dq)`` ordered ``joint1, joint2`` from a JointState, or raise.
@@ -63,16 +49,20 @@ def read_joint_state(msg):
     Joints are matched by name, so any order is accepted; unknown, missing or duplicate
     names, wrong lengths and non-finite values are refused.
     """
-    names = list(msg.name)
+    return joint_vectors(list(msg.name), msg.position, msg.velocity)
+
+
+def joint_vectors(names, position, velocity):
+    """Return :func:`read_joint_state` of a JointState's ``name``, ``position``, ``velocity``."""
     if names == _NAMES_IN_ORDER:
-        return (_finite_vector(msg.position, 'position', 2),
-                _finite_vector(msg.velocity, 'velocity', 2))
+        return (_finite_vector(position, 'position', 2),
+                _finite_vector(velocity, 'velocity', 2))
     if len(set(names)) != len(names):
         raise InvalidMessage(f'duplicate joint names {names}')
     if sorted(names) != sorted(JOINT_NAMES):
         raise InvalidMessage(f'joint names {names}, expected {list(JOINT_NAMES)}')
-    position = _finite_vector(msg.position, 'position', len(names))
-    velocity = _finite_vector(msg.velocity, 'velocity', len(names))
+    position = _finite_vector(position, 'position', len(names))
+    velocity = _finite_vector(velocity, 'velocity', len(names))
     order = [names.index(name) for name in JOINT_NAMES]
     return position[order], velocity[order]
 

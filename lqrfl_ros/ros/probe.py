@@ -11,13 +11,12 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.simulation import SimResult
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import (
-    header_stamp_ns, InvalidMessage, read_joint_state, read_weights)
+from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
+from lqrfl_ros.ros.messages import InvalidMessage, joint_vectors, read_weights
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -155,9 +154,9 @@ def _decode(data):
 
     The probe only listens: an invalid message is left out, not refused.
     """
-    msg = deserialize_message(data, JointState)
     try:
-        x = np.concatenate(read_joint_state(msg))
+        _, names, position, velocity, effort = parse_joint_state(data)
+        x = np.concatenate(joint_vectors(names, position, velocity))
     except InvalidMessage:
         return None
-    return x, np.array(msg.effort if len(msg.effort) == 2 else (np.nan, np.nan))
+    return x, np.array(effort if len(effort) == 2 else (np.nan, np.nan))

@@ -23,7 +23,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import header_stamp_ns
+from lqrfl_ros.ros.cdr import header_stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node

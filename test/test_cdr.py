@@ -1,0 +1,146 @@
+"""JointState fields read from CDR bytes, against rclpy's own serializer and decoder."""
+
+import math
+import random
+import re
+import struct
+
+from builtin_interfaces.msg import Time
+from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state, read_serialized_joint_state
+from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_joint_state
+from numpy.testing import assert_array_equal
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+NAMES = ['joint1', 'joint2', 'j', 'elbow_joint', 'gelenk_\u00fc', '', 'abc']
+
+
+def random_joint_state(rng, names=NAMES, max_length=4):
+    """Return a JointState with every field length and alignment case mixed in."""
+    def values(n):
+        return [rng.choice([rng.uniform(-1e6, 1e6), rng.uniform(-1.0, 1.0), 0.0, -0.0, 1e-300,
+                            math.inf, math.nan]) for _ in range(n)]
+    return JointState(
+        header=Header(stamp=Time(sec=rng.randint(-2**31, 2**31 - 1),
+                                 nanosec=rng.randint(0, 999_999_999)),
+                      frame_id='x' * rng.randint(0, 9)),
+        name=[rng.choice(names) for _ in range(rng.randint(0, max_length))],
+        position=values(rng.randint(0, max_length)),
+        velocity=values(rng.randint(0, max_length)),
+        effort=values(rng.randint(0, max_length)))
+
+
+def fields_of(msg):
+    stamp = msg.header.stamp
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec, list(msg.name), list(msg.position),
+            list(msg.velocity), list(msg.effort))
+
+
+def same(a, b):
+    """Compare field tuples exactly, NaN equal to NaN and -0.0 told from 0.0."""
+    pack = struct.Struct('<d').pack
+    return (tuple(a[:2]) == tuple(b[:2])
+            and all([pack(v) for v in x] == [pack(v) for v in y] for x, y in zip(a[2:], b[2:])))
+
+
+def test_parse_matches_rclpy_on_random_messages():
+    rng = random.Random(7)
+    for _ in range(500):
+        msg = random_joint_state(rng)
+        parsed = parse_joint_state(serialize_message(msg))
+        assert same([parsed[0], parsed[1], *map(list, parsed[2:])], fields_of(msg)), msg
+
+
+def written_out(order):
+    """Return a JointState's CDR written out by the rules, in byte ``order``."""
+    # Stamp 5 s 6 ns, frame_id 'f', one name 'j1', position [1.5], no velocity, effort
+    # [-2, 4]; a double aligns to 8 counted from the end of the 4-byte encapsulation header.
+    def u32(value):
+        return struct.pack(order + 'I', value)
+    return (b'\x00' + (b'\x01' if order == '<' else b'\x00') + b'\x00\x00'
+            + struct.pack(order + 'iI', 5, 6) + u32(2) + b'f\0' + b'\0\0'
+            + u32(1) + u32(3) + b'j1\0' + b'\0'
+            + u32(1) + struct.pack(order + 'd', 1.5)
+            + u32(0) + u32(2) + struct.pack(order + '2d', -2.0, 4.0))
+
+
+def test_byte_orders_of_xcdr1():
+    fields = (5_000_000_006, ['j1'], (1.5,), (), (-2.0, 4.0))
+    msg = JointState(header=Header(stamp=Time(sec=5, nanosec=6), frame_id='f'), name=['j1'],
+                     position=[1.5], effort=[-2.0, 4.0])
+    # The little-endian layout is rclpy's, up to the padding bytes (at 18, 19 and 31),
+    # which it does not zero; its buffer may also run on past the message.
+    ours, theirs = written_out('<'), serialize_message(msg)
+    assert [ours[i] for i in range(len(ours)) if i not in (18, 19, 31)] == \
+        [theirs[i] for i in range(len(ours)) if i not in (18, 19, 31)]
+    assert parse_joint_state(serialize_message(msg)) == fields
+    assert parse_joint_state(written_out('<')) == fields
+    assert parse_joint_state(written_out('>')) == fields
+
+
+def test_other_encapsulations_go_through_rclpy():
+    msg = joint_state(Time(sec=1, nanosec=2), [0.5, -0.5], [1.0, 2.0], [3.0, 4.0])
+    data = bytearray(serialize_message(msg))
+    data[1] = 0x07  # CDR2 little endian: not read here, handed to deserialize_message
+    with pytest.raises(InvalidMessage, match='not a serialized JointState'):
+        parse_joint_state(bytes(data))
+
+
+def test_every_truncation_is_refused():
+    data = serialize_message(joint_state(Time(sec=1, nanosec=2), [0.5, -0.5], [1.0, 2.0],
+                                         [3.0, 4.0]))
+    for size in range(len(data)):
+        with pytest.raises(InvalidMessage):
+            parse_joint_state(data[:size])
+
+
+def test_garbage_is_refused_not_raised():
+    rng = random.Random(3)
+    base = serialize_message(joint_state(Time(sec=1, nanosec=2), [0.5, -0.5], [1.0, 2.0]))
+    for _ in range(2000):
+        data = bytearray(base)
+        for _ in range(rng.randint(1, 4)):
+            data[rng.randrange(len(data))] = rng.randrange(256)
+        try:
+            parse_joint_state(bytes(data))
+        except InvalidMessage:
+            pass
+
+
+def test_read_checks_as_the_decoded_message_does():
+    rng = random.Random(11)
+    checked = 0
+    for _ in range(1000):
+        # A good state with at most one thing wrong, so that both outcomes are common.
+        msg = random_joint_state(rng, max_length=0)
+        msg.name = rng.choice([['joint1', 'joint2'], ['joint2', 'joint1'], ['joint1', 'joint1'],
+                               ['joint1'], ['joint1', 'joint3']])
+        msg.position, msg.velocity = [rng.uniform(-3, 3) for _ in range(2)], [0.5, -0.5]
+        broken = rng.choice(['position', 'velocity', None])
+        if broken:
+            setattr(msg, broken, rng.choice([[math.nan, 0.0], [0.0, -math.inf], [1.0],
+                                             [1.0, 2.0, 3.0]]))
+        try:
+            expected = read_joint_state(deserialize_message(serialize_message(msg), JointState))
+        except InvalidMessage as exc:
+            with pytest.raises(InvalidMessage, match=re.escape(str(exc))):
+                read_serialized_joint_state(serialize_message(msg))
+            continue
+        stamp, (q, dq) = read_serialized_joint_state(serialize_message(msg))
+        assert stamp == fields_of(msg)[0]
+        assert_array_equal(q, expected[0])
+        assert_array_equal(dq, expected[1])
+        checked += 1
+    reordered = joint_state(Time(sec=0, nanosec=9), [1.0, 2.0], [3.0, 4.0])
+    reordered.name = ['joint2', 'joint1']
+    assert_array_equal(read_serialized_joint_state(serialize_message(reordered))[1],
+                       [[2.0, 1.0], [4.0, 3.0]])
+    assert checked > 100
+
+
+def test_header_stamp_of_cdr():
+    data = serialize_message(joint_state(Time(sec=12, nanosec=345), [0.0, 0.0], [0.0, 0.0]))
+    assert header_stamp_ns(data) == 12_000_000_345
+    assert header_stamp_ns(b'\x00\x01') is None
