@@ -6,13 +6,14 @@ import re
 import struct
 
 from builtin_interfaces.msg import Time
-from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state, read_serialized_joint_state
-from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_joint_state
+from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_state,
+                               read_serialized_joint_state, torque_command_cdr)
+from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_joint_state, torque_command
 from numpy.testing import assert_array_equal
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Float64MultiArray, Header
 
 NAMES = ['joint1', 'joint2', 'j', 'elbow_joint', 'gelenk_\u00fc', '', 'abc']
 
@@ -144,3 +145,23 @@ def test_header_stamp_of_cdr():
     data = serialize_message(joint_state(Time(sec=12, nanosec=345), [0.0, 0.0], [0.0, 0.0]))
     assert header_stamp_ns(data) == 12_000_000_345
     assert header_stamp_ns(b'\x00\x01') is None
+
+
+def test_written_joint_states_decode_to_the_message():
+    rng = random.Random(5)
+    for _ in range(300):
+        stamp_ns = rng.randint(-2**31, 2**31 - 1) * 1_000_000_000 + rng.randint(0, 999_999_999)
+        arrays = [[rng.uniform(-10.0, 10.0) for _ in range(rng.randint(0, 3))]
+                  for _ in range(3)]
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        expected = joint_state(Time(sec=sec, nanosec=nanosec), *arrays)
+        data = joint_state_cdr(stamp_ns, *arrays)
+        assert deserialize_message(data, JointState) == expected
+        assert parse_joint_state(data) == (stamp_ns, ['joint1', 'joint2'],
+                                           *map(tuple, arrays))
+
+
+def test_written_torque_commands_decode_to_the_message():
+    for tau in ([0.0, 0.0], [1.5, -2.25], [1e300, -1e-300]):
+        assert deserialize_message(torque_command_cdr(tau), Float64MultiArray) == \
+            torque_command(tau)

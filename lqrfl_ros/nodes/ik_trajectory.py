@@ -14,10 +14,9 @@ from lqrfl_ros.core.trajectories import (
     JointQuintic, trajectory_from_config, trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import header_stamp_ns
+from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import joint_state
-from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
+from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFERENCE_PHASE
@@ -131,20 +130,20 @@ class IkTrajectory(Node):
         if self._config['mode'] == 'lockstep':
             self._origin = now_ns
 
-    def _publish(self, stamp, t):
+    def _publish(self, stamp_ns, t):
         q_ref, dq_ref, _ = self._trajectory.sample(t)
-        self._pub.publish(joint_state(stamp, q_ref, dq_ref))
+        self._pub.publish(joint_state_cdr(stamp_ns, q_ref.tolist(), dq_ref.tolist()))
 
     def _tick(self):
-        now = self.get_clock().now()
-        self._publish(now.to_msg(), self._time(now.nanoseconds))
+        now_ns = self.get_clock().now().nanoseconds
+        self._publish(now_ns, self._time(now_ns))
 
     def _on_state(self, data):
         # A re-sent state (lockstep start-up) is answered again: the first reference may have
         # gone out before the controller had matched this publisher.
         stamp = header_stamp_ns(data)
         if stamp is not None:
-            self._publish(ns_to_stamp(stamp), self._time(stamp))
+            self._publish(stamp, self._time(stamp))
 
 
 def main(argv=None):

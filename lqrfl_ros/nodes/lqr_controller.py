@@ -19,9 +19,9 @@ from lqrfl_ros.core.lqr import LqrDesignError
 from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import read_serialized_joint_state
+from lqrfl_ros.ros.cdr import read_serialized_joint_state, torque_command_cdr
 from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
-from lqrfl_ros.ros.messages import gain_message, InvalidMessage, read_weights, torque_command
+from lqrfl_ros.ros.messages import gain_message, InvalidMessage, read_weights
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 WATCHDOG_PERIOD = 0.01
+ZERO_TORQUE = torque_command_cdr([0.0, 0.0])
 SHUTDOWN_ACK_TIMEOUT = 0.5
 MAX_HOLD = 0.1
 
@@ -218,7 +219,7 @@ class LqrControllerNode(Node):
         if not all(map(math.isfinite, tau.tolist())):
             problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
         tau = tau * self._ramp()
-        self._torque_pub.publish(torque_command(tau))
+        self._torque_pub.publish(torque_command_cdr(tau.tolist()))
         self.commands_sent += 1
         if problem is not None:
             self.health.count('zero_torque_errors')
@@ -258,13 +259,13 @@ class LqrControllerNode(Node):
             # Order stamps afresh: one state stamped in the future must not lock the real
             # states out for good (they would all be refused as going backward).
             self._last_stamp = None
-            self._torque_pub.publish(torque_command(np.zeros(2)))
+            self._torque_pub.publish(ZERO_TORQUE)
             self.health.count('stale_state_events')
             self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')
 
     def on_shutdown(self):
         """Command zero torque on the way out, and wait (briefly) until it is delivered."""
-        self._torque_pub.publish(torque_command(np.zeros(2)))
+        self._torque_pub.publish(ZERO_TORQUE)
         self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
 
 

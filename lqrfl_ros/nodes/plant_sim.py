@@ -16,9 +16,10 @@ from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.cdr import joint_state_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
 from lqrfl_ros.ros.loop_timing import LoopTiming
-from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_torque_command
+from lqrfl_ros.ros.messages import InvalidMessage, read_torque_command
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
@@ -189,17 +190,18 @@ class PlantSim(Node):
         return self._measured[1]
 
     def _publish(self, with_clock=False):
-        measured = self._measure()
+        measured = self._measure().tolist()
         if self._config['mode'] == 'lockstep':
-            stamp = ns_to_stamp(self.sim_time_ns)
+            stamp = self.sim_time_ns
             # Every node's sim clock follows /clock; the controller keys on state stamps, so
             # a slower /clock saves three callbacks a step without changing the loop.
             if with_clock or self._steps % self._clock_every == 0:
-                self._clock_pub.publish(ClockMsg(clock=stamp))
+                self._clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp)))
             self._answered = False
         else:
-            stamp = self.get_clock().now().to_msg()
-        self._state_pub.publish(joint_state(stamp, measured[:2], measured[2:], self._tau))
+            stamp = self.get_clock().now().nanoseconds
+        self._state_pub.publish(joint_state_cdr(stamp, measured[:2], measured[2:],
+                                                self._tau.tolist()))
         self.timing.state_sent(time.monotonic_ns())
 
     def _health_values(self):

@@ -82,14 +82,14 @@ def float_array(values, layout):
     return Float64MultiArray(layout=layout, data=np.ravel(values).tolist())
 
 
-_TORQUE_LAYOUT = array_layout([('joint1,joint2', 2)])
+TORQUE_LAYOUT = array_layout([('joint1,joint2', 2)])
 _WEIGHTS_LAYOUT = array_layout([(','.join(WEIGHT_LABELS), 5)])
 _GAIN_LAYOUT = array_layout([('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
 
 
 def torque_command(tau):
     """Return the torque command for ``joint1, joint2`` (N m)."""
-    return float_array(tau, _TORQUE_LAYOUT)
+    return float_array(tau, TORQUE_LAYOUT)
 
 
 def read_torque_command(msg):
