@@ -6,9 +6,14 @@ import re
 import struct
 
 from builtin_interfaces.msg import Time
-from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_state,
-                               read_serialized_joint_state, torque_command_cdr)
-from lqrfl_ros.ros.messages import InvalidMessage, joint_state, read_joint_state, torque_command
+from lqrfl_ros.ros.cdr import (
+    gain_cdr, header_stamp_ns, joint_state_cdr, parse_float_array, parse_joint_state,
+    read_serialized_joint_state, read_serialized_torque_command, read_serialized_weights,
+    torque_command_cdr, weights_cdr)
+from lqrfl_ros.ros.messages import (
+    array_layout, float_array, gain_message, InvalidMessage, joint_state, read_joint_state,
+    read_torque_command, read_weights, torque_command, weights_message)
+import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -90,8 +95,7 @@ def test_other_encapsulations_go_through_rclpy():
 
 
 def test_every_truncation_is_refused():
-    data = serialize_message(joint_state(Time(sec=1, nanosec=2), [0.5, -0.5], [1.0, 2.0],
-                                         [3.0, 4.0]))
+    data = joint_state_cdr(1_000_000_002, [0.5, -0.5], [1.0, 2.0], [3.0, 4.0])
     for size in range(len(data)):
         with pytest.raises(InvalidMessage):
             parse_joint_state(data[:size])
@@ -161,7 +165,44 @@ def test_written_joint_states_decode_to_the_message():
                                            *map(tuple, arrays))
 
 
-def test_written_torque_commands_decode_to_the_message():
-    for tau in ([0.0, 0.0], [1.5, -2.25], [1e300, -1e-300]):
-        assert deserialize_message(torque_command_cdr(tau), Float64MultiArray) == \
-            torque_command(tau)
+def test_written_arrays_decode_to_the_message():
+    gain = [[1.0, -2.0, 3.5, 4.0], [5.0, 6.0, -7.0, 8.25]]
+    tiny_and_huge = [1e300, -1e-300]
+    for data, expected in [(torque_command_cdr([1.5, -2.25]), torque_command([1.5, -2.25])),
+                           (torque_command_cdr(tiny_and_huge), torque_command(tiny_and_huge)),
+                           (weights_cdr([1.0, 2.0, 0.5, 0.25], 0.125),
+                            weights_message([1.0, 2.0, 0.5, 0.25], 0.125)),
+                           (gain_cdr(np.array(gain)), gain_message(gain))]:
+        assert deserialize_message(data, Float64MultiArray) == expected
+        assert parse_float_array(data) == tuple(expected.data)
+
+
+def test_float_arrays_of_any_layout_parse():
+    rng = random.Random(13)
+    for _ in range(300):
+        dims = [('x' * rng.randint(0, 6), rng.randint(1, 5)) for _ in range(rng.randint(0, 3))]
+        values = [rng.uniform(-5.0, 5.0) for _ in range(rng.randint(0, 6))]
+        msg = float_array(values, array_layout(dims))
+        msg.layout.data_offset = rng.randint(0, 3)
+        assert parse_float_array(serialize_message(msg)) == tuple(values)
+
+
+def test_serialized_arrays_are_checked_as_messages_are():
+    cases = [torque_command([1.0, 2.0]), torque_command([math.nan, 2.0]),
+             torque_command([1.0, 2.0, 3.0]), weights_message([1.0, 2.0, 3.0, 4.0], 0.5),
+             weights_message([1.0, -2.0, 3.0, 4.0], 0.5), weights_message([1.0] * 4, 0.0),
+             weights_message([1.0] * 4, math.inf)]
+    for read, read_serialized in [(read_torque_command, read_serialized_torque_command),
+                                  (read_weights, read_serialized_weights)]:
+        for msg in cases:
+            try:
+                expected = read(msg)
+            except InvalidMessage as exc:
+                with pytest.raises(InvalidMessage, match=re.escape(str(exc))):
+                    read_serialized(serialize_message(msg))
+                continue
+            assert str(read_serialized(serialize_message(msg))) == str(expected)
+    data = torque_command_cdr([1.0, 2.0])  # exactly the message: rclpy's buffer may run on
+    for size in range(len(data)):
+        with pytest.raises(InvalidMessage):
+            parse_float_array(data[:size])

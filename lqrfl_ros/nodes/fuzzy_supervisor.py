@@ -11,9 +11,9 @@ reads only those.
 from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.simulation import tracking_error
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state
+from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
-from lqrfl_ros.ros.messages import InvalidMessage, weights_message
+from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -121,7 +121,7 @@ class FuzzySupervisor(Node):
         except ValueError as exc:
             self.health.refuse('evaluation', str(exc))
             return
-        self._pub.publish(weights_message(q_diag, r))
+        self._pub.publish(weights_cdr(q_diag.tolist(), r))
         self.updates_published += 1
         self.health.values['q_diag'] = [round(float(v), 4) for v in q_diag]
         self.health.values['r'] = round(r, 4)

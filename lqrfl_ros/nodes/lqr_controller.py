@@ -19,9 +19,10 @@ from lqrfl_ros.core.lqr import LqrDesignError
 from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import read_serialized_joint_state, torque_command_cdr
+from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,
+                               torque_command_cdr)
 from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
-from lqrfl_ros.ros.messages import gain_message, InvalidMessage, read_weights
+from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -88,13 +89,13 @@ class LqrControllerNode(Node):
         self._lockstep = self._config['mode'] == 'lockstep'
         self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
                                                  STREAM_QOS)
-        # Serialized: reading the fields from the bytes costs a fifth of building the message.
+        # Messages in and out serialized: see ros/cdr.py for what building them costs.
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
                                  raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                 LATCHED_QOS)
+                                 LATCHED_QOS, raw=True)
         # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
         # reads, without the microseconds a Clock.now() costs at 1 kHz.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -124,16 +125,16 @@ class LqrControllerNode(Node):
         self._publish_gain()
 
     def _publish_gain(self):
-        self._gain_pub.publish(gain_message(self._controller.gain))
+        self._gain_pub.publish(gain_cdr(self._controller.gain))
 
     @property
     def gain(self):
         """Return the gain in force (2x4)."""
         return self._controller.gain.copy()
 
-    def _on_weights(self, msg):
+    def _on_weights(self, data):
         try:
-            q_diag, r = read_weights(msg)
+            q_diag, r = read_serialized_weights(data)
             self._controller.set_weights(q_diag, r)
         except (InvalidMessage, LqrDesignError) as exc:
             self.health.refuse('weights', str(exc))

@@ -16,10 +16,10 @@ from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import joint_state_cdr
+from lqrfl_ros.ros.cdr import joint_state_cdr, read_serialized_torque_command
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
 from lqrfl_ros.ros.loop_timing import LoopTiming
-from lqrfl_ros.ros.messages import InvalidMessage, read_torque_command
+from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
@@ -88,8 +88,9 @@ class PlantSim(Node):
         self.timing = LoopTiming()
         self.health.add_source(self._health_values)
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
+        # Serialized in, serialized out: see ros/cdr.py for what building the messages costs.
         self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_command,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         if self._config['mode'] == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, STREAM_QOS)
             self._answered = False
@@ -139,13 +140,13 @@ class PlantSim(Node):
             return c['disturbance_torque']
         return np.zeros(2)
 
-    def _on_command(self, msg):
+    def _on_command(self, data):
         try:
-            tau = read_torque_command(msg)
+            tau = read_serialized_torque_command(data)
         except InvalidMessage as exc:
             self.health.refuse('torque_command', str(exc))
             return
-        # read_torque_command checked tau, _apply the limit.
+        # read_serialized_torque_command checked tau, _apply the limit.
         self._tau = clip_torque(tau, self._config['tau_max'])
         self._last_command = time.monotonic_ns()
         self.timing.command_received(self._last_command)

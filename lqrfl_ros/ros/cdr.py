@@ -17,9 +17,13 @@ Any other encapsulation is read through rclpy's ``deserialize_message``.
 import functools
 import struct
 
-from lqrfl_ros.ros.messages import InvalidMessage, JOINT_NAMES, joint_vectors, TORQUE_LAYOUT
+from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
+                                    TORQUE_LAYOUT, torque_values, WEIGHTS_LAYOUT,
+                                    weights_values)
+import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 _HEADER_BYTES = 4
 _LITTLE_ENDIAN_XCDR1 = b'\x00\x01\x00\x00'
@@ -47,37 +51,78 @@ def header_stamp_ns(data):
     return sec * 1_000_000_000 + nanosec
 
 
-def _parse_xcdr1(data, order):
-    """Return :func:`parse_joint_state`'s fields from XCDR1 bytes; struct.error if short."""
-    u32 = _U32[order].unpack_from
-    sec, nanosec = _STAMP[order].unpack_from(data, _HEADER_BYTES)
-    # header.frame_id: a length (with the terminating NUL), then the characters.
-    pos = 16 + u32(data, 12)[0]
-    pos += _padding(pos, 4)
-    count = u32(data, pos)[0]
-    pos += 4
-    if 4 * count > len(data) - pos:
-        raise struct.error(f'{count} joint names cannot fit in {len(data)} bytes')
-    names = []
-    for _ in range(count):
-        pos += _padding(pos, 4)
-        start = pos + 4
-        pos = start + u32(data, pos)[0]
-        if pos > len(data):
-            raise struct.error('a joint name runs past the end')
-        names.append(data[start:pos].rstrip(b'\0').decode())
-    arrays = []
-    for _ in range(3):
-        pos += _padding(pos, 4)
-        count = u32(data, pos)[0]
-        pos += 4
+class _Reader:
+    """XCDR1 fields read in order from ``data``; a read past the end raises struct.error."""
+
+    def __init__(self, data, order):
+        self._data, self._order, self._pos = data, order, _HEADER_BYTES
+        self._u32 = _U32[order].unpack_from
+
+    def u32(self):
+        """Read a uint32 (also a sequence's length)."""
+        # The header is 4 bytes, so 4-byte alignment from it is 4-byte alignment from 0.
+        pos = self._pos + -self._pos % 4
+        self._pos = pos + 4
+        return self._u32(self._data, pos)[0]
+
+    def count(self, item_bytes):
+        """Read a sequence's length, refused if that many items cannot fit in the rest."""
+        count = self.u32()
+        if count * item_bytes > len(self._data) - self._pos:
+            raise struct.error(f'{count} items cannot fit in {len(self._data)} bytes')
+        return count
+
+    def string(self):
+        """Read a string: its length with the terminating NUL, then the characters."""
+        length = self.count(1)
+        start, self._pos = self._pos, self._pos + length
+        return self._data[start:self._pos].rstrip(b'\0').decode()
+
+    def stamp_ns(self):
+        """Read a builtin_interfaces/Time as integer nanoseconds."""
+        sec, nanosec = _STAMP[self._order].unpack_from(self._data, self._pos)
+        self._pos += 8
+        return sec * 1_000_000_000 + nanosec
+
+    def doubles(self):
+        """Read a sequence of doubles as a tuple."""
+        count = self.u32()
         if count:
-            pos += _padding(pos, 8)
-        if 8 * count > len(data) - pos:
-            raise struct.error(f'{count} values cannot fit in {len(data)} bytes')
-        arrays.append(struct.unpack_from(f'{order}{count}d', data, pos))
-        pos += 8 * count
-    return (sec * 1_000_000_000 + nanosec, names, *arrays)
+            self._pos += _padding(self._pos, 8)
+        if count * 8 > len(self._data) - self._pos:
+            raise struct.error(f'{count} values cannot fit in {len(self._data)} bytes')
+        values = struct.unpack_from(f'{self._order}{count}d', self._data, self._pos)
+        self._pos += 8 * count
+        return values
+
+
+def _parse(data, msg_type, read_xcdr1, fields_of):
+    """
+    Return ``read_xcdr1(reader)`` for XCDR1 bytes, else ``fields_of`` the decoded message.
+
+    :raises InvalidMessage: if the bytes are not a whole ``msg_type``.
+    """
+    order = _XCDR1_ORDER.get(data[1]) if len(data) >= _HEADER_BYTES and data[0] == 0 else None
+    try:
+        if order is not None:
+            return read_xcdr1(_Reader(data, order))
+        return fields_of(deserialize_message(data, msg_type))
+    except (struct.error, UnicodeDecodeError, RuntimeError) as exc:
+        raise InvalidMessage(f'not a serialized {msg_type.__name__} ({len(data)} bytes): '
+                             f'{exc}') from exc
+
+
+def _joint_state_xcdr1(reader):
+    stamp = reader.stamp_ns()
+    reader.string()  # header.frame_id
+    names = [reader.string() for _ in range(reader.count(4))]
+    return stamp, names, reader.doubles(), reader.doubles(), reader.doubles()
+
+
+def _joint_state_fields(msg):
+    stamp = msg.header.stamp
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec, list(msg.name), msg.position,
+            msg.velocity, msg.effort)
 
 
 def parse_joint_state(data):
@@ -88,16 +133,25 @@ def parse_joint_state(data):
 
     :raises InvalidMessage: if the bytes are not a whole JointState.
     """
-    order = _XCDR1_ORDER.get(data[1]) if len(data) >= _HEADER_BYTES and data[0] == 0 else None
-    try:
-        if order is not None:
-            return _parse_xcdr1(data, order)
-        msg = deserialize_message(data, JointState)
-    except (struct.error, UnicodeDecodeError, RuntimeError) as exc:
-        raise InvalidMessage(f'not a serialized JointState ({len(data)} bytes): {exc}') from exc
-    stamp = msg.header.stamp
-    return (stamp.sec * 1_000_000_000 + stamp.nanosec, list(msg.name), msg.position,
-            msg.velocity, msg.effort)
+    return _parse(data, JointState, _joint_state_xcdr1, _joint_state_fields)
+
+
+def _float_array_xcdr1(reader):
+    for _ in range(reader.count(12)):  # layout.dim: label, size, stride
+        reader.string()
+        reader.u32()
+        reader.u32()
+    reader.u32()  # layout.data_offset
+    return reader.doubles()
+
+
+def parse_float_array(data):
+    """
+    Return the ``data`` of a serialized Float64MultiArray (its layout is not returned).
+
+    :raises InvalidMessage: if the bytes are not a whole Float64MultiArray.
+    """
+    return _parse(data, Float64MultiArray, _float_array_xcdr1, lambda msg: msg.data)
 
 
 def read_serialized_joint_state(data):
@@ -109,6 +163,16 @@ def read_serialized_joint_state(data):
     """
     stamp, names, position, velocity, _ = parse_joint_state(data)
     return stamp, joint_vectors(names, position, velocity)
+
+
+def read_serialized_torque_command(data):
+    """Return :func:`~lqrfl_ros.ros.messages.read_torque_command` of serialized bytes."""
+    return torque_values(parse_float_array(data))
+
+
+def read_serialized_weights(data):
+    """Return :func:`~lqrfl_ros.ros.messages.read_weights` of serialized bytes."""
+    return weights_values(parse_float_array(data))
 
 
 class _Writer:
@@ -165,19 +229,28 @@ def _joint_state_middle():
     return writer.written(), writer.size
 
 
-def _torque_layout():
-    """Return a torque command up to its data (the layout), and where its data starts."""
-    writer = _Writer().u32(len(TORQUE_LAYOUT.dim))
-    for dim in TORQUE_LAYOUT.dim:
-        writer.string(dim.label).u32(dim.size).u32(dim.stride)
-    writer.u32(TORQUE_LAYOUT.data_offset)
-    return _LITTLE_ENDIAN_XCDR1 + writer.written(), writer.size
+class _FloatArrayWriter:
+    """Float64MultiArray bytes with a fixed layout, written once."""
+
+    def __init__(self, layout):
+        writer = _Writer().u32(len(layout.dim))
+        for dim in layout.dim:
+            writer.string(dim.label).u32(dim.size).u32(dim.stride)
+        writer.u32(layout.data_offset)
+        self._head, self._data_start = _LITTLE_ENDIAN_XCDR1 + writer.written(), writer.size
+
+    def __call__(self, values):
+        """Return the bytes of the array of ``values`` (a sequence of floats)."""
+        return self._head + _sequences_struct(self._data_start, (len(values),)).pack(
+            len(values), *values)
 
 
 # The parts that never change, written once.
 _JOINT_STATE_MIDDLE, _JOINT_STATE_ARRAYS = _joint_state_middle()
 _JOINT_STATE_HEAD = struct.Struct(f'<4siI{len(_JOINT_STATE_MIDDLE)}s')
-_TORQUE_HEAD, _TORQUE_DATA = _torque_layout()
+_TORQUE = _FloatArrayWriter(TORQUE_LAYOUT)
+_WEIGHTS = _FloatArrayWriter(WEIGHTS_LAYOUT)
+_GAIN = _FloatArrayWriter(GAIN_LAYOUT)
 
 
 def joint_state_cdr(stamp_ns, position, velocity, effort=()):
@@ -195,4 +268,14 @@ def joint_state_cdr(stamp_ns, position, velocity, effort=()):
 
 def torque_command_cdr(tau):
     """Return the bytes of ``messages.torque_command(tau)``, ``tau`` a sequence of floats."""
-    return _TORQUE_HEAD + _sequences_struct(_TORQUE_DATA, (len(tau),)).pack(len(tau), *tau)
+    return _TORQUE(tau)
+
+
+def weights_cdr(q_diag, r):
+    """Return the bytes of ``messages.weights_message(q_diag, r)``."""
+    return _WEIGHTS(list(q_diag) + [r])
+
+
+def gain_cdr(gain):
+    """Return the bytes of ``messages.gain_message(gain)`` for the 2x4 gain."""
+    return _GAIN(np.ravel(gain).tolist())

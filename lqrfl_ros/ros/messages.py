@@ -83,8 +83,8 @@ def float_array(values, layout):
 
 
 TORQUE_LAYOUT = array_layout([('joint1,joint2', 2)])
-_WEIGHTS_LAYOUT = array_layout([(','.join(WEIGHT_LABELS), 5)])
-_GAIN_LAYOUT = array_layout([('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
+WEIGHTS_LAYOUT = array_layout([(','.join(WEIGHT_LABELS), 5)])
+GAIN_LAYOUT = array_layout([('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
 
 
 def torque_command(tau):
@@ -94,17 +94,27 @@ def torque_command(tau):
 
 def read_torque_command(msg):
     """Return the two commanded torques, or raise InvalidMessage."""
-    return _finite_vector(msg.data, 'torque command', 2)
+    return torque_values(msg.data)
+
+
+def torque_values(data):
+    """Return :func:`read_torque_command` of a Float64MultiArray's ``data``."""
+    return _finite_vector(data, 'torque command', 2)
 
 
 def weights_message(q_diag, r):
     """Return ``[q1, q2, q3, q4, r]`` with its labels in the layout."""
-    return float_array(list(q_diag) + [r], _WEIGHTS_LAYOUT)
+    return float_array(list(q_diag) + [r], WEIGHTS_LAYOUT)
 
 
 def read_weights(msg):
     """Return ``(q_diag, r)`` from a weights message, or raise InvalidMessage."""
-    values = _finite_vector(msg.data, 'weights', 5)
+    return weights_values(msg.data)
+
+
+def weights_values(data):
+    """Return :func:`read_weights` of a Float64MultiArray's ``data``."""
+    values = _finite_vector(data, 'weights', 5)
     if np.any(values[:4] < 0.0):
         raise InvalidMessage(f'q1..q4 must be >= 0, got {values[:4].tolist()}')
     if values[4] <= 0.0:
@@ -114,4 +124,4 @@ def read_weights(msg):
 
 def gain_message(gain):
     """Return the 2x4 gain row-major with its layout (rows: joints, columns: state)."""
-    return float_array(gain, _GAIN_LAYOUT)
+    return float_array(gain, GAIN_LAYOUT)
