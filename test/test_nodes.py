@@ -30,6 +30,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from ros_harness import stamp, TIMEOUT
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -123,9 +124,12 @@ def test_plant_refuses_bad_torque_commands(ros):
     states = ros.inbox(JointState, topics.JOINT_STATES)
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
     assert ros.wait_matched(commands)
-    bad = [[math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0], [1.0], [1.0, 2.0, 3.0], []]
-    for values in bad:
-        commands.publish(torque_msg(values))
+    bad = [torque_msg(values) for values in
+           ([math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0], [1.0], [1.0, 2.0, 3.0], [])]
+    # The plant reads the bytes: a cut-off message and one in another encapsulation.
+    bad += [serialize_message(torque_msg([1.0, 2.0]))[:30], b'\x00\x07\x00\x00' + b'\x01' * 40]
+    for msg in bad:
+        commands.publish(msg)
     refused = plant.health.counters
     assert ros.spin_until(lambda: refused.get('refused_torque_command', 0) == len(bad))
     count = len(states)
@@ -297,12 +301,16 @@ def test_controller_refuses_bad_joint_states(ros):
         state_msg(rig.t + 0.006, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0],
                   ['joint1', 'joint2', 'joint3']),
         state_msg(t_last - 0.5, X[:2], X[2:]),                           # stamp backward
+        # The controller reads the bytes: a cut-off message, one in another encapsulation.
+        serialize_message(state_msg(rig.t + 0.007, X[:2], X[2:]))[:40],
+        b'\x00\x07\x00\x00' + b'\x01' * 40,
     ]
     count = len(rig.torques)
-    for msg in bad:
-        rig.states.publish(msg)
     counters = rig.node.health.counters
-    assert ros.spin_until(lambda: counters.get('refused_joint_state') == len(bad)), counters
+    # One at a time: more than the queue depth (10) sent at once could drop one.
+    for number, msg in enumerate(bad, start=1):
+        rig.states.publish(msg)
+        assert ros.spin_until(lambda: counters.get('refused_joint_state') == number), counters
     # The next good state is answered, and it is the only answer since the bad ones.
     x = np.array([0.2, 0.3, 0.0, 0.0])
     marker = state_msg(rig.t + 1.0, x[:2], x[2:])
