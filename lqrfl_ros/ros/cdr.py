@@ -3,9 +3,11 @@ The suite's 1 kHz messages read from and written as their serialized (CDR) bytes
 
 rclpy takes about 12 us to build a JointState from the bytes a ``raw=True`` subscription
 receives, and about 18 us to build and serialize one to publish; a Python ROS loop at 1 kHz
-spends much of its time there. The nodes on the 1 kHz path read the fields they need here in
-about 2 us, checked by the same :func:`~lqrfl_ros.ros.messages.joint_vectors` as a decoded
-message, and publish the bytes written here (``Publisher.publish`` takes bytes as they are).
+spends much of its time there. The nodes on the 1 kHz path read the fields here instead
+(about 4 us for a JointState, 2 us for a torque command), check them with the same
+functions as a decoded message (:func:`~lqrfl_ros.ros.messages.joint_vectors` and the
+like), and publish the bytes written here in under 1 us (``Publisher.publish`` takes bytes
+as they are).
 The messages on the wire are the standard types, so ``ros2 topic echo`` shows them as usual.
 
 The bytes open with a 4-byte encapsulation header: ``00 00`` is plain CDR (XCDR1) big
@@ -79,9 +81,10 @@ class _Reader:
         return self._data[start:self._pos].rstrip(b'\0').decode()
 
     def stamp_ns(self):
-        """Read a builtin_interfaces/Time as integer nanoseconds."""
-        sec, nanosec = _STAMP[self._order].unpack_from(self._data, self._pos)
-        self._pos += 8
+        """Read a builtin_interfaces/Time (int32 sec, uint32 nanosec) as integer ns."""
+        pos = self._pos + -self._pos % 4
+        self._pos = pos + 8
+        sec, nanosec = _STAMP[self._order].unpack_from(self._data, pos)
         return sec * 1_000_000_000 + nanosec
 
     def doubles(self):
