@@ -25,7 +25,8 @@ from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros.probe import Probe, SuiteError
 from lqrfl_ros.ros.realtime import check_priority, realtime_priority
-from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, shutdown_nodes, spin_until
+from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
+                                startup_heap_frozen)
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -243,8 +244,9 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        spin_until(executor, stop, until=lambda: probe.done() or (
-            children and _exited(children)) or (on_spin is not None and on_spin(probe)))
+        with startup_heap_frozen():
+            spin_until(executor, stop, until=lambda: probe.done() or (
+                children and _exited(children)) or (on_spin is not None and on_spin(probe)))
         # A node that ended before it was asked to is a failed run, whatever it printed.
         failed = [f'{child.args[2]} (exit {child.poll()})' for child in children
                   if child.poll() is not None]

@@ -1,11 +1,13 @@
 """Real-time scheduling: priority checks, refusal without permission, nodes and bootstrap."""
 
+import gc
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
+import weakref
 
 from lqrfl_ros.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite, SuiteConfig
 from lqrfl_ros.core.scenarios import get_scenario
@@ -13,7 +15,7 @@ from lqrfl_ros.ros import realtime
 from lqrfl_ros.ros.realtime import (
     check_priority, fifo_permitted, parse_cpus, PriorityError, realtime_priority,
     set_cpu_affinity, set_realtime_priority)
-from lqrfl_ros.ros.spin import node_arguments
+from lqrfl_ros.ros.spin import node_arguments, startup_heap_frozen
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,3 +183,28 @@ def test_pinning_needs_processes():
     config = SuiteConfig(scenario=get_scenario('table4'), pin_cpus=True)
     with pytest.raises(ValueError, match='needs processes=True'):
         run_suite(config, duration=0.1)
+
+
+class _Cycle:
+    """An object in a reference cycle: only the cyclic collector can free it."""
+
+    def __init__(self):
+        self.me = self
+
+
+def _tracked(obj):
+    # gc.get_objects() leaves out the frozen (permanent) generation.
+    return any(candidate is obj for candidate in gc.get_objects())
+
+
+def test_startup_heap_frozen_collects_then_freezes_what_exists():
+    live = _Cycle()
+    garbage = weakref.ref(_Cycle())  # unreachable at once, freed only by a collection
+    with startup_heap_frozen():
+        assert garbage() is None
+        assert gc.get_freeze_count() > 0
+        assert not _tracked(live)
+        made_in_the_loop = _Cycle()
+        assert _tracked(made_in_the_loop)
+    assert gc.get_freeze_count() == 0
+    assert _tracked(live)

@@ -8,6 +8,8 @@ which also lets the controller publish a zero torque before the context goes dow
 """
 
 import argparse
+from contextlib import contextmanager
+import gc
 from pathlib import Path
 import signal
 import sys
@@ -52,6 +54,25 @@ def spin_until(executor, stop, until=None):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except ExternalShutdownException:
         pass
+
+
+@contextmanager
+def startup_heap_frozen():
+    """
+    Keep the cyclic garbage collector off everything allocated before the block.
+
+    A process that has imported rclpy, numpy and scipy and built its nodes holds about
+    130 000 objects the collector tracks. A full collection during the loop walks all of
+    them: 15-77 ms were measured in the middle of a 1 kHz loop, a control blackout of that
+    many periods. Frozen, they are skipped, and a collection walks only what the loop
+    itself allocated. The start-up garbage is collected first, so none of it is frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def shutdown_nodes(nodes):
@@ -112,7 +133,8 @@ def node_main(node_class, argv=None):
         nodes.append(node_class())
         executor = make_executor()
         executor.add_node(nodes[0])
-        spin_until(executor, stop)
+        with startup_heap_frozen():
+            spin_until(executor, stop)
     except StartupError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
