@@ -149,3 +149,37 @@ def test_colcon_build_lays_out_the_executables(tmp_path):
                             'config_dir; print(config_dir())'], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=60)
     assert found.stdout.strip() == str(share / 'lqrfl_ros' / 'config'), found.stderr
+
+
+@pytest.mark.ros
+def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
+    # The nodes write their 1 kHz messages as CDR bytes themselves: an independent decoder
+    # must read them as the standard messages, with the values the probe rebuilt.
+    from mcap_ros2.reader import read_ros2_messages
+    scenario = get_scenario('table4')
+    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    path = tmp_path / 'run.mcap'
+    ros = run_suite(config, duration=0.2, recorder_path=path).result()
+    by_topic = {}
+    for message in read_ros2_messages(str(path)):
+        by_topic.setdefault(message.channel.topic, []).append(message.ros_msg)
+    states = by_topic['/joint_states']
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states]
+    first = {}
+    for stamp, msg in zip(stamps, states):
+        first.setdefault(stamp, msg)  # a lockstep start-up state may be sent twice
+    assert all(list(msg.name) == ['joint1', 'joint2'] for msg in states)
+    recorded = np.array([list(first[t].position) + list(first[t].velocity)
+                         for t in sorted(first)])[:len(ros.x)]
+    assert_allclose(recorded, ros.x[:len(recorded)], atol=0.0)
+    assert len(recorded) > 100
+    references = by_topic['/desired_joint_states']
+    assert all(len(m.position) == 2 and len(m.effort) == 0 for m in references)
+    torques = by_topic['/joint_torque_cmd']
+    assert len(torques) >= len(recorded) - 1
+    assert all(m.layout.dim[0].label == 'joint1,joint2' and len(m.data) == 2 for m in torques)
+    weights = by_topic['/lqr_weights']
+    assert weights and all(m.layout.dim[0].label == 'q1,q2,q3,q4,r' for m in weights)
+    assert_allclose([m.data for m in weights][-1][:4], ros.q_diag[-1], atol=0.0)
+    gains = by_topic['/lqr_gain']
+    assert gains and all(len(m.data) == 8 and len(m.layout.dim) == 2 for m in gains)
