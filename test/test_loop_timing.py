@@ -1,6 +1,6 @@
 """LoopTiming: served share and latency percentiles against hand-counted sequences."""
 
-from lqrfl_ros.ros.loop_timing import LoopTiming
+from lqrfl_ros.ros.loop_timing import LoopTiming, percentiles
 import numpy as np
 from numpy.testing import assert_allclose
 
@@ -41,3 +41,13 @@ def test_only_the_last_window_counts():
     stats = timing.stats()
     assert_allclose(stats['served_pct'], 100.0, atol=1e-12)
     assert_allclose([stats['latency_p50_ms'], stats['latency_p99_ms']], [0.5, 0.5], atol=1e-12)
+
+
+def test_percentiles_equal_numpys():
+    rng = np.random.default_rng(2)
+    for size in (1, 2, 3, 10, 101, 2000):
+        values = rng.exponential(0.2, size)
+        values[rng.integers(size)] = values[0]  # a repeated value
+        percents = (0.0, 1.0, 50.0, 99.0, 99.9, 100.0)
+        assert_allclose(percentiles(values, percents), np.percentile(values, percents),
+                        rtol=0.0, atol=1e-15)
