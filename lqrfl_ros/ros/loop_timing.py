@@ -45,8 +45,8 @@ class LoopTiming:
     """
 
     def __init__(self, window=2000):
-        # Preallocated arrays, not deques of Python ints: stats() runs in the plant's thread
-        # once a second, and walking 2000 int objects there took 0.5-1.1 ms in the loop.
+        # Kept as arrays, so stats() (once a second, in the plant's thread) needs no
+        # conversion of 2000 Python ints first.
         self._served = _Ring(window, bool)
         self._latencies_ns = _Ring(window, float)
         self._sent_ns = None
