@@ -236,15 +236,17 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         if recorder_path:
             from lqrfl_ros.ros.recorder import McapRecorder
             nodes.append(McapRecorder(recorder_path))
-        if config.processes:
-            children = [subprocess.Popen(_node_command(name, config, ros_args))
-                        for name in parameters]
-        else:
+        if not config.processes:
             nodes.extend(NODES[name](cli_args=ros_args) for name in parameters)
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
+        # The node processes start only after the collection: a run does not wait for the
+        # probe, so a long collection here must not overlap it.
         with startup_heap_frozen():
+            if config.processes:
+                children = [subprocess.Popen(_node_command(name, config, ros_args))
+                            for name in parameters]
             spin_until(executor, stop, until=lambda: probe.done() or (
                 children and _exited(children)) or (on_spin is not None and on_spin(probe)))
         # A node that ended before it was asked to is a failed run, whatever it printed.

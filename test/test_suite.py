@@ -183,3 +183,27 @@ def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
     assert_allclose([m.data for m in weights][-1][:4], ros.q_diag[-1], atol=0.0)
     gains = by_topic['/lqr_gain']
     assert gains and all(len(m.data) == 8 and len(m.layout.dim) == 2 for m in gains)
+
+
+@pytest.mark.ros
+def test_probe_keeps_a_burst_it_was_too_busy_to_take(ros):
+    # A lockstep run does not wait for the probe: states that arrive while its process is
+    # busy must wait in its reader, not be dropped (ten would be kept with the stream QoS).
+    from lqrfl_ros.ros import topics
+    from lqrfl_ros.ros.cdr import joint_state_cdr
+    from lqrfl_ros.ros.probe import Probe
+    from sensor_msgs.msg import JointState
+    probe = Probe()
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    assert ros.wait_matched(states, references)
+    count = 500
+    for k in range(count):
+        states.publish(joint_state_cdr(k * 1_000_000, [0.001 * k, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    references.publish(joint_state_cdr(0, [0.5, 0.5], [0.0, 0.0]))
+    ros.spin_for(0.5)  # the probe is not spinning yet
+    ros.add(probe)
+    last = (count - 1) * 1e-3
+    assert ros.spin_until(lambda: probe.elapsed() >= last - 1e-9), probe.elapsed()
+    ros.spin_for(0.2)  # the reference, published after the states
+    assert_allclose(probe.result().q[:, 0], 0.001 * np.arange(count), atol=1e-15)

@@ -14,7 +14,7 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
 from lqrfl_ros.ros.messages import InvalidMessage, joint_vectors, read_weights
 from lqrfl_ros.ros.modes import stamp_ns
-from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -53,10 +53,10 @@ class Probe(Node):
         if not record:
             self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
             return
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, LISTENER_QOS,
                                  raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS, raw=True)
+                                 LISTENER_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS)
 

@@ -11,3 +11,11 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Listeners that must keep every message of a stream (the probe, the recorder): the same
+# QoS as the stream, with a reader history deep enough to ride out a stall of their own
+# process, since a lockstep run goes on without them. A reader's depth is its own: it does
+# not change compatibility with the writers.
+LISTENER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)

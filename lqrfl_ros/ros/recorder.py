@@ -24,10 +24,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns
-from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from rosidl_parser import definition
 from sensor_msgs.msg import JointState
@@ -74,8 +73,7 @@ def qos_for(topic):
     """Return the QoS the recorder subscribes ``topic`` with (the topic's own durability)."""
     if topic in LATCHED_TOPICS:
         return LATCHED_QOS
-    return QoSProfile(history=STREAM_QOS.history, depth=RECORDER_STREAM_DEPTH,
-                      reliability=STREAM_QOS.reliability, durability=STREAM_QOS.durability)
+    return LISTENER_QOS
 
 
 def _check_message_type(msg_type):
