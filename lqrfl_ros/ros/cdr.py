@@ -22,6 +22,7 @@ import struct
 from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
                                     TORQUE_LAYOUT, torque_values, WEIGHTS_LAYOUT,
                                     weights_values)
+from lqrfl_ros.ros.modes import stamp_ns
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -89,11 +90,10 @@ class _Reader:
 
     def doubles(self):
         """Read a sequence of doubles as a tuple."""
-        count = self.u32()
+        count = self.count(8)
         if count:
             self._pos += _padding(self._pos, 8)
-        if count * 8 > len(self._data) - self._pos:
-            raise struct.error(f'{count} values cannot fit in {len(self._data)} bytes')
+        # Past the end only through the padding: unpack_from raises struct.error then.
         values = struct.unpack_from(f'{self._order}{count}d', self._data, self._pos)
         self._pos += 8 * count
         return values
@@ -123,9 +123,7 @@ def _joint_state_xcdr1(reader):
 
 
 def _joint_state_fields(msg):
-    stamp = msg.header.stamp
-    return (stamp.sec * 1_000_000_000 + stamp.nanosec, list(msg.name), msg.position,
-            msg.velocity, msg.effort)
+    return stamp_ns(msg.header.stamp), list(msg.name), msg.position, msg.velocity, msg.effort
 
 
 def parse_joint_state(data):

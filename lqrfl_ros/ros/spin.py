@@ -62,10 +62,10 @@ def startup_heap_frozen():
     Keep the cyclic garbage collector off everything allocated before the block.
 
     A process that has imported rclpy, numpy and scipy and built its nodes holds about
-    130 000 objects the collector tracks. A full collection during the loop walks all of
-    them: 15-77 ms were measured in the middle of a 1 kHz loop, a control blackout of that
-    many periods. Frozen, they are skipped, and a collection walks only what the loop
-    itself allocated. The start-up garbage is collected first, so none of it is frozen.
+    130 000 objects the collector tracks. A full collection walks all of them: 15-93 ms were
+    measured, some in the middle of a 1 kHz loop, a control blackout of that many periods.
+    Frozen, they are skipped, and a collection walks only what the loop itself allocated.
+    The start-up garbage is collected first, so none of it is frozen.
     """
     gc.collect()
     gc.freeze()
