@@ -122,9 +122,9 @@ class FuzzyTuner:
     """
     Fast, exact Mamdani inference for a :class:`~lqrfl_ros.core.rule_base.RuleBase`.
 
-    Everything that does not depend on the inputs is precomputed at construction: input
-    edge lines, the rule-to-cut groups and the area/moment polynomial pieces of every
-    output.
+    Everything that does not depend on the inputs is precomputed at construction: for each
+    cell of the input plane where every membership is linear, the rules that can fire
+    there; and the area/moment polynomial pieces of every output.
     """
 
     def __init__(self, rule_base):
@@ -132,17 +132,20 @@ class FuzzyTuner:
         self.rule_base = rule_base
         self.selection = rule_base.selection
         e_var, de_var = rule_base.inputs
-        self._inputs = [(var.lo, var.hi, *_input_pieces(var)) for var in rule_base.inputs]
         outputs = rule_base.outputs
-        # Cut k belongs to one set of one output; _then[i][j] lists the cuts that the rule
+        # Cut k belongs to one set of one output; then[i][j] lists the cuts that the rule
         # (e set i, de set j) raises, one per output, or is None where no rule is written.
         cut_offsets = np.cumsum([0] + [len(var.sets) for var in outputs]).tolist()
         self._cut_count = cut_offsets[-1]
-        self._then = [[None] * len(de_var.sets) for _ in e_var.sets]
+        then = [[None] * len(de_var.sets) for _ in e_var.sets]
         for rule in rule_base.rules:
-            self._then[e_var.set_names.index(rule.e_set)][de_var.set_names.index(
+            then[e_var.set_names.index(rule.e_set)][de_var.set_names.index(
                 rule.de_set)] = tuple(offset + var.set_names.index(name) for offset, var, name
                                       in zip(cut_offsets, outputs, rule.then))
+        self._e_range, self._de_range = (e_var.lo, e_var.hi), (de_var.lo, de_var.hi)
+        self._e_breaks, e_pieces = _input_pieces(e_var)
+        self._de_breaks, de_pieces = _input_pieces(de_var)
+        self._cells = _rule_cells(e_pieces, de_pieces, then)
         member_groups, t0, dt, poly = [], [], [], []
         for row, (offset, var) in enumerate(zip(cut_offsets, outputs)):
             for sign, subset, start, stop, area, moment in _output_pieces(var):
@@ -182,16 +185,15 @@ class FuzzyTuner:
 
     def _infer(self, e, de):
         """Return :meth:`weights` for finite floats ``e``, ``de``."""
+        e = min(max(e, self._e_range[0]), self._e_range[1])
+        de = min(max(de, self._de_range[0]), self._de_range[1])
         cuts = [0.0] * self._cut_count
-        de_active = _active_sets(de, *self._inputs[1])
-        for i, mu_e in _active_sets(e, *self._inputs[0]):
-            then = self._then[i]
-            for j, mu_de in de_active:
-                if then[j] is not None:
-                    firing = min(mu_e, mu_de)
-                    for k in then[j]:
-                        if firing > cuts[k]:
-                            cuts[k] = firing
+        cell = self._cells[bisect_right(self._e_breaks, e)][bisect_right(self._de_breaks, de)]
+        for e_base, e_anchor, e_slope, de_base, de_anchor, de_slope, raised in cell:
+            firing = min(e_base + (e - e_anchor) * e_slope, de_base + (de - de_anchor) * de_slope)
+            for k in raised:
+                if firing > cuts[k]:
+                    cuts[k] = firing
         c_t = np.minimum.reduceat(np.array(cuts)[self._member_order], self._member_starts)
         s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
         s2 = s * s
@@ -224,11 +226,20 @@ class FuzzyTuner:
         return self._infer(*self.select_joint(e_vec, de_vec))
 
 
-def _active_sets(x, lo, hi, breaks, pieces):
-    """Return ``[(index, mu), ...]`` of the sets active at ``x`` clipped to the range."""
-    x = min(max(x, lo), hi)
-    return [(index, base + (x - anchor) * slope)
-            for index, base, anchor, slope in pieces[bisect_right(breaks, x)]]
+def _rule_cells(e_pieces, de_pieces, then):
+    """
+    Return ``cells[m][n]``: the rules that can fire where e is in piece m and de in piece n.
+
+    Each rule is ``(e_base, e_anchor, e_slope, de_base, de_anchor, de_slope, cuts)``: the
+    two memberships are linear there (see :func:`_input_pieces`), and the rule raises
+    ``cuts`` to the smaller of them.
+    """
+    return [[tuple((e_base, e_anchor, e_slope, de_base, de_anchor, de_slope, then[i][j])
+                   for i, e_base, e_anchor, e_slope in e_piece
+                   for j, de_base, de_anchor, de_slope in de_piece
+                   if then[i][j] is not None)
+             for de_piece in de_pieces]
+            for e_piece in e_pieces]
 
 
 def _groups(groups):

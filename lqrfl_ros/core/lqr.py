@@ -173,11 +173,17 @@ class WarmRiccati:
         n = self.a.shape[0]
         basis = lyapunov_operator_basis(n)
         # The Lyapunov operator of A - B K is affine in K, because vec(B K) = (B kron I) vec(K):
-        # building it for a new gain is one matrix-vector product.
-        self._operator_a = (basis @ self.a.reshape(-1)).reshape(n * n, n * n)
-        self._operator_bk = basis @ np.kron(self.b, np.eye(n))
+        # building it for a new gain is one matrix-vector product. Both parts are kept
+        # transposed, so the operator comes out in Fortran order, which LAPACK takes as is
+        # instead of copying it.
+        operator_a = (basis @ self.a.reshape(-1)).reshape(n * n, n * n)
+        operator_bk = (basis @ np.kron(self.b, np.eye(n))).reshape(n * n, n * n, -1)
+        self._operator_a_t = operator_a.T.reshape(-1)
+        self._operator_bk_t = operator_bk.transpose(1, 0, 2).reshape(n ** 4, -1)
         self._bt = self.b.T.copy()
-        self._q_entries = np.arange(n) * (n + 1)
+        # vec(diag(q)) = E_q q: the right-hand side is -(E_q q + r vec(K^T K)).
+        self._q_embed = np.zeros((n * n, n))
+        self._q_embed[np.arange(n) * (n + 1), np.arange(n)] = -1.0
 
     def retarget(self, a, b):
         """
@@ -194,12 +200,12 @@ class WarmRiccati:
         n = self.a.shape[0]
         bt_over_r = self._bt * (1.0 / r)
         gain, p_flat = self.gain, self.p.reshape(-1)
+        q_rhs = self._q_embed.dot(q_diag)
         for iteration in range(1, self.max_iter + 1):
             # ndarray.dot, not @: for arrays this small matmul's dispatch costs twice as much.
-            operator = self._operator_a - self._operator_bk.dot(gain.reshape(-1)).reshape(
-                n * n, n * n)
-            rhs = gain.T.dot(gain).reshape(-1) * -r
-            rhs[self._q_entries] -= q_diag
+            operator = (self._operator_a_t - self._operator_bk_t.dot(gain.ravel())).reshape(
+                n * n, n * n).T
+            rhs = q_rhs - gain.T.dot(gain).reshape(-1) * r
             # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
             _, _, p_next, info = dgesv(operator, rhs, overwrite_a=1, overwrite_b=1)
             values = p_next.tolist()
