@@ -26,6 +26,8 @@ plant_sim:
     publish_rate: 1000.0
     # lockstep: /clock rate (Hz of simulated time); a divisor of publish_rate. Joint states carry every step's stamp
     clock_rate: 100.0
+    # realtime: how many of the latest states the loop timing on /diagnostics covers (served share, latency percentiles)
+    timing_window: 2000
     # realtime: offset (s) of the state ticks from whole multiples of the publish period on the system clock
     tick_phase: 0.0
     # lockstep: publish the first state only once this many subscribers of joint_states are matched

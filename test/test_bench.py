@@ -32,6 +32,12 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
         assert f'| {key} |' in table and TARGETS[key] in table
 
 
+def test_bench_refuses_runs_no_longer_than_the_warm_up(capsys):
+    assert main(['bench', '--seconds', '1']) == 2
+    error = capsys.readouterr().err
+    assert error.count('\n') == 1 and 'warm-up' in error, error
+
+
 def test_loop_rows_name_the_scheduling_and_the_baseline():
     stats = {'served_pct': 99.7, 'latency_p50_ms': 0.4, 'latency_p99_ms': 0.8}
     normal = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}

@@ -25,7 +25,7 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.parameters import StartupError
-from lqrfl_ros.ros.qos import LATCHED_QOS
+from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -116,6 +116,25 @@ def test_plant_clips_torque_to_tau_max(ros):
     def clipped():
         return bool(states) and list(states.latest.effort) == [3.0, -2.0]
     assert ros.publish_until(commands, torque_msg([1e6, -1e6]), clipped, period=0.2)
+
+
+@pytest.mark.ros
+def test_plant_loop_timing_covers_the_last_timing_window_states(ros):
+    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0,
+                                                           timing_window=10)))
+    commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    answering = [True]
+
+    def answer(_):
+        if answering[0]:
+            commands.publish(torque_msg([0.0, 0.0]))
+    ros.probe.create_subscription(JointState, topics.JOINT_STATES, answer, STREAM_QOS)
+    # The states sent before the answers began fall out of a window of 10 at once; with
+    # the default window of 2000 they would keep the share below 100 %.
+    assert ros.spin_until(lambda: plant.timing.stats()['served_pct'] == 100.0)
+    answering[0] = False
+    # Ten unanswered states are the whole window; 2000 would take 20 s at this rate.
+    assert ros.spin_until(lambda: plant.timing.stats()['served_pct'] == 0.0, timeout=10.0)
 
 
 @pytest.mark.ros
@@ -532,6 +551,7 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (PlantSim, {'mode': 'fast'}),
     (PlantSim, {'physics_rate': 'fast'}),
     (PlantSim, {'tick_phase': 0.001}),  # not less than the 1 ms publish period
+    (PlantSim, {'timing_window': 5}),
     (IkTrajectory, {'arm_m1': -1.0}),
     (IkTrajectory, {'elbow': 'sideways'}),
     (IkTrajectory, {'trajectory': 'circle', 'radius': 1.0}),

@@ -1,10 +1,24 @@
 """The suite's ROS loop: realtime at 1 kHz / 500 Hz, one process or one per node; lockstep."""
 
+from pathlib import Path
+import tempfile
 import time
 
 from lqrfl_ros.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
+import yaml
+
+# The states of the first second (connection, the first weights) are left out of the figures.
+WARM_UP_S = 1.0
+
+
+def check_run_seconds(seconds):
+    """Return ``seconds`` if a realtime run that long outlasts the warm-up, else raise."""
+    if not seconds > WARM_UP_S:
+        raise ValueError(f'a realtime run must last longer than its {WARM_UP_S:g} s warm-up '
+                         f'(--seconds), got {seconds:g} s')
+    return seconds
 
 
 def realtime_loop(rate, processes, seconds, rt_priority=0):
@@ -12,15 +26,23 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
     Return the plant's loop timing for the LQR-FL suite in realtime at ``rate``.
 
     The circle keeps every node busy (moving reference, changing weights). The figures are
-    the plant's own, over its last 2000 states, reported on ``/diagnostics``. With
-    ``rt_priority`` the critical path runs under SCHED_FIFO; with ``processes`` too, the
-    plant and the controller are also pinned to one CPU each.
+    the plant's own, reported on ``/diagnostics``, over every state after the first second
+    (the plant's ``timing_window`` is set to cover them). With ``rt_priority`` the
+    critical path runs under SCHED_FIFO; with ``processes`` too, the plant and the
+    controller are also pinned to one CPU each.
     """
-    config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl', mode='realtime',
-                         rates=Rates(physics=rate, control=rate, supervisor=100.0),
-                         processes=processes, rt_priority=rt_priority,
-                         pin_cpus=bool(rt_priority) and processes)
-    probe = run_suite(config, duration=seconds, record=False)
+    check_run_seconds(seconds)
+    with tempfile.TemporaryDirectory(prefix='lqrfl_bench_') as workdir:
+        window = {'plant_sim': {'ros__parameters': {
+            'timing_window': int(round(rate * (seconds - WARM_UP_S)))}}}
+        params_file = Path(workdir) / 'timing_window.yaml'
+        params_file.write_text(yaml.safe_dump(window))
+        config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl',
+                             mode='realtime',
+                             rates=Rates(physics=rate, control=rate, supervisor=100.0),
+                             params_file=str(params_file), processes=processes,
+                             rt_priority=rt_priority, pin_cpus=bool(rt_priority) and processes)
+        probe = run_suite(config, duration=seconds, record=False)
     return probe.plant_loop_timing()
 
 

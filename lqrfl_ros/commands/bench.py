@@ -27,7 +27,8 @@ def register(subparsers):
                     'each beside a baseline measured in the same run.')
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures as JSON')
     parser.add_argument('--seconds', type=float, default=10.0,
-                        help='plant seconds per realtime ROS measurement (default: '
+                        help='plant seconds per realtime ROS measurement; its figures '
+                             'cover every state after the first second (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
     parser.add_argument('--repeats', type=int, default=3, metavar='N',
@@ -70,6 +71,9 @@ def run(args):
     from lqrfl_ros.bench.offline import offline_speed
     from lqrfl_ros.bootstrap import localhost_only
     localhost_only()
+    if not args.skip_ros:
+        from lqrfl_ros.bench.ros_loop import check_run_seconds
+        check_run_seconds(args.seconds)
     rows, figures, details = [], {}, {}
 
     print('fuzzy inference...', flush=True)

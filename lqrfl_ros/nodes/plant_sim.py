@@ -45,6 +45,9 @@ SPECS = [
     ParameterSpec('tick_phase', PLANT_PHASE, 'realtime: offset (s) of the state ticks from whole '
                   'multiples of the publish period on the system clock (see README, Timing)',
                   lo=0.0, hi=1.0, read_only=True),
+    ParameterSpec('timing_window', 2000, 'realtime: how many of the latest states the loop '
+                  'timing on /diagnostics covers (served share, latency percentiles)',
+                  lo=10, hi=10_000_000, read_only=True),
     ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
                   "of publish_rate. Joint states carry every step's stamp", lo=0.01,
                   hi=10000.0, read_only=True),
@@ -85,7 +88,7 @@ class PlantSim(Node):
         # reads, without the microseconds a Clock.now() costs at 1 kHz.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_command = None
-        self.timing = LoopTiming()
+        self.timing = LoopTiming(self._config['timing_window'])
         self.health.add_source(self._health_values)
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
         # Serialized in, serialized out: see ros/cdr.py for what building the messages costs.
