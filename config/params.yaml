@@ -28,6 +28,8 @@ plant_sim:
     clock_rate: 100.0
     # realtime: how many of the latest states the loop timing on /diagnostics covers (served share, latency percentiles)
     timing_window: 2000
+    # realtime: the loop timing leaves out the states sent in this long (s) after the first torque command
+    timing_warm_up: 0.0
     # realtime: offset (s) of the state ticks from whole multiples of the publish period on the system clock
     tick_phase: 0.0
     # lockstep: publish the first state only once this many subscribers of joint_states are matched

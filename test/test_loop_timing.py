@@ -11,7 +11,7 @@ def test_no_command_yet_reports_nothing_served():
     timing = LoopTiming()
     timing.state_sent(0)
     assert timing.stats() == {'served_pct': 0.0, 'latency_p50_ms': None,
-                              'latency_p99_ms': None}
+                              'latency_p99_ms': None, 'states': 0}
 
 
 def test_a_state_answered_before_the_next_is_served():
@@ -29,6 +29,24 @@ def test_a_state_answered_before_the_next_is_served():
     latencies = np.array([0.1, 0.2, 0.3, 0.4])
     assert_allclose(stats['latency_p50_ms'], np.percentile(latencies, 50), atol=1e-12)
     assert_allclose(stats['latency_p99_ms'], np.percentile(latencies, 99), atol=1e-12)
+
+
+def test_counting_starts_with_the_first_command_and_its_warm_up():
+    timing = LoopTiming(warm_up_ns=3 * MS)
+    # States every 1 ms. Before the first command (at 5.2 ms, answering state 5) no
+    # controller runs; the warm-up then leaves out the states sent before 8 ms.
+    answered = {k: 200_000 + 10_000 * k for k in range(5, 16) if k != 12}
+    for k in range(16):
+        timing.state_sent(k * MS)
+        if k in answered:
+            timing.command_received(k * MS + answered[k])
+    timing.state_sent(16 * MS)
+    stats = timing.stats()
+    # States 8..15 count: 12 went unanswered.
+    assert stats['states'] == 8
+    assert_allclose(stats['served_pct'], 700.0 / 8, atol=1e-12)
+    latencies = np.array([answered[k] for k in range(8, 16) if k != 12]) / MS
+    assert_allclose(stats['latency_p50_ms'], np.percentile(latencies, 50), atol=1e-12)
 
 
 def test_only_the_last_window_counts():

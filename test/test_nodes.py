@@ -48,7 +48,7 @@ NODES = [
 
 def overrides(**values):
     """Return ``parameter_overrides`` from keyword arguments (``arm_m1`` -> ``arm.m1``)."""
-    return [Parameter(name.replace('arm_', 'arm.'), value=value)
+    return [Parameter('arm.' + name[4:] if name.startswith('arm_') else name, value=value)
             for name, value in values.items()]
 
 
@@ -129,8 +129,6 @@ def test_plant_loop_timing_covers_the_last_timing_window_states(ros):
         if answering[0]:
             commands.publish(torque_msg([0.0, 0.0]))
     ros.probe.create_subscription(JointState, topics.JOINT_STATES, answer, STREAM_QOS)
-    # The states sent before the answers began fall out of a window of 10 at once; with
-    # the default window of 2000 they would keep the share below 100 %.
     assert ros.spin_until(lambda: plant.timing.stats()['served_pct'] == 100.0)
     answering[0] = False
     # Ten unanswered states are the whole window; 2000 would take 20 s at this rate.
@@ -552,6 +550,7 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (PlantSim, {'physics_rate': 'fast'}),
     (PlantSim, {'tick_phase': 0.001}),  # not less than the 1 ms publish period
     (PlantSim, {'timing_window': 5}),
+    (PlantSim, {'timing_warm_up': -1.0}),
     (IkTrajectory, {'arm_m1': -1.0}),
     (IkTrajectory, {'elbow': 'sideways'}),
     (IkTrajectory, {'trajectory': 'circle', 'radius': 1.0}),

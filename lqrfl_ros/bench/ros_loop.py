@@ -9,7 +9,8 @@ from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
 import yaml
 
-# The states of the first second (connection, the first weights) are left out of the figures.
+# The first second of the closed loop (the first weights, the first gain updates) is left
+# out of the figures.
 WARM_UP_S = 1.0
 
 
@@ -26,17 +27,18 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
     Return the plant's loop timing for the LQR-FL suite in realtime at ``rate``.
 
     The circle keeps every node busy (moving reference, changing weights). The figures are
-    the plant's own, reported on ``/diagnostics``, over every state after the first second
-    (the plant's ``timing_window`` is set to cover them). With ``rt_priority`` the
+    the plant's own, reported on ``/diagnostics``, over every state from one second after
+    the first torque command to the end of the run (the plant's ``timing_warm_up`` and
+    ``timing_window``). With ``rt_priority`` the
     critical path runs under SCHED_FIFO; with ``processes`` too, the plant and the
     controller are also pinned to one CPU each.
     """
     check_run_seconds(seconds)
     with tempfile.TemporaryDirectory(prefix='lqrfl_bench_') as workdir:
-        window = {'plant_sim': {'ros__parameters': {
-            'timing_window': int(round(rate * (seconds - WARM_UP_S)))}}}
-        params_file = Path(workdir) / 'timing_window.yaml'
-        params_file.write_text(yaml.safe_dump(window))
+        timing = {'plant_sim': {'ros__parameters': {
+            'timing_window': int(round(rate * seconds)), 'timing_warm_up': WARM_UP_S}}}
+        params_file = Path(workdir) / 'timing.yaml'
+        params_file.write_text(yaml.safe_dump(timing))
         config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl',
                              mode='realtime',
                              rates=Rates(physics=rate, control=rate, supervisor=100.0),

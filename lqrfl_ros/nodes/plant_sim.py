@@ -48,6 +48,9 @@ SPECS = [
     ParameterSpec('timing_window', 2000, 'realtime: how many of the latest states the loop '
                   'timing on /diagnostics covers (served share, latency percentiles)',
                   lo=10, hi=10_000_000, read_only=True),
+    ParameterSpec('timing_warm_up', 0.0, 'realtime: the loop timing leaves out the states sent '
+                  'in this long (s) after the first torque command', lo=0.0, hi=3600.0,
+                  read_only=True),
     ParameterSpec('clock_rate', 100.0, 'lockstep: /clock rate (Hz of simulated time); a divisor '
                   "of publish_rate. Joint states carry every step's stamp", lo=0.01,
                   hi=10000.0, read_only=True),
@@ -88,7 +91,8 @@ class PlantSim(Node):
         # reads, without the microseconds a Clock.now() costs at 1 kHz.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_command = None
-        self.timing = LoopTiming(self._config['timing_window'])
+        self.timing = LoopTiming(self._config['timing_window'],
+                                 int(round(self._config['timing_warm_up'] * 1e9)))
         self.health.add_source(self._health_values)
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
         # Serialized in, serialized out: see ros/cdr.py for what building the messages costs.
@@ -211,7 +215,8 @@ class PlantSim(Node):
     def _health_values(self):
         stats = self.timing.stats()
         return {'sim_time': f'{self.sim_time:.3f}',
-                **{f'loop_{key}': 'n/a' if value is None else f'{value:.4f}'
+                **{f'loop_{key}': 'n/a' if value is None else
+                   str(value) if isinstance(value, int) else f'{value:.4f}'
                    for key, value in stats.items()}}
 
     @property

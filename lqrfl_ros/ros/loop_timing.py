@@ -39,38 +39,50 @@ def percentiles(values, percents):
 
 class LoopTiming:
     """
-    Served share and latency of the last ``window`` states.
+    Served share and latency of the last ``window`` states since the loop closed.
 
     A state is served when a command arrives before the next state goes out; its latency
-    runs from publishing the state to receiving the command (steady clock).
+    runs from publishing the state to receiving the command (steady clock). The loop closes
+    with the first command: the states sent before the one it answers are left out (no
+    controller was there to answer them), and so are those of the ``warm_up_ns`` after it.
     """
 
-    def __init__(self, window=2000):
+    def __init__(self, window=2000, warm_up_ns=0):
         # Kept as arrays, so stats() (once a second, in the plant's thread) needs no
         # conversion of 2000 Python ints first.
         self._served = _Ring(window, bool)
         self._latencies_ns = _Ring(window, float)
+        self._warm_up_ns = warm_up_ns
+        self._count_from_ns = None
         self._sent_ns = None
+
+    def _counts(self, sent_ns):
+        return self._count_from_ns is not None and sent_ns >= self._count_from_ns
 
     def state_sent(self, now_ns):
         """Record that a state went out; an unanswered previous one counts as missed."""
-        if self._sent_ns is not None:
+        if self._sent_ns is not None and self._counts(self._sent_ns):
             self._served.append(False)
         self._sent_ns = now_ns
 
     def command_received(self, now_ns):
         """Record a command; the first after a state answers it."""
+        if self._count_from_ns is None:
+            self._count_from_ns = (now_ns if self._sent_ns is None else self._sent_ns) + \
+                self._warm_up_ns
         if self._sent_ns is not None:
-            self._latencies_ns.append(now_ns - self._sent_ns)
-            self._served.append(True)
+            if self._counts(self._sent_ns):
+                self._latencies_ns.append(now_ns - self._sent_ns)
+                self._served.append(True)
             self._sent_ns = None
 
     def stats(self):
-        """Return ``served_pct``, ``latency_p50_ms``, ``latency_p99_ms`` over the window."""
+        """Return ``served_pct``, ``latency_p50_ms``, ``latency_p99_ms`` and ``states`` counted."""
         latencies = self._latencies_ns.values()
-        if not len(latencies):
-            return {'served_pct': 0.0, 'latency_p50_ms': None, 'latency_p99_ms': None}
-        p50, p99 = (value * 1e-6 for value in percentiles(latencies, (50.0, 99.0)))
         served = self._served.values()
+        if not len(latencies):
+            return {'served_pct': 0.0, 'latency_p50_ms': None, 'latency_p99_ms': None,
+                    'states': len(served)}
+        p50, p99 = (value * 1e-6 for value in percentiles(latencies, (50.0, 99.0)))
         return {'served_pct': 100.0 * int(np.count_nonzero(served)) / len(served),
-                'latency_p50_ms': p50, 'latency_p99_ms': p99}
+                'latency_p50_ms': p50, 'latency_p99_ms': p99, 'states': len(served)}

@@ -143,9 +143,11 @@ class Probe(Node):
     def plant_loop_timing(self):
         """Return the plant's last reported loop timing (served %, latency p50 / p99 ms)."""
         values = self.diagnostics.get('/plant_sim', {})
-        return {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
-                      else float(values[f'loop_{key}']))
-                for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
+        timing = {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
+                        else float(values[f'loop_{key}']))
+                  for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
+        timing['states'] = int(values.get('loop_states', 0))
+        return timing
 
 
 def _decode(data):
