@@ -120,6 +120,10 @@ lqr_controller:
     weights_timeout: 1.0
     # torque ramp-in time after a stale state (s)
     resume_ramp: 0.2
+    # realtime: rate (Hz) of the gain updates from the latest weights received; newer weights replace those not yet applied
+    weights_rate: 100.0
+    # realtime: offset (s) of the gain updates from whole multiples of their period on the system clock
+    weights_phase: 0.0064
     # lockstep only: at multiples of this period (s) wait for the supervisor's weights before answering; 0 = do not wait
     lockstep_weights_period: 0.0
 

@@ -304,6 +304,24 @@ def test_controller_weights_redesign_the_gain(ros):
 
 
 @pytest.mark.ros
+def test_controller_applies_the_latest_weights_on_its_weights_tick(ros):
+    # Never spun: the weights callback and the weights tick are called by hand, in order.
+    node = ros.add(LqrControllerNode())
+    initial = node.gain
+    first, latest = ([40.0, 30.0, 2.0, 1.0], 0.2), ([5.0, 8.0, 0.5, 0.1], 2.0)
+    node._on_weights(serialize_message(weights_message(*first)))
+    node._on_weights(serialize_message(weights_message(*latest)))
+    # Received, not applied yet: in realtime mode the gain update waits for the tick.
+    assert_allclose(node.gain, initial, atol=0.0)
+    assert node.health.counters['weights_superseded'] == 1
+    node._weights_tick()
+    expected = LqrController(q_diag=latest[0], r=latest[1]).gain
+    assert_allclose(node.gain, expected, rtol=0.0, atol=1e-9)
+    node._weights_tick()  # nothing pending
+    assert_allclose(node.gain, expected, rtol=0.0, atol=1e-9)
+
+
+@pytest.mark.ros
 def test_controller_refuses_bad_joint_states(ros):
     rig = ControllerRig(ros)
     t_last = rig.t
@@ -559,6 +577,7 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (LqrControllerNode, {'arm_l2': -0.1}),
     (LqrControllerNode, {'q_diag': [1.0, 1.0]}),
     (LqrControllerNode, {'r': 0.0}),
+    (LqrControllerNode, {'weights_rate': 100.0, 'weights_phase': 0.01}),
     (FuzzySupervisor, {'mode': 'fast'}),
     (FuzzySupervisor, {'rate': -1.0}),
     (FuzzySupervisor, {'rate': 200.0, 'tick_phase': 0.0054}),

@@ -2,7 +2,7 @@
 
 from lqrfl_ros.ros.schedule import (
     check_phase, HEALTH_PHASES, MAX_START_ATTEMPTS, next_instant_ns, PhasedTimer, PhaseError,
-    PLANT_PHASE, REFERENCE_PHASE, START_TOLERANCE_NS, SUPERVISOR_PHASE)
+    PLANT_PHASE, REFERENCE_PHASE, START_TOLERANCE_NS, SUPERVISOR_PHASE, WEIGHTS_PHASE)
 import pytest
 import rclpy
 
@@ -31,7 +31,7 @@ def test_check_phase_accepts_zero_up_to_the_period():
 
 def test_default_phases_keep_the_periodic_work_in_separate_milliseconds():
     # Every non-plant tick sits 0.4 ms into its own millisecond of the 10 ms cycle.
-    phases = [REFERENCE_PHASE, SUPERVISOR_PHASE, *HEALTH_PHASES.values()]
+    phases = [REFERENCE_PHASE, SUPERVISOR_PHASE, WEIGHTS_PHASE, *HEALTH_PHASES.values()]
     slots = [int(phase * 1e3) for phase in phases]
     assert len(set(slots)) == len(slots)
     assert PLANT_PHASE == 0.0

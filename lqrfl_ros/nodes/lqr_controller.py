@@ -26,7 +26,7 @@ from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
-from lqrfl_ros.ros.schedule import HEALTH_PHASES
+from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, WEIGHTS_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -58,6 +58,12 @@ SPECS = [
                   lo=1e-3, hi=3600.0),
     ParameterSpec('resume_ramp', 0.2, 'torque ramp-in time after a stale state (s)',
                   lo=0.0, hi=60.0),
+    ParameterSpec('weights_rate', 100.0, 'realtime: rate (Hz) of the gain updates from the '
+                  'latest weights received; newer weights replace those not yet applied',
+                  lo=0.1, hi=10000.0, read_only=True),
+    ParameterSpec('weights_phase', WEIGHTS_PHASE, 'realtime: offset (s) of the gain updates from '
+                  'whole multiples of their period on the system clock (see README, Timing)',
+                  lo=0.0, hi=10.0, read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
@@ -112,10 +118,15 @@ class LqrControllerNode(Node):
         self._answered_stamp = None
         self.commands_sent = 0
         self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
+        self._pending_weights = None
+        if not self._lockstep:
+            PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
+                        self._config['weights_phase'])
         self.health.report(WARN, 'waiting for joint states and a reference')
 
     def _apply(self, values):
         check_mode(values['mode'])
+        check_phase(values['weights_phase'], 1.0 / values['weights_rate'])
         controller = LqrController(
             model=check_model_name(values['model']), params=arm_params_from(values),
             q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
@@ -133,12 +144,29 @@ class LqrControllerNode(Node):
         return self._controller.gain.copy()
 
     def _on_weights(self, data):
+        if self._lockstep:
+            if self._use_weights(data):
+                self._answer_lockstep()
+            return
+        # Realtime: the gain update waits for this node's weights tick, which the schedule
+        # keeps off the plant's ticks (see ros/schedule.py).
+        if self._pending_weights is not None:
+            self.health.count('weights_superseded')
+        self._pending_weights = data
+
+    def _weights_tick(self):
+        if self._pending_weights is not None:
+            data, self._pending_weights = self._pending_weights, None
+            self._use_weights(data)
+
+    def _use_weights(self, data):
+        """Redesign the gain for serialized weights; return False if they are refused."""
         try:
             q_diag, r = read_serialized_weights(data)
             self._controller.set_weights(q_diag, r)
         except (InvalidMessage, LqrDesignError) as exc:
             self.health.refuse('weights', str(exc))
-            return
+            return False
         self._weights_received += 1
         self._last_weights_time = time.monotonic_ns()
         if self._supervisor_lost:
@@ -151,8 +179,7 @@ class LqrControllerNode(Node):
         self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
         self.health.values['r'] = round(r, 4)
         self._publish_gain()
-        if self._lockstep:
-            self._answer_lockstep()
+        return True
 
     def _on_reference(self, data):
         try:

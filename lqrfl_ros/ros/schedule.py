@@ -17,6 +17,9 @@ import time
 PLANT_PHASE = 0.0
 REFERENCE_PHASE = 0.0004
 SUPERVISOR_PHASE = 0.0054
+# The controller's gain update from the supervisor's latest weights, in the millisecond after
+# the supervisor's: done on receipt, the two took longer than the idle part of one period.
+WEIGHTS_PHASE = 0.0064
 # The diagnostics of each node (1 s period), in milliseconds of the 10 ms cycle that the
 # reference and the supervisor (and the controller's weight update) leave free.
 HEALTH_PHASES = {'plant_sim': 0.0024, 'lqr_controller': 0.0034,
