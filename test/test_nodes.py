@@ -592,6 +592,15 @@ def test_invalid_startup_parameter_is_a_startup_error(ros, node_class, params):
     assert '\n' not in message
 
 
+@pytest.mark.ros
+def test_a_node_refused_at_start_up_is_destroyed_at_once(ros):
+    assert ros.spin_until(lambda: 'lqrfl_test_probe' in ros.probe.get_node_names())
+    with pytest.raises(StartupError):
+        PlantSim(parameter_overrides=overrides(publish_rate=300.0))
+    # Gone from the graph now, not whenever the garbage collector reaches it.
+    assert ros.spin_until(lambda: 'plant_sim' not in ros.probe.get_node_names())
+
+
 def run_module(module, *ros_args, timeout=60.0):
     """Run ``python -m module --ros-args ...``; return the CompletedProcess."""
     return subprocess.run([sys.executable, '-m', module, '--ros-args', *ros_args],

@@ -52,14 +52,16 @@ def declare(node, specs, apply):
     try:
         node.declare_parameters('', [(spec.name, spec.default, spec.descriptor())
                                      for spec in specs])
-    except ParameterException as exc:
-        # A params file with a wrong type or an out-of-range value lands here.
-        raise StartupError(f'{node.get_name()}: invalid parameters: {exc}') from exc
-    values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
-    try:
+        values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
         apply(values)
-    except (TypeError, ValueError) as exc:
-        raise StartupError(f'{node.get_name()}: invalid parameters: {exc}') from exc
+    except (ParameterException, TypeError, ValueError) as exc:
+        # A params file with a wrong type, an out-of-range or an invalid value lands here.
+        # The node is destroyed now: left to the garbage collector, its middleware entities
+        # would be torn down at some later moment, after its context is gone, and Fast DDS
+        # has been seen to hang there, deleting the participant.
+        name = node.get_name()
+        node.destroy_node()
+        raise StartupError(f'{name}: invalid parameters: {exc}') from exc
 
     names = {spec.name for spec in specs}
 
