@@ -4,10 +4,9 @@ from pathlib import Path
 import tempfile
 import time
 
-from lqrfl_ros.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.bootstrap import run_suite, SuiteConfig, write_params_file
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
-import yaml
 
 # The first second of the closed loop (the first weights, the first gain updates) is left
 # out of the figures.
@@ -29,16 +28,14 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
     The circle keeps every node busy (moving reference, changing weights). The figures are
     the plant's own, reported on ``/diagnostics``, over every state from one second after
     the first torque command to the end of the run (the plant's ``timing_warm_up`` and
-    ``timing_window``). With ``rt_priority`` the
-    critical path runs under SCHED_FIFO; with ``processes`` too, the plant and the
-    controller are also pinned to one CPU each.
+    ``timing_window``). With ``rt_priority`` the critical path runs under SCHED_FIFO; with
+    ``processes`` too, the plant and the controller are also pinned to one CPU each.
     """
     check_run_seconds(seconds)
     with tempfile.TemporaryDirectory(prefix='lqrfl_bench_') as workdir:
-        timing = {'plant_sim': {'ros__parameters': {
-            'timing_window': int(round(rate * seconds)), 'timing_warm_up': WARM_UP_S}}}
-        params_file = Path(workdir) / 'timing.yaml'
-        params_file.write_text(yaml.safe_dump(timing))
+        params_file = write_params_file(
+            {'plant_sim': {'timing_window': int(round(rate * seconds)),
+                           'timing_warm_up': WARM_UP_S}}, Path(workdir) / 'timing.yaml')
         config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl',
                              mode='realtime',
                              rates=Rates(physics=rate, control=rate, supervisor=100.0),

@@ -46,10 +46,6 @@ SUITE_TOPICS = {
 
 LATCHED_TOPICS = frozenset({topics.LQR_WEIGHTS, topics.LQR_GAIN})
 
-# Reader history of the recorder on stream topics: room for ~0.1 s of a 1 kHz topic should
-# the writer thread hold the GIL for a moment (depth is local: QoS compatibility unchanged).
-RECORDER_STREAM_DEPTH = 100
-
 SEPARATOR = '=' * 80
 
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
