@@ -24,7 +24,7 @@ from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros.probe import Probe, SuiteError
-from lqrfl_ros.ros.realtime import check_priority, realtime_priority
+from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
 import numpy as np
@@ -62,6 +62,9 @@ class SuiteConfig:
     # processes=True only: pin the plant and the controller to one CPU each (the first two
     # this process may use).
     pin_cpus: bool = False
+    # CPU wake-up latency request (us) held while the suite runs, None for none. It is
+    # machine-wide, so the bootstrap's request covers the node processes too.
+    cpu_latency_us: int = None
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for plain LQR)."""
@@ -205,9 +208,11 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         raise ValueError('pinning the plant and the controller to CPUs of their own needs '
                          'processes=True (--processes) and at least two CPUs')
     # In one process the whole suite is on the critical path.
-    with realtime_priority(0 if config.processes else config.rt_priority) as problem:
-        if problem:
-            print(f'warning: {problem}', file=sys.stderr)
+    with realtime_priority(0 if config.processes else config.rt_priority) as priority_problem, \
+            cpu_wakeup_latency(config.cpu_latency_us) as latency_problem:
+        for problem in (priority_problem, latency_problem):
+            if problem:
+                print(f'warning: {problem}', file=sys.stderr)
         return _run_suite(config, duration, recorder_path, on_spin, record)
 
 

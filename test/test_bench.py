@@ -38,20 +38,27 @@ def test_bench_refuses_runs_no_longer_than_the_warm_up(capsys):
     assert error.count('\n') == 1 and 'warm-up' in error, error
 
 
-def test_loop_rows_name_the_scheduling_and_the_baseline():
+def test_loop_rows_name_the_realtime_settings_and_the_baseline():
     stats = {'served_pct': 99.7, 'latency_p50_ms': 0.4, 'latency_p99_ms': 0.8}
-    normal = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}
+    plain = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}
     name, measured, baseline = _loop_row(
-        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True, 'runs': 3},
-        normal, stats)
+        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True,
+                               'cpu_latency_us': 0, 'runs': 3},
+        plain, stats)
     assert name == 'ros_processes_1khz'
-    assert measured.startswith('99.70 % served, p50 0.400 ms, p99 0.800 ms (median of 3 runs, '
-                               'SCHED_FIFO 50, plant and controller pinned; normal '
-                               'scheduling: 97.00 %')
+    assert measured == ('99.70 % served, p50 0.400 ms, p99 0.800 ms (median of 3 runs, CPU '
+                        'wake-up latency 0 us, SCHED_FIFO 50, plant and controller pinned; '
+                        'without: 97.00 % served, p50 0.450 ms, p99 1.100 ms)')
     assert baseline.startswith('bare rclpy: 99.70 % served')
     _, measured, _ = _loop_row('ros_inprocess_1khz',
-                               {**normal, 'rt_priority': 0, 'pinned_cpus': False, 'runs': 1},
-                               normal,
+                               {**stats, 'rt_priority': 0, 'pinned_cpus': False,
+                                'cpu_latency_us': 5, 'runs': 3}, plain, stats)
+    assert measured.endswith('(median of 3 runs, CPU wake-up latency 5 us; without: 97.00 % '
+                             'served, p50 0.450 ms, p99 1.100 ms)')
+    _, measured, _ = _loop_row('ros_inprocess_1khz',
+                               {**plain, 'rt_priority': 0, 'pinned_cpus': False,
+                                'cpu_latency_us': None, 'runs': 1},
+                               plain,
                                {'served_pct': 0.0, 'latency_p50_ms': None,
                                 'latency_p99_ms': None})
     assert measured.endswith('(one run, normal scheduling)')

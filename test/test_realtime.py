@@ -1,20 +1,23 @@
-"""Real-time scheduling: priority checks, refusal without permission, nodes and bootstrap."""
+"""Real-time settings: checks, refusal without permission, nodes and bootstrap."""
 
 import gc
 import os
 from pathlib import Path
 import signal
+import struct
 import subprocess
 import sys
 import time
 import weakref
 
+from lqrfl_ros import bootstrap
 from lqrfl_ros.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite, SuiteConfig
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.ros import realtime
 from lqrfl_ros.ros.realtime import (
-    check_priority, fifo_permitted, parse_cpus, PriorityError, realtime_priority,
-    set_cpu_affinity, set_realtime_priority)
+    check_cpu_latency, check_priority, CPU_LATENCY_DEVICE, cpu_latency_permitted,
+    cpu_wakeup_latency, fifo_permitted, LatencyError, parse_cpus, PriorityError,
+    realtime_priority, set_cpu_affinity, set_realtime_priority)
 from lqrfl_ros.ros.spin import node_arguments, startup_heap_frozen
 import pytest
 
@@ -69,6 +72,12 @@ def test_node_arguments_take_priority_and_cpus_beside_ros_arguments():
     assert (options.rt_priority, options.cpus) == (0, set())
 
 
+def test_node_arguments_take_a_cpu_latency():
+    options = node_arguments(['plant_sim', '--cpu-latency-us', '0', '--ros-args'])
+    assert options.cpu_latency_us == 0
+    assert node_arguments(['plant_sim']).cpu_latency_us is None
+
+
 @pytest.mark.parametrize('text, cpus', [('1', {1}), ('0,2', {0, 2}), ('3, 3', {3})])
 def test_cpu_lists_parse(text, cpus):
     assert parse_cpus(text) == cpus
@@ -88,9 +97,12 @@ def test_pinning_to_a_missing_cpu_is_reported_not_raised():
     assert set_cpu_affinity(set()) is None
 
 
-@pytest.mark.parametrize('value', ['100', '-3', 'high'])
-def test_node_refuses_a_bad_priority_with_usage(value):
-    result = subprocess.run([sys.executable, '-m', 'lqrfl_ros.nodes.plant_sim', '--rt-priority',
+@pytest.mark.parametrize('option, value', [('--rt-priority', '100'), ('--rt-priority', '-3'),
+                                           ('--rt-priority', 'high'),
+                                           ('--cpu-latency-us', '-1'),
+                                           ('--cpu-latency-us', '0.5')])
+def test_node_refuses_a_bad_realtime_option_with_usage(option, value):
+    result = subprocess.run([sys.executable, '-m', 'lqrfl_ros.nodes.plant_sim', option,
                              value, '--ros-args'], cwd=REPO, capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 2, result.stderr
@@ -208,3 +220,97 @@ def test_startup_heap_frozen_collects_then_freezes_what_exists():
         assert _tracked(made_in_the_loop)
     assert gc.get_freeze_count() == 0
     assert _tracked(live)
+
+
+@pytest.mark.parametrize('latency', [0, 1, 50, 2 ** 31 - 1])
+def test_cpu_latencies_in_range_are_accepted(latency):
+    assert check_cpu_latency(latency) == latency
+
+
+@pytest.mark.parametrize('latency', [-1, 2 ** 31, 0.5, True, '0'])
+def test_cpu_latencies_out_of_range_are_refused(latency):
+    with pytest.raises(LatencyError, match='integer number of microseconds'):
+        check_cpu_latency(latency)
+
+
+def _open_files(path):
+    """Return how many of this process's file descriptors are open on ``path``."""
+    return sum(1 for fd in Path('/proc/self/fd').iterdir()
+               if os.path.realpath(fd) == os.path.realpath(path))
+
+
+def test_cpu_latency_request_is_written_and_held_only_inside_the_block(tmp_path):
+    device = tmp_path / 'cpu_dma_latency'
+    device.write_bytes(b'')
+    with cpu_wakeup_latency(25, device=str(device)) as problem:
+        assert problem is None
+        assert device.read_bytes() == struct.pack('=i', 25)
+        assert _open_files(device) == 1
+    assert _open_files(device) == 0
+
+
+def test_refused_cpu_latency_is_reported_not_raised(tmp_path):
+    device = tmp_path / 'missing' / 'cpu_dma_latency'
+    with cpu_wakeup_latency(0, device=str(device)) as problem:
+        assert 'cannot request a CPU wake-up latency of 0 us' in problem
+        assert 'No such file or directory' in problem
+    with pytest.raises(LatencyError):
+        with cpu_wakeup_latency(-1, device=str(device)):
+            pass
+
+
+def test_no_cpu_latency_opens_nothing(monkeypatch):
+    def refuse(*args):
+        raise AssertionError('os.open must not be called without a latency')
+    monkeypatch.setattr(realtime.os, 'open', refuse)
+    with cpu_wakeup_latency(None) as problem:
+        assert problem is None
+
+
+def _kernel_cpu_latency():
+    with open(CPU_LATENCY_DEVICE, 'rb') as device:
+        return struct.unpack('=i', device.read(4))[0]
+
+
+def test_cpu_latency_request_reaches_the_kernel_and_is_withdrawn():
+    if not cpu_latency_permitted(0):
+        pytest.skip(f'{CPU_LATENCY_DEVICE} is not writable here; the refusal is tested above')
+    before = _kernel_cpu_latency()
+    with cpu_wakeup_latency(3) as problem:
+        assert problem is None
+        # The kernel applies the smallest request of all; another holder may ask for less.
+        assert _kernel_cpu_latency() <= 3
+    assert _kernel_cpu_latency() == before
+
+
+@pytest.mark.ros
+def test_node_process_holds_its_cpu_latency_while_it_runs():
+    if not cpu_latency_permitted(0):
+        pytest.skip(f'{CPU_LATENCY_DEVICE} is not writable here; the refusal is tested above')
+    before = _kernel_cpu_latency()
+    process = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.nodes.plant_sim',
+                                '--cpu-latency-us', '4', '--ros-args'], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and _kernel_cpu_latency() > 4:
+            time.sleep(0.1)
+        assert _kernel_cpu_latency() <= 4
+    finally:
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 0, stderr
+    assert _kernel_cpu_latency() == before
+
+
+def test_bootstrap_holds_the_cpu_latency_while_the_suite_runs(tmp_path, monkeypatch):
+    device = tmp_path / 'cpu_dma_latency'
+    device.write_bytes(b'')
+    seen = []
+    monkeypatch.setattr(bootstrap, 'cpu_wakeup_latency',
+                        lambda latency: cpu_wakeup_latency(latency, device=str(device)))
+    monkeypatch.setattr(bootstrap, '_run_suite',
+                        lambda *args: seen.append((device.read_bytes(), _open_files(device))))
+    run_suite(SuiteConfig(scenario=get_scenario('table4'), cpu_latency_us=12), duration=0.1)
+    assert seen == [(struct.pack('=i', 12), 1)]
+    assert _open_files(device) == 0

@@ -40,6 +40,10 @@ def register(subparsers):
                              'the one-process-per-node measurements, used when permitted '
                              '(default: %(default)s, as ros2_control; 0: normal scheduling '
                              'only)')
+    parser.add_argument('--cpu-latency-us', type=int, default=0, metavar='N',
+                        help='CPU wake-up latency requested during the realtime measurements '
+                             'and their bare rclpy baselines, used when permitted (default: '
+                             '%(default)s, CPUs poll instead of halting; -1: no request)')
     parser.set_defaults(run=run)
 
 
@@ -55,13 +59,19 @@ def _loop_cell(stats):
     return f'{stats["served_pct"]:.2f} % served, p50 {p50:.3f} ms, p99 {p99:.3f} ms'
 
 
-def _loop_row(name, measured, normal, baseline):
+def _loop_row(name, measured, plain, baseline):
     runs = f'median of {measured["runs"]} runs' if measured['runs'] > 1 else 'one run'
-    how = f'{runs}, normal scheduling'
+    settings = []
+    if measured['cpu_latency_us'] is not None:
+        settings.append(f'CPU wake-up latency {measured["cpu_latency_us"]} us')
     if measured['rt_priority']:
-        how = f'{runs}, SCHED_FIFO {measured["rt_priority"]}' + (
-            ', plant and controller pinned' if measured['pinned_cpus'] else '')
-        how += f'; normal scheduling: {_loop_cell(normal)}'
+        settings.append(f'SCHED_FIFO {measured["rt_priority"]}' + (
+            ', plant and controller pinned' if measured['pinned_cpus'] else ''))
+    how = ', '.join([runs] + settings)
+    if settings:
+        how += f'; without: {_loop_cell(plain)}'
+    else:
+        how += ', normal scheduling'
     return name, f'{_loop_cell(measured)} ({how})', f'bare rclpy: {_loop_cell(baseline)}'
 
 
@@ -107,29 +117,35 @@ def run(args):
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure
         from lqrfl_ros.bench.ros_loop import lockstep_wall, realtime_loop
-        from lqrfl_ros.ros.realtime import fifo_permitted
-        # With one process per node the figures under the issue's keys come from the
-        # deployment one would choose: the plant and the controller under SCHED_FIFO and
-        # pinned, when the machine allows it; normal scheduling is measured beside it. In
-        # one process there is no other process of the suite to preempt.
+        from lqrfl_ros.ros.realtime import cpu_latency_permitted, cpu_wakeup_latency, \
+            fifo_permitted
+        # The figures under the issue's keys come from the deployment one would choose: a
+        # CPU wake-up latency request and, with one process per node, the plant and the
+        # controller under SCHED_FIFO and pinned, as far as the machine allows; a run
+        # without them is measured beside it. In one process there is no other process of
+        # the suite to preempt. The bare rclpy baseline runs under the same request.
         priority = args.rt_priority if fifo_permitted(args.rt_priority) else 0
+        latency = args.cpu_latency_us if args.cpu_latency_us >= 0 and \
+            cpu_latency_permitted(args.cpu_latency_us) else None
         for key, rate, processes in (('ros_inprocess_1khz', 1000.0, False),
                                      ('ros_processes_500hz', 500.0, True),
                                      ('ros_processes_1khz', 1000.0, True)):
             print(f'{key}...', flush=True)
-            normal = realtime_loop(rate, processes, args.seconds)
+            plain = realtime_loop(rate, processes, args.seconds)
             fifo = priority if processes else 0
-            runs = [normal] if not fifo else []
-            runs += [realtime_loop(rate, processes, args.seconds, fifo)
-                     for _ in range(args.repeats - len(runs))]
+            tuned = bool(fifo) or latency is not None
+            runs = [] if tuned else [plain]
+            with cpu_wakeup_latency(latency):
+                runs += [realtime_loop(rate, processes, args.seconds, fifo)
+                         for _ in range(args.repeats - len(runs))]
+                baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)
             details[f'{key}_runs'] = runs
-            if fifo:
-                details[f'{key}_normal_priority'] = normal
+            if tuned:
+                details[f'{key}_plain'] = plain
             figures[key] = {**median_run(runs), 'rt_priority': fifo, 'pinned_cpus': bool(fifo),
-                            'runs': len(runs)}
-            baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)
+                            'cpu_latency_us': latency, 'runs': len(runs)}
             details[f'{key}_bare_rclpy'] = baseline
-            rows.append(_loop_row(key, figures[key], normal, baseline))
+            rows.append(_loop_row(key, figures[key], plain, baseline))
         print('lockstep...', flush=True)
         runs = [lockstep_wall(record=False) for _ in range(args.repeats)]
         lockstep = median_run(runs, 'loop_wall_s')

@@ -36,6 +36,10 @@ def add_suite_arguments(parser):
     parser.add_argument('--pin-cpus', action='store_true',
                         help='with --processes: pin the plant and the controller to one CPU '
                              'each')
+    parser.add_argument('--cpu-latency-us', type=int, default=None, metavar='N',
+                        help='keep idle CPUs able to wake within N us while the suite runs '
+                             '(0: they poll instead of halting, machine-wide; needs write '
+                             'access to /dev/cpu_dma_latency; default: no request)')
 
 
 def register(subparsers):
@@ -64,7 +68,8 @@ def suite_config(args, controller):
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args),
         model=args.model, params_file=args.params_file, processes=args.processes,
-        rt_priority=args.rt_priority, pin_cpus=args.pin_cpus)
+        rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
+        cpu_latency_us=args.cpu_latency_us)
 
 
 def scenario_metrics(scenario, results):

@@ -1,5 +1,5 @@
 """
-Real-time scheduling of a node process: SCHED_FIFO and CPU affinity, as ros2_control does.
+Real-time settings of a node process: SCHED_FIFO, CPU affinity and a CPU wake-up latency.
 
 At 1 kHz with one process per node on a small machine, a state or a torque command that
 waits behind another process's time slice misses its period. Under SCHED_FIFO the loop's
@@ -8,16 +8,31 @@ their own, the plant and the controller also stop waiting for each other. Thread
 the policy and affinity of the thread that creates them, so both are set before
 ``rclpy.init`` creates the middleware's threads. SCHED_FIFO needs CAP_SYS_NICE or an rtprio
 limit (``ulimit -r``); without them the process runs at normal priority and says so.
+
+Between two ticks the loop's threads sleep, and an idle CPU halts. On a virtual machine a
+halted vCPU can take a millisecond or more to run again (measured here: 0.2 % of 1 ms
+sleeps woke over 0.8 ms late), a whole period lost. The kernel's PM QoS interface keeps
+CPUs out of idle states slower to leave than a requested latency for as long as a process
+holds the request open; with 0 they poll instead of halting, as cyclictest and tuned's
+latency-performance profile do. The request is machine-wide and costs idle power.
 """
 
 import contextlib
 import os
+import struct
 
 MAX_PRIORITY = 99
+# The PM QoS device of the CPU wake-up latency; it takes a native 32-bit integer (us).
+CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
+MAX_CPU_LATENCY_US = 2 ** 31 - 1
 
 
 class PriorityError(ValueError):
     """A real-time priority outside 0..99."""
+
+
+class LatencyError(ValueError):
+    """A CPU wake-up latency that is not a whole number of microseconds >= 0."""
 
 
 def check_priority(priority):
@@ -89,3 +104,56 @@ def set_cpu_affinity(cpus):
         return (f'cannot pin to CPUs {sorted(cpus)} ({exc.strerror}); this machine has '
                 f'CPUs {sorted(os.sched_getaffinity(0))}')
     return None
+
+
+def check_cpu_latency(latency_us):
+    """Return ``latency_us`` as an int >= 0 (microseconds), or raise LatencyError."""
+    if isinstance(latency_us, bool) or not isinstance(latency_us, int) \
+            or not 0 <= latency_us <= MAX_CPU_LATENCY_US:
+        raise LatencyError(f'CPU wake-up latency must be an integer number of microseconds '
+                           f'>= 0 (0: CPUs never halt), got {latency_us!r}')
+    return latency_us
+
+
+@contextlib.contextmanager
+def cpu_wakeup_latency(latency_us, device=CPU_LATENCY_DEVICE):
+    """
+    Hold a PM QoS request that idle CPUs wake within ``latency_us`` inside the block.
+
+    :param latency_us: microseconds, or None for no request.
+    :yields: None while the request is held or for None, else the reason it was refused
+        (the block then runs without it).
+    """
+    if latency_us is None:
+        yield None
+        return
+    fd, problem = _open_latency_request(check_cpu_latency(latency_us), device)
+    if problem:
+        yield problem
+        return
+    # The request lasts while the file is open: closing it, here or at exit, withdraws it.
+    try:
+        yield None
+    finally:
+        os.close(fd)
+
+
+def _open_latency_request(latency_us, device):
+    """Return ``(fd, None)`` with the request written to ``device``, or ``(None, reason)``."""
+    fd = None
+    try:
+        fd = os.open(device, os.O_WRONLY)
+        os.write(fd, struct.pack('=i', latency_us))
+    except OSError as exc:
+        if fd is not None:
+            os.close(fd)
+        return None, (f'cannot request a CPU wake-up latency of {latency_us} us '
+                      f'({exc.strerror}: {device}); running without it. It needs write '
+                      f"access to {device}, which is root's by default.")
+    return fd, None
+
+
+def cpu_latency_permitted(latency_us):
+    """Return True if this process may hold a CPU wake-up latency request; none stays held."""
+    with cpu_wakeup_latency(latency_us) as problem:
+        return problem is None

@@ -17,7 +17,8 @@ import threading
 
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.realtime import (
-    check_priority, parse_cpus, PriorityError, set_cpu_affinity, set_realtime_priority)
+    check_cpu_latency, check_priority, cpu_wakeup_latency, LatencyError, parse_cpus,
+    PriorityError, set_cpu_affinity, set_realtime_priority)
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -89,8 +90,9 @@ def node_arguments(argv):
     """
     Parse a node's own options (those outside ``--ros-args ... --``) from ``argv``.
 
-    ``--rt-priority N`` runs the process under SCHED_FIFO priority N and ``--cpus 0,1``
-    pins it to those CPUs (see ``realtime``).
+    ``--rt-priority N`` runs the process under SCHED_FIFO priority N, ``--cpus 0,1``
+    pins it to those CPUs and ``--cpu-latency-us N`` holds a CPU wake-up latency request
+    of N microseconds while it runs (see ``realtime``).
     """
     parser = argparse.ArgumentParser(prog=Path(argv[0]).name if argv else None,
                                      description='A lqrfl_ros node; ROS arguments go after '
@@ -100,10 +102,16 @@ def node_arguments(argv):
                              'scheduling)')
     parser.add_argument('--cpus', type=parse_cpus, default=set(), metavar='LIST',
                         help='pin this process to these CPU ids, e.g. 1 or 0,2 (default: any)')
+    parser.add_argument('--cpu-latency-us', type=int, default=None, metavar='N',
+                        help='keep idle CPUs able to wake within N us while the node runs '
+                             '(0: they poll instead of halting; needs write access to '
+                             '/dev/cpu_dma_latency; default: no request)')
     args = parser.parse_args(remove_ros_args(argv)[1:])
     try:
         check_priority(args.rt_priority)
-    except PriorityError as exc:
+        if args.cpu_latency_us is not None:
+            check_cpu_latency(args.cpu_latency_us)
+    except (PriorityError, LatencyError) as exc:
         parser.error(str(exc))
     return args
 
@@ -122,6 +130,14 @@ def node_main(node_class, argv=None):
                     set_cpu_affinity(options.cpus)):
         if problem:
             print(f'warning: {problem}', file=sys.stderr)
+    with cpu_wakeup_latency(options.cpu_latency_us) as problem:
+        if problem:
+            print(f'warning: {problem}', file=sys.stderr)
+        return _spin_node(node_class, argv)
+
+
+def _spin_node(node_class, argv):
+    """Build ``node_class`` and spin it until a stop; return the exit status."""
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:
