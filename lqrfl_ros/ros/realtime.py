@@ -111,7 +111,7 @@ def check_cpu_latency(latency_us):
     if isinstance(latency_us, bool) or not isinstance(latency_us, int) \
             or not 0 <= latency_us <= MAX_CPU_LATENCY_US:
         raise LatencyError(f'CPU wake-up latency must be an integer number of microseconds '
-                           f'>= 0 (0: CPUs never halt), got {latency_us!r}')
+                           f'>= 0 (0: idle CPUs poll instead of halting), got {latency_us!r}')
     return latency_us
 
 
