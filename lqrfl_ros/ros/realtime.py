@@ -35,10 +35,14 @@ class LatencyError(ValueError):
     """A CPU wake-up latency that is not a whole number of microseconds >= 0."""
 
 
+def _is_int_in(value, lo, hi):
+    """Return True if ``value`` is an int (not a bool) with ``lo <= value <= hi``."""
+    return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi
+
+
 def check_priority(priority):
     """Return ``priority`` as an int in 0..99 (0: normal scheduling), or raise PriorityError."""
-    if isinstance(priority, bool) or not isinstance(priority, int) \
-            or not 0 <= priority <= MAX_PRIORITY:
+    if not _is_int_in(priority, 0, MAX_PRIORITY):
         raise PriorityError(f'real-time priority must be an integer 0..{MAX_PRIORITY} '
                             f'(0: normal scheduling), got {priority!r}')
     return priority
@@ -108,8 +112,7 @@ def set_cpu_affinity(cpus):
 
 def check_cpu_latency(latency_us):
     """Return ``latency_us`` as an int >= 0 (microseconds), or raise LatencyError."""
-    if isinstance(latency_us, bool) or not isinstance(latency_us, int) \
-            or not 0 <= latency_us <= MAX_CPU_LATENCY_US:
+    if not _is_int_in(latency_us, 0, MAX_CPU_LATENCY_US):
         raise LatencyError(f'CPU wake-up latency must be an integer number of microseconds '
                            f'>= 0 (0: idle CPUs poll instead of halting), got {latency_us!r}')
     return latency_us
