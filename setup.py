@@ -24,7 +24,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'lqrfl = lqrfl_ros.cli:main',
+            'lqrfl = lqrfl_ros.cli.main:main',
             'plant_sim = lqrfl_ros.nodes.plant_sim:main',
             'ik_trajectory = lqrfl_ros.nodes.ik_trajectory:main',
             'lqr_controller = lqrfl_ros.nodes.lqr_controller:main',

@@ -2,18 +2,18 @@
 
 from dataclasses import replace
 
-from lqrfl_ros.core.baselines import (ComputedTorque, DEFAULT_WN, gain_matrix, JointPD,
-                                      second_order_gains)
-from lqrfl_ros.core.controllers import (CONTROLLER_NAMES, make_controller,
-                                        UnknownControllerError)
-from lqrfl_ros.core.dynamics import ArmParams, mass_matrix
-from lqrfl_ros.core.fuzzy import FuzzyTuner
-from lqrfl_ros.core.lqr_control import LqrController
-from lqrfl_ros.core.scenarios import get_scenario
-from lqrfl_ros.core.simulation import Rates, simulate, simulate_scenario
-from lqrfl_ros.core.stability import (damping_ratios, gain_stability, is_stable,
-                                      least_damping_ratio, updates_stability)
-from lqrfl_ros.core.trajectories import JointStep
+from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
+from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, gain_matrix, JointPD,
+                                              second_order_gains)
+from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_controller,
+                                             UnknownControllerError)
+from lqrfl_ros.core.control.stability import (damping_ratios, gain_stability, is_stable,
+                                              least_damping_ratio, updates_stability)
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
+from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates, simulate, simulate_scenario
 from lqrfl_ros.core.validation import ShapeError
 import numpy as np
 import pytest

@@ -3,8 +3,8 @@
 import json
 
 from lqrfl_ros.bench.offline import offline_speed
-from lqrfl_ros.cli import main
-from lqrfl_ros.commands.bench import _loop_row, median_run, TARGETS
+from lqrfl_ros.cli.bench import _loop_row, median_run, TARGETS
+from lqrfl_ros.cli.main import main
 import pytest
 
 

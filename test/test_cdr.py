@@ -6,13 +6,13 @@ import re
 import struct
 
 from builtin_interfaces.msg import Time
-from lqrfl_ros.ros.cdr import (
-    gain_cdr, header_stamp_ns, joint_state_cdr, parse_float_array, parse_joint_state,
-    read_serialized_joint_state, read_serialized_torque_command, read_serialized_weights,
-    torque_command_cdr, weights_cdr)
-from lqrfl_ros.ros.messages import (
-    array_layout, float_array, gain_message, InvalidMessage, joint_state, read_joint_state,
-    read_torque_command, read_weights, torque_command, weights_message)
+from lqrfl_ros.ros.cdr import (gain_cdr, header_stamp_ns, joint_state_cdr, parse_float_array,
+                               parse_joint_state, read_serialized_joint_state,
+                               read_serialized_torque_command, read_serialized_weights,
+                               torque_command_cdr, weights_cdr)
+from lqrfl_ros.ros.messages import (array_layout, float_array, gain_message, InvalidMessage,
+                                    joint_state, read_joint_state, read_torque_command,
+                                    read_weights, torque_command, weights_message)
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest

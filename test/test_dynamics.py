@@ -1,9 +1,9 @@
 """Physics of the arm model: inertia properties, passivity, energy under RK4."""
 
-from lqrfl_ros.core.arm_config import ArmConfigError, load_arm_params
-from lqrfl_ros.core.dynamics import (
-    ArmParams, coriolis_matrix, forward_dynamics, inverse_dynamics, kinetic_energy, mass_matrix,
-    mass_matrix_dq2, rk4_step, saturate)
+from lqrfl_ros.core.arm.arm_config import ArmConfigError, load_arm_params
+from lqrfl_ros.core.arm.dynamics import (ArmParams, coriolis_matrix, forward_dynamics,
+                                         inverse_dynamics, kinetic_energy, mass_matrix,
+                                         mass_matrix_dq2, rk4_step, saturate)
 from lqrfl_ros.core.validation import NonFiniteError, ShapeError
 import numpy as np
 from numpy.testing import assert_allclose

@@ -3,14 +3,14 @@
 import io
 import json
 
-from lqrfl_ros.cli import main
-from lqrfl_ros.core.controllers import CONTROLLER_NAMES
-from lqrfl_ros.core.linear_models import exact_model
-from lqrfl_ros.core.scenarios import load_scenarios
-from lqrfl_ros.experiment import (experiment_from_dict, ExperimentError, GainRecorder,
-                                  load_experiment, progress_bar, run_experiment, run_one,
-                                  simulate_run)
-from lqrfl_ros.report import write_report
+from lqrfl_ros.analysis.experiment import (experiment_from_dict, ExperimentError, GainRecorder,
+                                           load_experiment, progress_bar, run_experiment, run_one,
+                                           simulate_run)
+from lqrfl_ros.analysis.report import write_report
+from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.arm.linear_models import exact_model
+from lqrfl_ros.core.control.registry import CONTROLLER_NAMES
+from lqrfl_ros.core.sim.scenarios import load_scenarios
 import numpy as np
 import pytest
 import yaml

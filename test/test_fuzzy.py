@@ -3,11 +3,11 @@
 import dataclasses
 import math
 
-from lqrfl_ros.config_paths import config_path
-from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
-from lqrfl_ros.core.fuzzy_reference import paper_reference, ReferenceTuner
-from lqrfl_ros.core.membership import MembershipError, MembershipFunction
-from lqrfl_ros.core.rule_base import load_rule_base, paper_rule_base, RuleBaseError
+from lqrfl_ros.bench.fuzzy_reference import paper_reference, ReferenceTuner
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
+from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base, RuleBaseError
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 from numpy.testing import assert_allclose

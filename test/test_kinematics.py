@@ -1,9 +1,9 @@
 """Tests for the arm kinematics: FK/IK round trips, Jacobians, workspace and singularities."""
 
-from lqrfl_ros.core.dynamics import ArmParams
-from lqrfl_ros.core.kinematics import (forward_kinematics, in_workspace, inverse_kinematics,
-                                       jacobian, jacobian_dot, joint_acceleration,
-                                       joint_velocity, SingularityError, WorkspaceError)
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.arm.kinematics import (forward_kinematics, in_workspace, inverse_kinematics,
+                                           jacobian, jacobian_dot, joint_acceleration,
+                                           joint_velocity, SingularityError, WorkspaceError)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """Linear models: the paper's Eq. 22-23 and the exact Jacobian of Eq. 9."""
 
-from lqrfl_ros.core.dynamics import ArmParams, inverse_dynamics, mass_matrix, state_derivative
-from lqrfl_ros.core.linear_models import check_model_name, exact_model, paper_model
+from lqrfl_ros.core.arm.dynamics import ArmParams, inverse_dynamics, mass_matrix, state_derivative
+from lqrfl_ros.core.arm.linear_models import check_model_name, exact_model, paper_model
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

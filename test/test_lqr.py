@@ -1,12 +1,12 @@
 """LQR design: Riccati residual, stability, a closed-form case, refusal of bad problems."""
 
 import control
-from lqrfl_ros.core.dynamics import ArmParams
-from lqrfl_ros.core.linear_models import exact_model, paper_model
-from lqrfl_ros.core.lqr import (
-    closed_loop_poles, lqr_gain, LqrDesignError, lyapunov_operator_basis, riccati_residual,
-    WarmRiccati, weight_matrices)
-from lqrfl_ros.core.lqr_control import LqrController
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
+from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.control.riccati import (closed_loop_poles, lqr_gain, LqrDesignError,
+                                            lyapunov_operator_basis, riccati_residual, WarmRiccati,
+                                            weight_matrices)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

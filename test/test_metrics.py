@@ -3,10 +3,8 @@
 import json
 import math
 
-from lqrfl_ros.core.metrics import (
-    control_energy, iae, itae, peak_abs, rms_error, step_info, step_metrics_per_joint,
-    tracking_metrics,
-)
+from lqrfl_ros.core.sim.metrics import (control_energy, iae, itae, peak_abs, rms_error, step_info,
+                                        step_metrics_per_joint, tracking_metrics)
 from lqrfl_ros.core.validation import NonFiniteError, ShapeError
 import numpy as np
 from numpy.testing import assert_allclose

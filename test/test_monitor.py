@@ -7,14 +7,13 @@ import math
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.commands import monitor as monitor_command
-from lqrfl_ros.monitor import (
-    MonitorNode, NodeStatus, RateMeter, render, run_monitor, Snapshot)
+from lqrfl_ros.cli import monitor as monitor_command
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import (
-    gain_message, joint_state, torque_command, weights_message)
+from lqrfl_ros.ros.messages import gain_message, joint_state, torque_command, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import make_executor
+from lqrfl_ros.tools.monitor import (MonitorNode, NodeStatus, RateMeter, render, run_monitor,
+                                     Snapshot)
 from numpy.testing import assert_allclose
 import pytest
 import rclpy

@@ -12,10 +12,10 @@ import subprocess
 import sys
 
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.core.dynamics import ArmParams, mass_matrix
-from lqrfl_ros.core.fuzzy import paper_tuner
-from lqrfl_ros.core.kinematics import forward_kinematics, inverse_kinematics
-from lqrfl_ros.core.lqr_control import LqrController
+from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
+from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
+from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.fuzzy.inference import paper_tuner
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory

@@ -8,12 +8,12 @@ node with ``--params-file`` and reads its parameters back.
 import os
 from pathlib import Path
 
-from lqrfl_ros.bootstrap import read_params_file
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.suite.bootstrap import read_params_file
 import pytest
 
 PARAMS_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),

@@ -10,15 +10,15 @@ import sys
 import time
 import weakref
 
-from lqrfl_ros import bootstrap
-from lqrfl_ros.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite, SuiteConfig
-from lqrfl_ros.core.scenarios import get_scenario
+from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.ros import realtime
-from lqrfl_ros.ros.realtime import (
-    check_cpu_latency, check_priority, CPU_LATENCY_DEVICE, cpu_latency_permitted,
-    cpu_wakeup_latency, fifo_permitted, LatencyError, parse_cpus, PriorityError,
-    realtime_priority, set_cpu_affinity, set_realtime_priority)
+from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, CPU_LATENCY_DEVICE,
+                                    cpu_latency_permitted, cpu_wakeup_latency, fifo_permitted,
+                                    LatencyError, parse_cpus, PriorityError, realtime_priority,
+                                    set_cpu_affinity, set_realtime_priority)
 from lqrfl_ros.ros.spin import node_arguments, startup_heap_frozen
+from lqrfl_ros.suite import bootstrap
+from lqrfl_ros.suite.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite, SuiteConfig
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]

@@ -7,9 +7,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
-from lqrfl_ros.ros.recorder import (
-    generated_msg_text, McapRecorder, message_definition, SEPARATOR, SUITE_TOPICS, type_name)
 from lqrfl_ros.ros.spin import make_executor
+from lqrfl_ros.tools.recorder import (generated_msg_text, McapRecorder, message_definition,
+                                      SEPARATOR, SUITE_TOPICS, type_name)
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.reader import read_ros2_messages

@@ -20,16 +20,16 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.bootstrap import NODES, suite_parameters, SuiteConfig, write_params_file
-from lqrfl_ros.core.dynamics import ArmParams
-from lqrfl_ros.core.kinematics import forward_kinematics
-from lqrfl_ros.core.lqr_control import LqrController
-from lqrfl_ros.core.scenarios import get_scenario
-from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.arm.kinematics import forward_kinematics
+from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
+from lqrfl_ros.suite.bootstrap import NODES, suite_parameters, SuiteConfig, write_params_file
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -628,8 +628,9 @@ def test_lqrfl_run_processes_sigint_stops_every_child(ros, tmp_path):
     log_path = tmp_path / 'lqrfl_run.log'
     with open(log_path, 'w') as log:
         process = subprocess.Popen(
-            [sys.executable, '-m', 'lqrfl_ros.cli', 'run', '--processes', '--mode', 'realtime',
-             '--control-rate', str(RATES.control), '--supervisor-rate', str(RATES.supervisor)],
+            [sys.executable, '-m', 'lqrfl_ros.cli.main', 'run', '--processes', '--mode',
+             'realtime', '--control-rate', str(RATES.control), '--supervisor-rate',
+             str(RATES.supervisor)],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
     children = []
     try:

@@ -2,10 +2,10 @@
 
 import json
 
-from lqrfl_ros.cli import main
-from lqrfl_ros.core.simulation import Rates
-from lqrfl_ros.reproduction import (
-    comparison_table, json_metrics, METRIC_KEYS, PAPER_TABLE4, run_table4, table4_metrics)
+from lqrfl_ros.analysis.reproduction import (comparison_table, json_metrics, METRIC_KEYS,
+                                             PAPER_TABLE4, run_table4, table4_metrics)
+from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.sim.simulation import Rates
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

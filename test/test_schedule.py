@@ -1,8 +1,9 @@
 """Phased timers: closed-form instants, phase checks, and a timer started on its phase."""
 
-from lqrfl_ros.ros.schedule import (
-    check_phase, HEALTH_PHASES, MAX_START_ATTEMPTS, next_instant_ns, PhasedTimer, PhaseError,
-    PLANT_PHASE, REFERENCE_PHASE, START_TOLERANCE_NS, SUPERVISOR_PHASE, WEIGHTS_PHASE)
+from lqrfl_ros.ros.schedule import (check_phase, HEALTH_PHASES, MAX_START_ATTEMPTS,
+                                    next_instant_ns, PhasedTimer, PhaseError, PLANT_PHASE,
+                                    REFERENCE_PHASE, START_TOLERANCE_NS, SUPERVISOR_PHASE,
+                                    WEIGHTS_PHASE)
 import pytest
 import rclpy
 

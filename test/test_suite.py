@@ -13,11 +13,11 @@ import shutil
 import subprocess
 import sys
 
-from lqrfl_ros.bootstrap import run_suite, suite_parameters, SuiteConfig
-from lqrfl_ros.cli import main
-from lqrfl_ros.core.scenarios import get_scenario
-from lqrfl_ros.core.simulation import Rates, simulate_scenario
-from lqrfl_ros.reproduction import make_controller, table4_metrics
+from lqrfl_ros.analysis.reproduction import make_controller, table4_metrics
+from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
+from lqrfl_ros.suite.bootstrap import run_suite, suite_parameters, SuiteConfig
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -145,7 +145,7 @@ def test_colcon_build_lays_out_the_executables(tmp_path):
     site = next((tmp_path / 'install' / 'lqrfl_ros' / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, PYTHONPATH=str(site),
                AMENT_PREFIX_PATH=str(tmp_path / 'install' / 'lqrfl_ros'))
-    found = subprocess.run([sys.executable, '-c', 'from lqrfl_ros.config_paths import '
+    found = subprocess.run([sys.executable, '-c', 'from lqrfl_ros.core.config_paths import '
                             'config_dir; print(config_dir())'], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=60)
     assert found.stdout.strip() == str(share / 'lqrfl_ros' / 'config'), found.stderr
@@ -191,7 +191,7 @@ def test_probe_keeps_a_burst_it_was_too_busy_to_take(ros):
     # busy must wait in its reader, not be dropped (ten would be kept with the stream QoS).
     from lqrfl_ros.ros import topics
     from lqrfl_ros.ros.cdr import joint_state_cdr
-    from lqrfl_ros.ros.probe import Probe
+    from lqrfl_ros.tools.probe import Probe
     from sensor_msgs.msg import JointState
     probe = Probe()
     states = ros.publisher(JointState, topics.JOINT_STATES)

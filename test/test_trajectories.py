@@ -1,12 +1,13 @@
 """Tests for the reference generators and the trajectory factory."""
 
-from lqrfl_ros.core.dynamics import ArmParams
-from lqrfl_ros.core.kinematics import (forward_kinematics, jacobian, jacobian_dot,
-                                       SingularityError, WorkspaceError)
-from lqrfl_ros.core.trajectories import (CartesianCircle, CartesianFigureEight, CartesianLine,
-                                         CartesianPath, CartesianWaypoints, JointQuintic,
-                                         JointStep, JointWaypoints, quintic_blend,
-                                         trajectory_from_config)
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.arm.kinematics import (forward_kinematics, jacobian, jacobian_dot,
+                                           SingularityError, WorkspaceError)
+from lqrfl_ros.core.reference.trajectories import (CartesianCircle, CartesianFigureEight,
+                                                   CartesianLine, CartesianPath,
+                                                   CartesianWaypoints, JointQuintic, JointStep,
+                                                   JointWaypoints, quintic_blend,
+                                                   trajectory_from_config)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 import pytest

@@ -1,11 +1,11 @@
 """The supervisor's two costs: fuzzy inference and the gain update after new weights."""
 
 import control
+from lqrfl_ros.bench.fuzzy_reference import paper_reference
 from lqrfl_ros.bench.timing import median_seconds
-from lqrfl_ros.core.fuzzy import paper_tuner
-from lqrfl_ros.core.fuzzy_reference import paper_reference
-from lqrfl_ros.core.linear_models import paper_model
-from lqrfl_ros.core.lqr import check_weights, lqr_gain, WarmRiccati, weight_matrices
+from lqrfl_ros.core.arm.linear_models import paper_model
+from lqrfl_ros.core.control.riccati import check_weights, lqr_gain, WarmRiccati, weight_matrices
+from lqrfl_ros.core.fuzzy.inference import paper_tuner
 import numpy as np
 
 

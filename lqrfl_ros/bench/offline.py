@@ -7,12 +7,12 @@ run for 10 s in a benchmark, so it runs a shorter horizon and is compared per st
 """
 
 import control
+from lqrfl_ros.analysis.reproduction import DURATION, make_controller, step_reference
+from lqrfl_ros.bench.fuzzy_reference import paper_reference
 from lqrfl_ros.bench.timing import wall_seconds
-from lqrfl_ros.core.dynamics import ArmParams, state_derivative
-from lqrfl_ros.core.fuzzy_reference import paper_reference
-from lqrfl_ros.core.linear_models import paper_model
-from lqrfl_ros.core.simulation import Rates, simulate
-from lqrfl_ros.reproduction import DURATION, make_controller, step_reference
+from lqrfl_ros.core.arm.dynamics import ArmParams, state_derivative
+from lqrfl_ros.core.arm.linear_models import paper_model
+from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np
 from scipy.integrate import solve_ivp
 

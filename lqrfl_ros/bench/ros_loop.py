@@ -4,9 +4,9 @@ from pathlib import Path
 import tempfile
 import time
 
-from lqrfl_ros.bootstrap import run_suite, SuiteConfig, write_params_file
-from lqrfl_ros.core.scenarios import get_scenario
-from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig, write_params_file
 
 # The first second of the closed loop (the first weights, the first gain updates) is left
 # out of the figures.

@@ -8,8 +8,8 @@ latest). In lockstep it evaluates on the states whose stamps fall on its period,
 reads only those.
 """
 
-from lqrfl_ros.core.fuzzy import FuzzyTuner, paper_tuner
-from lqrfl_ros.core.simulation import tracking_error
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.sim.simulation import tracking_error
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN

@@ -9,9 +9,9 @@ invalid target is refused with the reason and the current reference is kept.
 """
 
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.core.kinematics import check_elbow, ELBOWS, inverse_kinematics
-from lqrfl_ros.core.trajectories import (
-    JointQuintic, trajectory_from_config, trajectory_keys, trajectory_types)
+from lqrfl_ros.core.arm.kinematics import check_elbow, ELBOWS, inverse_kinematics
+from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
+                                                   trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr

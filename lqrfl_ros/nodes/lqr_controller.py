@@ -14,9 +14,9 @@ in over ``resume_ramp`` so the arm gets no torque step.
 import math
 import time
 
-from lqrfl_ros.core.linear_models import check_model_name, MODELS
-from lqrfl_ros.core.lqr import LqrDesignError
-from lqrfl_ros.core.lqr_control import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
+from lqrfl_ros.core.arm.linear_models import check_model_name, MODELS
+from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
+from lqrfl_ros.core.control.riccati import LqrDesignError
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,

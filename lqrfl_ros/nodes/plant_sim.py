@@ -11,8 +11,8 @@ publish period only when the controller has answered the previous state.
 
 import time
 
-from lqrfl_ros.core.dynamics import clip_torque, make_stepper, torque_limit
-from lqrfl_ros.core.simulation import Rates
+from lqrfl_ros.core.arm.dynamics import clip_torque, make_stepper, torque_limit
+from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from

@@ -2,7 +2,7 @@
 
 from dataclasses import fields
 
-from lqrfl_ros.core.dynamics import ArmParams
+from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.ros.parameters import ParameterSpec
 
 _UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',

@@ -20,8 +20,7 @@ import functools
 import struct
 
 from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
-                                    TORQUE_LAYOUT, torque_values, WEIGHTS_LAYOUT,
-                                    weights_values)
+                                    TORQUE_LAYOUT, torque_values, WEIGHTS_LAYOUT, weights_values)
 from lqrfl_ros.ros.modes import stamp_ns
 import numpy as np
 from rclpy.serialization import deserialize_message

@@ -16,9 +16,9 @@ import sys
 import threading
 
 from lqrfl_ros.ros.parameters import StartupError
-from lqrfl_ros.ros.realtime import (
-    check_cpu_latency, check_priority, cpu_wakeup_latency, LatencyError, parse_cpus,
-    PriorityError, set_cpu_affinity, set_realtime_priority)
+from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, cpu_wakeup_latency,
+                                    LatencyError, parse_cpus, PriorityError, set_cpu_affinity,
+                                    set_realtime_priority)
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions

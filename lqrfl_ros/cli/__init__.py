@@ -1,0 +1,1 @@
+"""The ``lqrfl`` command line: ``main`` and one module per subcommand."""

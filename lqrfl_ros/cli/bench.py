@@ -1,0 +1,172 @@
+"""``lqrfl bench``: the performance figures, each beside its baseline from the same run."""
+
+import json
+import os
+from pathlib import Path
+import platform
+
+# Targets of the performance issue, printed beside the measurements.
+TARGETS = {
+    'fuzzy_speedup': '>= 1000x',
+    'gain_update_ms_median': '<= 0.3 ms',
+    'offline_realtime_factor': '>= 20x',
+    'offline_speedup_vs_reference': '>= 100x',
+    'ros_inprocess_1khz': '>= 99.9 %, p99 <= 0.6 ms',
+    'ros_processes_1khz': '>= 99.5 %, p99 <= 1 ms',
+    'ros_processes_500hz': '>= 99.5 %, p99 <= 1 ms',
+    'lockstep_wall_s': '<= 3 s',
+}
+
+
+def register(subparsers):
+    """Add the ``bench`` subcommand."""
+    parser = subparsers.add_parser(
+        'bench', help='measure the performance figures (a few minutes)',
+        description='Time the fuzzy fast path, the gain update, the offline loop and the ROS '
+                    'loop (realtime in one process and in one process per node, lockstep), '
+                    'each beside a baseline measured in the same run.')
+    parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures as JSON')
+    parser.add_argument('--seconds', type=float, default=10.0,
+                        help='plant seconds per realtime ROS measurement; its figures '
+                             'cover every state after the first second (default: '
+                             '%(default)s)')
+    parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
+    parser.add_argument('--repeats', type=int, default=3, metavar='N',
+                        help='runs of each realtime and lockstep ROS measurement; the '
+                             'median run is reported, every run is in the JSON details '
+                             '(default: %(default)s)')
+    parser.add_argument('--rt-priority', type=int, default=50, metavar='N',
+                        help='SCHED_FIFO priority of the plant and controller processes in '
+                             'the one-process-per-node measurements, used when permitted '
+                             '(default: %(default)s, as ros2_control; 0: normal scheduling '
+                             'only)')
+    parser.add_argument('--cpu-latency-us', type=int, default=0, metavar='N',
+                        help='CPU wake-up latency requested during the realtime measurements '
+                             'and their bare rclpy baselines, used when permitted (default: '
+                             '%(default)s, CPUs poll instead of halting; -1: no request)')
+    parser.set_defaults(run=run)
+
+
+def median_run(runs, key='served_pct'):
+    """Return the run with the median ``key`` (the lower middle of an even count)."""
+    return sorted(runs, key=lambda run: run[key])[(len(runs) - 1) // 2]
+
+
+def _loop_cell(stats):
+    p50, p99 = stats['latency_p50_ms'], stats['latency_p99_ms']
+    if p50 is None:
+        return f'{stats["served_pct"]:.2f} % served, no answers'
+    return f'{stats["served_pct"]:.2f} % served, p50 {p50:.3f} ms, p99 {p99:.3f} ms'
+
+
+def _loop_row(name, measured, plain, baseline):
+    runs = f'median of {measured["runs"]} runs' if measured['runs'] > 1 else 'one run'
+    settings = []
+    if measured['cpu_latency_us'] is not None:
+        settings.append(f'CPU wake-up latency {measured["cpu_latency_us"]} us')
+    if measured['rt_priority']:
+        settings.append(f'SCHED_FIFO {measured["rt_priority"]}' + (
+            ', plant and controller pinned' if measured['pinned_cpus'] else ''))
+    how = ', '.join([runs] + settings)
+    if settings:
+        how += f'; without: {_loop_cell(plain)}'
+    else:
+        how += ', normal scheduling'
+    return name, f'{_loop_cell(measured)} ({how})', f'bare rclpy: {_loop_cell(baseline)}'
+
+
+def run(args):
+    """Measure everything, print the table, write the JSON."""
+    from lqrfl_ros.bench.fuzzy_gain import fuzzy_speedup, gain_update
+    from lqrfl_ros.bench.offline import offline_speed
+    from lqrfl_ros.suite.bootstrap import localhost_only
+    localhost_only()
+    if not args.skip_ros:
+        from lqrfl_ros.bench.ros_loop import check_run_seconds
+        check_run_seconds(args.seconds)
+    rows, figures, details = [], {}, {}
+
+    print('fuzzy inference...', flush=True)
+    fuzzy = fuzzy_speedup()
+    figures['fuzzy_speedup'], details['fuzzy'] = fuzzy['speedup'], fuzzy
+    rows.append(('fuzzy_speedup', f'{fuzzy["speedup"]:.0f}x ({fuzzy["fast_us"]:.1f} us/call, '
+                 f'max |diff| {fuzzy["max_abs_difference"]:.1e})',
+                 f'scikit-fuzzy ControlSystemSimulation {fuzzy["skfuzzy_ms"]:.1f} ms/call'))
+
+    print('offline loop and reference loop...', flush=True)
+    offline = offline_speed()
+    result = offline.pop('result')
+    figures['offline_realtime_factor'] = offline['realtime_factor']
+    figures['offline_speedup_vs_reference'] = offline['speedup_vs_reference']
+    details['offline'] = offline
+    rows.append(('offline_realtime_factor', f'{offline["realtime_factor"]:.1f}x '
+                 f'({offline["wall_s"]:.3f} s for 10 s, {offline["fast_us_per_step"]:.0f} '
+                 'us/step)', 'real time (1x)'))
+    rows.append(('offline_speedup_vs_reference', f'{offline["speedup_vs_reference"]:.0f}x '
+                 f'(agree to {offline["agreement_rad"]:.1e} rad)',
+                 f'solve_ivp + skfuzzy + control.lqr: {offline["reference_ms_per_step"]:.1f} '
+                 f'ms/step over {offline["reference_horizon_s"]} s'))
+
+    print('gain update...', flush=True)
+    gain = gain_update(result.q_diag, result.r)
+    figures['gain_update_ms_median'], details['gain'] = gain['warm_ms'], gain
+    rows.append(('gain_update_ms_median', f'{gain["warm_ms"]:.4f} ms ({gain["method"]}, max '
+                 f'rel. error {gain["max_relative_error"]:.1e})',
+                 f'control.lqr {gain["control_lqr_ms"]:.3f} ms'))
+
+    if not args.skip_ros:
+        from lqrfl_ros.bench.bare_loop import measure
+        from lqrfl_ros.bench.ros_loop import lockstep_wall, realtime_loop
+        from lqrfl_ros.ros.realtime import cpu_latency_permitted, cpu_wakeup_latency, \
+            fifo_permitted
+        # The figures under the issue's keys come from the deployment one would choose: a
+        # CPU wake-up latency request and, with one process per node, the plant and the
+        # controller under SCHED_FIFO and pinned, as far as the machine allows; a run
+        # without them is measured beside it. In one process there is no other process of
+        # the suite to preempt. The bare rclpy baseline runs under the same request.
+        priority = args.rt_priority if fifo_permitted(args.rt_priority) else 0
+        latency = args.cpu_latency_us if args.cpu_latency_us >= 0 and \
+            cpu_latency_permitted(args.cpu_latency_us) else None
+        for key, rate, processes in (('ros_inprocess_1khz', 1000.0, False),
+                                     ('ros_processes_500hz', 500.0, True),
+                                     ('ros_processes_1khz', 1000.0, True)):
+            print(f'{key}...', flush=True)
+            plain = realtime_loop(rate, processes, args.seconds)
+            fifo = priority if processes else 0
+            tuned = bool(fifo) or latency is not None
+            runs = [] if tuned else [plain]
+            with cpu_wakeup_latency(latency):
+                runs += [realtime_loop(rate, processes, args.seconds, fifo)
+                         for _ in range(args.repeats - len(runs))]
+                baseline = measure(rate, min(args.seconds, 5.0), separate_process=processes)
+            details[f'{key}_runs'] = runs
+            if tuned:
+                details[f'{key}_plain'] = plain
+            figures[key] = {**median_run(runs), 'rt_priority': fifo, 'pinned_cpus': bool(fifo),
+                            'cpu_latency_us': latency, 'runs': len(runs)}
+            details[f'{key}_bare_rclpy'] = baseline
+            rows.append(_loop_row(key, figures[key], plain, baseline))
+        print('lockstep...', flush=True)
+        runs = [lockstep_wall(record=False) for _ in range(args.repeats)]
+        lockstep = median_run(runs, 'loop_wall_s')
+        recorded = lockstep_wall(record=True)
+        figures['lockstep_wall_s'] = lockstep['loop_wall_s']
+        details['lockstep_runs'], details['lockstep_recorded'] = runs, recorded
+        rows.append(('lockstep_wall_s', f'{lockstep["loop_wall_s"]:.2f} s loop, median of '
+                     f'{len(runs)} ({lockstep["total_wall_s"]:.2f} s with start-up) for '
+                     f'{lockstep["simulated_s"]:.1f} s; {recorded["loop_wall_s"]:.2f} s with '
+                     'every state and reference recorded (lqrfl demo)', '10 s of real time'))
+
+    machine = f'{platform.processor() or platform.machine()}, {os.cpu_count()} cores, ' \
+              f'Python {platform.python_version()}'
+    print(f'\nMachine: {machine}\n')
+    print('| figure | measured | baseline (same run) | target |')
+    print('|---|---|---|---|')
+    for name, measured, baseline in rows:
+        print(f'| {name} | {measured} | {baseline} | {TARGETS[name]} |')
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({**figures, 'details': details, 'machine': machine},
+                                        indent=2) + '\n')
+        print(f'\nwrote {args.json}')
+    return 0

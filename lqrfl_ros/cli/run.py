@@ -1,0 +1,112 @@
+"""``lqrfl run``: start the node suite (the bootstrap) and report what it did."""
+
+import json
+from pathlib import Path
+
+from lqrfl_ros.analysis.plots import plot_all
+from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
+from lqrfl_ros.cli.options import add_model_and_rates, rates_from
+from lqrfl_ros.core.sim.metrics import tracking_metrics
+from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
+from lqrfl_ros.ros.modes import MODES
+from lqrfl_ros.suite.bootstrap import CONTROLLERS, run_suite, SuiteConfig
+
+DISPLAY_NAMES = {'lqr': 'LQR', 'lqrfl': 'LQR-FL'}
+
+
+def add_suite_arguments(parser):
+    """Add the options shared by ``run`` and ``demo``: scenario, mode, rates, model."""
+    parser.add_argument('--scenario', default='table4',
+                        help=f'scenario from config/scenarios.yaml: '
+                             f'{", ".join(load_scenarios())} (default: %(default)s)')
+    parser.add_argument('--mode', choices=MODES, default='lockstep',
+                        help='lockstep: deterministic, as fast as the machine allows; '
+                             'realtime: wall-clock timers (default: %(default)s)')
+    add_model_and_rates(parser)
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='ROS 2 params file (node_name: ros__parameters:) applied on top '
+                             'of config/params.yaml')
+    parser.add_argument('--processes', action='store_true',
+                        help='run every node in its own OS process (as on several machines)')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority 1..99 for the state-to-torque path: the '
+                             'whole suite, or with --processes the plant and controller '
+                             'processes (needs CAP_SYS_NICE or ulimit -r; default: normal '
+                             'scheduling)')
+    parser.add_argument('--pin-cpus', action='store_true',
+                        help='with --processes: pin the plant and the controller to one CPU '
+                             'each')
+    parser.add_argument('--cpu-latency-us', type=int, default=None, metavar='N',
+                        help='keep idle CPUs able to wake within N us while the suite runs '
+                             '(0: they poll instead of halting, machine-wide; needs write '
+                             'access to /dev/cpu_dma_latency; default: no request)')
+
+
+def register(subparsers):
+    """Add the ``run`` subcommand."""
+    parser = subparsers.add_parser(
+        'run', help='run the ROS 2 node suite',
+        description='Start plant_sim, ik_trajectory, lqr_controller and (for lqrfl) '
+                    'fuzzy_supervisor, wired by topics. Without --duration it runs until '
+                    'Ctrl-C so you can watch it (lqrfl monitor, ros2 topic echo).')
+    parser.add_argument('--controller', choices=CONTROLLERS, default='lqrfl',
+                        help='lqr: fixed weights, no supervisor; lqrfl: fuzzy-tuned '
+                             '(default: %(default)s)')
+    add_suite_arguments(parser)
+    parser.add_argument('--duration', type=float, metavar='S',
+                        help='stop after S seconds of plant time and print the metrics')
+    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
+    parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
+    parser.add_argument('--record', type=Path, metavar='FILE.mcap',
+                        help='record every topic into an MCAP file')
+    parser.set_defaults(run=run)
+
+
+def suite_config(args, controller):
+    """Return the SuiteConfig the shared options describe."""
+    return SuiteConfig(
+        scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
+        rates=rates_from(args),
+        model=args.model, params_file=args.params_file, processes=args.processes,
+        rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
+        cpu_latency_us=args.cpu_latency_us)
+
+
+def scenario_metrics(scenario, results):
+    """Return Table 4 metrics for a step scenario, tracking metrics otherwise."""
+    if scenario.trajectory['type'] == 'step':
+        return json_metrics(table4_metrics(results))
+    return {name: tracking_metrics(r.t, r.q, r.q_ref, r.tau) for name, r in results.items()}
+
+
+def report(scenario, results, args):
+    """Print the metrics and write the requested JSON and plots."""
+    metrics = scenario_metrics(scenario, results)
+    if scenario.name == 'table4' and len(results) == 2:
+        print('Each cell: measured / paper.\n')
+        print(comparison_table(table4_metrics(results)))
+    else:
+        print(json.dumps(metrics, indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(metrics, indent=2) + '\n')
+        print(f'wrote {args.json}')
+    if args.plots:
+        for path in plot_all(results, args.plots):
+            print(f'wrote {path}')
+    return metrics
+
+
+def run(args):
+    """Run the suite once with the chosen controller."""
+    config = suite_config(args, args.controller)
+    name = DISPLAY_NAMES[args.controller]
+    print(f'running {name} on scenario {args.scenario!r} in {args.mode} mode'
+          f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
+    probe = run_suite(config, duration=args.duration, recorder_path=args.record)
+    if args.record:
+        print(f'recorded {args.record}')
+    if args.duration is None:
+        return 0
+    report(config.scenario, {name: probe.result()}, args)
+    return 0

@@ -1,1 +1,0 @@
-"""Subcommands of ``lqrfl``; each module has ``register(subparsers)``."""

@@ -1,0 +1,1 @@
+"""The arm: nonlinear dynamics (Eq. 9), kinematics, linear models, the configured arm."""

@@ -1,0 +1,191 @@
+"""
+Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
+
+Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N m), state
+``x = [q1, q2, dq1, dq2]``. The model is ``M(q) ddq + V(q, dq) dq = tau``.
+
+The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1`` (see NOTES.md): the
+paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the unforced arm gain energy.
+"""
+
+from dataclasses import asdict, dataclass, fields
+import math
+
+from lqrfl_ros.core.arm.integration import rk4
+from lqrfl_ros.core.validation import as_array, as_positive
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """
+    Physical parameters of the arm; defaults are the paper's Table 2.
+
+    ``r1``, ``r2`` are the distances from each joint to its link's centre of mass and
+    ``iz1``, ``iz2`` the link inertias about their centres of mass.
+    """
+
+    m1: float = 0.53
+    m2: float = 0.33
+    l1: float = 0.26
+    l2: float = 0.38
+    r1: float = 0.13
+    r2: float = 0.19
+    iz1: float = 0.013
+    iz2: float = 0.016
+
+    def __post_init__(self):
+        for field in fields(self):
+            object.__setattr__(self, field.name, as_positive(getattr(self, field.name),
+                                                             f'ArmParams.{field.name}'))
+
+    @classmethod
+    def from_dict(cls, values):
+        """Build from a mapping such as a YAML section; unknown keys raise ValueError."""
+        if not isinstance(values, dict):
+            raise TypeError(f'arm parameters must be a mapping, got {type(values).__name__}')
+        known = {field.name for field in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown arm parameter(s) {unknown}; expected some of '
+                             f'{sorted(known)}')
+        return cls(**values)
+
+    def as_dict(self):
+        """Return the parameters as a plain dict."""
+        return asdict(self)
+
+    def with_payload(self, factor):
+        """Return a copy with ``m2`` scaled by ``factor`` (a payload on link 2)."""
+        values = self.as_dict()
+        values['m2'] *= as_positive(factor, 'payload factor')
+        return ArmParams(**values)
+
+
+def inertia_constants(params):
+    """
+    Return the constants ``(alpha, beta, delta)`` of the inertia matrix.
+
+    ``M = [[alpha + 2 beta c2, delta + beta c2], [delta + beta c2, delta]]`` with
+    ``alpha = m1 r1^2 + m2 (l1^2 + r2^2) + Iz1 + Iz2``, ``beta = m2 l1 r2``,
+    ``delta = m2 r2^2 + Iz2``; ``V dq = beta sin(q2) [-2 dq1 dq2 - dq2^2, dq1^2]``.
+    """
+    alpha = (params.m1 * params.r1 ** 2 + params.m2 * (params.l1 ** 2 + params.r2 ** 2)
+             + params.iz1 + params.iz2)
+    return alpha, params.m2 * params.l1 * params.r2, params.m2 * params.r2 ** 2 + params.iz2
+
+
+def _accelerations(constants, q2, dq1, dq2, tau1, tau2):
+    """Return ``ddq = M^-1 (tau - V dq)`` in scalar closed form (the hot path of RK4)."""
+    alpha, beta, delta = constants
+    c, h = math.cos(q2), beta * math.sin(q2)
+    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    rhs1 = tau1 + h * (2.0 * dq1 * dq2 + dq2 * dq2)
+    rhs2 = tau2 - h * dq1 * dq1
+    det = m11 * delta - m12 * m12
+    return (delta * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
+
+
+def mass_matrix(params, q):
+    """Return the 2x2 inertia matrix ``M(q)`` of Eq. 9."""
+    q = as_array(q, (2,), 'q')
+    alpha, beta, delta = inertia_constants(params)
+    c = math.cos(q[1])
+    m12 = delta + beta * c
+    return np.array([[alpha + 2.0 * beta * c, m12], [m12, delta]])
+
+
+def mass_matrix_dq2(params, q):
+    """Return ``dM/dq2``; ``M`` does not depend on ``q1``."""
+    q = as_array(q, (2,), 'q')
+    h = inertia_constants(params)[1] * math.sin(q[1])
+    return -h * np.array([[2.0, 1.0], [1.0, 0.0]])
+
+
+def coriolis_matrix(params, q, dq):
+    """
+    Return the Coriolis/centrifugal matrix ``V(q, dq)`` with ``V dq`` the velocity torques.
+
+    With ``h = m2 l1 r2 sin(q2)``: ``V = [[-h dq2, -h (dq1 + dq2)], [h dq1, 0]]``.
+    """
+    q = as_array(q, (2,), 'q')
+    dq = as_array(dq, (2,), 'dq')
+    h = inertia_constants(params)[1] * math.sin(q[1])
+    return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
+
+
+def forward_dynamics(params, q, dq, tau):
+    """Return joint accelerations ``ddq = M(q)^-1 (tau - V(q, dq) dq)``."""
+    q = as_array(q, (2,), 'q')
+    dq = as_array(dq, (2,), 'dq')
+    tau = as_array(tau, (2,), 'tau')
+    return np.array(_accelerations(inertia_constants(params), q[1], dq[0], dq[1], tau[0],
+                                   tau[1]))
+
+
+def inverse_dynamics(params, q, dq, ddq):
+    """Return the torques ``tau = M(q) ddq + V(q, dq) dq`` that produce ``ddq``."""
+    ddq = as_array(ddq, (2,), 'ddq')
+    return mass_matrix(params, q) @ ddq + coriolis_matrix(params, q, dq) @ np.asarray(dq)
+
+
+def state_derivative(params, x, tau):
+    """Return ``dx/dt`` for the state ``x = [q, dq]`` under constant torque ``tau``."""
+    x = as_array(x, (4,), 'x')
+    return np.concatenate([x[2:], forward_dynamics(params, x[:2], x[2:], tau)])
+
+
+def kinetic_energy(params, x):
+    """Return the kinetic energy ``dq^T M(q) dq / 2`` (J); the only energy without gravity."""
+    x = as_array(x, (4,), 'x')
+    return 0.5 * x[2:] @ mass_matrix(params, x[:2]) @ x[2:]
+
+
+def torque_limit(tau_max):
+    """Return ``tau_max`` (a scalar or one per joint) as a checked array, or None for none."""
+    if tau_max is None:
+        return None
+    limit = as_array([tau_max, tau_max] if np.ndim(tau_max) == 0 else tau_max, (2,), 'tau_max')
+    if np.any(limit <= 0.0):
+        raise ValueError(f'tau_max must be > 0, got {limit.tolist()}')
+    return limit
+
+
+def saturate(tau, tau_max):
+    """Clip each torque to ``[-tau_max_i, tau_max_i]``; ``tau_max`` None means no limit."""
+    tau = as_array(tau, (2,), 'tau')
+    limit = torque_limit(tau_max)
+    return tau if limit is None else clip_torque(tau, limit)
+
+
+def clip_torque(tau, limit):
+    """Clip the 2 torques ``tau`` to ``[-limit_i, limit_i]``, both already checked."""
+    return np.minimum(np.maximum(tau, -limit), limit)
+
+
+def make_stepper(params, dt):
+    """
+    Return ``step(x, tau) -> x_next``: one RK4 step of ``dt`` under constant ``tau``.
+
+    The fast path for simulation loops: ``params`` and ``dt`` are checked once here, and
+    ``step`` takes and returns plain sequences of floats without re-checking them, so the
+    caller must pass finite values (``rk4_step`` is the checked version).
+    """
+    constants = inertia_constants(params)
+    dt = as_positive(dt, 'dt')
+
+    def step(x, tau):
+        tau1, tau2 = tau
+
+        def derivative(state):
+            return (state[2], state[3],
+                    *_accelerations(constants, state[1], state[2], state[3], tau1, tau2))
+        return rk4(derivative, x, dt)
+    return step
+
+
+def rk4_step(params, x, tau, dt):
+    """Advance the state by ``dt`` with classical RK4, holding ``tau`` (zero-order hold)."""
+    tau = as_array(tau, (2,), 'tau')
+    x = as_array(x, (4,), 'x')
+    return np.array(make_stepper(params, dt)(x.tolist(), tau.tolist()))

@@ -1,0 +1,1 @@
+"""Controllers: LQR design and tracking law, baselines, their registry, safety, stability."""

@@ -1,0 +1,113 @@
+"""
+Baseline controllers to compare LQR and LQR-FL against: joint PD and computed torque.
+
+Both follow the controller interface of ``simulate``: ``torque(t, x, q_ref, dq_ref,
+ddq_ref)``, with the tracking error ``e = q_ref - q``, ``de = dq_ref - dq``. They also
+expose ``gain`` (``K = [Kp, Kd]``, so the feedback is ``K [e; de]``) and the model
+``(a, b)`` the gain was designed on, so their closed loops can be checked like an LQR's.
+
+Default gains follow one stated rule and are not tuned against any result: a critically
+damped (``zeta = 1``) second-order error response with natural frequency
+``wn = 2 pi 1.5 rad/s`` (2 % settling time ``5.83 / wn``, about 0.6 s), an order of
+magnitude above the slowest periodic references of ``config/scenarios.yaml`` (0.17 Hz).
+"""
+
+from lqrfl_ros.core.arm.dynamics import inverse_dynamics, mass_matrix
+from lqrfl_ros.core.arm.linear_models import exact_model
+from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
+import numpy as np
+
+DEFAULT_WN = 2.0 * np.pi * 1.5
+DEFAULT_ZETA = 1.0
+
+
+def second_order_gains(wn=DEFAULT_WN, zeta=DEFAULT_ZETA):
+    """Return ``(kp, kd) = (wn^2, 2 zeta wn)``: ``dde + kd de + kp e = 0`` has these poles."""
+    wn = as_positive(wn, 'wn')
+    zeta = as_scalar(zeta, 'zeta')
+    if zeta <= 0.0:
+        raise ValueError(f'zeta must be > 0 for a stable error response, got {zeta}')
+    return wn ** 2, 2.0 * zeta * wn
+
+
+def gain_matrix(value, name):
+    """Return a scalar, a (2,) diagonal or a 2x2 gain as a 2x2 float matrix."""
+    shape = np.shape(value)
+    if shape == ():
+        return as_scalar(value, name) * np.eye(2)
+    if shape == (2,):
+        return np.diag(as_array(value, (2,), name))
+    return as_array(value, (2, 2), name)
+
+
+def _feedback_gain(kp, kd):
+    """Return ``K = [Kp, Kd]`` (2x4), the feedback on the error state ``[e; de]``."""
+    return np.hstack([kp, kd])
+
+
+class JointPD:
+    """
+    Decentralized joint PD: ``tau = Kp e + Kd de``, no model, no feedforward.
+
+    :meth:`from_bandwidth` picks the gains by independent-joint design: each joint is
+    taken as the inertia ``M_ii(0)`` it sees with the other joint held (the arm
+    stretched out, ``q = 0``), and given ``Kp_i = M_ii(0) wn^2``, ``Kd_i = 2 zeta wn
+    M_ii(0)``, so each joint alone would have the error poles of ``(wn, zeta)``; the
+    coupling ``M12`` and the change of ``M`` with ``q2`` move the real poles from there.
+    """
+
+    def __init__(self, kp, kd, design_params=None, design_q=(0.0, 0.0)):
+        """
+        Build the controller from gains ``kp``, ``kd`` (scalars, (2,) or 2x2).
+
+        ``design_params`` (ArmParams) and ``design_q`` give the linear model ``(a, b)``
+        the gains are checked on (the exact linearization there); None leaves it unset.
+        """
+        self.kp = gain_matrix(kp, 'kp')
+        self.kd = gain_matrix(kd, 'kd')
+        self.gain = _feedback_gain(self.kp, self.kd)
+        self.a, self.b = (None, None) if design_params is None else exact_model(
+            design_params, as_array(design_q, (2,), 'design_q'))
+
+    @classmethod
+    def from_bandwidth(cls, params, wn=DEFAULT_WN, zeta=DEFAULT_ZETA):
+        """Return the PD of the independent-joint rule at ``q = 0`` (see the class)."""
+        kp, kd = second_order_gains(wn, zeta)
+        inertia = np.diag(mass_matrix(params, np.zeros(2)))
+        return cls(kp * inertia, kd * inertia, design_params=params)
+
+    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return ``Kp e + Kd de`` for the measured state ``x``."""
+        x = as_array(x, (4,), 'x')
+        e = as_array(q_ref, (2,), 'q_ref') - x[:2]
+        de = as_array(dq_ref, (2,), 'dq_ref') - x[2:]
+        return self.kp @ e + self.kd @ de
+
+
+class ComputedTorque:
+    """
+    Computed torque (feedback linearization with a PD outer loop).
+
+    ``tau = M(q) (ddq_ref + Kd de + Kp e) + V(q, dq) dq`` with ``M``, ``V`` of the model
+    ``params``. On a perfect model the error obeys ``dde + Kd de + Kp e = 0`` exactly,
+    so ``(a, b)`` is the double integrator the outer loop is designed on. Defaults:
+    ``Kp = wn^2 I``, ``Kd = 2 zeta wn I`` of :data:`DEFAULT_WN`, :data:`DEFAULT_ZETA`.
+    """
+
+    def __init__(self, params, kp=None, kd=None):
+        """Build the controller on the model ``params``; unset gains take the defaults."""
+        default_kp, default_kd = second_order_gains()
+        self.params = params
+        self.kp = gain_matrix(default_kp if kp is None else kp, 'kp')
+        self.kd = gain_matrix(default_kd if kd is None else kd, 'kd')
+        self.gain = _feedback_gain(self.kp, self.kd)
+        self.a = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 4))]])
+        self.b = np.vstack([np.zeros((2, 2)), np.eye(2)])
+
+    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return the computed torque for the measured state ``x``."""
+        x = as_array(x, (4,), 'x')
+        e = as_array(q_ref, (2,), 'q_ref') - x[:2]
+        de = as_array(dq_ref, (2,), 'dq_ref') - x[2:]
+        v = as_array(ddq_ref, (2,), 'ddq_ref') + self.kd @ de + self.kp @ e
+        return inverse_dynamics(self.params, x[:2], x[2:], v)

@@ -1,0 +1,1 @@
+"""The Mamdani fuzzy supervisor: membership functions, rule base, exact fast inference."""

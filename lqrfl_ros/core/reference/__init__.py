@@ -1,0 +1,1 @@
+"""References: joint and Cartesian trajectories the arm is asked to follow."""

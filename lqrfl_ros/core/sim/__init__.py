@@ -1,0 +1,1 @@
+"""Closed-loop simulation, named scenarios and the metrics of a run."""

@@ -1,0 +1,1 @@
+"""The bootstrap behind ``lqrfl run``: params files, node processes, the suite run."""
