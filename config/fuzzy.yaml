@@ -5,7 +5,7 @@
 # the key to fix if something is wrong.
 #
 # Membership functions are written as explicit breakpoints (the paper's figures are lost;
-# see NOTES.md "Fuzzy supervisor" for the reading taken):
+# see doc/paper_reading.md for the reading taken):
 #   tri:  [a, b, c]     rises from a to the peak b, falls to c
 #   trap: [a, b, c, d]  rises from a to b, is 1 from b to c, falls to d
 # Breakpoints must be nondecreasing and lie inside the variable's range. A vertical edge
@@ -78,9 +78,9 @@ outputs:
       M: {shape: tri, points: [0.8, 0.875, 0.95]}
       B: {shape: tri, points: [0.875, 0.95, 0.95]}
 
-# Table 1 (NOTES.md's corrected transcription). Rows are sets of e, columns sets of de;
-# every (row, column) pair must be present. A cell reads 'q1 q2 q3 q4 / r', naming one
-# output set per output; '-' means no rule for that pair. The table is point-symmetric:
+# Table 1, as doc/paper_reading.md transcribes and corrects it. Rows are sets of e,
+# columns sets of de; every (row, column) pair must be present. A cell reads
+# 'q1 q2 q3 q4 / r', naming one output set per output; '-' means no rule for that pair. The table is point-symmetric:
 # cell(e, de) == cell(-e, -de).
 rules:
   NB: {NB: S B M M / B, NM: M M M M / M, Z: S S B B / B, PM: B M S S / S, PB: B M S S / S}

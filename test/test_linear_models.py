@@ -53,7 +53,7 @@ def test_exact_model_at_rest_is_double_integrator():
     expected_a[:2, 2:] = np.eye(2)
     assert_allclose(a, expected_a, atol=1e-15)
     assert_allclose(b[2:], np.linalg.inv(mass_matrix(PARAMS, q)), atol=1e-12)
-    # NOTES.md: the paper's diagonal B is close to 1/M11 and 1/M22 at q = 0 (it quotes
+    # doc/paper_reading.md: the paper's diagonal B is close to 1/M11 and 1/M22 at q = 0 (it quotes
     # them to three figures, hence the tolerance).
     m = mass_matrix(PARAMS, [0.0, 0.0])
     assert_allclose([1 / m[0, 0], 1 / m[1, 1]], [9.54, 35.8], atol=0.05)

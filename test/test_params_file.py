@@ -8,23 +8,12 @@ node with ``--params-file`` and reads its parameters back.
 import os
 from pathlib import Path
 
-from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
-from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
-from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
-from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
-from lqrfl_ros.nodes.plant_sim import PlantSim
-from lqrfl_ros.suite.bootstrap import read_params_file
+from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.suite.parameters import read_params_file
 import pytest
 
 PARAMS_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                            'config', 'params.yaml')
-
-NODES = {
-    'plant_sim': (PlantSim, plant_sim.SPECS),
-    'ik_trajectory': (IkTrajectory, ik_trajectory.SPECS),
-    'lqr_controller': (LqrControllerNode, lqr_controller.SPECS),
-    'fuzzy_supervisor': (FuzzySupervisor, fuzzy_supervisor.SPECS),
-}
 
 
 def load_file():
@@ -35,7 +24,7 @@ def load_file():
 def file_values(node_name):
     """Return the values ``node_name`` gets from the file: its section plus ``/**``."""
     sections = load_file()
-    declared = {spec.name for spec in NODES[node_name][1]}
+    declared = {spec.name for spec in NODES[node_name].specs}
     values = {name: value for name, value in sections.get('/**', {}).items()
               if name in declared}
     values.update(sections[node_name])
@@ -57,13 +46,13 @@ def test_file_has_a_section_per_node_and_a_shared_arm():
 
 
 def test_shared_section_is_declared_by_a_node():
-    declared = {spec.name for _, specs in NODES.values() for spec in specs}
+    declared = {spec.name for entry in NODES.values() for spec in entry.specs}
     assert set(load_file()['/**']) <= declared
 
 
 @pytest.mark.parametrize('node_name', sorted(NODES))
 def test_file_values_are_the_declared_defaults(node_name):
-    defaults = {spec.name: spec.default for spec in NODES[node_name][1]}
+    defaults = {spec.name: spec.default for spec in NODES[node_name].specs}
     values = file_values(node_name)
     missing, extra = sorted(set(defaults) - set(values)), sorted(set(values) - set(defaults))
     assert not missing and not extra, (f'config/params.yaml lacks {node_name} parameters '
@@ -77,7 +66,7 @@ def test_file_values_are_the_declared_defaults(node_name):
 @pytest.mark.ros
 @pytest.mark.parametrize('node_name', sorted(NODES))
 def test_node_starts_with_the_params_file(ros, node_name):
-    node_class = NODES[node_name][0]
+    node_class = NODES[node_name].node_class
     node = ros.add(node_class(cli_args=['--ros-args', '--params-file', PARAMS_FILE]))
     values = file_values(node_name)
     assert values
@@ -87,6 +76,6 @@ def test_node_starts_with_the_params_file(ros, node_name):
 
 def test_readme_documents_every_parameter():
     readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
-    for name, (_, specs) in NODES.items():
-        for spec in specs:
+    for name, entry in NODES.items():
+        for spec in entry.specs:
             assert f'`{spec.name}`' in readme, f'README does not document {name}.{spec.name}'

@@ -11,6 +11,7 @@ import time
 import weakref
 
 from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import realtime
 from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, CPU_LATENCY_DEVICE,
                                     cpu_latency_permitted, cpu_wakeup_latency, fifo_permitted,
@@ -18,7 +19,8 @@ from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, CPU_LATEN
                                     set_cpu_affinity, set_realtime_priority)
 from lqrfl_ros.ros.spin import node_arguments, startup_heap_frozen
 from lqrfl_ros.suite import bootstrap
-from lqrfl_ros.suite.bootstrap import _node_command, CRITICAL_NODES, NODES, run_suite, SuiteConfig
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.suite.processes import CRITICAL_NODES, node_command
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -179,8 +181,8 @@ def test_bootstrap_gives_priority_and_cpus_to_the_critical_path_only():
     cpus = sorted(os.sched_getaffinity(0))
     ros_args = ['--ros-args', '--params-file', 'params.yaml']
     for name in NODES:
-        command = _node_command(name, config, ros_args)
-        assert command[2] == NODES[name].__module__
+        command = node_command(name, config, ros_args)
+        assert command[2] == NODES[name].module
         assert command[-3:] == ros_args
         critical = name in CRITICAL_NODES
         assert ('--rt-priority' in command, '--cpus' in command) == (critical, critical)

@@ -1,5 +1,5 @@
 """
-Reliability (issue 4): bad input, faults and load on a running realtime suite.
+Reliability: bad input, faults and load on a running realtime suite.
 
 The suite runs either in this process (the nodes on the harness executor) or one OS process
 per node, started from the bootstrap's params file as ``lqrfl run --processes`` does. A
@@ -26,10 +26,12 @@ from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
-from lqrfl_ros.suite.bootstrap import NODES, suite_parameters, SuiteConfig, write_params_file
+from lqrfl_ros.suite.bootstrap import SuiteConfig
+from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -203,7 +205,7 @@ class NodeProcesses:
         log_path = self.directory / f'{name}.{len(self.started)}.log'
         with open(log_path, 'w') as log:
             process = subprocess.Popen(
-                [sys.executable, '-m', NODES[name].__module__, '--ros-args',
+                [sys.executable, '-m', NODES[name].module, '--ros-args',
                  '--params-file', str(self.params_file), *ros_args],
                 cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
         process.log_path = log_path
@@ -231,7 +233,7 @@ class NodeProcesses:
     def log(self, name):
         """Return the output of the latest process of node ``name``."""
         for process in reversed(self.started):
-            if process.args[2] == NODES[name].__module__:
+            if process.args[2] == NODES[name].module:
                 return process.log_path.read_text()
         return ''
 
@@ -262,7 +264,7 @@ def in_process_suite(ros, directory, parameters):
     """Add the suite's nodes to the harness executor, as the one-process bootstrap does."""
     path = write_params_file(parameters, Path(directory) / 'params.yaml')
     args = ['--ros-args', '--params-file', str(path)]
-    return {name: ros.add(NODES[name](cli_args=args)) for name in parameters}
+    return {name: ros.add(NODES[name].node_class(cli_args=args)) for name in parameters}
 
 
 def marked(values):
@@ -420,7 +422,7 @@ def test_a_params_file_that_is_not_valid_yaml_exits_1_with_one_line(tmp_path, te
 
 @pytest.mark.ros
 def test_plant_holds_the_last_valid_torque_then_zero_after_command_timeout(ros):
-    plant = ros.add(NODES['plant_sim'](parameter_overrides=[
+    plant = ros.add(NODES['plant_sim'].node_class(parameter_overrides=[
         Parameter('publish_rate', value=100.0), Parameter('physics_rate', value=1000.0),
         Parameter('command_timeout', value=60.0)]))
     loop = Loop(ros)

@@ -13,22 +13,24 @@ import shutil
 import subprocess
 import sys
 
-from lqrfl_ros.analysis.reproduction import make_controller, table4_metrics
+from lqrfl_ros.analysis.reproduction import table4_metrics
 from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
-from lqrfl_ros.suite.bootstrap import run_suite, suite_parameters, SuiteConfig
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.suite.parameters import suite_parameters
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
 RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
-NAMES = {'lqr': 'LQR', 'lqrfl': 'LQR-FL'}
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _offline(scenario, controller):
-    control, tuner = make_controller(NAMES[controller])
+    control, tuner = make_controller(controller, ArmParams())
     # The plant node's default torque limit is 10 N m; the offline run uses the same.
     return simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0)
 
@@ -47,9 +49,9 @@ def _compare(ros, offline, measured_equal=True):
 @pytest.mark.slow
 def test_table4_lockstep_through_the_graph_equals_offline():
     scenario = get_scenario('table4')
-    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES)
     ros = run_suite(config, duration=scenario.duration).result()
-    offline = _offline(scenario, 'lqrfl')
+    offline = _offline(scenario, 'lqrfl_paper')
     _compare(ros, offline)
     assert_allclose(np.degrees(ros.q[-1]), [75.0, 45.0], atol=0.5)
     ours = table4_metrics({'LQR-FL': ros})['LQR-FL']
@@ -60,8 +62,8 @@ def test_table4_lockstep_through_the_graph_equals_offline():
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('scenario_name, controller', [('circle', 'lqr'),
-                                                       ('disturbance', 'lqrfl')])
+@pytest.mark.parametrize('scenario_name, controller', [('circle', 'lqr_paper'),
+                                                       ('disturbance', 'lqrfl_paper')])
 def test_other_scenarios_lockstep_equal_offline(scenario_name, controller):
     scenario = get_scenario(scenario_name)
     config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
@@ -74,25 +76,25 @@ def test_measurement_noise_draws_the_offline_sequence():
     # The probe sees the noisy measurement, the offline log the true state: the torques,
     # computed from the same noisy measurements, must agree exactly.
     scenario = get_scenario('noise')
-    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES)
     ros = run_suite(config, duration=1.0).result()
-    _compare(ros, _offline(scenario, 'lqrfl'), measured_equal=False)
+    _compare(ros, _offline(scenario, 'lqrfl_paper'), measured_equal=False)
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_one_process_per_node_gives_the_same_result():
     scenario = get_scenario('table4')
-    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES,
+    config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES,
                          processes=True)
-    _compare(run_suite(config, duration=2.0).result(), _offline(scenario, 'lqrfl'))
+    _compare(run_suite(config, duration=2.0).result(), _offline(scenario, 'lqrfl_paper'))
 
 
 def test_parameters_layer_scenario_user_file_and_mode(tmp_path):
     user = tmp_path / 'mine.yaml'
     user.write_text('/**:\n  ros__parameters:\n    arm: {m1: 0.6}\n'
                     'lqr_controller:\n  ros__parameters:\n    r: 2\n    mode: realtime\n')
-    config = SuiteConfig(scenario=get_scenario('payload'), controller='lqr', mode='lockstep',
+    config = SuiteConfig(scenario=get_scenario('payload'), controller='lqr_paper', mode='lockstep',
                          params_file=str(user))
     params = suite_parameters(config)
     assert set(params) == {'plant_sim', 'ik_trajectory', 'lqr_controller'}
@@ -116,7 +118,7 @@ def test_bad_params_file_is_one_clear_error(tmp_path, capsys):
 @pytest.mark.ros
 def test_run_command_writes_the_reproduce_json_layout(tmp_path):
     out = tmp_path / 'run.json'
-    assert main(['run', '--controller', 'lqr', '--duration', '1', '--control-rate', '200',
+    assert main(['run', '--controller', 'lqr_paper', '--duration', '1', '--control-rate', '200',
                  '--supervisor-rate', '20', '--json', str(out)]) == 0
     data = json.loads(out.read_text())
     assert set(data) == {'LQR'} and set(data['LQR']) == {'joint1', 'joint2'}
@@ -157,7 +159,7 @@ def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
     # must read them as the standard messages, with the values the probe rebuilt.
     from mcap_ros2.reader import read_ros2_messages
     scenario = get_scenario('table4')
-    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep', rates=RATES)
+    config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES)
     path = tmp_path / 'run.mcap'
     ros = run_suite(config, duration=0.2, recorder_path=path).result()
     by_topic = {}

@@ -1,7 +1,7 @@
 # The default `lqrfl experiment`: every scenario of config/scenarios.yaml with every
 # controller, offline on the nonlinear arm (Eq. 9). Keys:
 #   scenarios: names in scenarios_file (default: config/scenarios.yaml)
-#   controllers: registry names (lqrfl_ros.core.controllers), or mappings
+#   controllers: registry names (lqrfl_ros/core/control/registry.py), or mappings
 #     {controller: NAME, label: TEXT, OPTION: VALUE...}; feedforward: true labels NAME_ff
 #   rates: physics / control / supervisor (Hz), each an integer multiple of the next
 #   tau_max: torque limit per joint (N m), the plant node's default; null for none

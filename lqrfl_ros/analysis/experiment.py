@@ -20,6 +20,7 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.baselines import ComputedTorque
+from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.control.registry import controller_options, make_controller
 from lqrfl_ros.core.control.stability import updates_stability
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
@@ -175,29 +176,39 @@ def load_experiment(path=None):
         raise ExperimentError(f'{path}: {exc}') from exc
 
 
-class GainRecorder:
+class GainRecorder(Controller):
     """
     Wrap a controller and record ``(t, K, A, B, reference)`` whenever its gain changes.
 
     ``A``, ``B`` are the model the gain was designed on (the controller's ``a``, ``b``
     right after it computed the torque) and ``reference`` the ``(q_ref, dq_ref,
-    ddq_ref)`` it tracked then. Every other attribute is the wrapped controller's, so
-    ``simulate`` and the fuzzy supervisor see the controller itself.
+    ddq_ref)`` it tracked then. Every other attribute and the weights are the wrapped
+    controller's, so ``simulate`` and the fuzzy supervisor drive the controller itself.
     """
 
     def __init__(self, controller):
         """Wrap ``controller``."""
         self.controller = controller
+        self.tunable = controller.tunable
         self.updates = []
 
     def __getattr__(self, name):
-        """Return the wrapped controller's attribute."""
+        """Return the wrapped controller's attribute (``q_diag``, ``model``, ...)."""
         return getattr(self.controller, name)
+
+    @property
+    def gain(self):
+        """Return the wrapped controller's gain."""
+        return self.controller.gain
+
+    def set_weights(self, q_diag, r):
+        """Set the wrapped controller's weights."""
+        return self.controller.set_weights(q_diag, r)
 
     def torque(self, t, x, q_ref, dq_ref, ddq_ref):
         """Return the wrapped controller's torque, recording a changed gain."""
         tau = self.controller.torque(t, x, q_ref, dq_ref, ddq_ref)
-        gain = getattr(self.controller, 'gain', None)
+        gain = self.controller.gain
         # By value: a gain redesigned in place is still a new gain.
         changed = not self.updates or not np.array_equal(self.updates[-1][1], gain)
         if gain is not None and changed:

@@ -13,15 +13,13 @@ import math
 from pathlib import Path
 
 from lqrfl_ros.analysis.experiment import RECOVERY_BAND_DEG
+from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_errors, plot_positions, plot_torques, plot_weights
-from lqrfl_ros.core.control.registry import describe_controller
+from lqrfl_ros.core.control.registry import describe_controller, get_controller
 import numpy as np
 
 PLOTS = (('tracking', plot_positions), ('errors', plot_errors), ('torques', plot_torques),
          ('weights', plot_weights))
-# Pairs compared in the summary: the paper's claim is LQR-FL against LQR.
-FUZZY_PAIRS = (('lqrfl_paper', 'lqr_paper'), ('lqrfl_exact', 'lqr_exact'),
-               ('lqrfl_exact_ff', 'lqr_exact_ff'))
 
 
 @dataclass(frozen=True)
@@ -177,7 +175,23 @@ def _by_scenario(runs):
     return grouped
 
 
-def summary(runs):
+def fuzzy_pairs(controllers):
+    """
+    Return ``(fuzzy label, plain label)`` for the paper's claim, LQR-FL against LQR.
+
+    A fuzzy-tuned design pairs with the plain LQR of the same model and the same options
+    among ``controllers`` (the experiment's ControllerSpecs).
+    """
+    def key(spec, supervised):
+        entry = get_controller(spec.name)
+        return (entry.model, supervised, tuple(sorted(spec.options.items())))
+    plain = {key(spec, False): spec.label for spec in controllers
+             if get_controller(spec.name).model and not get_controller(spec.name).supervised}
+    return tuple((spec.label, plain[key(spec, False)]) for spec in controllers
+                 if get_controller(spec.name).supervised and key(spec, False) in plain)
+
+
+def summary(runs, controllers):
     """Return the generated summary: per-scenario winners, LQR-FL against LQR, stability."""
     lines = []
     wins = {}
@@ -200,18 +214,18 @@ def summary(runs):
         ranking = ', '.join(f'{name} {count}' for name, count in
                             sorted(wins.items(), key=lambda item: -item[1]))
         lines.append(f'- Lowest RMS error, scenarios won: {ranking}.')
-    lines += _fuzzy_lines(runs) + _stability_lines(runs)
+    lines += _fuzzy_lines(runs, fuzzy_pairs(controllers)) + _stability_lines(runs)
     failed = [f'{run.controller} on {run.scenario}' for run in runs if run.error]
     if failed:
         lines.append(f'- Failed runs: {", ".join(failed)} (see the tables).')
     return '\n'.join(lines)
 
 
-def _fuzzy_lines(runs):
+def _fuzzy_lines(runs, pairs):
     """Return how LQR-FL compares with LQR of the same model, scenario by scenario."""
     lines = []
     rms = _get('rms_error_deg_overall')
-    for fuzzy, plain in FUZZY_PAIRS:
+    for fuzzy, plain in pairs:
         ratios = []
         for group in _by_scenario(runs).values():
             pair = {run.controller: run for run in group if not run.error}
@@ -237,24 +251,9 @@ def _stability_lines(runs):
     return lines
 
 
-def _clean(value):
-    """Return ``value`` as JSON-ready Python data, NaN and Inf as None."""
-    if isinstance(value, dict):
-        return {str(key): _clean(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_clean(item) for item in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
-
-
 def results_json(experiment, runs):
     """Return the ``results.json`` document: the experiment's settings and every run."""
-    return _clean({
+    return json_ready({
         'experiment': {'source': experiment.source, 'seed': experiment.seed,
                        'tau_max': experiment.tau_max,
                        'rates': {'physics': experiment.rates.physics,
@@ -313,7 +312,8 @@ def report_markdown(experiment, runs, plots, command=None, wall_time=None):
     lines += [f'- `{spec.label}`: {describe_controller(spec.name)}'
               + (f'; options {spec.options}' if spec.options else '')
               for spec in experiment.controllers]
-    lines += ['', '## Summary', '', summary(runs), '', '## Results', '', LEGEND]
+    lines += ['', '## Summary', '', summary(runs, experiment.controllers), '', '## Results', '',
+              LEGEND]
     groups = _by_scenario(runs)
     for scenario in experiment.scenarios:
         if scenario.name not in groups:

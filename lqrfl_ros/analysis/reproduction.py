@@ -1,9 +1,9 @@
 """The paper's Table 4 scenario: a step from rest to 75 / 45 deg, LQR against LQR-FL."""
 
+from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.core.arm.arm_config import load_arm_params
-from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.arm.linear_models import check_model_name
-from lqrfl_ros.core.control import registry as controllers
+from lqrfl_ros.core.control.registry import (get_controller, LQR_LABEL, lqr_name, LQRFL_LABEL,
+                                             make_controller)
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint
 from lqrfl_ros.core.sim.simulation import Rates, simulate
@@ -11,15 +11,16 @@ import numpy as np
 
 TARGET_DEG = (75.0, 45.0)
 DURATION = 10.0
-CONTROLLERS = ('LQR', 'LQR-FL')
+# The two designs the paper compares, by their labels: plain LQR and the fuzzy-tuned one.
+LABELS = (LQR_LABEL, LQRFL_LABEL)
 METRIC_KEYS = ('td', 'tr', 'tp', 'ts', 'overshoot_pct', 'final_deg')
 
-# Table 4 of the paper (NOTES.md): final value (deg) and td, tr, tp, ts (s).
+# Table 4 of the paper (doc/paper_reading.md): final value (deg) and td, tr, tp, ts (s).
 PAPER_TABLE4 = {
-    'LQR': {'joint1': {'final_deg': 75.1, 'td': 0.9, 'tr': 4.0, 'tp': 5.0, 'ts': 6.0},
-            'joint2': {'final_deg': 44.8, 'td': 0.9, 'tr': 4.0, 'tp': 6.0, 'ts': 6.5}},
-    'LQR-FL': {'joint1': {'final_deg': 75.1, 'td': 0.5, 'tr': 1.8, 'tp': 2.0, 'ts': 2.0},
-               'joint2': {'final_deg': 44.5, 'td': 0.4, 'tr': 1.5, 'tp': 2.5, 'ts': 2.5}},
+    LQR_LABEL: {'joint1': {'final_deg': 75.1, 'td': 0.9, 'tr': 4.0, 'tp': 5.0, 'ts': 6.0},
+                'joint2': {'final_deg': 44.8, 'td': 0.9, 'tr': 4.0, 'tp': 6.0, 'ts': 6.5}},
+    LQRFL_LABEL: {'joint1': {'final_deg': 75.1, 'td': 0.5, 'tr': 1.8, 'tp': 2.0, 'ts': 2.0},
+                  'joint2': {'final_deg': 44.5, 'td': 0.4, 'tr': 1.5, 'tp': 2.5, 'ts': 2.5}},
 }
 
 
@@ -28,23 +29,21 @@ def step_reference():
     return JointStep(np.radians(TARGET_DEG))
 
 
-def make_controller(name, model='paper', params=None):
-    """Return ``(controller, tuner)`` for ``'LQR'`` (fixed weights) or ``'LQR-FL'``."""
-    if name not in CONTROLLERS:
-        raise ValueError(f'controller must be one of {CONTROLLERS}, got {name!r}')
-    registered = f'{"lqrfl" if name == "LQR-FL" else "lqr"}_{check_model_name(model)}'
-    return controllers.make_controller(registered, params if params is not None else ArmParams())
+def table4_controllers(model='paper'):
+    """Return the registry names of plain LQR and LQR-FL on ``model`` (:data:`LABELS` order)."""
+    return tuple(lqr_name(supervised, model) for supervised in (False, True))
 
 
 def run_table4(model='paper', rates=Rates(), params=None):
-    """Simulate both controllers on the Table 4 step; return ``{name: SimResult}``."""
+    """Simulate both controllers on the Table 4 step; return ``{label: SimResult}``."""
     # The arm of config/params.yaml, the one the node suite simulates.
     params = params if params is not None else load_arm_params()
     results = {}
-    for name in CONTROLLERS:
-        controller, tuner = make_controller(name, model, params)
-        results[name] = simulate(params, step_reference(), controller, DURATION, rates=rates,
-                                 tuner=tuner, x0=np.zeros(4))
+    for name in table4_controllers(model):
+        controller, tuner = make_controller(name, params)
+        results[get_controller(name).label] = simulate(
+            params, step_reference(), controller, DURATION, rates=rates, tuner=tuner,
+            x0=np.zeros(4))
     return results
 
 
@@ -64,7 +63,7 @@ def comparison_table(metrics, title='measured'):
     lines = [f'| Joint | In (deg) | Final (deg) {title} / paper | td (s) | tr (s) | tp (s) '
              f'| ts (s) | overshoot (%) |',
              '|---|---|---|---|---|---|---|---|']
-    for name in CONTROLLERS:
+    for name in LABELS:
         for index, joint in enumerate(('joint1', 'joint2')):
             ours, paper = metrics[name][joint], PAPER_TABLE4[name][joint]
             times = ' | '.join(f'{_cell(ours[key])} / {_cell(paper[key], 1)}'
@@ -77,8 +76,6 @@ def comparison_table(metrics, title='measured'):
 
 def json_metrics(metrics):
     """Return the metrics in the ``--json`` layout, NaN written as None."""
-    def clean(value):
-        return float(value) if np.isfinite(value) else None
-    return {name: {joint: {key: clean(values[key]) for key in METRIC_KEYS}
-                   for joint, values in joints.items()}
-            for name, joints in metrics.items()}
+    return json_ready({name: {joint: {key: values[key] for key in METRIC_KEYS}
+                              for joint, values in joints.items()}
+                       for name, joints in metrics.items()})

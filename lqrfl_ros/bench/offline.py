@@ -7,11 +7,12 @@ run for 10 s in a benchmark, so it runs a shorter horizon and is compared per st
 """
 
 import control
-from lqrfl_ros.analysis.reproduction import DURATION, make_controller, step_reference
+from lqrfl_ros.analysis.reproduction import DURATION, step_reference
 from lqrfl_ros.bench.fuzzy_reference import paper_reference
 from lqrfl_ros.bench.timing import wall_seconds
 from lqrfl_ros.core.arm.dynamics import ArmParams, state_derivative
 from lqrfl_ros.core.arm.linear_models import paper_model
+from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -24,7 +25,7 @@ def fast_run(repeats=5):
     """Return the best wall time of the 10 s Table 4 LQR-FL run and that run's result."""
     best, result = np.inf, None
     for _ in range(repeats):
-        controller, tuner = make_controller('LQR-FL')
+        controller, tuner = make_controller('lqrfl_paper', ArmParams())
         run, wall = wall_seconds(lambda: simulate(
             ArmParams(), step_reference(), controller, DURATION, rates=RATES, tuner=tuner,
             x0=np.zeros(4)))

@@ -6,7 +6,8 @@ import time
 
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
-from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig, write_params_file
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.suite.parameters import write_params_file
 
 # The first second of the closed loop (the first weights, the first gain updates) is left
 # out of the figures.
@@ -36,7 +37,7 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
         params_file = write_params_file(
             {'plant_sim': {'timing_window': int(round(rate * seconds)),
                            'timing_warm_up': WARM_UP_S}}, Path(workdir) / 'timing.yaml')
-        config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl',
+        config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl_paper',
                              mode='realtime',
                              rates=Rates(physics=rate, control=rate, supervisor=100.0),
                              params_file=str(params_file), processes=processes,
@@ -53,7 +54,7 @@ def lockstep_wall(record, duration=None):
     does), or listening to ``/clock`` only (the suite alone).
     """
     scenario = get_scenario('table4')
-    config = SuiteConfig(scenario=scenario, controller='lqrfl', mode='lockstep',
+    config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep',
                          rates=Rates(physics=1000.0, control=1000.0, supervisor=100.0))
     start = time.perf_counter()
     probe = run_suite(config, duration=duration or scenario.duration, record=record)

@@ -5,7 +5,7 @@ import os
 from pathlib import Path
 import platform
 
-# Targets of the performance issue, printed beside the measurements.
+# The performance targets, printed beside the measurements.
 TARGETS = {
     'fuzzy_speedup': '>= 1000x',
     'gain_update_ms_median': '<= 0.3 ms',
@@ -119,7 +119,7 @@ def run(args):
         from lqrfl_ros.bench.ros_loop import lockstep_wall, realtime_loop
         from lqrfl_ros.ros.realtime import cpu_latency_permitted, cpu_wakeup_latency, \
             fifo_permitted
-        # The figures under the issue's keys come from the deployment one would choose: a
+        # The figures under the target keys come from the deployment one would choose: a
         # CPU wake-up latency request and, with one process per node, the plant and the
         # controller under SCHED_FIFO and pinned, as far as the machine allows; a run
         # without them is measured beside it. In one process there is no other process of

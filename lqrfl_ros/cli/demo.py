@@ -2,7 +2,10 @@
 
 from pathlib import Path
 
-from lqrfl_ros.cli.run import add_suite_arguments, DISPLAY_NAMES, report, suite_config
+from lqrfl_ros.analysis.reproduction import table4_controllers
+from lqrfl_ros.cli.options import add_model
+from lqrfl_ros.cli.run import add_suite_arguments, report, suite_config
+from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.suite.bootstrap import run_suite
 
 
@@ -13,6 +16,7 @@ def register(subparsers):
         description='Run the four nodes for LQR, then for LQR-FL, on the Table 4 step in '
                     "lockstep mode, print the metrics beside the paper's Table 4 and write "
                     'the plots and JSON (what `make demo` runs).')
+    add_model(parser)
     add_suite_arguments(parser)
     parser.add_argument('--out', type=Path, default=Path('out/demo'),
                         help='output directory (default: %(default)s)')
@@ -22,10 +26,10 @@ def register(subparsers):
 def run(args):
     """Run both controllers through the suite and report."""
     results = {}
-    for controller in ('lqr', 'lqrfl'):
+    for controller in table4_controllers(args.model):
         config = suite_config(args, controller)
-        name = DISPLAY_NAMES[controller]
-        print(f'running {name} through the node suite ({args.mode}, scenario '
+        name = get_controller(controller).label
+        print(f'running {controller} through the node suite ({args.mode}, scenario '
               f'{args.scenario!r})...')
         probe = run_suite(config, duration=config.scenario.duration)
         results[name] = probe.result()

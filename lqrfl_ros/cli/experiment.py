@@ -48,7 +48,7 @@ def run(args):
     wall_time = time.perf_counter() - start
     paths = write_report(experiment, runs, args.out, rerun_command(args), wall_time,
                          args.jobs)
-    print(summary(runs))
+    print(summary(runs, experiment.controllers))
     print(f'\n{len(runs)} runs in {wall_time:.1f} s; wrote {paths[0]}, {paths[1]} and '
           f'{len(paths) - 2} plots')
     return 1 if any(result.error for result in runs) else 0

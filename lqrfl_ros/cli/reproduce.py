@@ -6,7 +6,7 @@ from pathlib import Path
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import (comparison_table, json_metrics, run_table4,
                                              table4_metrics)
-from lqrfl_ros.cli.options import add_model_and_rates, rates_from
+from lqrfl_ros.cli.options import add_model, add_rates, rates_from
 
 
 def register(subparsers):
@@ -16,7 +16,8 @@ def register(subparsers):
         description='Simulate the Table 4 scenario (step from rest to 75 / 45 deg, 10 s) '
                     'for LQR and LQR-FL on the nonlinear arm and print the transient '
                     "metrics beside the paper's Table 4.")
-    add_model_and_rates(parser)
+    add_model(parser)
+    add_rates(parser)
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
     parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
     parser.set_defaults(run=run)

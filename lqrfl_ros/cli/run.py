@@ -5,24 +5,23 @@ from pathlib import Path
 
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import add_model_and_rates, rates_from
+from lqrfl_ros.cli.options import add_rates, rates_from
+from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
-from lqrfl_ros.suite.bootstrap import CONTROLLERS, run_suite, SuiteConfig
-
-DISPLAY_NAMES = {'lqr': 'LQR', 'lqrfl': 'LQR-FL'}
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 
 
 def add_suite_arguments(parser):
-    """Add the options shared by ``run`` and ``demo``: scenario, mode, rates, model."""
+    """Add the options shared by ``run`` and ``demo``: scenario, mode, rates, processes."""
     parser.add_argument('--scenario', default='table4',
                         help=f'scenario from config/scenarios.yaml: '
                              f'{", ".join(load_scenarios())} (default: %(default)s)')
     parser.add_argument('--mode', choices=MODES, default='lockstep',
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
-    add_model_and_rates(parser)
+    add_rates(parser)
     parser.add_argument('--params-file', metavar='FILE',
                         help='ROS 2 params file (node_name: ros__parameters:) applied on top '
                              'of config/params.yaml')
@@ -46,12 +45,13 @@ def register(subparsers):
     """Add the ``run`` subcommand."""
     parser = subparsers.add_parser(
         'run', help='run the ROS 2 node suite',
-        description='Start plant_sim, ik_trajectory, lqr_controller and (for lqrfl) '
-                    'fuzzy_supervisor, wired by topics. Without --duration it runs until '
-                    'Ctrl-C so you can watch it (lqrfl monitor, ros2 topic echo).')
-    parser.add_argument('--controller', choices=CONTROLLERS, default='lqrfl',
-                        help='lqr: fixed weights, no supervisor; lqrfl: fuzzy-tuned '
-                             '(default: %(default)s)')
+        description='Start plant_sim, ik_trajectory, lqr_controller and (for the lqrfl_* '
+                    'controllers) fuzzy_supervisor, wired by topics. Without --duration it '
+                    'runs until Ctrl-C so you can watch it (lqrfl monitor, ros2 topic echo).')
+    parser.add_argument('--controller', choices=SUITE_CONTROLLERS, default='lqrfl_paper',
+                        help='lqr_*: fixed weights, no supervisor; lqrfl_*: fuzzy-tuned; '
+                             '*_paper: designed on Eq. 22-23, *_exact: on Eq. 9 linearized '
+                             'along the reference (default: %(default)s)')
     add_suite_arguments(parser)
     parser.add_argument('--duration', type=float, metavar='S',
                         help='stop after S seconds of plant time and print the metrics')
@@ -66,8 +66,7 @@ def suite_config(args, controller):
     """Return the SuiteConfig the shared options describe."""
     return SuiteConfig(
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
-        rates=rates_from(args),
-        model=args.model, params_file=args.params_file, processes=args.processes,
+        rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
         cpu_latency_us=args.cpu_latency_us)
 
@@ -100,8 +99,8 @@ def report(scenario, results, args):
 def run(args):
     """Run the suite once with the chosen controller."""
     config = suite_config(args, args.controller)
-    name = DISPLAY_NAMES[args.controller]
-    print(f'running {name} on scenario {args.scenario!r} in {args.mode} mode'
+    name = get_controller(args.controller).label
+    print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
     probe = run_suite(config, duration=args.duration, recorder_path=args.record)
     if args.record:

@@ -9,7 +9,6 @@ reads only those.
 """
 
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
-from lqrfl_ros.core.sim.simulation import tracking_error
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
@@ -29,7 +28,7 @@ SPECS = [
                   'stamped at multiples of the period)', read_only=True),
     ParameterSpec('rate', 100.0, 'evaluation rate (Hz)', lo=0.01, hi=10000.0, read_only=True),
     ParameterSpec('tick_phase', SUPERVISOR_PHASE, 'realtime: offset (s) of the evaluations from '
-                  'whole multiples of the period on the system clock (see README, Timing)',
+                  'whole multiples of the period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=100.0, read_only=True),
     ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
                   '(the paper)'),
@@ -116,8 +115,7 @@ class FuzzySupervisor(Node):
     def _evaluate(self, state, reference):
         (q, dq), (q_ref, dq_ref) = state, reference
         try:
-            q_diag, r = self._tuner.weights_for_joints(*tracking_error(
-                np.concatenate([q, dq]), q_ref, dq_ref))
+            q_diag, r = self._tuner.weights_for_state(np.concatenate([q, dq]), q_ref, dq_ref)
         except ValueError as exc:
             self.health.refuse('evaluation', str(exc))
             return

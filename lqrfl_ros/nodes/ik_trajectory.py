@@ -56,7 +56,7 @@ SPECS = [
                   'holds it with its velocity in between',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('tick_phase', REFERENCE_PHASE, 'realtime: offset (s) of the reference ticks '
-                  'from whole multiples of the period on the system clock (see README, Timing)',
+                  'from whole multiples of the period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=1.0, read_only=True),
     ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
     ParameterSpec('retarget_duration', 2.0, 'time to move to a new target_point (s)',

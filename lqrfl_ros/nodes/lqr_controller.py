@@ -62,7 +62,7 @@ SPECS = [
                   'latest weights received; newer weights replace those not yet applied',
                   lo=0.1, hi=10000.0, read_only=True),
     ParameterSpec('weights_phase', WEIGHTS_PHASE, 'realtime: offset (s) of the gain updates from '
-                  'whole multiples of their period on the system clock (see README, Timing)',
+                  'whole multiples of their period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=10.0, read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",

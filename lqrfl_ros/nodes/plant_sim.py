@@ -43,7 +43,7 @@ SPECS = [
     ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('tick_phase', PLANT_PHASE, 'realtime: offset (s) of the state ticks from whole '
-                  'multiples of the publish period on the system clock (see README, Timing)',
+                  'multiples of the publish period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=1.0, read_only=True),
     ParameterSpec('timing_window', 2000, 'realtime: how many of the latest states the loop '
                   'timing on /diagnostics covers (served share, latency percentiles)',

@@ -4,8 +4,9 @@ Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
 Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N m), state
 ``x = [q1, q2, dq1, dq2]``. The model is ``M(q) ddq + V(q, dq) dq = tau``.
 
-The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1`` (see NOTES.md): the
-paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the unforced arm gain energy.
+The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1``
+(doc/paper_reading.md): the paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the
+unforced arm gain energy.
 """
 
 from dataclasses import asdict, dataclass, fields

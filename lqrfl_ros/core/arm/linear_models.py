@@ -1,7 +1,7 @@
 """
 Linear state-space models ``dx = A x + B u`` of the arm for LQR design.
 
-Two readings of the paper (see NOTES.md):
+Two readings of the paper (doc/paper_reading.md):
 
 * ``paper``: Eq. 22-23 exactly, the numeric model the paper designs with. It is not the
   linearization of Eq. 9 (its ``A32``, ``A42`` look like pendulum terms, its ``B`` is

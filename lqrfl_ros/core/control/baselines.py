@@ -1,10 +1,9 @@
 """
 Baseline controllers to compare LQR and LQR-FL against: joint PD and computed torque.
 
-Both follow the controller interface of ``simulate``: ``torque(t, x, q_ref, dq_ref,
-ddq_ref)``, with the tracking error ``e = q_ref - q``, ``de = dq_ref - dq``. They also
-expose ``gain`` (``K = [Kp, Kd]``, so the feedback is ``K [e; de]``) and the model
-``(a, b)`` the gain was designed on, so their closed loops can be checked like an LQR's.
+Both are :class:`~lqrfl_ros.core.control.controller.Controller` s with the tracking error
+``e = q_ref - q``, ``de = dq_ref - dq``: ``gain`` is ``K = [Kp, Kd]`` (the feedback is
+``K [e; de]``) and ``(a, b)`` the model the gain was designed on.
 
 Default gains follow one stated rule and are not tuned against any result: a critically
 damped (``zeta = 1``) second-order error response with natural frequency
@@ -14,6 +13,7 @@ magnitude above the slowest periodic references of ``config/scenarios.yaml`` (0.
 
 from lqrfl_ros.core.arm.dynamics import inverse_dynamics, mass_matrix
 from lqrfl_ros.core.arm.linear_models import exact_model
+from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
 import numpy as np
 
@@ -45,7 +45,7 @@ def _feedback_gain(kp, kd):
     return np.hstack([kp, kd])
 
 
-class JointPD:
+class JointPD(Controller):
     """
     Decentralized joint PD: ``tau = Kp e + Kd de``, no model, no feedforward.
 
@@ -84,7 +84,7 @@ class JointPD:
         return self.kp @ e + self.kd @ de
 
 
-class ComputedTorque:
+class ComputedTorque(Controller):
     """
     Computed torque (feedback linearization with a PD outer loop).
 

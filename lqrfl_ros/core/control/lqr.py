@@ -7,6 +7,7 @@ same torque from the same state.
 
 from lqrfl_ros.core.arm.dynamics import ArmParams, inverse_dynamics
 from lqrfl_ros.core.arm.linear_models import check_model_name, exact_model, paper_model
+from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.control.riccati import check_weights, WarmRiccati
 from lqrfl_ros.core.validation import as_array, as_positive, ShapeError
 import numpy as np
@@ -16,15 +17,17 @@ NOMINAL_Q_DIAG = (1.0, 1.0, 0.0, 0.0)
 NOMINAL_R = 1.0
 
 
-class LqrController:
+class LqrController(Controller):
     """
-    LQR state feedback about a moving reference.
+    LQR state feedback about a moving reference; tunable (the supervisor sets its weights).
 
     ``model`` is ``'paper'`` (Eq. 22-23, fixed) or ``'exact'`` (Eq. 9 linearized about the
     reference, re-linearized every ``relinearize_period`` seconds). ``feedforward`` adds
     ``M(q_ref) ddq_ref + V(q_ref, dq_ref) dq_ref`` to the feedback torque.
     A weight change or re-linearization that fails leaves the previous gain in force.
     """
+
+    tunable = True
 
     def __init__(self, model='paper', params=None, q_diag=NOMINAL_Q_DIAG, r=NOMINAL_R,
                  feedforward=False, relinearize_period=0.01):

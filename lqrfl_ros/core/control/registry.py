@@ -1,10 +1,17 @@
 """
-Controllers by name: ``make_controller(name, params, **options) -> (controller, tuner)``.
+The controllers by name: one registry for every command, the node suite and the reports.
 
-``tuner`` is the fuzzy supervisor (a FuzzyTuner) for the LQR-FL variants and None for
-the others. ``params`` is the arm model the controller is designed on (ArmParams).
+Each entry has the name used everywhere (``lqrfl_paper``, ``pd``, ...), the paper's label
+of its family (``LQR``, ``LQR-FL``; Table 4 is written with these), the linear model an
+LQR design uses, and whether the fuzzy supervisor retunes it. ``make_controller(name,
+params, **options) -> (controller, tuner)`` builds one; ``tuner`` is the fuzzy supervisor
+(a FuzzyTuner) for the supervised designs and None for the others. ``params`` is the arm
+model the controller is designed on (ArmParams).
 """
 
+from dataclasses import dataclass
+
+from lqrfl_ros.core.arm.linear_models import check_model_name
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, DEFAULT_ZETA, JointPD,
                                               second_order_gains)
 from lqrfl_ros.core.control.lqr import LqrController
@@ -16,12 +23,28 @@ class UnknownControllerError(ValueError):
 
 
 _LQR_OPTIONS = ('feedforward', 'q_diag', 'r')
+_EXACT_OPTIONS = _LQR_OPTIONS + ('relinearize_period',)
 _BASELINE_OPTIONS = ('kp', 'kd', 'wn', 'zeta')
+# The paper's names of the two designs it compares.
+LQR_LABEL, LQRFL_LABEL = 'LQR', 'LQR-FL'
 
 
-def _lqr(model, fuzzy):
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One registered controller."""
+
+    name: str
+    label: str
+    build: object
+    options: tuple
+    description: str
+    model: str = None
+    supervised: bool = False
+
+
+def _lqr(model, supervised):
     def build(params, **options):
-        tuner = paper_tuner() if fuzzy else None
+        tuner = paper_tuner() if supervised else None
         return LqrController(model=model, params=params, **options), tuner
     return build
 
@@ -56,41 +79,57 @@ def _computed_torque(params, **options):
     return ComputedTorque(params, *gains), None
 
 
-# name -> (builder, accepted options, one-line description for reports).
-_REGISTRY = {
-    'lqr_paper': (_lqr('paper', False), _LQR_OPTIONS,
-                  'LQR on the paper model (Eq. 22-23), fixed weights Q = diag(1, 1, 0, 0), R = 1'),
-    'lqrfl_paper': (_lqr('paper', True), _LQR_OPTIONS,
-                    'LQR on the paper model, weights from the fuzzy supervisor (LQR-FL)'),
-    'lqr_exact': (_lqr('exact', False), _LQR_OPTIONS + ('relinearize_period',),
-                  'LQR on Eq. 9 linearized along the reference, fixed weights'),
-    'lqrfl_exact': (_lqr('exact', True), _LQR_OPTIONS + ('relinearize_period',),
-                    'LQR on Eq. 9 linearized along the reference, fuzzy weights'),
-    'pd': (_pd, _BASELINE_OPTIONS,
-           'joint PD, Kp_i = M_ii(0) wn^2, Kd_i = 2 zeta wn M_ii(0), wn = 2 pi 1.5 rad/s, '
-           'zeta = 1'),
-    'computed_torque': (_computed_torque, _BASELINE_OPTIONS,
-                        'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1'),
-}
-
-CONTROLLER_NAMES = tuple(_REGISTRY)
+def lqr_name(supervised, model):
+    """Return the registry name of the LQR design on ``model``, fuzzy-tuned or not."""
+    return f'{"lqrfl" if supervised else "lqr"}_{check_model_name(model)}'
 
 
-def _entry(name):
-    if name not in _REGISTRY:
+def _lqr_entry(supervised, model, description):
+    return ControllerEntry(lqr_name(supervised, model), LQRFL_LABEL if supervised else LQR_LABEL,
+                           _lqr(model, supervised),
+                           _EXACT_OPTIONS if model == 'exact' else _LQR_OPTIONS, description,
+                           model=model, supervised=supervised)
+
+
+_ENTRIES = (
+    _lqr_entry(False, 'paper', 'LQR on the paper model (Eq. 22-23), fixed weights '
+                               'Q = diag(1, 1, 0, 0), R = 1'),
+    _lqr_entry(True, 'paper', 'LQR on the paper model, weights from the fuzzy supervisor '
+                              '(LQR-FL)'),
+    _lqr_entry(False, 'exact', 'LQR on Eq. 9 linearized along the reference, fixed weights'),
+    _lqr_entry(True, 'exact', 'LQR on Eq. 9 linearized along the reference, fuzzy weights'),
+    ControllerEntry('pd', 'PD', _pd, _BASELINE_OPTIONS,
+                    'joint PD, Kp_i = M_ii(0) wn^2, Kd_i = 2 zeta wn M_ii(0), '
+                    'wn = 2 pi 1.5 rad/s, zeta = 1'),
+    ControllerEntry('computed_torque', 'CT', _computed_torque, _BASELINE_OPTIONS,
+                    'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1'),
+)
+REGISTRY = {entry.name: entry for entry in _ENTRIES}
+CONTROLLER_NAMES = tuple(REGISTRY)
+# The controllers the node suite runs: the LQR designs (the nodes hold no baseline).
+SUITE_CONTROLLERS = tuple(entry.name for entry in _ENTRIES if entry.model is not None)
+
+
+def get_controller(name):
+    """
+    Return the :class:`ControllerEntry` registered as ``name``.
+
+    :raises UnknownControllerError: listing the known names.
+    """
+    if name not in REGISTRY:
         raise UnknownControllerError(f'unknown controller {name!r}; known: '
                                      f'{list(CONTROLLER_NAMES)}')
-    return _REGISTRY[name]
+    return REGISTRY[name]
 
 
 def controller_options(name):
     """Return the option names ``make_controller`` accepts for controller ``name``."""
-    return _entry(name)[1]
+    return get_controller(name).options
 
 
 def describe_controller(name):
     """Return a one-line description of controller ``name``."""
-    return _entry(name)[2]
+    return get_controller(name).description
 
 
 def make_controller(name, params, **options):
@@ -103,9 +142,9 @@ def make_controller(name, params, **options):
 
     :raises UnknownControllerError: for an unknown name or option, listing the known ones.
     """
-    build, accepted, _ = _entry(name)
-    unknown = sorted(set(options) - set(accepted))
+    entry = get_controller(name)
+    unknown = sorted(set(options) - set(entry.options))
     if unknown:
         raise UnknownControllerError(f'controller {name!r} does not take {unknown}; it takes '
-                                     f'{list(accepted)}')
-    return build(params, **options)
+                                     f'{list(entry.options)}')
+    return entry.build(params, **options)

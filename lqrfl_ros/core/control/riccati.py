@@ -43,7 +43,11 @@ def check_weights(q_diag, r):
 
 
 def weight_matrices(q_diag, r):
-    """Return ``(Q, R) = (diag(q_diag), r I2)`` (NOTES.md), checked by :func:`check_weights`."""
+    """
+    Return ``(Q, R) = (diag(q_diag), r I2)``, checked by :func:`check_weights`.
+
+    ``R = r I`` is the project's reading of the paper's R (doc/paper_reading.md).
+    """
     q_diag, r = check_weights(q_diag, r)
     return np.diag(q_diag), r * _EYE2
 

@@ -225,6 +225,20 @@ class FuzzyTuner:
         """Return :meth:`weights` for the joint picked by :meth:`select_joint`."""
         return self._infer(*self.select_joint(e_vec, de_vec))
 
+    def weights_for_state(self, x, q_ref, dq_ref):
+        """Return :meth:`weights_for_joints` of the :func:`tracking_error` of state ``x``."""
+        return self.weights_for_joints(*tracking_error(x, q_ref, dq_ref))
+
+
+def tracking_error(x, q_ref, dq_ref):
+    """
+    Return the supervisor's inputs ``(e, de) = (q_ref - q, dq_ref - dq)`` per joint.
+
+    The error is reference minus measurement (doc/paper_reading.md), for the state
+    ``x = [q1, q2, dq1, dq2]``.
+    """
+    return np.asarray(q_ref) - x[:2], np.asarray(dq_ref) - x[2:]
+
 
 def _rule_cells(e_pieces, de_pieces, then):
     """

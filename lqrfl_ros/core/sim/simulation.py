@@ -41,11 +41,6 @@ class Rates:
         return int(round(ratio))
 
 
-def tracking_error(x, q_ref, dq_ref):
-    """Return the supervisor inputs ``(e, de) = (q_ref - q, dq_ref - dq)`` (NOTES.md)."""
-    return np.asarray(q_ref) - x[:2], np.asarray(dq_ref) - x[2:]
-
-
 @dataclass
 class SimResult:
     """Time series of one run, sampled at the control rate (SI units, radians)."""
@@ -75,8 +70,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
 
     :param plant_params: ArmParams of the simulated arm (may differ from the controller's).
     :param reference: an object with ``sample(t) -> (q_ref, dq_ref, ddq_ref)``.
-    :param controller: an object with ``torque(t, x, q_ref, dq_ref, ddq_ref) -> tau``; with
-        a ``tuner`` it must also have ``set_weights(q_diag, r)``.
+    :param controller: a :class:`~lqrfl_ros.core.control.controller.Controller`; with a
+        ``tuner`` it must be tunable.
     :param tuner: a FuzzyTuner for LQR-FL, or None for fixed weights.
     :param x0: initial state ``[q1, q2, dq1, dq2]``; default: the reference at t = 0, at rest.
     :param tau_max: torque limit per joint (N m), or None.
@@ -100,7 +95,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     t_log = np.arange(n_steps) / rates.control
     x_log, x_ref_log = np.empty((n_steps, 4)), np.empty((n_steps, 4))
     tau_log, q_log, r_log = np.empty((n_steps, 2)), np.empty((n_steps, 4)), np.empty(n_steps)
-    logs_weights = hasattr(controller, 'q_diag')
+    logs_weights = controller.tunable
     if not logs_weights:
         q_log[:], r_log[:] = np.nan, np.nan
     # Python floats: numpy scalars make every arithmetic step below slower.
@@ -108,8 +103,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         q_ref, dq_ref, ddq_ref = reference.sample(t)
         x_meas = x + noise_std * rng.standard_normal(4) if noisy else x
         if tuner is not None and k % per_supervisor == 0:
-            controller.set_weights(*tuner.weights_for_joints(*tracking_error(
-                x_meas, q_ref, dq_ref)))
+            controller.set_weights(*tuner.weights_for_state(x_meas, q_ref, dq_ref))
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
         if limit is not None:
             # The limit was checked once above; only the controller's output is checked here.

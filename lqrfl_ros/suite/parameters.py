@@ -1,0 +1,131 @@
+"""
+The suite's parameters: ROS 2 params files read, layered and written for the nodes.
+
+A params file has the ``node_name: ros__parameters:`` layout; ``/**`` holds what every
+node shares (the arm). The layers, later winning: the package defaults
+(``config/params.yaml``), the scenario, the user's params file, then the time mode.
+"""
+
+from pathlib import Path
+
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.control.registry import get_controller
+from lqrfl_ros.nodes.registry import NODES
+import numpy as np
+import yaml
+
+WILDCARD = '/**'
+
+
+class ParamsFileError(ValueError):
+    """A params file that is not in the ``node_name: ros__parameters:`` layout."""
+
+
+def _flatten(mapping, prefix=''):
+    flat = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def _nest(flat):
+    nested = {}
+    for key, value in flat.items():
+        *path, leaf = key.split('.')
+        node = nested
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return nested
+
+
+def read_params_file(path):
+    """Return ``{node_name: {param: value}}`` (dotted names) from a ROS 2 params file."""
+    try:
+        with open(path) as stream:
+            data = yaml.safe_load(stream) or {}
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ParamsFileError(f'{path}: expected node names at the top level')
+    params = {}
+    for node, section in data.items():
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            raise ParamsFileError(f'{path}: section {node!r} needs a ros__parameters mapping')
+        params[node.lstrip('/') if node != WILDCARD else WILDCARD] = _flatten(
+            section['ros__parameters'])
+    return params
+
+
+def write_params_file(parameters, path):
+    """Write ``{node: {param: value}}`` as a ROS 2 params file; return the path."""
+    data = {node: {'ros__parameters': _nest(values)} for node, values in parameters.items()}
+    Path(path).write_text(yaml.safe_dump(data, sort_keys=True))
+    return path
+
+
+def _coerce(default, value):
+    """Give ``value`` the type of the declared ``default`` (YAML writes 2 for 2.0)."""
+    if isinstance(default, bool) or isinstance(default, str):
+        return value
+    if isinstance(default, float):
+        return float(value)
+    if isinstance(default, list):
+        return [float(v) for v in np.ravel(np.asarray(value, dtype=float))]
+    return value
+
+
+def _scenario_parameters(config, record):
+    """Return per-node parameters that put the scenario and rates into effect."""
+    scenario, rates = config.scenario, config.rates
+    reference = scenario.reference(ArmParams())
+    trajectory = dict(scenario.trajectory)
+    ik = {'trajectory': trajectory.pop('type'), **trajectory}
+    plant = {'physics_rate': rates.physics, 'publish_rate': rates.control,
+             'initial_state': scenario.initial_state_for(reference).tolist(),
+             'noise_std': list(scenario.noise_std),
+             # Every other node subscribes the states, and so does a recording probe.
+             'lockstep_wait_subscribers': len(config.node_names()) - 1 + int(record)}
+    if scenario.disturbance is not None:
+        plant.update({'disturbance_torque': list(scenario.disturbance.torque),
+                      'disturbance_start': scenario.disturbance.start,
+                      'disturbance_duration': scenario.disturbance.duration})
+    entry = get_controller(config.controller)
+    controller = {'model': entry.model}
+    if config.mode == 'lockstep' and entry.supervised:
+        controller['lockstep_weights_period'] = 1.0 / rates.supervisor
+    return {'plant_sim': plant, 'ik_trajectory': ik, 'lqr_controller': controller,
+            'fuzzy_supervisor': {'rate': rates.supervisor}}
+
+
+def suite_parameters(config, record=False):
+    """
+    Return ``{node_name: {param: value}}`` for every node of ``config`` (a SuiteConfig).
+
+    Layers, later winning: the package defaults (``config/params.yaml``), the scenario, the
+    user's params file, then the time mode. Wildcard (``/**``) sections are resolved here so
+    every node gets explicit values.
+    """
+    layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config, record)]
+    if config.params_file:
+        layers.append(read_params_file(config.params_file))
+    result = {}
+    for name in config.node_names():
+        merged = {}
+        for layer in layers:
+            merged.update(layer.get(WILDCARD, {}))
+            merged.update(layer.get(name, {}))
+        specs = {spec.name: spec for spec in NODES[name].specs}
+        merged = {key: _coerce(specs[key].default, value) if key in specs else value
+                  for key, value in merged.items()}
+        merged['mode'] = config.mode
+        merged['use_sim_time'] = config.mode == 'lockstep' and name != 'plant_sim'
+        if name == 'plant_sim':
+            # The scenario's payload is on the real arm only, not on the controller's model.
+            merged['arm.m2'] = merged['arm.m2'] * config.scenario.payload_factor
+        result[name] = merged
+    return result
