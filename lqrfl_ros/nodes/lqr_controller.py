@@ -6,9 +6,9 @@ Subscribes ``joint_states``, ``desired_joint_states`` and ``lqr_weights``; publi
 Weights arriving on ``lqr_weights`` redesign ``K``; the ``q_diag`` / ``r`` parameters are
 the weights in force until then (plain LQR when no supervisor runs).
 
-Safety: a refused message changes nothing; without a valid state for ``state_timeout`` (steady
-clock) the controller commands zero torque, and when states return it ramps the torque back
-in over ``resume_ramp`` so the arm gets no torque step.
+Safety: a refused message changes nothing; stale states, the ramp back in and a lost
+supervisor are decided by ``core/control/safety.py`` (realtime mode; in lockstep the loop
+waits for every node by design).
 """
 
 import math
@@ -17,11 +17,12 @@ import time
 from lqrfl_ros.core.arm.linear_models import check_model_name, MODELS
 from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.core.control.riccati import LqrDesignError
+from lqrfl_ros.core.control.safety import ControllerSafety, SafetyLimits
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,
                                torque_command_cdr)
-from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
+from lqrfl_ros.ros.diagnostics import Health, LEVELS
 from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
@@ -84,17 +85,37 @@ def hold_reference(stamp, reference, now):
 
 
 class LqrControllerNode(Node):
-    """The LQR controller node."""
+    """The LQR controller node; its safety decisions are a ControllerSafety's."""
 
     def __init__(self, **kwargs):
         super().__init__('lqr_controller', **kwargs)
         self.health = Health(self, HEALTH_PHASES['lqr_controller'])
-        self._controller = None
+        self._controller, self._safety = None, None
         self._gain_pub = self.create_publisher(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
         declare(self, SPECS, self._apply)
-        self._lockstep = self._config['mode'] == 'lockstep'
         self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
                                                  STREAM_QOS)
+        self._state = None
+        self._reference = None
+        self._references = {}
+        self._weights_received = 0
+        self._answered_stamp = None
+        self._pending_weights = None
+        self.commands_sent = 0
+        # The time mode picks the callbacks, once: lockstep answers a state when its
+        # reference (and on the supervisor's ticks its weights) has come; realtime answers
+        # every state with the latest reference and applies weights on a phased tick.
+        if self._config['mode'] == 'lockstep':
+            self._take_reference, self._on_weights = self._queue_reference, self._weights_lockstep
+            self._answer = self._answer_lockstep
+        else:
+            self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
+            self._answer = self._answer_realtime
+            PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
+                        self._config['weights_phase'])
+            # Steady clock: the safety timeouts hold whatever the node clock does.
+            self.create_timer(WATCHDOG_PERIOD, self._watchdog,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         # Messages in and out serialized: see ros/cdr.py for what building them costs.
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
                                  raw=True)
@@ -102,27 +123,7 @@ class LqrControllerNode(Node):
                                  STREAM_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS, raw=True)
-        # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
-        # reads, without the microseconds a Clock.now() costs at 1 kHz.
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._last_state_time = None
-        self._last_stamp = None
-        self._stale = False
-        self._resumed_at = None
-        self._state = None
-        self._reference = None
-        self._references = {}
-        self._weights_received = 0
-        self._last_weights_time = None
-        self._supervisor_lost = False
-        self._answered_stamp = None
-        self.commands_sent = 0
-        self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
-        self._pending_weights = None
-        if not self._lockstep:
-            PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
-                        self._config['weights_phase'])
-        self.health.report(WARN, 'waiting for joint states and a reference')
+        self._sync_health()
 
     def _apply(self, values):
         check_mode(values['mode'])
@@ -131,9 +132,20 @@ class LqrControllerNode(Node):
             model=check_model_name(values['model']), params=arm_params_from(values),
             q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
             relinearize_period=values['relinearize_period'])
+        limits = SafetyLimits(values['state_timeout'], values['weights_timeout'],
+                              values['resume_ramp'])
         self._config, self._controller = dict(values), controller
+        if self._safety is None:
+            self._safety = ControllerSafety(limits)
+        else:
+            self._safety.limits = limits
         self._weights_period_ns = int(round(values['lockstep_weights_period'] * 1e9))
         self._publish_gain()
+
+    def _sync_health(self):
+        """Mirror the safety state's report and counters into the diagnostics."""
+        self.health.report(LEVELS[self._safety.level], self._safety.message)
+        self.health.counters.update(self._safety.counters)
 
     def _publish_gain(self):
         self._gain_pub.publish(gain_cdr(self._controller.gain))
@@ -143,13 +155,13 @@ class LqrControllerNode(Node):
         """Return the gain in force (2x4)."""
         return self._controller.gain.copy()
 
-    def _on_weights(self, data):
-        if self._lockstep:
-            if self._use_weights(data):
-                self._answer_lockstep()
-            return
-        # Realtime: the gain update waits for this node's weights tick, which the schedule
-        # keeps off the plant's ticks (see ros/schedule.py).
+    def _weights_lockstep(self, data):
+        if self._use_weights(data):
+            self._answer_lockstep()
+
+    def _weights_pending(self, data):
+        # The gain update waits for this node's weights tick, which the schedule keeps off
+        # the plant's ticks (see ros/schedule.py).
         if self._pending_weights is not None:
             self.health.count('weights_superseded')
         self._pending_weights = data
@@ -168,14 +180,8 @@ class LqrControllerNode(Node):
             self.health.refuse('weights', str(exc))
             return False
         self._weights_received += 1
-        self._last_weights_time = time.monotonic_ns()
-        if self._supervisor_lost:
-            self._supervisor_lost = False
-            if self._stale:
-                self.health.report(WARN, 'supervisor weights resumed; still no valid joint '
-                                         'state: zero torque')
-            else:
-                self.health.report(OK, 'supervisor weights resumed')
+        self._safety.weights_received(time.monotonic_ns())
+        self._sync_health()
         self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
         self.health.values['r'] = round(r, 4)
         self._publish_gain()
@@ -187,11 +193,14 @@ class LqrControllerNode(Node):
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
-        if self._lockstep:
-            self._references[stamp] = reference
-            self._answer_lockstep()
-        else:
-            self._reference = (stamp, reference)
+        self._take_reference(stamp, reference)
+
+    def _queue_reference(self, stamp, reference):
+        self._references[stamp] = reference
+        self._answer_lockstep()
+
+    def _latest_reference(self, stamp, reference):
+        self._reference = (stamp, reference)
 
     def _on_state(self, data):
         try:
@@ -199,25 +208,18 @@ class LqrControllerNode(Node):
         except InvalidMessage as exc:
             self.health.refuse('joint_state', str(exc))
             return
-        if self._last_stamp is not None and stamp < self._last_stamp:
-            self.health.refuse('joint_state', f'stamp went backward ({stamp} < '
-                                              f'{self._last_stamp} ns)')
+        refusal = self._safety.state_refusal(stamp)
+        if refusal is not None:
+            self.health.refuse('joint_state', refusal)
             return
-        self._last_stamp = stamp
+        self._safety.state_received(stamp, time.monotonic_ns())
         self._state = (stamp, np.concatenate([q, dq]))
-        self._last_state_time = time.monotonic_ns()
-        if self._stale:
-            self._stale = False
-            self._resumed_at = self._last_state_time
-            if self._supervisor_lost:
-                self.health.report(WARN, 'joint states resumed: ramping torque in; supervisor '
-                                         'still lost, keeping the last weights')
-            else:
-                self.health.report(OK, 'joint states resumed: ramping torque in')
-        if self._lockstep:
-            self._answer_lockstep()
-        elif self._reference is not None:
-            self._command(stamp, self._state[1], hold_reference(*self._reference, stamp))
+        self._answer()
+
+    def _answer_realtime(self):
+        if self._reference is not None:
+            stamp, x = self._state
+            self._command(stamp, x, hold_reference(*self._reference, stamp))
 
     def _answer_lockstep(self):
         if self._state is None or self._state[0] == self._answered_stamp:
@@ -246,50 +248,19 @@ class LqrControllerNode(Node):
             problem, tau = f'gain redesign failed: {exc}', np.zeros(2)
         if not all(map(math.isfinite, tau.tolist())):
             problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
-        tau = tau * self._ramp()
+        tau = tau * self._safety.ramp(time.monotonic_ns())
         self._torque_pub.publish(torque_command_cdr(tau.tolist()))
         self.commands_sent += 1
         if problem is not None:
             self.health.count('zero_torque_errors')
-            self.health.report(ERROR, problem)
-        elif self.health.level != OK and not (self._stale or self._supervisor_lost):
-            self.health.report(OK, 'controlling')
-
-    def _ramp(self):
-        if self._resumed_at is None:
-            return 1.0
-        elapsed = (time.monotonic_ns() - self._resumed_at) * 1e-9
-        ramp = self._config['resume_ramp']
-        if elapsed >= ramp:
-            self._resumed_at = None
-            if not self._supervisor_lost:
-                self.health.report(OK, 'controlling')
-            return 1.0
-        return elapsed / ramp
+        self._safety.command_sent(problem)
+        self._sync_health()
 
     def _watchdog(self):
-        if self._lockstep:
-            return  # in lockstep the loop waits for every node by design
-        now = time.monotonic_ns()
-        if self._last_weights_time is not None and not self._supervisor_lost:
-            silent = (now - self._last_weights_time) * 1e-9
-            if silent > self._config['weights_timeout']:
-                self._supervisor_lost = True
-                self.health.count('supervisor_lost_events')
-                self.health.report(WARN, f'no weights for {silent:.3f} s: supervisor lost, '
-                                         f'keeping q_diag={self._controller.q_diag.tolist()}, '
-                                         f'r={self._controller.r}')
-        if self._last_state_time is None or self._stale:
-            return
-        age = (now - self._last_state_time) * 1e-9
-        if age > self._config['state_timeout']:
-            self._stale = True
-            # Order stamps afresh: one state stamped in the future must not lock the real
-            # states out for good (they would all be refused as going backward).
-            self._last_stamp = None
+        weights = f'q_diag={self._controller.q_diag.tolist()}, r={self._controller.r}'
+        if self._safety.check(time.monotonic_ns(), weights):
             self._torque_pub.publish(ZERO_TORQUE)
-            self.health.count('stale_state_events')
-            self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')
+        self._sync_health()
 
     def on_shutdown(self):
         """Command zero torque on the way out, and wait (briefly) until it is delivered."""

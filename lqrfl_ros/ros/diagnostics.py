@@ -6,6 +6,8 @@ from lqrfl_ros.ros.schedule import PhasedTimer
 from lqrfl_ros.ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+# The diagnostic level of each level name of the ROS-free core (core/control/safety.py).
+LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
 
 
 class Health:
