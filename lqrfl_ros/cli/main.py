@@ -3,10 +3,10 @@
 import argparse
 import sys
 
-from lqrfl_ros.cli import bench, demo, experiment, monitor, reproduce, run
+from lqrfl_ros.cli import bench, demo, experiment, monitor, recover, reproduce, run
 from lqrfl_ros.tools.probe import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, bench)
+COMMANDS = (reproduce, run, demo, monitor, experiment, bench, recover)
 
 
 def build_parser():

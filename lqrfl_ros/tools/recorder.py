@@ -5,7 +5,10 @@ Messages are taken serialized (``raw=True``) and written unchanged as CDR, each 
 ``ros2msg`` schema holding the full message definition (the ``.msg`` text followed by every
 type it uses, as rosbag2 writes it). The subscription callback only queues the bytes and the
 receive time; a writer thread encodes the records and compresses the chunks, so recording
-costs the 1 kHz loop little more than the delivery of the messages.
+costs the 1 kHz loop little more than the delivery of the messages. The writer thread
+closes a chunk and syncs the file at least once a second (``mcap_file.McapFile``), so a
+recorder killed before it finishes the file loses the messages of its last second, and any
+still waiting in its queue; ``lqrfl recover`` turns what it left into a finished file.
 
 Times: ``log_time`` is the receive time (UNIX ns); ``publish_time`` is the header stamp for
 messages that start with a ``std_msgs/Header`` (sim time in lockstep mode) and the receive
@@ -25,7 +28,7 @@ from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS
-from mcap.writer import CompressionType, Writer
+from lqrfl_ros.tools.mcap_file import check_compression, McapFile
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from rosidl_parser import definition
@@ -47,9 +50,6 @@ SUITE_TOPICS = {
 LATCHED_TOPICS = frozenset({topics.LQR_WEIGHTS, topics.LQR_GAIN})
 
 SEPARATOR = '=' * 80
-
-COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}
 
 # IDL basic type (as in SLOT_TYPES) -> .msg type.
 _MSG_BASIC_TYPES = {
@@ -215,13 +215,12 @@ class McapRecorder(Node):
 
     ``topics_to_record``: ``{topic: message class}``, default :data:`SUITE_TOPICS`.
     ``compression``: ``'zstd'`` (default), ``'lz4'`` or ``'none'``. Call :meth:`close` (or
-    ``on_shutdown``) to finish the file; an unfinished MCAP file has no summary.
+    ``on_shutdown``) to finish the file; an unfinished MCAP file has no summary, but holds
+    every chunk up to its last second (see :func:`~lqrfl_ros.tools.mcap_file.recover`).
     """
 
     def __init__(self, path, topics_to_record=None, compression='zstd', **kwargs):
-        if compression not in COMPRESSIONS:
-            raise ValueError(f'compression must be one of {sorted(COMPRESSIONS)}, '
-                             f'got {compression!r}')
+        check_compression(compression)
         topics_to_record = dict(SUITE_TOPICS if topics_to_record is None else topics_to_record)
         if not topics_to_record:
             raise ValueError('no topic to record')
@@ -232,14 +231,12 @@ class McapRecorder(Node):
         super().__init__('lqrfl_recorder', **kwargs)
         self.path = Path(path)
         try:
-            self._file = open(self.path, 'wb')
+            self._mcap = McapFile(self.path, compression, library='lqrfl_ros recorder')
         except OSError:
             self.destroy_node()
             raise
-        self._writer = Writer(self._file, compression=COMPRESSIONS[compression])
-        self._writer.start(profile='ros2', library='lqrfl_ros recorder')
-        schema_ids = {msg_type: self._writer.register_schema(type_name(msg_type), 'ros2msg',
-                                                             text.encode('utf-8'))
+        schema_ids = {msg_type: self._mcap.register_schema(type_name(msg_type), 'ros2msg',
+                                                           text.encode('utf-8'))
                       for msg_type, text in definitions.items()}
         self._queue = queue.SimpleQueue()
         self._closed = False
@@ -251,7 +248,7 @@ class McapRecorder(Node):
             name = self.resolve_topic_name(topic)
             if name in self._recorded:
                 raise ValueError(f'topic {name} given twice')
-            channel_id = self._writer.register_channel(name, 'cdr', schema_ids[msg_type])
+            channel_id = self._mcap.register_channel(name, 'cdr', schema_ids[msg_type])
             self._counts[channel_id] = 0
             self._stamped[channel_id] = _starts_with_header(msg_type)
             self._recorded[name] = self.create_subscription(
@@ -270,22 +267,32 @@ class McapRecorder(Node):
 
     def _write_loop(self):
         while True:
-            item = self._queue.get()
+            # Waking when a sync is due puts the last chunk on disk even if the topics fall
+            # silent.
+            timeout = None if self._error is not None else self._mcap.seconds_to_sync()
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                item = None
             if item is _STOP:
                 return
             if self._error is not None:
                 continue
-            channel_id, log_time, data = item
-            publish_time = header_stamp_ns(data) if self._stamped[channel_id] else None
             try:
-                self._writer.add_message(channel_id, log_time, data,
-                                         log_time if publish_time is None else publish_time,
-                                         sequence=self._counts[channel_id])
+                if item is None:
+                    self._mcap.sync_if_due()
+                else:
+                    self._write(*item)
             except (OSError, ValueError) as exc:
                 self._error = exc
                 self.get_logger().error(f'recording to {self.path} failed: {exc}')
-                continue
-            self._counts[channel_id] += 1
+
+    def _write(self, channel_id, log_time, data):
+        publish_time = header_stamp_ns(data) if self._stamped[channel_id] else None
+        self._mcap.add_message(channel_id, log_time, data,
+                               log_time if publish_time is None else publish_time,
+                               sequence=self._counts[channel_id])
+        self._counts[channel_id] += 1
 
     @property
     def recorded_topics(self):
@@ -317,11 +324,11 @@ class McapRecorder(Node):
         self._thread.join()
         try:
             if self._error is None:
-                self._writer.finish()
+                self._mcap.finish()
         except OSError as exc:
             self._error = exc
         finally:
-            self._file.close()
+            self._mcap.close()
         if self._error is not None:
             raise OSError(f'recording to {self.path} failed: {self._error}') from self._error
 

@@ -1,0 +1,37 @@
+"""``lqrfl recover``: turn an MCAP recording whose writer died into a finished file."""
+
+from pathlib import Path
+
+from lqrfl_ros.tools.mcap_file import recover
+
+
+def register(subparsers):
+    """Add the ``recover`` subcommand."""
+    parser = subparsers.add_parser(
+        'recover', help='make a crashed MCAP recording readable by every MCAP reader',
+        description='Read IN (an MCAP file whose writer was killed: no summary or footer, '
+                    'perhaps a last record cut short) up to its last complete record and '
+                    'write its schemas, channels and messages into OUT, finished with a '
+                    'summary, indexes and a footer. The directory of OUT must exist.')
+    parser.add_argument('input', type=Path, metavar='IN', help='the crashed MCAP file')
+    parser.add_argument('output', type=Path, metavar='OUT',
+                        help='the MCAP file to write (overwritten; not IN)')
+    parser.set_defaults(run=run)
+
+
+def run(args):
+    """Recover ``args.input`` into ``args.output`` and say what was copied."""
+    recovery = recover(args.input, args.output)
+    total = sum(recovery.messages.values())
+    print(f'recovered {total} messages from {args.input} into {args.output}')
+    for topic, count in recovery.messages.items():
+        print(f'  {topic}: {count}')
+    if recovery.finished:
+        print('the input was finished (it has its footer): nothing was missing')
+    elif recovery.truncated:
+        print(f'the input was truncated: its last {recovery.dropped_bytes} bytes, an '
+              'incomplete record, were dropped')
+    else:
+        print('the input was not truncated: it ends after a complete record, without the '
+              'summary and footer')
+    return 0
