@@ -198,7 +198,7 @@ def test_lqrfl_recover_prints_what_it_recovered(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('case', ['missing', 'empty', 'not_mcap', 'same_file', 'same_by_link',
-                                  'no_directory', 'input_is_directory'])
+                                  'directory_cannot_be_made', 'input_is_directory'])
 def test_lqrfl_recover_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case):
     good = tmp_path / 'good.mcap'
     unfinished_file(good, FakeClock(), seconds=2)
@@ -212,7 +212,8 @@ def test_lqrfl_recover_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case):
         'not_mcap': ([tmp_path / 'text.mcap', out], 'does not start with the MCAP magic'),
         'same_file': ([good, good], 'is the input file'),
         'same_by_link': ([good, tmp_path / 'link.mcap'], 'is the input file'),
-        'no_directory': ([good, tmp_path / 'new' / 'out.mcap'], 'directory of'),
+        'directory_cannot_be_made': ([good, tmp_path / 'good.mcap' / 'new' / 'out.mcap'],
+                                     'cannot create the directory'),
         'input_is_directory': ([tmp_path, out], 'Is a directory'),
     }[case]
     before = good.read_bytes()
@@ -222,7 +223,7 @@ def test_lqrfl_recover_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case):
     lines = captured.err.splitlines()
     assert len(lines) == 1 and lines[0].startswith('lqrfl recover: error: '), lines
     assert reason in lines[0]
-    assert not out.exists() and not (tmp_path / 'new').exists()
+    assert not out.exists()
     assert good.read_bytes() == before
 
 
@@ -279,3 +280,11 @@ def test_a_recording_killed_with_sigkill_is_recovered(tmp_path, capsys):
             assert len(values) == 6 and all(map(math.isfinite, values))
             states += 1
     assert states > 0
+
+
+def test_lqrfl_recover_creates_the_directories_of_its_output(tmp_path):
+    good = tmp_path / 'good.mcap'
+    unfinished_file(good, FakeClock(), seconds=2)
+    out = tmp_path / 'new' / 'dir' / 'out.mcap'
+    assert main(['recover', str(good), str(out)]) == 0
+    assert make_reader(open(out, 'rb')).get_summary() is not None

@@ -2,8 +2,9 @@
 
 import json
 import os
-from pathlib import Path
 import platform
+
+from lqrfl_ros.cli.options import output_file
 
 # The performance targets, printed beside the measurements.
 TARGETS = {
@@ -25,7 +26,8 @@ def register(subparsers):
         description='Time the fuzzy fast path, the gain update, the offline loop and the ROS '
                     'loop (realtime in one process and in one process per node, lockstep), '
                     'each beside a baseline measured in the same run.')
-    parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures as JSON')
+    parser.add_argument('--json', type=output_file, metavar='PATH',
+                        help='write the figures as JSON')
     parser.add_argument('--seconds', type=float, default=10.0,
                         help='plant seconds per realtime ROS measurement; its figures '
                              'cover every state after the first second (default: '
@@ -165,7 +167,6 @@ def run(args):
     for name, measured, baseline in rows:
         print(f'| {name} | {measured} | {baseline} | {TARGETS[name]} |')
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({**figures, 'details': details, 'machine': machine},
                                         indent=2) + '\n')
         print(f'\nwrote {args.json}')

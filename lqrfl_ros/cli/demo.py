@@ -1,9 +1,8 @@
 """``lqrfl demo``: the Table 4 scenario through the node suite, both controllers."""
 
-from pathlib import Path
 
 from lqrfl_ros.analysis.reproduction import table4_controllers
-from lqrfl_ros.cli.options import add_model
+from lqrfl_ros.cli.options import add_model, output_dir
 from lqrfl_ros.cli.run import add_suite_arguments, report, suite_config
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.suite.bootstrap import run_suite
@@ -18,7 +17,7 @@ def register(subparsers):
                     'the plots and JSON (what `make demo` runs).')
     add_model(parser)
     add_suite_arguments(parser)
-    parser.add_argument('--out', type=Path, default=Path('out/demo'),
+    parser.add_argument('--out', type=output_dir, default='out/demo',
                         help='output directory (default: %(default)s)')
     parser.set_defaults(run=run)
 

@@ -6,6 +6,7 @@ import time
 
 from lqrfl_ros.analysis.experiment import DEFAULT_CONFIG, load_experiment, run_experiment
 from lqrfl_ros.analysis.report import summary, write_report
+from lqrfl_ros.cli.options import output_dir
 from lqrfl_ros.core.config_paths import config_path
 
 
@@ -18,7 +19,7 @@ def register(subparsers):
                     'scenario, best values in bold, a summary), results.json and plots.')
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='PATH', help='experiment file (default: %(default)s)')
-    parser.add_argument('--out', type=Path, default=Path('out/experiment'), metavar='DIR',
+    parser.add_argument('--out', type=output_dir, default='out/experiment', metavar='DIR',
                         help='output directory (default: %(default)s)')
     parser.add_argument('--jobs', type=int, default=2, metavar='N',
                         help='worker processes (default: %(default)s)')

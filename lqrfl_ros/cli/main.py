@@ -4,6 +4,7 @@ import argparse
 import sys
 
 from lqrfl_ros.cli import bench, demo, experiment, monitor, recover, reproduce, run
+from lqrfl_ros.cli.options import make_output_directories
 from lqrfl_ros.tools.probe import SuiteError
 
 COMMANDS = (reproduce, run, demo, monitor, experiment, bench, recover)
@@ -25,6 +26,7 @@ def main(argv=None):
     """Parse ``argv`` and run the chosen subcommand; user errors exit 2 with one line."""
     args = build_parser().parse_args(argv)
     try:
+        make_output_directories(args)
         return args.run(args) or 0
     except (ValueError, TypeError, OSError, SuiteError) as exc:
         print(f'lqrfl {args.command}: error: {exc}', file=sys.stderr)

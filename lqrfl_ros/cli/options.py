@@ -1,4 +1,12 @@
-"""Command-line options shared by the subcommands that run the loop."""
+"""
+Command-line options shared by the subcommands.
+
+Output paths follow one rule in every command: the directories an output path needs are
+created if missing, before the command runs (the parent of an ``output_file``, an
+``output_dir`` itself); a directory that cannot be made is one error line and exit 2.
+"""
+
+from pathlib import Path
 
 from lqrfl_ros.core.arm.linear_models import MODELS
 from lqrfl_ros.core.sim.simulation import Rates
@@ -19,6 +27,51 @@ def add_rates(parser):
                         help='fuzzy supervisor rate in Hz (default: %(default)s)')
     parser.add_argument('--physics-rate', type=float, default=Rates.physics,
                         help='plant integration rate in Hz (default: %(default)s)')
+
+
+class OutputFile(type(Path())):
+    """An output file's path (argument type): its parent directory is made before a run."""
+
+    def directory(self):
+        """Return the directory this output needs."""
+        return self.parent
+
+
+class OutputDir(type(Path())):
+    """An output directory's path (argument type): it is made before a run."""
+
+    def directory(self):
+        """Return the directory this output needs."""
+        return self
+
+
+def output_file(text):
+    """Argument type of an output file."""
+    return OutputFile(text)
+
+
+def output_dir(text):
+    """Argument type of an output directory."""
+    return OutputDir(text)
+
+
+def make_output_directories(args):
+    """
+    Create the directories every output path of ``args`` (a parsed Namespace) needs.
+
+    :raises OutputPathError: naming the directory that could not be made, and why.
+    """
+    for value in vars(args).values():
+        if isinstance(value, (OutputFile, OutputDir)):
+            try:
+                value.directory().mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OutputPathError(f'cannot create the directory {value.directory()} for '
+                                      f'{value}: {exc.strerror}') from None
+
+
+class OutputPathError(ValueError):
+    """An output path whose directory cannot be made."""
 
 
 def rates_from(args):

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from lqrfl_ros.cli.options import output_file
 from lqrfl_ros.tools.mcap_file import recover
 
 
@@ -12,9 +13,9 @@ def register(subparsers):
         description='Read IN (an MCAP file whose writer was killed: no summary or footer, '
                     'perhaps a last record cut short) up to its last complete record and '
                     'write its schemas, channels and messages into OUT, finished with a '
-                    'summary, indexes and a footer. The directory of OUT must exist.')
+                    'summary, indexes and a footer.')
     parser.add_argument('input', type=Path, metavar='IN', help='the crashed MCAP file')
-    parser.add_argument('output', type=Path, metavar='OUT',
+    parser.add_argument('output', type=output_file, metavar='OUT',
                         help='the MCAP file to write (overwritten; not IN)')
     parser.set_defaults(run=run)
 

@@ -1,12 +1,11 @@
 """``lqrfl reproduce``: the paper's Table 4 offline, LQR against LQR-FL."""
 
 import json
-from pathlib import Path
 
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import (comparison_table, json_metrics, run_table4,
                                              table4_metrics)
-from lqrfl_ros.cli.options import add_model, add_rates, rates_from
+from lqrfl_ros.cli.options import add_model, add_rates, output_dir, output_file, rates_from
 
 
 def register(subparsers):
@@ -18,8 +17,10 @@ def register(subparsers):
                     "metrics beside the paper's Table 4.")
     add_model(parser)
     add_rates(parser)
-    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
-    parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
+    parser.add_argument('--json', type=output_file, metavar='PATH',
+                        help='write the metrics as JSON')
+    parser.add_argument('--plots', type=output_dir, metavar='DIR',
+                        help='write PNG figures into DIR')
     parser.set_defaults(run=run)
 
 
@@ -33,7 +34,6 @@ def run(args):
     print('Each cell: measured / paper.\n')
     print(comparison_table(metrics))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(json_metrics(metrics), indent=2) + '\n')
         print(f'\nwrote {args.json}')
     if args.plots:

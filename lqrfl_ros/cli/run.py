@@ -1,11 +1,10 @@
 """``lqrfl run``: start the node suite (the bootstrap) and report what it did."""
 
 import json
-from pathlib import Path
 
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import add_rates, rates_from
+from lqrfl_ros.cli.options import add_rates, output_dir, output_file, rates_from
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
@@ -55,9 +54,11 @@ def register(subparsers):
     add_suite_arguments(parser)
     parser.add_argument('--duration', type=float, metavar='S',
                         help='stop after S seconds of plant time and print the metrics')
-    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
-    parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
-    parser.add_argument('--record', type=Path, metavar='FILE.mcap',
+    parser.add_argument('--json', type=output_file, metavar='PATH',
+                        help='write the metrics as JSON')
+    parser.add_argument('--plots', type=output_dir, metavar='DIR',
+                        help='write PNG figures into DIR')
+    parser.add_argument('--record', type=output_file, metavar='FILE.mcap',
                         help='record every topic into an MCAP file')
     parser.set_defaults(run=run)
 
@@ -87,7 +88,6 @@ def report(scenario, results, args):
     else:
         print(json.dumps(metrics, indent=2))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2) + '\n')
         print(f'wrote {args.json}')
     if args.plots:
