@@ -1,79 +1,101 @@
-# Default parameters of the four nodes, in the standard ROS 2 params-file layout.
+# Default parameters of the suite's nodes, in the standard ROS 2 params-file layout.
 # Use with `ros2 run lqrfl_ros <node> --ros-args --params-file config/params.yaml`
 # or `lqrfl run --params-file FILE` (a file of your own may hold only what it changes).
-# test/test_params_file.py checks these values equal the nodes' declared defaults.
+# Generated from the nodes' declarations by `lqrfl params --write`; do not edit by hand
+# (a test fails when it differs from them). doc/parameters.md has the same, as tables.
 
 /**:
   ros__parameters:
-    # The arm, paper Table 2 (shared by plant_sim, ik_trajectory, lqr_controller).
+    # The arm, paper Table 2 (declared by plant_sim, ik_trajectory, lqr_controller).
     arm:
-      m1: 0.53  # mass of link 1 (kg), paper Table 2
-      m2: 0.33  # mass of link 2 (kg), paper Table 2
-      l1: 0.26  # length of link 1 (m), paper Table 2
-      l2: 0.38  # length of link 2 (m), paper Table 2
-      r1: 0.13  # joint-to-centre-of-mass distance of link 1 (m), paper Table 2
-      r2: 0.19  # joint-to-centre-of-mass distance of link 2 (m), paper Table 2
-      iz1: 0.013  # inertia about the centre of mass of link 1 (kg m^2), paper Table 2
-      iz2: 0.016  # inertia about the centre of mass of link 2 (kg m^2), paper Table 2
+      # mass of link 1 (kg), paper Table 2; range [1e-09, 1000]
+      m1: 0.53
+      # mass of link 2 (kg), paper Table 2; range [1e-09, 1000]
+      m2: 0.33
+      # length of link 1 (m), paper Table 2; range [1e-09, 1000]
+      l1: 0.26
+      # length of link 2 (m), paper Table 2; range [1e-09, 1000]
+      l2: 0.38
+      # joint-to-centre-of-mass distance of link 1 (m), paper Table 2; range [1e-09, 1000]
+      r1: 0.13
+      # joint-to-centre-of-mass distance of link 2 (m), paper Table 2; range [1e-09, 1000]
+      r2: 0.19
+      # inertia about the centre of mass of link 1 (kg m^2), paper Table 2; range [1e-09, 1000]
+      iz1: 0.013
+      # inertia about the centre of mass of link 2 (kg m^2), paper Table 2; range [1e-09, 1000]
+      iz2: 0.016
 
 plant_sim:
   ros__parameters:
-    # 'realtime' (wall-clock timer) or 'lockstep' (the plant publishes /clock and steps when the controller answers)
-    mode: 'realtime'
-    # RK4 integration rate (Hz); an integer multiple of publish_rate
+    # 'realtime' (wall-clock timer) or 'lockstep' (the plant publishes /clock and steps when
+    #   the controller answers); read-only
+    mode: realtime
+    # RK4 integration rate (Hz); an integer multiple of publish_rate; range [1, 100000];
+    #   read-only
     physics_rate: 1000.0
-    # joint state rate (Hz) = control rate
+    # joint state rate (Hz) = control rate; range [1, 10000]; read-only
     publish_rate: 1000.0
-    # lockstep: /clock rate (Hz of simulated time); a divisor of publish_rate. Joint states carry every step's stamp
-    clock_rate: 100.0
-    # realtime: how many of the latest states the loop timing on /diagnostics covers (served share, latency percentiles)
-    timing_window: 2000
-    # realtime: the loop timing leaves out the states sent in this long (s) after the first torque command
-    timing_warm_up: 0.0
-    # realtime: offset (s) of the state ticks from whole multiples of the publish period on the system clock
+    # realtime: offset (s) of the state ticks from whole multiples of the publish period on the
+    #   system clock (see doc/timing.md); range [0, 1]; read-only
     tick_phase: 0.0
-    # lockstep: publish the first state only once this many subscribers of joint_states are matched
+    # realtime: how many of the latest states the loop timing on /diagnostics covers (served
+    #   share, latency percentiles); range [10, 10000000]; read-only
+    timing_window: 2000
+    # realtime: the loop timing leaves out the states sent in this long (s) after the first
+    #   torque command; range [0, 3600]; read-only
+    timing_warm_up: 0.0
+    # lockstep: /clock rate (Hz of simulated time); a divisor of publish_rate. Joint states
+    #   carry every step's stamp; range [0.01, 10000]; read-only
+    clock_rate: 100.0
+    # lockstep: publish the first state only once this many subscribers of joint_states are
+    #   matched; range [0, 1000]; read-only
     lockstep_wait_subscribers: 1
-    # initial [q1, q2, dq1, dq2] (rad, rad/s)
+    # initial [q1, q2, dq1, dq2] (rad, rad/s); read-only
     initial_state: [0.0, 0.0, 0.0, 0.0]
-    # torque limit per joint (N m), always applied
+    # torque limit per joint (N m), always applied; range each in [1e-06, 1e+06]
     tau_max: [10.0, 10.0]
-    # apply zero torque after this long without a valid command (s, steady clock; realtime mode)
+    # apply zero torque after this long without a valid command (s, steady clock; realtime
+    #   mode); range [0.001, 60]
     command_timeout: 0.1
-    # disturbance torque pulse (N m) added to the command
+    # disturbance torque pulse (N m) added to the command; range each in [-1000, 1000]
     disturbance_torque: [0.0, 0.0]
-    # start of the disturbance pulse (s of sim time)
+    # start of the disturbance pulse (s of sim time); range [0, 1e+09]
     disturbance_start: 0.0
-    # length of the disturbance pulse (s); 0 = off
+    # length of the disturbance pulse (s); 0 = off; range [0, 1e+09]
     disturbance_duration: 0.0
-    # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s)
+    # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s); range each in [0,
+    #   10]
     noise_std: [0.0, 0.0, 0.0, 0.0]
-    # seed of the measurement noise
+    # seed of the measurement noise; range [0, 2147483647]
     noise_seed: 0
 
 ik_trajectory:
   ros__parameters:
-    # 'realtime' (timer) or 'lockstep' (one reference per /clock tick, stamped with it)
-    mode: 'realtime'
-    # reference rate in realtime mode (Hz); the controller holds it with its velocity in between
+    # 'realtime' (timer) or 'lockstep' (one reference per joint state, stamped with its
+    #   simulated time); read-only
+    mode: realtime
+    # reference rate in realtime mode (Hz); the controller holds it with its velocity in
+    #   between; range [1, 10000]; read-only
     publish_rate: 100.0
-    # realtime: offset (s) of the reference ticks from whole multiples of the period on the system clock
+    # realtime: offset (s) of the reference ticks from whole multiples of the period on the
+    #   system clock (see doc/timing.md); range [0, 1]; read-only
     tick_phase: 0.0004
-    # trajectory type, one of ['step', 'quintic', 'joint_waypoints', 'line', 'circle', 'figure_eight', 'cartesian_waypoints']
-    trajectory: 'step'
-    # time to move to a new target_point (s)
+    # trajectory type, one of ['step', 'quintic', 'joint_waypoints', 'line', 'circle',
+    #   'figure_eight', 'cartesian_waypoints']
+    trajectory: step
+    # time to move to a new target_point (s); range [0.001, 1000]
     retarget_duration: 2.0
     # step: target joint angles (deg)
     q_target_deg: [75.0, 45.0]
-    # step: time of the step (s)
+    # step: time of the step (s); range [0, 1e+06]
     t_step: 0.0
     # step / quintic: start joint angles (deg)
     q_start_deg: [0.0, 0.0]
     # quintic: goal joint angles (deg)
     q_goal_deg: [75.0, 45.0]
-    # quintic / line: motion time (s)
+    # quintic / line: motion time (s); range [0.001, 1e+06]
     duration: 2.0
-    # quintic: start time (s)
+    # quintic: start time (s); range [0, 1e+06]
     t_start: 0.0
     # joint_waypoints: flat [q1, q2, q1, q2, ...] (deg)
     waypoints_deg: [0.0, 0.0, 75.0, 45.0]
@@ -85,55 +107,63 @@ ik_trajectory:
     p_goal: [0.4, 0.2]
     # circle / figure_eight: centre [x, y] (m)
     center: [0.3, 0.3]
-    # circle: radius (m)
+    # circle: radius (m); range [1e-06, 10]
     radius: 0.1
-    # circle / figure_eight: period (s)
+    # circle / figure_eight: period (s); range [0.001, 1e+06]
     period: 4.0
-    # circle: start phase (deg)
+    # circle: start phase (deg); range [-360, 360]
     phase_deg: 0.0
-    # figure_eight: full width (m)
+    # figure_eight: full width (m); range [1e-06, 10]
     width: 0.2
-    # figure_eight: full height (m)
+    # figure_eight: full height (m); range [1e-06, 10]
     height: 0.1
     # cartesian_waypoints: flat [x, y, ...] (m)
     points: [0.2, 0.4, 0.4, 0.2]
     # IK branch, one of ('up', 'down') (q2 >= 0 is up)
-    elbow: 'up'
+    elbow: up
 
 lqr_controller:
   ros__parameters:
-    # 'realtime' or 'lockstep' (answer a state only once the reference with its stamp has arrived)
-    mode: 'realtime'
+    # 'realtime' or 'lockstep' (answer a state only once the reference with its stamp has
+    #   arrived); read-only
+    mode: realtime
     # linear model for the design, one of ('paper', 'exact')
-    model: 'paper'
-    # diagonal of Q = diag(q1..q4), each >= 0
+    model: paper
+    # diagonal of Q = diag(q1..q4), each >= 0; range each in [0, 1e+06]
     q_diag: [1.0, 1.0, 0.0, 0.0]
-    # R = r I (> 0)
+    # R = r I (> 0); range [1e-09, 1e+06]
     r: 1.0
-    # add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the reference message carries no acceleration)
+    # add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the reference message carries no
+    #   acceleration)
     feedforward: false
-    # re-linearization period of the 'exact' model (s)
+    # re-linearization period of the 'exact' model (s); range [0.0001, 1000]
     relinearize_period: 0.01
-    # zero torque after this long without a valid state (s, steady clock)
+    # zero torque after this long without a valid state (s, steady clock); range [0.001, 60]
     state_timeout: 0.1
-    # report the supervisor lost after this long without weights (s, steady clock); the last valid weights stay in force
+    # report the supervisor lost after this long without weights (s, steady clock); the last
+    #   valid weights stay in force; range [0.001, 3600]
     weights_timeout: 1.0
-    # torque ramp-in time after a stale state (s)
+    # torque ramp-in time after a stale state (s); range [0, 60]
     resume_ramp: 0.2
-    # realtime: rate (Hz) of the gain updates from the latest weights received; newer weights replace those not yet applied
+    # realtime: rate (Hz) of the gain updates from the latest weights received; newer weights
+    #   replace those not yet applied; range [0.1, 10000]; read-only
     weights_rate: 100.0
-    # realtime: offset (s) of the gain updates from whole multiples of their period on the system clock
+    # realtime: offset (s) of the gain updates from whole multiples of their period on the
+    #   system clock (see doc/timing.md); range [0, 10]; read-only
     weights_phase: 0.0064
-    # lockstep only: at multiples of this period (s) wait for the supervisor's weights before answering; 0 = do not wait
+    # lockstep only: at multiples of this period (s) wait for the supervisor's weights before
+    #   answering; 0 = do not wait; range [0, 1000]; read-only
     lockstep_weights_period: 0.0
 
 fuzzy_supervisor:
   ros__parameters:
-    # 'realtime' (timer) or 'lockstep' (evaluate on the states stamped at multiples of the period)
-    mode: 'realtime'
-    # evaluation rate (Hz)
+    # 'realtime' (timer) or 'lockstep' (evaluate on the states stamped at multiples of the
+    #   period); read-only
+    mode: realtime
+    # evaluation rate (Hz); range [0.01, 10000]; read-only
     rate: 100.0
-    # realtime: offset (s) of the evaluations from whole multiples of the period on the system clock
+    # realtime: offset (s) of the evaluations from whole multiples of the period on the system
+    #   clock (see doc/timing.md); range [0, 100]; read-only
     tick_phase: 0.0054
     # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
     rule_base: ''

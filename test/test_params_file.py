@@ -1,19 +1,21 @@
 """
-config/params.yaml holds exactly the nodes' declared defaults, and every node starts with it.
+The generated parameter files: the declared defaults, and every node starts with them.
 
-The first tests are plain Python (the SPECS lists against the YAML); the last one starts each
-node with ``--params-file`` and reads its parameters back.
+config/params.yaml holds exactly the nodes' declared defaults and doc/parameters.md is
+current. The tests are plain Python (the SPECS lists against the files) but one, which
+starts each node with ``--params-file`` and reads its parameters back.
 """
 
-import os
 from pathlib import Path
 
+from lqrfl_ros.cli.main import main
 from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.suite.param_reference import parameters_markdown, stale_files
 from lqrfl_ros.suite.parameters import read_params_file
 import pytest
 
-PARAMS_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                           'config', 'params.yaml')
+REPO = Path(__file__).resolve().parents[1]
+PARAMS_FILE = str(REPO / 'config' / 'params.yaml')
 
 
 def load_file():
@@ -74,8 +76,25 @@ def test_node_starts_with_the_params_file(ros, node_name):
         assert node.get_parameter(name).value == value, name
 
 
-def test_readme_documents_every_parameter():
-    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
-    for name, entry in NODES.items():
+def test_generated_files_are_what_the_declarations_give():
+    # config/params.yaml and doc/parameters.md are written by `lqrfl params --write`.
+    assert stale_files(REPO) == [], 'run lqrfl params --write'
+
+
+def test_parameter_reference_lists_every_parameter_once_per_node():
+    text = parameters_markdown()
+    for entry in NODES.values():
         for spec in entry.specs:
-            assert f'`{spec.name}`' in readme, f'README does not document {name}.{spec.name}'
+            assert f'| `{spec.name}` |' in text, spec.name
+    sections = text.split('\n## ')[1:]
+    assert [section.split('\n')[0] for section in sections][:len(NODES)] == list(NODES)
+
+
+def test_lqrfl_params_check_finds_a_stale_file(tmp_path, capsys):
+    assert main(['params', '--write', '--root', str(tmp_path)]) == 0
+    assert main(['params', '--check', '--root', str(tmp_path)]) == 0
+    path = tmp_path / 'config' / 'params.yaml'
+    path.write_text(path.read_text().replace('tau_max: [10.0, 10.0]', 'tau_max: [5.0, 5.0]'))
+    capsys.readouterr()
+    assert main(['params', '--check', '--root', str(tmp_path)]) == 1
+    assert 'params.yaml differs from the declarations' in capsys.readouterr().out

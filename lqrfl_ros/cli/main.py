@@ -3,11 +3,11 @@
 import argparse
 import sys
 
-from lqrfl_ros.cli import bench, demo, experiment, monitor, recover, reproduce, run
+from lqrfl_ros.cli import bench, demo, experiment, monitor, params, recover, reproduce, run
 from lqrfl_ros.cli.options import make_output_directories
 from lqrfl_ros.tools.probe import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, bench, recover)
+COMMANDS = (reproduce, run, demo, monitor, experiment, bench, recover, params)
 
 
 def build_parser():
