@@ -85,6 +85,11 @@ ik_trajectory:
     trajectory: step
     # time to move to a new target_point (s); range [0.001, 1000]
     retarget_duration: 2.0
+    # lower joint limits [q1, q2] (deg) of what target_point, ~/joint_trajectory and
+    #   ~/cartesian_path ask for; refused whole beyond them; range each in [-720, 720]
+    joint_min_deg: [-180.0, -180.0]
+    # upper joint limits [q1, q2] (deg), as joint_min_deg; range each in [-720, 720]
+    joint_max_deg: [180.0, 180.0]
     # step: target joint angles (deg)
     q_target_deg: [75.0, 45.0]
     # step: time of the step (s); range [0, 1e+06]
@@ -133,8 +138,8 @@ lqr_controller:
     q_diag: [1.0, 1.0, 0.0, 0.0]
     # R = r I (> 0); range [1e-09, 1e+06]
     r: 1.0
-    # add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the reference message carries no
-    #   acceleration)
+    # add M(q_ref) ddq_ref + V dq_ref; the reference then comes with ddq_ref on
+    #   desired_trajectory_point
     feedforward: false
     # re-linearization period of the 'exact' model (s); range [0.0001, 1000]
     relinearize_period: 0.01

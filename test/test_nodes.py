@@ -16,6 +16,7 @@ from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
 from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
+from lqrfl_ros.core.reference.trajectories import JointQuintic
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
@@ -667,3 +668,213 @@ def test_every_parameter_has_a_description(ros, node_class, specs):
         description = node.describe_parameter(spec.name).description
         assert description.strip(), spec.name
         assert description == spec.description
+
+
+# ------------------------------------------- ik_trajectory: trajectories from the topics
+
+
+def trajectory_msg(names, points, stamp_seconds=0.0):
+    """Return a JointTrajectory of ``points`` = [(positions, velocities, accelerations, t)]."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=list(names))
+    msg.header.stamp = stamp(stamp_seconds)
+    for positions, velocities, accelerations, t in points:
+        nanoseconds = int(round(t * 1e9))
+        msg.points.append(JointTrajectoryPoint(
+            positions=list(positions), velocities=list(velocities),
+            accelerations=list(accelerations),
+            time_from_start=Duration(sec=nanoseconds // 10 ** 9, nanosec=nanoseconds % 10 ** 9)))
+    return msg
+
+
+def path_msg(xy_times, stamp_seconds=0.0):
+    """Return a nav_msgs/Path through ``xy_times`` = [(x, y, pose stamp in s)]."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    msg = Path()
+    msg.header.stamp = stamp(stamp_seconds)
+    for x, y, t in xy_times:
+        pose = PoseStamped()
+        pose.header.stamp = stamp(t)
+        pose.pose.position.x, pose.pose.position.y = x, y
+        msg.poses.append(pose)
+    return msg
+
+
+# Two points with velocities and accelerations (quintic), the last at rest.
+QUINTIC_MSG_POINTS = [([1.0, 0.5], [0.4, -0.3], [2.0, -1.0], 0.5),
+                      ([1.2, 0.4], [0.0, 0.0], [0.0, 0.0], 1.0)]
+
+
+class LockstepIk:
+    """
+    ik_trajectory in lockstep on sim time 0 (no /clock): references answer probe states.
+
+    A zero-stamped trajectory therefore starts at 0 s; every reference asked for at a
+    stamp can be compared with the core's trajectory there, exactly.
+    """
+
+    def __init__(self, ros, **params):
+        from trajectory_msgs.msg import JointTrajectory
+        values = {'mode': 'lockstep', 'use_sim_time': True}
+        values.update(params)
+        self.ros = ros
+        self.node = ros.add(IkTrajectory(parameter_overrides=overrides(**values)))
+        self.states = ros.publisher(JointState, topics.JOINT_STATES)
+        self.points = ros.inbox(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT)
+        self.refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+        self.goals = ros.inbox(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
+        self.trajectories = ros.publisher(JointTrajectory, '/ik_trajectory/joint_trajectory')
+        from nav_msgs.msg import Path
+        self.paths = ros.publisher(Path, '/ik_trajectory/cartesian_path')
+        assert ros.wait_matched(self.states, self.points.subscription, self.refs.subscription,
+                                self.trajectories, self.paths, self.goals.subscription)
+
+    def reference_at(self, t):
+        """Ask for the reference at ``t`` s; return ``(q, dq, ddq)`` from both topics."""
+        target = stamp_ns(stamp(t))
+        seen = {id(box): len(box) for box in (self.points, self.refs)}
+
+        def answered(box):
+            return [msg for msg in box[seen[id(box)]:] if stamp_ns(msg.header.stamp) == target]
+        assert self.ros.publish_until(
+            self.states, state_msg(t, [0.0, 0.0], [0.0, 0.0]),
+            lambda: answered(self.points) and answered(self.refs), period=0.2)
+        point = answered(self.points)[-1]
+        state = answered(self.refs)[-1]
+        assert list(point.joint_names) == list(JOINT_NAMES) and len(point.points) == 1
+        sample = point.points[0]
+        q, dq = np.array(sample.positions), np.array(sample.velocities)
+        # Both topics carry the same reference.
+        assert_allclose(position(state), q, atol=0.0)
+        assert_allclose(state.velocity, dq, atol=0.0)
+        return q, dq, np.array(sample.accelerations)
+
+    def wait_goal(self, q):
+        """Wait until trajectory_goal is the end effector at joint angles ``q``."""
+        goal = forward_kinematics(ArmParams(), q)
+        assert self.ros.spin_until(lambda: self.goals and np.allclose(
+            [self.goals.latest.point.x, self.goals.latest.point.y], goal, atol=1e-12))
+
+
+@pytest.mark.ros
+def test_ik_follows_a_joint_trajectory_from_the_reference_in_force(ros):
+    from lqrfl_ros.core.reference.joint_trajectory import (build_joint_trajectory,
+                                                           JointLimits, TrajectoryPoint)
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    start = ik.reference_at(0.0)
+    assert_allclose(start[0], np.radians([10.0, 20.0]), atol=1e-12)
+    # Joints in the other order: matched by name.
+    swapped = [(p[::-1], v[::-1], a[::-1], t) for p, v, a, t in QUINTIC_MSG_POINTS]
+    ik.trajectories.publish(trajectory_msg(('joint2', 'joint1'), swapped))
+    ik.wait_goal(QUINTIC_MSG_POINTS[-1][0])
+    expected = build_joint_trajectory(
+        JOINT_NAMES, [TrajectoryPoint(*point) for point in QUINTIC_MSG_POINTS], start,
+        JointLimits(np.radians([-180.0] * 2), np.radians([180.0] * 2)))
+    assert expected.interpolation == 'quintic'
+    for t in (0.25, 0.5, 0.75, 1.0, 2.0):
+        got = ik.reference_at(t)
+        for k in range(3):
+            assert_allclose(got[k], expected.sample(t)[k], atol=1e-12)
+    assert_allclose(ik.reference_at(0.5)[2], [2.0, -1.0], atol=1e-12)
+    assert 'refused_joint_trajectory' not in ik.node.health.counters
+
+
+@pytest.mark.ros
+def test_ik_empty_trajectory_holds_the_reference(ros):
+    quintic = JointQuintic([0.0, 0.0], np.radians([40.0, 40.0]), 2.0)
+    ik = LockstepIk(ros, trajectory='quintic', q_start_deg=[0.0, 0.0],
+                    q_goal_deg=[40.0, 40.0], duration=2.0)
+    ik.wait_goal(quintic.q_goal)
+    # No points, stamped 1 s: from then on the reference holds where it is at 1 s.
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, [], stamp_seconds=1.0))
+    held = quintic.sample(1.0)[0]
+    ik.wait_goal(held)
+    assert_allclose(ik.reference_at(0.5)[0], quintic.sample(0.5)[0], atol=1e-12)
+    for t in (1.0, 1.5, 3.0):
+        q, dq, ddq = ik.reference_at(t)
+        assert_allclose(q, held, atol=1e-12)
+        assert not dq.any() and not ddq.any()
+
+
+@pytest.mark.ros
+def test_ik_refuses_bad_trajectories_whole_and_keeps_the_reference(ros):
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    before = ik.reference_at(0.3)
+    good = [([0.1, 0.2], [], [], 1.0)]
+    bad_trajectories = [
+        trajectory_msg(('joint1', 'joint3'), good),
+        trajectory_msg(('joint1',), [([0.1], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, math.nan], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 0.2, 0.3], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 0.2], [], [], 1.0), ([0.2, 0.2], [], [], 0.5)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 4.0], [], [], 1.0)]),  # beyond 180 deg
+    ]
+    bad_paths = [path_msg([(0.2, 0.4, 1.0), (0.9, 0.9, 2.0)]),  # unreachable
+                 path_msg([(0.2, 0.4, 2.0), (0.3, 0.3, 1.0)])]
+    counters = ik.node.health.counters
+    for number, msg in enumerate(bad_trajectories, start=1):
+        ik.trajectories.publish(msg)
+        assert ros.spin_until(lambda: counters.get('refused_joint_trajectory') == number)
+    for number, msg in enumerate(bad_paths, start=1):
+        ik.paths.publish(msg)
+        assert ros.spin_until(lambda: counters.get('refused_cartesian_path') == number)
+    after = ik.reference_at(0.31)
+    assert_allclose(after[0], before[0], atol=0.0)
+    # A limit of 10 deg on joint 2 refuses what was accepted before.
+    result = ik.node.set_parameters([Parameter('joint_max_deg', value=[180.0, 10.0])])[0]
+    assert result.successful
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, [([0.1, 0.2], [], [], 1.0)]))
+    assert ros.spin_until(lambda: counters.get('refused_joint_trajectory') == 7)
+    refused = ik.node.set_parameters([Parameter('joint_max_deg', value=[-200.0, 10.0])])[0]
+    assert not refused.successful and 'below its upper' in refused.reason
+
+
+@pytest.mark.ros
+def test_ik_follows_a_cartesian_path_through_ik(ros):
+    ik = LockstepIk(ros, elbow='down', q_target_deg=[10.0, -20.0])
+    ik.reference_at(0.0)
+    xy = [(0.2, 0.4, 0.5), (0.35, 0.25, 1.0)]
+    ik.paths.publish(path_msg(xy))  # zero stamp: pose stamps are times from now (0 s)
+    last = inverse_kinematics(ArmParams(), xy[-1][:2], 'down')
+    ik.wait_goal(last)
+    for x, y, t in xy:
+        q = ik.reference_at(t)[0]
+        assert_allclose(forward_kinematics(ArmParams(), q), [x, y], atol=1e-12)
+        assert q[1] < 0.0
+    # Absolute stamps: a path stamped 3 s reaches its pose at 4 s.
+    ik.paths.publish(path_msg([(0.3, 0.3, 4.0)], stamp_seconds=3.0))
+    ik.wait_goal(inverse_kinematics(ArmParams(), [0.3, 0.3], 'down'))
+    assert_allclose(ik.reference_at(3.0)[0], last, atol=1e-12)
+    assert_allclose(forward_kinematics(ArmParams(), ik.reference_at(4.0)[0]), [0.3, 0.3],
+                    atol=1e-12)
+
+
+@pytest.mark.ros
+def test_feedforward_torque_includes_m_ddq_of_the_trajectory(ros):
+    from lqrfl_ros.core.arm.dynamics import inverse_dynamics
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    controller = ros.add(LqrControllerNode(parameter_overrides=overrides(
+        mode='lockstep', use_sim_time=True, feedforward=True)))
+    torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    assert ros.spin_until(lambda: ik.states.get_subscription_count() >= 2)
+    assert ros.wait_matched(torques.subscription)
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, QUINTIC_MSG_POINTS))
+    ik.wait_goal(QUINTIC_MSG_POINTS[-1][0])
+    params, gain = ArmParams(), LqrController().gain
+    for t, x in ((0.5, [0.9, 0.6, 0.1, -0.2]), (0.6, [1.0, 0.5, 0.3, 0.0])):
+        count = len(torques)
+        ik.states.publish(state_msg(t, x[:2], x[2:]))
+        assert ros.spin_until(lambda: len(torques) > count)
+        q_ref, dq_ref, ddq_ref = ik.reference_at(t)
+        assert np.linalg.norm(ddq_ref) > 0.5
+        feedback = gain @ (np.concatenate([q_ref, dq_ref]) - x)
+        feedforward = inverse_dynamics(params, q_ref, dq_ref, ddq_ref)
+        assert_allclose(data(torques.latest), feedback + feedforward, atol=1e-9)
+        # The acceleration's share: M(q_ref) ddq_ref, far from zero.
+        inertial = mass_matrix(params, q_ref) @ ddq_ref
+        assert np.linalg.norm(inertial) > 0.01
+        assert_allclose(feedforward - inverse_dynamics(params, q_ref, dq_ref, np.zeros(2)),
+                        inertial, atol=1e-12)
+    assert not any(key.startswith('refused') for key in controller.health.counters)

@@ -1,29 +1,48 @@
 """
 ik_trajectory: the reference, converted to joint space through inverse kinematics.
 
-Publishes ``desired_joint_states`` (JointState: position and velocity) at ``publish_rate``
-(realtime) or, in lockstep, once per plant step with the stamp of that step's joint state.
-Subscribes ``target_point`` (PointStamped in the arm plane, metres) to retarget live: the reference
-then moves there along a joint-space quintic of ``retarget_duration``. An unreachable or
-invalid target is refused with the reason and the current reference is kept.
+Publishes the reference at ``publish_rate`` (realtime) or, in lockstep, once per plant step
+with the stamp of that step's joint state, twice: ``desired_joint_states`` (JointState:
+position and velocity) and ``desired_trajectory_point`` (a JointTrajectory of one point:
+positions, velocities and accelerations, ``time_from_start`` zero), both with the same
+stamp. ``trajectory_goal`` (PointStamped, latched) is where the reference in force ends.
+
+Three inputs replace the reference while it runs (doc/trajectories.md):
+
+- ``target_point`` (PointStamped in the arm plane, metres): the reference moves there along
+  a joint-space quintic of ``retarget_duration``;
+- ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory), with the semantics of
+  joint_trajectory_controller's topic: a zero stamp starts now, points at
+  ``time_from_start``, interpolation from what the points carry;
+- ``~/cartesian_path`` (nav_msgs/Path, x-y in the arm plane): each pose through IK.
+
+An invalid input is refused whole with the reason (counted on ``/diagnostics``) and the
+reference stays as it was.
 """
 
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.core.arm.kinematics import check_elbow, ELBOWS, inverse_kinematics
+from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, forward_kinematics,
+                                           inverse_kinematics)
+from lqrfl_ros.core.reference.joint_trajectory import (
+    build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
+    path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint, TrajectoryRefused)
 from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
                                                    trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr
+from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr, reference_point_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.modes import check_mode
+from lqrfl_ros.ros.messages import JOINT_NAMES
+from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
-from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFERENCE_PHASE
 from lqrfl_ros.ros.spin import node_main
+from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 # One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
 # and only that type's keys are passed on.
@@ -61,6 +80,11 @@ SPECS = [
     ParameterSpec('trajectory', 'step', f'trajectory type, one of {list(trajectory_types())}'),
     ParameterSpec('retarget_duration', 2.0, 'time to move to a new target_point (s)',
                   lo=1e-3, hi=1e3),
+    ParameterSpec('joint_min_deg', [-180.0, -180.0], 'lower joint limits [q1, q2] (deg) of '
+                  'what target_point, ~/joint_trajectory and ~/cartesian_path ask for; '
+                  'refused whole beyond them', lo=-720.0, hi=720.0),
+    ParameterSpec('joint_max_deg', [180.0, 180.0], 'upper joint limits [q1, q2] (deg), as '
+                  'joint_min_deg', lo=-720.0, hi=720.0),
 ] + TRAJECTORY_SPECS + arm_parameter_specs()
 
 
@@ -79,11 +103,19 @@ class IkTrajectory(Node):
     def __init__(self, **kwargs):
         super().__init__('ik_trajectory', **kwargs)
         self.health = Health(self, HEALTH_PHASES['ik_trajectory'])
-        self._trajectory = None
-        self._origin = None
+        self._timeline = None
+        # Before declare: the configured trajectory's goal goes out when it is applied.
+        self._goal_pub = self.create_publisher(PointStamped, topics.TRAJECTORY_GOAL,
+                                               LATCHED_QOS)
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
+        self._point_pub = self.create_publisher(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
+                                                STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
+        self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
+                                 self._on_joint_trajectory, STREAM_QOS)
+        self.create_subscription(Path, topics.CARTESIAN_PATH, self._on_cartesian_path,
+                                 STREAM_QOS)
         if self._config['mode'] == 'lockstep':
             # Only the stamp is needed: take the state serialized and read the stamp alone.
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
@@ -97,53 +129,105 @@ class IkTrajectory(Node):
         check_mode(values['mode'])
         check_elbow(values['elbow'])
         check_phase(values['tick_phase'], 1.0 / values['publish_rate'])
+        limits = JointLimits(np.radians(values['joint_min_deg']),
+                             np.radians(values['joint_max_deg']))
         params = arm_params_from(values)
         trajectory = trajectory_from_config(trajectory_spec(values), params)
-        self._config, self._params = dict(values), params
-        self._set_trajectory(trajectory)
+        self._config, self._params, self._limits = dict(values), params, limits
+        # The configured trajectory starts at the first sample (the start of the run).
+        self._configured, self._timeline = trajectory, None
+        self._publish_goal(trajectory)
 
-    def _set_trajectory(self, trajectory):
-        # A new trajectory starts at the current time (the first sample for the first one).
-        self._trajectory = trajectory
-        self._origin = None
+    def _timeline_at(self, now_ns):
+        if self._timeline is None:
+            origin = now_ns if self._config['mode'] == 'realtime' else 0
+            self._timeline = ReferenceTimeline(self._configured, origin)
+        return self._timeline
 
-    def _time(self, now_ns):
-        if self._origin is None:
-            self._origin = now_ns if self._config['mode'] == 'realtime' else 0
-        return (now_ns - self._origin) * 1e-9
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _publish_goal(self, trajectory):
+        """Publish where ``trajectory`` ends; a periodic one has no end and publishes none."""
+        if not np.isfinite(trajectory.duration):
+            return
+        goal = forward_kinematics(self._params, trajectory.sample(trajectory.duration)[0])
+        msg = PointStamped()
+        msg.header.stamp = ns_to_stamp(self._now_ns())
+        msg.point.x, msg.point.y = goal.tolist()
+        self._goal_pub.publish(msg)
 
     def _on_target(self, msg):
         target = np.array([msg.point.x, msg.point.y], dtype=float)
+        now_ns = self._now_ns()
         try:
             if not np.all(np.isfinite(target)):
                 raise ValueError(f'target is not finite: {target.tolist()}')
             q_goal = inverse_kinematics(self._params, target, self._config['elbow'])
-            now_ns = self.get_clock().now().nanoseconds
-            q_now = self._trajectory.sample(self._time(now_ns))[0]
+            problem = self._limits.violation(q_goal.tolist())
+            if problem is not None:
+                raise ValueError(f'target {target.tolist()} m needs {problem}')
+            q_now = self._timeline_at(now_ns).sample(now_ns)[0]
             move = JointQuintic(q_now, q_goal, self._config['retarget_duration'])
         except (TypeError, ValueError) as exc:
             self.health.refuse('target_point', str(exc))
             return
         self.get_logger().info(f'retargeting to {target.tolist()} m, q = '
                                f'{np.degrees(q_goal).round(2).tolist()} deg')
-        self._set_trajectory(move)
-        if self._config['mode'] == 'lockstep':
-            self._origin = now_ns
+        self._replace(move, now_ns, now_ns)
 
-    def _publish(self, stamp_ns, t):
-        q_ref, dq_ref, _ = self._trajectory.sample(t)
-        self._pub.publish(joint_state_cdr(stamp_ns, q_ref.tolist(), dq_ref.tolist()))
+    def _on_joint_trajectory(self, msg):
+        points = [TrajectoryPoint(tuple(p.positions), tuple(p.velocities),
+                                  tuple(p.accelerations), stamp_ns(p.time_from_start) * 1e-9)
+                  for p in msg.points]
+        now_ns = self._now_ns()
+        start_ns = start_time_ns(stamp_ns(msg.header.stamp), now_ns)
+        self._schedule('joint_trajectory', start_ns, now_ns, lambda start: build_joint_trajectory(
+            list(msg.joint_names), points, start, self._limits, JOINT_NAMES))
+
+    def _on_cartesian_path(self, msg):
+        xy = [(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses]
+        now_ns = self._now_ns()
+        start_ns, times = path_times(stamp_ns(msg.header.stamp),
+                                     [stamp_ns(pose.header.stamp) for pose in msg.poses], now_ns)
+        self._schedule('cartesian_path', start_ns, now_ns, lambda start: (
+            build_cartesian_trajectory(self._params, xy, times, start, self._limits,
+                                       self._config['elbow'])))
+
+    def _schedule(self, kind, start_ns, now_ns, build):
+        """Replace the reference from ``start_ns`` by ``build(reference there)``, or refuse."""
+        try:
+            trajectory = build(self._timeline_at(now_ns).sample(start_ns))
+            check_not_over(start_ns, trajectory, now_ns)
+        except (TrajectoryRefused, TypeError, ValueError) as exc:
+            self.health.refuse(kind, str(exc))
+            return
+        self.get_logger().info(f'{kind}: {getattr(trajectory, "interpolation", "hold")} '
+                               f'trajectory of {trajectory.duration:.6g} s from '
+                               f'{start_ns * 1e-9:.9g} s')
+        self._replace(trajectory, start_ns, now_ns)
+
+    def _replace(self, trajectory, start_ns, now_ns):
+        self._timeline.replace(trajectory, start_ns)
+        self._timeline.forget_before(now_ns)
+        self._publish_goal(trajectory)
+
+    def _publish(self, stamp_ns):
+        q_ref, dq_ref, ddq_ref = self._timeline_at(stamp_ns).sample(stamp_ns)
+        q_ref, dq_ref = q_ref.tolist(), dq_ref.tolist()
+        # The controller reads the point when its law uses the acceleration: first out.
+        self._point_pub.publish(reference_point_cdr(stamp_ns, q_ref, dq_ref, ddq_ref.tolist()))
+        self._pub.publish(joint_state_cdr(stamp_ns, q_ref, dq_ref))
 
     def _tick(self):
-        now_ns = self.get_clock().now().nanoseconds
-        self._publish(now_ns, self._time(now_ns))
+        self._publish(self._now_ns())
 
     def _on_state(self, data):
         # A re-sent state (lockstep start-up) is answered again: the first reference may have
         # gone out before the controller had matched this publisher.
         stamp = header_stamp_ns(data)
         if stamp is not None:
-            self._publish(stamp, self._time(stamp))
+            self._publish(stamp)
 
 
 def main(argv=None):

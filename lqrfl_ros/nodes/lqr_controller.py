@@ -1,7 +1,9 @@
 """
 lqr_controller: ``tau = -K (x - x_ref)`` for every new joint state.
 
-Subscribes ``joint_states``, ``desired_joint_states`` and ``lqr_weights``; publishes
+Subscribes ``joint_states``, ``desired_joint_states`` (or, when the law uses the reference
+acceleration, ``desired_trajectory_point``: feedforward or the exact model) and
+``lqr_weights``; publishes
 ``joint_torque_cmd`` (one command per state) and ``lqr_gain`` (2x4, on every redesign).
 Weights arriving on ``lqr_weights`` redesign ``K``; the ``q_diag`` / ``r`` parameters are
 the weights in force until then (plain LQR when no supervisor runs).
@@ -20,7 +22,8 @@ from lqrfl_ros.core.control.riccati import LqrDesignError
 from lqrfl_ros.core.control.safety import ControllerSafety, SafetyLimits
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,
+from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state,
+                               read_serialized_reference_point, read_serialized_weights,
                                torque_command_cdr)
 from lqrfl_ros.ros.diagnostics import Health, LEVELS
 from lqrfl_ros.ros.messages import InvalidMessage
@@ -35,11 +38,13 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 WATCHDOG_PERIOD = 0.01
 ZERO_TORQUE = torque_command_cdr([0.0, 0.0])
 SHUTDOWN_ACK_TIMEOUT = 0.5
 MAX_HOLD = 0.1
+ZERO_ACCELERATION = np.zeros(2)
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
@@ -48,8 +53,8 @@ SPECS = [
     ParameterSpec('q_diag', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), each >= 0',
                   lo=0.0, hi=1e6),
     ParameterSpec('r', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
-    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the '
-                  'reference message carries no acceleration)'),
+    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref; the reference then '
+                  'comes with ddq_ref on desired_trajectory_point'),
     ParameterSpec('relinearize_period', 0.01, "re-linearization period of the 'exact' model (s)",
                   lo=1e-4, hi=1e3),
     ParameterSpec('state_timeout', 0.1, 'zero torque after this long without a valid state '
@@ -79,9 +84,9 @@ def hold_reference(stamp, reference, now):
     keeps a moving reference from lagging by up to one reference period. The hold is
     limited to ``MAX_HOLD`` so a stalled reference node does not send the arm away.
     """
-    q_ref, dq_ref = reference
+    q_ref, dq_ref = reference[:2]
     elapsed = min(max((now - stamp) * 1e-9, 0.0), MAX_HOLD)
-    return q_ref + dq_ref * elapsed, dq_ref
+    return (q_ref + dq_ref * elapsed, *reference[1:])
 
 
 class LqrControllerNode(Node):
@@ -121,6 +126,8 @@ class LqrControllerNode(Node):
                                  raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS, raw=True)
+        self.create_subscription(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
+                                 self._on_reference_point, STREAM_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
                                  LATCHED_QOS, raw=True)
         self._sync_health()
@@ -187,9 +194,25 @@ class LqrControllerNode(Node):
         self._publish_gain()
         return True
 
+    def _uses_acceleration(self):
+        # One source at a time, so a lockstep answer never depends on which came first.
+        return self._config['feedforward'] or self._config['model'] == 'exact'
+
     def _on_reference(self, data):
+        if self._uses_acceleration():
+            return
         try:
             stamp, reference = read_serialized_joint_state(data)
+        except InvalidMessage as exc:
+            self.health.refuse('reference', str(exc))
+            return
+        self._take_reference(stamp, (*reference, ZERO_ACCELERATION))
+
+    def _on_reference_point(self, data):
+        if not self._uses_acceleration():
+            return
+        try:
+            stamp, reference = read_serialized_reference_point(data)
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
@@ -239,10 +262,10 @@ class LqrControllerNode(Node):
         self._command(stamp, x, reference)
 
     def _command(self, stamp, x, reference):
-        q_ref, dq_ref = reference
+        q_ref, dq_ref, ddq_ref = reference
         problem = None
         try:
-            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, np.zeros(2))
+            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, ddq_ref)
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
             problem, tau = f'gain redesign failed: {exc}', np.zeros(2)

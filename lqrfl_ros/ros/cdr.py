@@ -20,12 +20,14 @@ import functools
 import struct
 
 from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
-                                    TORQUE_LAYOUT, torque_values, WEIGHTS_LAYOUT, weights_values)
+                                    reference_vectors, TORQUE_LAYOUT, torque_values,
+                                    WEIGHTS_LAYOUT, weights_values)
 from lqrfl_ros.ros.modes import stamp_ns
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 _HEADER_BYTES = 4
 _LITTLE_ENDIAN_XCDR1 = b'\x00\x01\x00\x00'
@@ -134,6 +136,51 @@ def parse_joint_state(data):
     :raises InvalidMessage: if the bytes are not a whole JointState.
     """
     return _parse(data, JointState, _joint_state_xcdr1, _joint_state_fields)
+
+
+def _joint_trajectory_xcdr1(reader):
+    stamp = reader.stamp_ns()
+    reader.string()  # header.frame_id
+    names = [reader.string() for _ in range(reader.count(4))]
+    # A point is at least four sequence lengths and a Duration.
+    points = [(reader.doubles(), reader.doubles(), reader.doubles(), reader.doubles(),
+               reader.stamp_ns()) for _ in range(reader.count(24))]
+    return stamp, names, points
+
+
+def _joint_trajectory_fields(msg):
+    return stamp_ns(msg.header.stamp), list(msg.joint_names), [
+        (p.positions, p.velocities, p.accelerations, p.effort, stamp_ns(p.time_from_start))
+        for p in msg.points]
+
+
+def parse_joint_trajectory(data):
+    """
+    Return ``(stamp_ns, joint_names, points)`` of a serialized JointTrajectory.
+
+    Each point is ``(positions, velocities, accelerations, effort, time_from_start_ns)``,
+    unchecked.
+
+    :raises InvalidMessage: if the bytes are not a whole JointTrajectory.
+    """
+    return _parse(data, JointTrajectory, _joint_trajectory_xcdr1, _joint_trajectory_fields)
+
+
+def read_serialized_reference_point(data):
+    """
+    Return ``(stamp_ns, (q, dq, ddq))`` of a serialized one-point JointTrajectory.
+
+    That is how ``desired_trajectory_point`` carries the reference with its acceleration
+    (see :func:`reference_point_cdr`).
+
+    :raises InvalidMessage: unless it holds exactly one point with positions, velocities and
+        accelerations of both joints, matched by name, all finite.
+    """
+    stamp, names, points = parse_joint_trajectory(data)
+    if len(points) != 1:
+        raise InvalidMessage(f'a reference point message holds one point, got {len(points)}')
+    positions, velocities, accelerations, _, _ = points[0]
+    return stamp, reference_vectors(names, positions, velocities, accelerations)
 
 
 def _float_array_xcdr1(reader):
@@ -248,6 +295,10 @@ class _FloatArrayWriter:
 # The parts that never change, written once.
 _JOINT_STATE_MIDDLE, _JOINT_STATE_ARRAYS = _joint_state_middle()
 _JOINT_STATE_HEAD = struct.Struct(f'<4siI{len(_JOINT_STATE_MIDDLE)}s')
+# A one-point JointTrajectory has a JointState's header and names, then the point count.
+_POINT_COUNT = _Writer(_JOINT_STATE_ARRAYS).u32(1)
+_POINT_HEAD = _JOINT_STATE_MIDDLE + _POINT_COUNT.written()
+_POINT_TIME_FROM_START = bytes(8)
 _TORQUE = _FloatArrayWriter(TORQUE_LAYOUT)
 _WEIGHTS = _FloatArrayWriter(WEIGHTS_LAYOUT)
 _GAIN = _FloatArrayWriter(GAIN_LAYOUT)
@@ -264,6 +315,25 @@ def joint_state_cdr(stamp_ns, position, velocity, effort=()):
     return (_JOINT_STATE_HEAD.pack(_LITTLE_ENDIAN_XCDR1, sec, nanosec, _JOINT_STATE_MIDDLE)
             + arrays.pack(len(position), *position, len(velocity), *velocity, len(effort),
                           *effort))
+
+
+def reference_point_cdr(stamp_ns, position, velocity, acceleration):
+    """
+    Return the bytes of a JointTrajectory of one point: the reference at ``stamp_ns``.
+
+    ``joint_names`` are ``joint1, joint2``; the point has the positions, velocities and
+    accelerations, no effort and ``time_from_start`` zero: it is the reference at the
+    header stamp (what ``desired_trajectory_point`` carries).
+    """
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    arrays = _sequences_struct(_POINT_COUNT.size, (len(position), len(velocity),
+                                                   len(acceleration), 0))
+    # The effort sequence is empty, so the Duration after it is 4-aligned already.
+    return (struct.pack(f'<4siI{len(_POINT_HEAD)}s', _LITTLE_ENDIAN_XCDR1, sec, nanosec,
+                        _POINT_HEAD)
+            + arrays.pack(len(position), *position, len(velocity), *velocity,
+                          len(acceleration), *acceleration, 0)
+            + _POINT_TIME_FROM_START)
 
 
 def torque_command_cdr(tau):

@@ -67,6 +67,19 @@ def joint_vectors(names, position, velocity):
     return position[order], velocity[order]
 
 
+def reference_vectors(names, position, velocity, acceleration):
+    """
+    Return ``(q, dq, ddq)`` ordered ``joint1, joint2``, checked as :func:`joint_vectors`.
+
+    The reference with its acceleration, as a trajectory point carries it.
+    """
+    q, dq = joint_vectors(names, position, velocity)
+    ddq = _finite_vector(acceleration, 'acceleration', len(names))
+    if names != _NAMES_IN_ORDER:
+        ddq = ddq[[names.index(name) for name in JOINT_NAMES]]
+    return q, dq, ddq
+
+
 def array_layout(dims):
     """Return the MultiArrayLayout for ``dims`` = [(label, size), ...], row-major."""
     layout = MultiArrayLayout()
