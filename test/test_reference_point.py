@@ -63,4 +63,3 @@ def test_rclpy_bytes_are_read_with_joints_matched_by_name():
 def test_bad_reference_points_are_refused(data, reason):
     with pytest.raises(InvalidMessage, match=reason):
         read_serialized_reference_point(data)
-
