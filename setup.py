@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
+        ('share/' + PACKAGE + '/config', ['config/lqrfl.rviz', 'config/foxglove_layout.json']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -29,6 +30,7 @@ setup(
             'ik_trajectory = lqrfl_ros.nodes.ik_trajectory:main',
             'lqr_controller = lqrfl_ros.nodes.lqr_controller:main',
             'fuzzy_supervisor = lqrfl_ros.nodes.fuzzy_supervisor:main',
+            'arm_visualizer = lqrfl_ros.nodes.arm_visualizer:main',
         ],
     },
 )

@@ -6,7 +6,7 @@
 
 /**:
   ros__parameters:
-    # The arm, paper Table 2 (declared by plant_sim, ik_trajectory, lqr_controller).
+    # The arm, paper Table 2 (declared by plant_sim, ik_trajectory, lqr_controller, arm_visualizer).
     arm:
       # mass of link 1 (kg), paper Table 2; range [1e-09, 1000]
       m1: 0.53
@@ -172,3 +172,15 @@ fuzzy_supervisor:
     tick_phase: 0.0054
     # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
     rule_base: ''
+
+arm_visualizer:
+  ros__parameters:
+    # drawings per second (Hz, steady clock in both time modes); range [0.1, 200]; read-only
+    rate: 30.0
+    # frame of the markers; the arm plane is its x-y plane, the shoulder at its origin
+    frame_id: base_link
+    # length of the hand's trail (s of joint-state stamps); 0 = no trail; range [0, 600]
+    trail_duration: 3.0
+    # width of the drawn links (m); joints, trail and targets are drawn in proportion; range
+    #   [0.0001, 1]
+    link_width: 0.015

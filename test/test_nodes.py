@@ -878,3 +878,78 @@ def test_feedforward_torque_includes_m_ddq_of_the_trajectory(ros):
         assert_allclose(feedforward - inverse_dynamics(params, q_ref, dq_ref, np.zeros(2)),
                         inertial, atol=1e-12)
     assert not any(key.startswith('refused') for key in controller.health.counters)
+
+
+# ------------------------------------------------------------------------ arm_visualizer
+
+
+def markers_by_ns(array):
+    """Return ``{(ns, id): Marker}`` of a MarkerArray."""
+    return {(marker.ns, marker.id): marker for marker in array.markers}
+
+
+def xy(marker):
+    """Return a marker's points as an (n, 2) array (z must be 0: the arm plane)."""
+    points = np.array([[p.x, p.y, p.z] for p in marker.points]).reshape(-1, 3)
+    assert not points[:, 2].any()
+    return points[:, :2]
+
+
+@pytest.mark.ros
+def test_visualizer_draws_the_arm_its_reference_trail_and_targets(ros):
+    from lqrfl_ros.core.arm.drawing import link_points
+    from lqrfl_ros.nodes.arm_visualizer import ArmVisualizer
+    from visualization_msgs.msg import Marker, MarkerArray
+    node = ros.add(ArmVisualizer(parameter_overrides=overrides(rate=20.0, trail_duration=0.5,
+                                                               frame_id='world')))
+    drawings = ros.inbox(MarkerArray, topics.ARM_MARKERS)
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    goals = ros.publisher(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
+    assert ros.wait_matched(states, references, targets, goals, drawings.subscription)
+    # Before any state only the workspace is drawn.
+    assert ros.spin_until(lambda: drawings)
+    assert set(markers_by_ns(drawings[0])) == {('workspace', 0)}
+    assert_allclose(np.linalg.norm(xy(drawings[0].markers[0]), axis=1),
+                    ArmParams().l1 + ArmParams().l2, atol=1e-12)
+    q_ref = np.array([0.4, 0.9])
+    target, goal = PointStamped(), PointStamped()
+    target.point.x, target.point.y = 0.3, 0.2
+    goal.point.x, goal.point.y = 0.25, 0.3
+    targets.publish(target)
+    goals.publish(goal)
+    step = [0]
+
+    def send():
+        # The arm turns 0.01 rad per state, one state per 0.1 s of stamps.
+        step[0] += 1
+        references.publish(state_msg(0.1 * step[0], q_ref, [0.0, 0.0]))
+        return state_msg(0.1 * step[0], [0.01 * step[0], 0.5], [0.0, 0.0])
+
+    def complete():
+        drawn = markers_by_ns(drawings.latest) if drawings else {}
+        return (len(drawn) == 8 and len(drawn[('trail', 0)].points) >= 4 and step[0] >= 10)
+    assert ros.publish_until(states, send, complete, period=0.05)
+    latest = drawings.latest
+    drawn = markers_by_ns(latest)
+    assert {marker.header.frame_id for marker in latest.markers} == {'world'}
+    # The arm is at the state drawn with it: links through shoulder, elbow and hand.
+    arm = xy(drawn[('arm', 0)])
+    assert drawn[('arm', 0)].type == Marker.LINE_STRIP
+    assert_allclose(arm[0], [0.0, 0.0], atol=0.0)
+    q1 = math.atan2(arm[1][0], arm[1][1])
+    assert_allclose(arm, link_points(ArmParams(), [q1, 0.5]), atol=1e-12)
+    assert_allclose(xy(drawn[('arm', 1)]), arm, atol=0.0)
+    # The ghost is the reference, translucent.
+    assert_allclose(xy(drawn[('reference', 0)]), link_points(ArmParams(), q_ref), atol=1e-12)
+    assert drawn[('reference', 0)].color.a < drawn[('arm', 0)].color.a
+    assert_allclose(xy(drawn[('target', 0)]), [[0.3, 0.2]], atol=0.0)
+    assert_allclose(xy(drawn[('goal', 0)]), [[0.25, 0.3]], atol=0.0)
+    # The trail covers 0.5 s of stamps (0.1 s apart): at most 6 hand positions, the last
+    # being the hand drawn.
+    trail = xy(drawn[('trail', 0)])
+    assert 4 <= len(trail) <= 6
+    assert_allclose(trail[-1], arm[2], atol=1e-12)
+    assert_allclose(np.linalg.norm(trail, axis=1), np.linalg.norm(arm[2]), atol=1e-12)
+    assert node.health.counters.get('refused_joint_state') is None

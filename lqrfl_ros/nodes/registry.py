@@ -7,7 +7,8 @@ The bootstrap, the params-file generator and the tests take the nodes from here.
 from dataclasses import dataclass
 import sys
 
-from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
+from lqrfl_ros.nodes import (arm_visualizer, fuzzy_supervisor, ik_trajectory, lqr_controller,
+                             plant_sim)
 
 
 @dataclass(frozen=True)
@@ -33,4 +34,5 @@ NODES = {entry.name: entry for entry in (
     _entry('ik_trajectory', ik_trajectory, ik_trajectory.IkTrajectory),
     _entry('lqr_controller', lqr_controller, lqr_controller.LqrControllerNode),
     _entry('fuzzy_supervisor', fuzzy_supervisor, fuzzy_supervisor.FuzzySupervisor),
+    _entry('arm_visualizer', arm_visualizer, arm_visualizer.ArmVisualizer),
 )}

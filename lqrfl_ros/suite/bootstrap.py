@@ -48,6 +48,8 @@ class SuiteConfig:
     # CPU wake-up latency request (us) held while the suite runs, None for none. It is
     # machine-wide, so the bootstrap's request covers the node processes too.
     cpu_latency_us: int = None
+    # Run arm_visualizer (the arm as markers on arm_markers).
+    visualizer: bool = True
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for a fixed-weight LQR)."""
@@ -55,7 +57,10 @@ class SuiteConfig:
             raise ValueError(f'the node suite runs one of {list(SUITE_CONTROLLERS)}, got '
                              f'{self.controller!r}')
         supervised = get_controller(self.controller).supervised
-        return [name for name in NODES if name != 'fuzzy_supervisor' or supervised]
+        left_out = set() if supervised else {'fuzzy_supervisor'}
+        if not self.visualizer:
+            left_out.add('arm_visualizer')
+        return [name for name in NODES if name not in left_out]
 
 
 def localhost_only():

@@ -29,25 +29,37 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS
 from lqrfl_ros.tools.mcap_file import check_compression, McapFile
+from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from rosidl_parser import definition
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+# ik_trajectory's inputs, by their resolved names (``~/`` would resolve to the recorder's).
+IK_JOINT_TRAJECTORY = '/ik_trajectory/' + topics.JOINT_TRAJECTORY[2:]
+IK_CARTESIAN_PATH = '/ik_trajectory/' + topics.CARTESIAN_PATH[2:]
 
 # Every topic of the suite and its message type.
 SUITE_TOPICS = {
     topics.JOINT_STATES: JointState,
     topics.DESIRED_JOINT_STATES: JointState,
+    topics.DESIRED_TRAJECTORY_POINT: JointTrajectory,
     topics.JOINT_TORQUE_CMD: Float64MultiArray,
     topics.LQR_WEIGHTS: Float64MultiArray,
     topics.LQR_GAIN: Float64MultiArray,
     topics.TARGET_POINT: PointStamped,
+    topics.TRAJECTORY_GOAL: PointStamped,
+    IK_JOINT_TRAJECTORY: JointTrajectory,
+    IK_CARTESIAN_PATH: PathMsg,
+    topics.ARM_MARKERS: MarkerArray,
     topics.CLOCK: Clock,
     topics.DIAGNOSTICS: DiagnosticArray,
 }
 
-LATCHED_TOPICS = frozenset({topics.LQR_WEIGHTS, topics.LQR_GAIN})
+LATCHED_TOPICS = frozenset({topics.LQR_WEIGHTS, topics.LQR_GAIN, topics.TRAJECTORY_GOAL})
 
 SEPARATOR = '=' * 80
 
