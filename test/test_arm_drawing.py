@@ -1,7 +1,7 @@
 """The arm as drawn: link points (ROS-free) and the MarkerArray bytes written for them."""
 
-from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.drawing import link_points, reach
+from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import forward_kinematics
 from lqrfl_ros.ros.markers import marker_array_cdr, MarkerStyle
 import numpy as np
@@ -30,7 +30,8 @@ def test_link_points_end_at_the_forward_kinematics():
         link_points(PARAMS, [0.0, 0.0, 0.0])
 
 
-STYLES = [MarkerStyle('arm', 0, Marker.LINE_STRIP, (0.015, 0.0, 0.0), (0.125, 0.25, 0.375, 1.0)),  # float32-exact
+# Colours exact in float32, so that the decoded message equals the one built.
+STYLES = [MarkerStyle('arm', 0, Marker.LINE_STRIP, (0.015, 0.0, 0.0), (0.125, 0.25, 0.375, 1.0)),
           MarkerStyle('a_longer_namespace', 7, Marker.SPHERE_LIST, (0.03, 0.03, 0.03),
                       (1.0, 0.5, 0.25, 0.5))]
 

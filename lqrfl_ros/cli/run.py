@@ -2,6 +2,7 @@
 
 import json
 
+from lqrfl_ros.analysis.animation import write_arm_gif
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
 from lqrfl_ros.cli.options import add_rates, output_dir, output_file, rates_from
@@ -10,6 +11,7 @@ from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.tools.foxglove_bridge import DEFAULT_PORT
 
 
 def add_suite_arguments(parser):
@@ -60,6 +62,11 @@ def register(subparsers):
                         help='write PNG figures into DIR')
     parser.add_argument('--record', type=output_file, metavar='FILE.mcap',
                         help='record every topic into an MCAP file')
+    parser.add_argument('--no-viz', action='store_true',
+                        help='leave out arm_visualizer (the arm as markers on /arm_markers)')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, metavar='PORT',
+                        help='serve the live suite to the Foxglove app on ws://127.0.0.1:PORT '
+                             '(default port %(const)s)')
     parser.set_defaults(run=run)
 
 
@@ -93,16 +100,19 @@ def report(scenario, results, args):
     if args.plots:
         for path in plot_all(results, args.plots):
             print(f'wrote {path}')
+        print(f'wrote {write_arm_gif(results, args.plots / "arm.gif")}')
     return metrics
 
 
 def run(args):
     """Run the suite once with the chosen controller."""
     config = suite_config(args, args.controller)
+    config.visualizer = not args.no_viz
     name = get_controller(args.controller).label
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
-    probe = run_suite(config, duration=args.duration, recorder_path=args.record)
+    probe = run_suite(config, duration=args.duration, recorder_path=args.record,
+                      foxglove_port=args.foxglove)
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

@@ -21,8 +21,8 @@ class MarkerStyle:
     """What stays the same in one marker: namespace, id, type, scale and colour."""
 
     ns: str
-    id: int
-    type: int
+    id: int  # noqa: A003 - the Marker field's name
+    type: int  # noqa: A003 - the Marker field's name
     scale: tuple
     color: tuple  # r, g, b, a in [0, 1]
 
@@ -43,12 +43,12 @@ class _Blob:
         self._add(struct.pack('<' + fmt, *values), alignment)
 
     def string(self, text):
-        """Append a string (length with the NUL, then the characters)."""
+        """Append ``text``: its length with the NUL, then the characters."""
         data = text.encode() + b'\0'
         self.pack('I', len(data), alignment=4)
         self._add(data, 1)
 
-    def bytes(self):
+    def written(self):
         """Return what has been written."""
         return b''.join(self.parts)
 
@@ -73,7 +73,7 @@ def _layout(style, frame_id, count, start):
     blob.pack('I', count, alignment=4)
     if count:
         blob.pack('', alignment=8)
-    head = blob.bytes()
+    head = blob.written()
     blob = _Blob(blob.offset + 24 * count)
     blob.pack('I', 0, alignment=4)  # colors
     blob.string('')  # texture_resource
@@ -87,7 +87,7 @@ def _layout(style, frame_id, count, start):
     blob.string('')  # mesh_file.filename
     blob.pack('I', 0, alignment=4)  # mesh_file.data
     blob.pack('B', 0, alignment=1)  # mesh_use_embedded_materials
-    return head, blob.bytes(), struct.Struct(f'<{3 * count}d'), blob.offset
+    return head, blob.written(), struct.Struct(f'<{3 * count}d'), blob.offset
 
 
 def marker_array_cdr(stamp_ns, frame_id, markers):

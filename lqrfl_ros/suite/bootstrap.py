@@ -73,11 +73,13 @@ def _initial_weights(parameters):
     return np.array(controller['q_diag']), float(controller['r'])
 
 
-def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True):
+def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True,
+              foxglove_port=None):
     """
     Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
 
     :param recorder_path: write every topic into this MCAP file.
+    :param foxglove_port: serve the topics to the Foxglove app on this port of 127.0.0.1.
     :param on_spin: called with the probe after each executor step (live views).
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks).
@@ -93,10 +95,10 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         for problem in (priority_problem, latency_problem):
             if problem:
                 print(f'warning: {problem}', file=sys.stderr)
-        return _run_suite(config, duration, recorder_path, on_spin, record)
+        return _run_suite(config, duration, recorder_path, on_spin, record, foxglove_port)
 
 
-def _run_suite(config, duration, recorder_path, on_spin, record):
+def _run_suite(config, duration, recorder_path, on_spin, record, foxglove_port=None):
     parameters = suite_parameters(config, record)
     workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
     params_path = write_params_file(parameters, Path(workdir.name) / 'params.yaml')
@@ -110,6 +112,9 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         if recorder_path:
             from lqrfl_ros.tools.recorder import McapRecorder
             nodes.append(McapRecorder(recorder_path))
+        if foxglove_port is not None:
+            from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
+            nodes.append(FoxgloveBridge(foxglove_port))
         if not config.processes:
             nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
         executor = make_executor()

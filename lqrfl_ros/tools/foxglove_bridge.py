@@ -1,0 +1,236 @@
+"""
+The live suite served to the Foxglove app through foxglove-sdk's WebSocket server.
+
+A node (``lqrfl_foxglove``) in the bootstrap's process subscribes the suite's topics
+serialized and logs the CDR bytes unchanged on a Foxglove channel per topic, each with its
+``ros2msg`` schema (the recorder's full message definition), so the app decodes them as it
+decodes a ROS 2 bag: the arm as a 3D scene from ``arm_markers``, plots of the joints, the
+weights and the gain, and the diagnostics. Nothing is converted on the way.
+
+Clients may publish (the ``clientPublish`` capability) on ``target_point`` and on
+ik_trajectory's ``joint_trajectory`` and ``cartesian_path`` inputs, in ``cdr`` or
+``json``: a point clicked in the 3D panel (its publish tool set to ``/target_point``)
+retargets the arm. The server's callbacks run on the SDK's own thread; they only queue the
+data, and the executor's thread publishes it on ROS at its next poll (every 20 ms). A
+client message on another topic, in another encoding, or that does not decode is dropped
+with a warning.
+"""
+
+import json
+import queue
+import time
+
+import foxglove
+from foxglove.websocket import Capability, ServerListener
+from geometry_msgs.msg import PointStamped
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.tools.recorder import (IK_CARTESIAN_PATH, IK_JOINT_TRAJECTORY, message_definition,
+                                      qos_for, SUITE_TOPICS, type_name)
+from nav_msgs.msg import Path as PathMsg
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosidl_parser import definition
+from trajectory_msgs.msg import JointTrajectory
+
+DEFAULT_PORT = 8765
+# What a client may publish, and as which type.
+CLIENT_TOPICS = {
+    '/' + topics.TARGET_POINT: PointStamped,
+    IK_JOINT_TRAJECTORY: JointTrajectory,
+    IK_CARTESIAN_PATH: PathMsg,
+}
+CLIENT_ENCODINGS = ('cdr', 'json')
+# How often client messages are handed to ROS (s).
+CLIENT_POLL_PERIOD = 0.02
+
+
+class ClientMessageError(ValueError):
+    """A client message that cannot be published; the text says why."""
+
+
+def _nested_class(slot):
+    """Return the message class of a NamespacedType field, or None for a basic type."""
+    if not isinstance(slot, definition.NamespacedType):
+        return None
+    module = __import__('.'.join(slot.namespaces), fromlist=[slot.name])
+    return getattr(module, slot.name)
+
+
+_STRINGS = (definition.AbstractString, definition.AbstractWString)
+
+
+def _field_value(slot, value):
+    """
+    Return ``value`` checked (and converted) for a field of type ``slot``.
+
+    rclpy's message setters check nothing unless asked to (ROS_PYTHON_CHECK_FIELDS), and a
+    wrong type would be serialized as garbage, so every value is checked here.
+    """
+    nested = _nested_class(slot)
+    if nested is not None:
+        return message_from_dict(nested, value)
+    if isinstance(slot, definition.AbstractNestedType):
+        if not isinstance(value, list):
+            raise ClientMessageError(f'expected a list, got {value!r}')
+        return [_field_value(slot.value_type, item) for item in value]
+    if isinstance(slot, _STRINGS):
+        if not isinstance(value, str):
+            raise ClientMessageError(f'expected a string, got {value!r}')
+        return value
+    kind = slot.typename
+    if kind == 'boolean':
+        if not isinstance(value, bool):
+            raise ClientMessageError(f'expected true or false, got {value!r}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ClientMessageError(f'expected a number ({kind}), got {value!r}')
+    if kind in ('float', 'double'):
+        return float(value)
+    if not isinstance(value, int):
+        raise ClientMessageError(f'expected an integer ({kind}), got {value!r}')
+    return value
+
+
+def message_from_dict(msg_type, values):
+    """
+    Return a ``msg_type`` message with the fields of ``values`` (a decoded JSON object).
+
+    Nested messages and sequences are filled recursively, every value checked against its
+    field's type; fields left out keep their defaults.
+
+    :raises ClientMessageError: for an unknown field or a value of the wrong type.
+    """
+    if not isinstance(values, dict):
+        raise ClientMessageError(f'{msg_type.__name__} must be a JSON object, got {values!r}')
+    msg = msg_type()
+    fields = dict(zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES))
+    for name, value in values.items():
+        if name not in fields:
+            raise ClientMessageError(f'{msg_type.__name__} has no field {name!r}; fields: '
+                                     f'{sorted(fields)}')
+        try:
+            setattr(msg, name, _field_value(fields[name], value))
+        except (AssertionError, TypeError, ValueError) as exc:
+            # With ROS_PYTHON_CHECK_FIELDS set, rclpy's setters check with assert.
+            raise ClientMessageError(f'{msg_type.__name__}.{name}: {exc}') from exc
+    return msg
+
+
+class _Listener(ServerListener):
+    """The server listener: client publishing handed to the bridge, the rest as by default."""
+
+    def __init__(self, bridge):
+        self.on_client_advertise = bridge.on_client_advertise
+        self.on_client_unadvertise = bridge.on_client_unadvertise
+        self.on_message_data = bridge.on_message_data
+
+
+class FoxgloveBridge(Node):
+    """
+    The suite's topics on a Foxglove WebSocket server (node ``lqrfl_foxglove``).
+
+    ``port`` 0 picks a free one (read it from ``server.port``). Call :meth:`close` (or
+    ``on_shutdown``) to stop the server.
+    """
+
+    def __init__(self, port=DEFAULT_PORT, host='127.0.0.1', topics_to_serve=None, **kwargs):
+        super().__init__('lqrfl_foxglove', **kwargs)
+        served = dict(SUITE_TOPICS if topics_to_serve is None else topics_to_serve)
+        self._foxglove_context = foxglove.Context()
+        self.channels = {}
+        for topic, msg_type in served.items():
+            name = self.resolve_topic_name(topic)
+            schema = foxglove.Schema(name=type_name(msg_type), encoding='ros2msg',
+                                     data=message_definition(msg_type).encode('utf-8'))
+            channel = foxglove.Channel(name, schema=schema, message_encoding='cdr',
+                                       context=self._foxglove_context)
+            self.channels[name] = channel
+            self.create_subscription(msg_type, name, self._forwarder(channel), qos_for(topic),
+                                     raw=True)
+        self._client_publishers = {
+            topic: (self.create_publisher(msg_type, topic, STREAM_QOS), msg_type)
+            for topic, msg_type in CLIENT_TOPICS.items()}
+        self._client_channels = {}
+        self._incoming = queue.SimpleQueue()
+        # A steady-clock poll: the EventsExecutor takes no guard conditions.
+        self.create_timer(CLIENT_POLL_PERIOD, self._publish_incoming,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.published = 0
+        self.dropped = 0
+        self.server = foxglove.start_server(
+            name='lqrfl_ros', host=host, port=port, capabilities=[Capability.ClientPublish],
+            supported_encodings=list(CLIENT_ENCODINGS), server_listener=_Listener(self),
+            context=self._foxglove_context)
+        self.get_logger().info(f'Foxglove WebSocket server on ws://{host}:{self.server.port} '
+                               f'({len(self.channels)} topics)')
+
+    @staticmethod
+    def _forwarder(channel):
+        log, has_sinks, clock = channel.log, channel.has_sinks, time.time_ns
+
+        def forward(data):
+            if has_sinks():
+                log(data, log_time=clock())
+        return forward
+
+    # The server's callbacks (the ServerListener protocol, through _Listener): on the
+    # server's thread, so they only record and queue.
+    def on_client_advertise(self, client, channel):
+        """Accept a client channel on a topic of :data:`CLIENT_TOPICS` in a known encoding."""
+        if channel.topic not in CLIENT_TOPICS or channel.encoding not in CLIENT_ENCODINGS:
+            self.get_logger().warning(
+                f'client {client.id} advertised {channel.topic!r} in {channel.encoding!r}; '
+                f'clients may publish on {sorted(CLIENT_TOPICS)} in {list(CLIENT_ENCODINGS)}: '
+                'its messages are dropped')
+            return
+        self._client_channels[(client.id, channel.id)] = (channel.topic, channel.encoding)
+
+    def on_client_unadvertise(self, client, client_channel_id):
+        """Forget a client channel."""
+        self._client_channels.pop((client.id, client_channel_id), None)
+
+    def on_message_data(self, client, client_channel_id, data):
+        """Queue a client message for the executor's thread."""
+        self._incoming.put((self._client_channels.get((client.id, client_channel_id)),
+                            bytes(data)))
+
+    def _publish_incoming(self):
+        while True:
+            try:
+                channel, data = self._incoming.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                if channel is None:
+                    raise ClientMessageError('on a channel not accepted (see above)')
+                topic, encoding = channel
+                publisher, msg_type = self._client_publishers[topic]
+                if encoding == 'cdr':
+                    message = deserialize_message(data, msg_type)
+                else:
+                    message = message_from_dict(msg_type, json.loads(data))
+            except (ClientMessageError, RuntimeError, ValueError) as exc:
+                # deserialize_message raises RuntimeError for bytes that are not the type.
+                self.dropped += 1
+                self.get_logger().warning(f'dropped a client message: {exc}')
+                continue
+            publisher.publish(message)
+            self.published += 1
+
+    def close(self):
+        """Stop the server (idempotent)."""
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+    def on_shutdown(self):
+        """Stop the server (called by ``shutdown_nodes``)."""
+        self.close()
+
+    def destroy_node(self):
+        """Stop the server, then destroy the node."""
+        if hasattr(self, 'server'):
+            self.close()
+        return super().destroy_node()
