@@ -97,7 +97,7 @@ def test_parameters_layer_scenario_user_file_and_mode(tmp_path):
     config = SuiteConfig(scenario=get_scenario('payload'), controller='lqr_paper', mode='lockstep',
                          params_file=str(user))
     params = suite_parameters(config)
-    assert set(params) == {'plant_sim', 'ik_trajectory', 'lqr_controller'}
+    assert set(params) == {'plant_sim', 'ik_trajectory', 'lqr_controller', 'arm_visualizer'}
     controller = params['lqr_controller']
     assert controller['r'] == 2.0 and isinstance(controller['r'], float)
     assert params['lqr_controller']['mode'] == 'lockstep'  # the time mode always wins

@@ -1,0 +1,117 @@
+"""
+The visualization around the suite: in the bootstrap, the recording, the files shipped.
+
+The visualizer joins the suite by default and ``--no-viz`` leaves it out, with the plant's
+lockstep subscriber count following; a recording holds the markers for Foxglove; the RViz
+and Foxglove files are what the nodes publish; ``lqrfl run --plots`` writes arm.gif.
+"""
+
+import json
+from pathlib import Path
+
+from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates
+from lqrfl_ros.nodes.arm_visualizer import _styles
+from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.suite.parameters import suite_parameters
+from lqrfl_ros.tools.foxglove_layout import LAYOUT_PATH, layout_text
+from lqrfl_ros.tools.recorder import SUITE_TOPICS
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
+
+
+@pytest.mark.parametrize('controller', ['lqr_paper', 'lqrfl_paper'])
+def test_the_plant_waits_for_the_visualizer_only_when_it_runs(controller):
+    counts = {}
+    for visualizer in (True, False):
+        config = SuiteConfig(scenario=get_scenario('table4'), controller=controller,
+                             mode='lockstep', visualizer=visualizer)
+        params = suite_parameters(config, record=True)
+        assert ('arm_visualizer' in params) == visualizer
+        counts[visualizer] = params['plant_sim']['lockstep_wait_subscribers']
+        # Every node but the plant subscribes joint_states, and so does the recording probe.
+        assert counts[visualizer] == len(params) - 1 + 1
+    assert counts[True] == counts[False] + 1
+
+
+def test_the_foxglove_layout_file_is_current_and_names_suite_topics():
+    assert LAYOUT_PATH.read_text() == layout_text(), \
+        'run python -m lqrfl_ros.tools.foxglove_layout --write'
+    layout = json.loads(LAYOUT_PATH.read_text())
+    text = json.dumps(layout)
+    served = {'/' + topic.lstrip('/') for topic in SUITE_TOPICS}
+    for topic in ('/arm_markers', '/joint_states', '/desired_joint_states', '/lqr_weights',
+                  '/lqr_gain', '/diagnostics', '/target_point', '/joint_torque_cmd'):
+        assert f'"{topic}' in text and topic in served
+
+
+def test_the_rviz_config_shows_the_markers_in_base_link():
+    config = yaml.safe_load((REPO / 'config' / 'lqrfl.rviz').read_text())
+    manager = config['Visualization Manager']
+    assert manager['Global Options']['Fixed Frame'] == 'base_link'
+    markers = [d for d in manager['Displays'] if d['Class'] == 'rviz_default_plugins/MarkerArray']
+    assert len(markers) == 1 and markers[0]['Topic']['Value'] == '/arm_markers'
+    drawn = {style.ns for style in _styles(0.01).values()}
+    assert set(markers[0]['Namespaces']) == drawn
+    publish = [t for t in manager['Tools'] if t['Class'] == 'rviz_default_plugins/PublishPoint']
+    assert publish[0]['Topic']['Value'] == '/target_point'
+
+
+def test_setup_installs_the_viewer_files_and_the_executable():
+    setup = (REPO / 'setup.py').read_text()
+    for text in ("'config/lqrfl.rviz'", "'config/foxglove_layout.json'",
+                 "'arm_visualizer = lqrfl_ros.nodes.arm_visualizer:main'"):
+        assert text in setup
+
+
+def _recorded(path):
+    from mcap_ros2.reader import read_ros2_messages
+    by_topic = {}
+    for message in read_ros2_messages(str(path)):
+        by_topic.setdefault(message.channel.topic, []).append(message)
+    return by_topic
+
+
+@pytest.mark.ros
+def test_a_recording_holds_the_arm_markers(tmp_path):
+    config = SuiteConfig(scenario=get_scenario('table4'), controller='lqr_paper',
+                         mode='lockstep', rates=RATES)
+    path = tmp_path / 'run.mcap'
+    # Long enough in wall time for a few 30 Hz drawings whatever the machine's speed.
+    run_suite(config, duration=3.0, recorder_path=path)
+    by_topic = _recorded(path)
+    drawings = by_topic['/arm_markers']
+    assert drawings
+    assert drawings[0].schema.name == 'visualization_msgs/msg/MarkerArray'
+    namespaces = {marker.ns for message in drawings for marker in message.ros_msg.markers}
+    assert {'arm', 'reference', 'workspace'} <= namespaces
+    assert all(marker.header.frame_id == 'base_link'
+               for message in drawings for marker in message.ros_msg.markers)
+    points = by_topic['/desired_trajectory_point']
+    assert points and all(len(m.ros_msg.points) == 1 for m in points)
+    assert by_topic['/trajectory_goal']
+
+
+@pytest.mark.ros
+def test_run_no_viz_leaves_the_markers_out(tmp_path):
+    config = SuiteConfig(scenario=get_scenario('table4'), controller='lqr_paper',
+                         mode='lockstep', rates=RATES, visualizer=False)
+    path = tmp_path / 'run.mcap'
+    run_suite(config, duration=0.5, recorder_path=path)
+    assert '/arm_markers' not in _recorded(path)
+
+
+@pytest.mark.ros
+def test_run_plots_write_arm_gif(tmp_path):
+    from PIL import Image
+    out = tmp_path / 'plots'
+    assert main(['run', '--controller', 'lqr_paper', '--duration', '1', '--control-rate',
+                 '200', '--supervisor-rate', '20', '--no-viz', '--plots', str(out)]) == 0
+    gif = out / 'arm.gif'
+    assert gif.stat().st_size < 1_000_000
+    with Image.open(gif) as image:
+        assert image.format == 'GIF' and image.n_frames > 5
