@@ -52,9 +52,8 @@ def suite_layout():
         config=fl.DiagnosticsSummaryConfig(topic_to_render='/diagnostics', sort_by_level=True))
 
     def column(*panels):
-        return fl.SplitContainer(direction='column', items=[fl.SplitItem(proportion=1,
-                                                                          content=panel)
-                                                             for panel in panels])
+        return fl.SplitContainer(direction='column', items=[
+            fl.SplitItem(proportion=1, content=panel) for panel in panels])
     return fl.Layout(content=fl.SplitContainer(direction='row', items=[
         fl.SplitItem(proportion=2, content=column(scene, diagnostics)),
         fl.SplitItem(proportion=2, content=column(joints, torques)),
