@@ -1,9 +1,9 @@
 """
 visualization_msgs/MarkerArray written as CDR bytes, for drawing at a steady rate cheaply.
 
-rclpy takes about 0.3 ms to convert and serialize a MarkerArray of a handful of markers
-from Python objects, time a one-process suite takes from its 1 kHz loop at every drawing.
-Every marker drawn here is a list type (LINE_STRIP, SPHERE_LIST, ...) whose only changing
+rclpy converts a MarkerArray from Python objects field by field, which in a one-process
+suite is time taken from the 1 kHz loop at every drawing (doc/visualization.md has the
+figures). Every marker drawn here is a list type (LINE_STRIP, SPHERE_LIST, ...) whose only changing
 fields are the header stamp and the points, so the bytes of everything else are written
 once per marker layout (style, frame, point count, alignment) and reused: a drawing is a few
 ``struct`` calls per marker. The bytes are the standard message (tested against rclpy's).
