@@ -8,21 +8,21 @@
   ros__parameters:
     # The arm, paper Table 2 (declared by plant_sim, ik_trajectory, lqr_controller).
     arm:
-      # mass of link 1 (kg), paper Table 2; range [1e-09, 1000]
+      # mass of link 1 (kg), paper Table 2; range [0.001, 100]
       m1: 0.53
-      # mass of link 2 (kg), paper Table 2; range [1e-09, 1000]
+      # mass of link 2 (kg), paper Table 2; range [0.001, 100]
       m2: 0.33
-      # length of link 1 (m), paper Table 2; range [1e-09, 1000]
+      # length of link 1 (m), paper Table 2; range [0.001, 10]
       l1: 0.26
-      # length of link 2 (m), paper Table 2; range [1e-09, 1000]
+      # length of link 2 (m), paper Table 2; range [0.001, 10]
       l2: 0.38
-      # joint-to-centre-of-mass distance of link 1 (m), paper Table 2; range [1e-09, 1000]
+      # joint-to-centre-of-mass distance of link 1 (m), paper Table 2; range [0.0001, 10]
       r1: 0.13
-      # joint-to-centre-of-mass distance of link 2 (m), paper Table 2; range [1e-09, 1000]
+      # joint-to-centre-of-mass distance of link 2 (m), paper Table 2; range [0.0001, 10]
       r2: 0.19
-      # inertia about the centre of mass of link 1 (kg m^2), paper Table 2; range [1e-09, 1000]
+      # inertia about the centre of mass of link 1 (kg m^2), paper Table 2; range [1e-07, 100]
       iz1: 0.013
-      # inertia about the centre of mass of link 2 (kg m^2), paper Table 2; range [1e-09, 1000]
+      # inertia about the centre of mass of link 2 (kg m^2), paper Table 2; range [1e-07, 100]
       iz2: 0.016
 
 plant_sim:
@@ -50,21 +50,21 @@ plant_sim:
     # lockstep: publish the first state only once this many subscribers of joint_states are
     #   matched; range [0, 1000]; read-only
     lockstep_wait_subscribers: 1
-    # initial [q1, q2, dq1, dq2] (rad, rad/s); read-only
+    # initial [q1, q2, dq1, dq2] (rad, rad/s); range each in [-100, 100]; read-only
     initial_state: [0.0, 0.0, 0.0, 0.0]
-    # torque limit per joint (N m), always applied; range each in [1e-06, 1e+06]
+    # torque limit per joint (N m), always applied; range each in [0.001, 100]
     tau_max: [10.0, 10.0]
     # apply zero torque after this long without a valid command (s, steady clock; realtime
     #   mode); range [0.001, 60]
     command_timeout: 0.1
-    # disturbance torque pulse (N m) added to the command; range each in [-1000, 1000]
+    # disturbance torque pulse (N m) added to the command; range each in [-100, 100]
     disturbance_torque: [0.0, 0.0]
     # start of the disturbance pulse (s of sim time); range [0, 1e+09]
     disturbance_start: 0.0
     # length of the disturbance pulse (s); 0 = off; range [0, 1e+09]
     disturbance_duration: 0.0
     # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s); range each in [0,
-    #   10]
+    #   1]
     noise_std: [0.0, 0.0, 0.0, 0.0]
     # seed of the measurement noise; range [0, 2147483647]
     noise_seed: 0
@@ -151,6 +151,12 @@ lqr_controller:
     # realtime: offset (s) of the gain updates from whole multiples of their period on the
     #   system clock (see doc/timing.md); range [0, 10]; read-only
     weights_phase: 0.0064
+    # rate (Hz) of the joint states answered, the sampling rate a new gain must stabilize the
+    #   design model at (zero-order hold); range [1, 10000]; read-only
+    control_rate: 1000.0
+    # take the weights from the fuzzy supervisor on lqr_weights (LQR-FL); false: q_diag and r
+    #   only (plain LQR); read-only
+    supervisor: true
     # lockstep only: at multiples of this period (s) wait for the supervisor's weights before
     #   answering; 0 = do not wait; range [0, 1000]; read-only
     lockstep_weights_period: 0.0

@@ -65,6 +65,11 @@ SPECS = [
     ParameterSpec('weights_phase', WEIGHTS_PHASE, 'realtime: offset (s) of the gain updates from '
                   'whole multiples of their period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=10.0, read_only=True),
+    ParameterSpec('control_rate', 1000.0, 'rate (Hz) of the joint states answered, the '
+                  'sampling rate a new gain must stabilize the design model at (zero-order '
+                  'hold)', lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('supervisor', True, 'take the weights from the fuzzy supervisor on '
+                  'lqr_weights (LQR-FL); false: q_diag and r only (plain LQR)', read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
@@ -121,8 +126,10 @@ class LqrControllerNode(Node):
                                  raw=True)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  STREAM_QOS, raw=True)
-        self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                 LATCHED_QOS, raw=True)
+        if self._config['supervisor']:
+            self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
+                                     LATCHED_QOS, raw=True)
+        self._show_weights()
         self._sync_health()
 
     def _apply(self, values):
@@ -131,7 +138,8 @@ class LqrControllerNode(Node):
         controller = LqrController(
             model=check_model_name(values['model']), params=arm_params_from(values),
             q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
-            relinearize_period=values['relinearize_period'])
+            relinearize_period=values['relinearize_period'],
+            sample_period=1.0 / values['control_rate'])
         limits = SafetyLimits(values['state_timeout'], values['weights_timeout'],
                               values['resume_ramp'])
         self._config, self._controller = dict(values), controller
@@ -155,37 +163,53 @@ class LqrControllerNode(Node):
         """Return the gain in force (2x4)."""
         return self._controller.gain.copy()
 
+    def _read_weights(self, data):
+        """Return the weights of serialized bytes, or None (counted) if they are invalid."""
+        try:
+            return read_serialized_weights(data)
+        except InvalidMessage as exc:
+            self.health.refuse('weights', str(exc))
+            return None
+
     def _weights_lockstep(self, data):
-        if self._use_weights(data):
+        weights = self._read_weights(data)
+        if weights is not None and self._use_weights(weights):
             self._answer_lockstep()
 
     def _weights_pending(self, data):
-        # The gain update waits for this node's weights tick, which the schedule keeps off
-        # the plant's ticks (see ros/schedule.py).
+        # Checked at once, so every bad message is counted whatever the rate; the gain
+        # update waits for this node's weights tick, which the schedule keeps off the
+        # plant's ticks (see ros/schedule.py).
+        weights = self._read_weights(data)
+        if weights is None:
+            return
         if self._pending_weights is not None:
             self.health.count('weights_superseded')
-        self._pending_weights = data
+        self._pending_weights = weights
 
     def _weights_tick(self):
         if self._pending_weights is not None:
-            data, self._pending_weights = self._pending_weights, None
-            self._use_weights(data)
+            weights, self._pending_weights = self._pending_weights, None
+            self._use_weights(weights)
 
-    def _use_weights(self, data):
-        """Redesign the gain for serialized weights; return False if they are refused."""
+    def _use_weights(self, weights):
+        """Redesign the gain for ``(q_diag, r)``; return False if they are refused."""
         try:
-            q_diag, r = read_serialized_weights(data)
-            self._controller.set_weights(q_diag, r)
-        except (InvalidMessage, LqrDesignError) as exc:
+            self._controller.set_weights(*weights)
+        except LqrDesignError as exc:
             self.health.refuse('weights', str(exc))
             return False
         self._weights_received += 1
         self._safety.weights_received(time.monotonic_ns())
         self._sync_health()
-        self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
-        self.health.values['r'] = round(r, 4)
+        self._show_weights()
         self._publish_gain()
         return True
+
+    def _show_weights(self):
+        """Put the weights in force into the diagnostics, with six significant digits."""
+        self.health.values['q_diag'] = [float(f'{v:.6g}') for v in self._controller.q_diag]
+        self.health.values['r'] = float(f'{self._controller.r:.6g}')
 
     def _on_reference(self, data):
         try:

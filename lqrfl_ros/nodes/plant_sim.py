@@ -9,6 +9,7 @@ In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advance
 publish period only when the controller has answered the previous state.
 """
 
+import math
 import time
 
 from lqrfl_ros.core.arm.dynamics import clip_torque, make_stepper, torque_limit
@@ -17,7 +18,7 @@ from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import joint_state_cdr, read_serialized_torque_command
-from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
 from lqrfl_ros.ros.loop_timing import LoopTiming
 from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
@@ -34,6 +35,8 @@ from std_msgs.msg import Float64MultiArray
 
 # Lockstep start-up: re-send the current state until someone answers it.
 LOCKSTEP_RESEND_PERIOD = 0.2
+# The largest torque limit and disturbance a joint of an arm this size can have (N m).
+MAX_TORQUE = 100.0
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (wall-clock timer) or 'lockstep' (the plant "
@@ -58,19 +61,20 @@ SPECS = [
                   'this many subscribers of joint_states are matched', lo=0, hi=1000,
                   read_only=True),
     ParameterSpec('initial_state', [0.0, 0.0, 0.0, 0.0],
-                  'initial [q1, q2, dq1, dq2] (rad, rad/s)', read_only=True),
+                  'initial [q1, q2, dq1, dq2] (rad, rad/s)', lo=-100.0, hi=100.0,
+                  read_only=True),
     ParameterSpec('tau_max', [10.0, 10.0], 'torque limit per joint (N m), always applied',
-                  lo=1e-6, hi=1e6),
+                  lo=1e-3, hi=MAX_TORQUE),
     ParameterSpec('command_timeout', 0.1, 'apply zero torque after this long without a valid '
                   'command (s, steady clock; realtime mode)', lo=1e-3, hi=60.0),
     ParameterSpec('disturbance_torque', [0.0, 0.0], 'disturbance torque pulse (N m) added to '
-                  'the command', lo=-1e3, hi=1e3),
+                  'the command', lo=-MAX_TORQUE, hi=MAX_TORQUE),
     ParameterSpec('disturbance_start', 0.0, 'start of the disturbance pulse (s of sim time)',
                   lo=0.0, hi=1e9),
     ParameterSpec('disturbance_duration', 0.0, 'length of the disturbance pulse (s); 0 = off',
                   lo=0.0, hi=1e9),
     ParameterSpec('noise_std', [0.0, 0.0, 0.0, 0.0], 'std of Gaussian noise on the published '
-                  '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=10.0),
+                  '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=1.0),
     ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1),
 ] + arm_parameter_specs()
 
@@ -82,7 +86,11 @@ class PlantSim(Node):
         super().__init__('plant_sim', **kwargs)
         self.health = Health(self, HEALTH_PHASES['plant_sim'])
         self._x = None
-        declare(self, SPECS, self._apply)
+        # The torque of a step that went non-finite (ERROR), and how long the command had
+        # been silent when it timed out (WARN); None when not so.
+        self._diverged = None
+        self._command_lost = None
+        declare(self, SPECS, self._apply, clock_source=True)
         self._rng = np.random.default_rng(self._config['noise_seed'])
         self._measured = None
         self._tau = np.zeros(2)
@@ -167,17 +175,41 @@ class PlantSim(Node):
         state = self._x.tolist()
         for _ in range(self._substeps):
             state = self._step(state, applied)
-        self._x = np.array(state)
         self._steps += 1
+        if all(map(math.isfinite, state)):
+            self._x = np.array(state)
+            if self._diverged:
+                self._diverged = None
+                self._report()
+            return
+        # The state never goes non-finite: the step is dropped and the last finite state
+        # held until the inputs (torque, parameters) give a finite step again.
+        if not self._diverged:
+            self.health.count('nonfinite_state_events')
+            self._diverged = applied
+            self._report()
+
+    def _report(self):
+        """Report the worst of: a dropped non-finite step, a command timeout, running."""
+        if self._diverged:
+            self.health.report(ERROR, f'integration gave a non-finite state under torque '
+                                      f'{self._diverged}: holding the last finite state')
+        elif self._command_lost is not None:
+            self.health.report(WARN, f'no torque command for {self._command_lost:.3f} s: '
+                                     'applying zero')
+        else:
+            self.health.report(OK, f'simulating in {self._config["mode"]} mode')
 
     def _tick(self):
         if self._last_command is not None:
             age = (time.monotonic_ns() - self._last_command) * 1e-9
             if age > self._config['command_timeout'] and np.any(self._tau != 0.0):
                 self._tau = np.zeros(2)
-                self.health.report(WARN, f'no torque command for {age:.3f} s: applying zero')
-            elif age <= self._config['command_timeout']:
-                self.health.report(OK, 'simulating in realtime mode')
+                self._command_lost = age
+                self._report()
+            elif age <= self._config['command_timeout'] and self._command_lost is not None:
+                self._command_lost = None
+                self._report()
         self._advance()
         self._publish()
 

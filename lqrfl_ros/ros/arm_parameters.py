@@ -7,6 +7,8 @@ from lqrfl_ros.ros.parameters import ParameterSpec
 
 _UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',
           'iz1': 'kg m^2', 'iz2': 'kg m^2'}
+# What an arm of this kind can have: positive, and at most (kg, m, m, kg m^2).
+_RANGES = {'m': (1e-3, 100.0), 'l': (1e-3, 10.0), 'r': (1e-4, 10.0), 'iz': (1e-7, 100.0)}
 _MEANING = {'m': 'mass of link', 'l': 'length of link', 'r': 'joint-to-centre-of-mass distance '
             'of link', 'iz': 'inertia about the centre of mass of link'}
 
@@ -19,7 +21,8 @@ def arm_parameter_specs():
         stem, link = field.name.rstrip('12'), field.name[-1]
         specs.append(ParameterSpec(
             f'arm.{field.name}', getattr(defaults, field.name),
-            f'{_MEANING[stem]} {link} ({_UNITS[field.name]}), paper Table 2', lo=1e-9, hi=1e3))
+            f'{_MEANING[stem]} {link} ({_UNITS[field.name]}), paper Table 2',
+            lo=_RANGES[stem][0], hi=_RANGES[stem][1]))
     return specs
 
 

@@ -12,6 +12,24 @@ def check_mode(mode):
     return mode
 
 
+def check_sim_time(mode, use_sim_time, clock_source=False):
+    """
+    Return ``use_sim_time`` if it is what ``mode`` needs, else raise ValueError.
+
+    In lockstep the plant (``clock_source``) publishes ``/clock`` from its own steps and
+    every other node runs on it; in realtime every node runs on the wall clock.
+    """
+    if clock_source and use_sim_time:
+        raise ValueError('use_sim_time must be false: this node is the clock (it publishes '
+                         '/clock in lockstep mode)')
+    needed = mode == 'lockstep' and not clock_source
+    if use_sim_time != needed:
+        what = ("this node runs on the plant's /clock: set use_sim_time:=true" if needed
+                else 'the nodes run on the wall clock: use_sim_time must be false')
+        raise ValueError(f'in {mode} mode {what}')
+    return use_sim_time
+
+
 def period_ns(rate):
     """Return the period of ``rate`` (Hz) in integer nanoseconds, the lockstep time base."""
     return int(round(1e9 / rate))

@@ -8,6 +8,9 @@ file) and every run-time change, so a bad value is refused with its reason and n
 changes.
 """
 
+import math
+
+from lqrfl_ros.ros.modes import check_sim_time
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.exceptions import ParameterException
@@ -19,6 +22,22 @@ class ParameterSpec:
     def __init__(self, name, default, description, lo=None, hi=None, read_only=False):
         self.name, self.default, self.description = name, default, description
         self.lo, self.hi, self.read_only = lo, hi, read_only
+
+    def check_elements(self, value):
+        """
+        Raise ValueError unless every element of an array value is finite and in range.
+
+        rclpy enforces the range of a scalar only; an array's range is checked here.
+        """
+        if not isinstance(self.default, list) or (self.lo is None and self.hi is None):
+            return
+        lo = -math.inf if self.lo is None else self.lo
+        hi = math.inf if self.hi is None else self.hi
+        bad = [v for v in value if not (isinstance(v, (int, float)) and math.isfinite(v)
+                                        and lo <= v <= hi)]
+        if bad:
+            raise ValueError(f'{self.name}: every element must be a finite number in '
+                             f'[{lo:g}, {hi:g}], got {list(value)}')
 
     def descriptor(self):
         """Return the ParameterDescriptor with the range filled in where one is given."""
@@ -37,13 +56,23 @@ class ParameterSpec:
         return descriptor
 
 
+def _check_elements(specs, values):
+    for spec in specs:
+        spec.check_elements(values[spec.name])
+
+
 class StartupError(ValueError):
     """The node's start-up parameters are invalid; the message says which and why."""
 
 
-def declare(node, specs, apply):
+def declare(node, specs, apply, clock_source=False):
     """
     Declare ``specs`` on ``node``, apply the start-up values, and guard later changes.
+
+    Only the declared parameters can change at run time; every other parameter of the
+    node, ``use_sim_time`` among them (rclpy declares it), is refused with the reason.
+    A node with a ``mode`` parameter must have the ``use_sim_time`` its mode needs
+    (:func:`~lqrfl_ros.ros.modes.check_sim_time`; ``clock_source`` for the plant).
 
     :param apply: callable taking ``{name: value}`` for every spec; it validates and then
         commits the configuration, raising ValueError/TypeError without side effects.
@@ -53,6 +82,10 @@ def declare(node, specs, apply):
         node.declare_parameters('', [(spec.name, spec.default, spec.descriptor())
                                      for spec in specs])
         values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
+        if 'mode' in values:
+            check_sim_time(values['mode'], node.get_parameter('use_sim_time').value,
+                           clock_source)
+        _check_elements(specs, values)
         apply(values)
     except (ParameterException, TypeError, ValueError) as exc:
         # A params file with a wrong type, an out-of-range or an invalid value lands here.
@@ -66,12 +99,19 @@ def declare(node, specs, apply):
     names = {spec.name for spec in specs}
 
     def on_set(parameters):
-        changed = {p.name: p.value for p in parameters if p.name in names}
+        fixed = sorted(p.name for p in parameters if p.name not in names)
+        if fixed:
+            reason = (f'{fixed} cannot change at run time: only the parameters this node '
+                      'declares for its configuration can (use_sim_time follows the mode)')
+            node.get_logger().warning(f'refused parameter change: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
+        changed = {p.name: p.value for p in parameters}
         if not changed:
             return SetParametersResult(successful=True)
         candidate = {name: node.get_parameter(name).value for name in names}
         candidate.update(changed)
         try:
+            _check_elements(specs, candidate)
             apply(candidate)
         except (TypeError, ValueError) as exc:
             node.get_logger().warning(f'refused parameter change {sorted(changed)}: {exc}')

@@ -11,6 +11,7 @@ import math
 import control
 from lqrfl_ros.core.validation import as_array, as_scalar
 import numpy as np
+from scipy.linalg import expm
 from scipy.linalg.lapack import dgesv
 
 # Relative tolerances for the symmetry / definiteness and stabilizability checks.
@@ -120,6 +121,42 @@ def lqr_gain(a, b, q, r):
                              f'{np.round(unstable, 4).tolist()});'
                              ' weight every unstable or marginal mode in Q')
     return k, p
+
+
+def zero_order_hold(a, b, dt):
+    """Return ``(Ad, Bd)``: ``dx = A x + B u`` sampled every ``dt`` s with ``u`` held."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    sampled = expm(block * dt)
+    return sampled[:n, :n], sampled[:n, n:]
+
+
+def sampled_spectral_radius(ad, bd, k):
+    """Return the largest ``|z|`` of the sampled closed loop ``Ad - Bd K``."""
+    with np.errstate(over='ignore', invalid='ignore'):
+        closed = np.asarray(ad) - np.asarray(bd) @ np.asarray(k)
+    if not np.all(np.isfinite(closed)):
+        return math.inf
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
+def check_sampled_stability(ad, bd, k, dt):
+    """
+    Return ``k`` if ``u = -K x`` held every ``dt`` s stabilizes ``(Ad, Bd)``.
+
+    A gain that stabilizes the continuous model can still destabilize the loop as it
+    runs, sampled with a zero-order hold: a very large gain overshoots within one period.
+
+    :raises LqrDesignError: with the spectral radius, for ``max |z| >= 1``.
+    """
+    radius = sampled_spectral_radius(ad, bd, k)
+    if not radius < 1.0:
+        raise LqrDesignError(f'the gain (largest entry {np.max(np.abs(k)):.3g}) does not '
+                             f'stabilize the loop sampled at {1.0 / dt:g} Hz with a '
+                             f'zero-order hold: spectral radius {radius:.6g} >= 1')
+    return k
 
 
 def riccati_residual(a, b, q, r, p):
