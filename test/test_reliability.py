@@ -657,6 +657,46 @@ def test_lqrfl_run_processes_sigint_stops_every_child(ros, tmp_path):
         process.wait()
 
 
+@pytest.mark.slow
+def test_lqrfl_run_processes_killed_leaves_no_orphan_and_no_file(tmp_path):
+    # kill -9 of the bootstrap: no handler of its runs, yet its children must die with it
+    # and nothing it wrote may be left (its params file lives in memory).
+    scratch = tmp_path / 'tmp'
+    scratch.mkdir()
+    env = {**os.environ, 'TMPDIR': str(scratch)}
+    log_path = tmp_path / 'lqrfl_run.log'
+    with open(log_path, 'w') as log:
+        process = subprocess.Popen(
+            [sys.executable, '-m', 'lqrfl_ros.cli.main', 'run', '--processes', '--mode',
+             'realtime', '--control-rate', str(RATES.control), '--supervisor-rate',
+             str(RATES.supervisor)],
+            cwd=REPO, stdout=log, stderr=subprocess.STDOUT, env=env)
+    children = []
+    try:
+        deadline = time.monotonic() + START_TIMEOUT
+        while len(children) < len(NODE_NAMES) and time.monotonic() < deadline:
+            time.sleep(0.2)
+            children = child_pids(process.pid)
+        assert len(children) == len(NODE_NAMES), (children, log_path.read_text())
+        # Let every node get past its start-up, where the parent-death request is made.
+        time.sleep(3.0)
+        process.kill()
+        process.wait()
+        deadline = time.monotonic() + STOP_TIMEOUT
+        while any(map(alive, children)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(map(alive, children)), (children, log_path.read_text())
+        assert list(scratch.iterdir()) == []
+    finally:
+        for pid in children + [process.pid]:
+            if alive(pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        process.wait()
+
+
 # ----------------------------------------------------------------------- message loss
 
 

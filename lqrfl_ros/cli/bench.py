@@ -4,7 +4,7 @@ import json
 import os
 import platform
 
-from lqrfl_ros.cli.options import output_file
+from lqrfl_ros.cli.options import output_file, positive_int
 
 # The performance targets, printed beside the measurements.
 TARGETS = {
@@ -33,7 +33,7 @@ def register(subparsers):
                              'cover every state after the first second (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
-    parser.add_argument('--repeats', type=int, default=3, metavar='N',
+    parser.add_argument('--repeats', type=positive_int, default=3, metavar='N',
                         help='runs of each realtime and lockstep ROS measurement; the '
                              'median run is reported, every run is in the JSON details '
                              '(default: %(default)s)')

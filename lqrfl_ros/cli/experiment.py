@@ -6,7 +6,7 @@ import time
 
 from lqrfl_ros.analysis.experiment import DEFAULT_CONFIG, load_experiment, run_experiment
 from lqrfl_ros.analysis.report import summary, write_report
-from lqrfl_ros.cli.options import output_dir
+from lqrfl_ros.cli.options import output_dir, positive_int
 from lqrfl_ros.core.config_paths import config_path
 
 
@@ -21,7 +21,7 @@ def register(subparsers):
                         metavar='PATH', help='experiment file (default: %(default)s)')
     parser.add_argument('--out', type=output_dir, default='out/experiment', metavar='DIR',
                         help='output directory (default: %(default)s)')
-    parser.add_argument('--jobs', type=int, default=2, metavar='N',
+    parser.add_argument('--jobs', type=positive_int, default=2, metavar='N',
                         help='worker processes (default: %(default)s)')
     parser.add_argument('--scenarios', nargs='+', metavar='NAME',
                         help="run only these of the file's scenarios")

@@ -1,17 +1,6 @@
 """``lqrfl monitor``: a live terminal view of the running node suite."""
 
-import argparse
-import math
-
-
-def _positive_seconds(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'must be a finite number of seconds > 0, got {text}')
-    return value
+from lqrfl_ros.cli.options import positive_seconds
 
 
 def register(subparsers):
@@ -24,7 +13,7 @@ def register(subparsers):
                     'diagnostics of every node. Needs no ROS command line tools.')
     parser.add_argument('--once', action='store_true',
                         help='collect for about 2 s, print one view and exit')
-    parser.add_argument('--period', type=_positive_seconds, default=0.5, metavar='SECONDS',
+    parser.add_argument('--period', type=positive_seconds, default=0.5, metavar='SECONDS',
                         help='redraw period in seconds (default: %(default)s)')
     parser.set_defaults(run=run)
 

@@ -6,6 +6,8 @@ created if missing, before the command runs (the parent of an ``output_file``, a
 ``output_dir`` itself); a directory that cannot be made is one error line and exit 2.
 """
 
+import argparse
+import math
 from pathlib import Path
 
 from lqrfl_ros.core.arm.linear_models import MODELS
@@ -72,6 +74,28 @@ def make_output_directories(args):
 
 class OutputPathError(ValueError):
     """An output path whose directory cannot be made."""
+
+
+def positive_seconds(text):
+    """Argument type of a duration: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not (value > 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f'must be a finite number of seconds > 0, got {text}')
+    return value
+
+
+def positive_int(text):
+    """Argument type of a count: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 1, got {text}')
+    return value
 
 
 def rates_from(args):

@@ -4,7 +4,8 @@ import json
 
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import add_rates, output_dir, output_file, rates_from
+from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
+                                   rates_from)
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
@@ -52,7 +53,7 @@ def register(subparsers):
                              '*_paper: designed on Eq. 22-23, *_exact: on Eq. 9 linearized '
                              'along the reference (default: %(default)s)')
     add_suite_arguments(parser)
-    parser.add_argument('--duration', type=float, metavar='S',
+    parser.add_argument('--duration', type=positive_seconds, metavar='S',
                         help='stop after S seconds of plant time and print the metrics')
     parser.add_argument('--json', type=output_file, metavar='PATH',
                         help='write the metrics as JSON')

@@ -9,7 +9,9 @@ which also lets the controller publish a zero torque before the context goes dow
 
 import argparse
 from contextlib import contextmanager
+import ctypes
 import gc
+import os
 from pathlib import Path
 import signal
 import sys
@@ -25,6 +27,28 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 SPIN_TIMEOUT = 0.05
+# Set by a parent process (the bootstrap) that a node must not outlive: its pid.
+PARENT_PID_ENV = 'LQRFL_PARENT_PID'
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid):
+    """
+    Have the kernel send SIGTERM to this process when ``parent_pid``, its parent, dies.
+
+    SIGTERM winds a node down as Ctrl-C does. Returns False (and changes nothing) where
+    ``prctl`` is not available; exits at once if the parent is already gone.
+    """
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    # The parent may have died before the request: then this process was re-parented.
+    if os.getppid() != parent_pid:
+        raise SystemExit(0)
+    return True
 
 
 def make_executor(kind='events'):
@@ -119,6 +143,8 @@ def node_arguments(argv):
 def node_main(node_class, argv=None):
     """Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line."""
     argv = argv if argv is not None else sys.argv
+    if os.environ.get(PARENT_PID_ENV, '').isdigit():
+        die_with_parent(int(os.environ[PARENT_PID_ENV]))
     try:
         options = node_arguments(argv)
     except RuntimeError as exc:

@@ -9,9 +9,7 @@ Either way a :class:`~lqrfl_ros.tools.probe.Probe` in this process listens to th
 
 from dataclasses import dataclass
 import os
-from pathlib import Path
 import sys
-import tempfile
 
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.simulation import Rates
@@ -19,7 +17,7 @@ from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
-from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
+from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.processes import NodeProcesses
 from lqrfl_ros.tools.probe import Probe, SuiteError
 import numpy as np
@@ -93,9 +91,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
 
 def _run_suite(config, duration, recorder_path, on_spin, record):
     parameters = suite_parameters(config, record)
-    workdir = tempfile.TemporaryDirectory(prefix='lqrfl_run_')
-    params_path = write_params_file(parameters, Path(workdir.name) / 'params.yaml')
-    ros_args = ['--ros-args', '--params-file', str(params_path)]
+    params_file = MemoryParamsFile(parameters)
+    ros_args = ['--ros-args', '--params-file', params_file.path]
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     stop = install_stop_handlers()
     nodes, processes = [], NodeProcesses()
@@ -114,7 +111,7 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         # probe, so a long collection here must not overlap it.
         with startup_heap_frozen():
             if config.processes:
-                processes.start(parameters, config, ros_args)
+                processes.start(parameters, config, ros_args, pass_fds=(params_file.fd,))
             spin_until(executor, stop, until=lambda: probe.done() or processes.exited() or (
                 on_spin is not None and on_spin(probe)))
         # A node that ended before it was asked to is a failed run, whatever it printed.
@@ -123,7 +120,7 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         processes.stop()
         shutdown_nodes(nodes)
         rclpy.try_shutdown()
-        workdir.cleanup()
+        params_file.close()
     if failed:
         raise SuiteError(f'node process(es) failed: {failed} (see the log above)')
     return probe

@@ -6,6 +6,7 @@ node shares (the arm). The layers, later winning: the package defaults
 (``config/params.yaml``), the scenario, the user's params file, then the time mode.
 """
 
+import os
 from pathlib import Path
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
@@ -61,11 +62,58 @@ def read_params_file(path):
     return params
 
 
+def check_known_names(params, path):
+    """
+    Raise ParamsFileError unless every node and parameter of ``params`` exists.
+
+    ``params`` is :func:`read_params_file` of ``path``; a node section must name a node of
+    the suite, each of its keys a parameter that node declares, and each ``/**`` key one
+    that some node declares. A misspelt name would otherwise be ignored without a word.
+    """
+    declared = {name: {spec.name for spec in entry.specs} for name, entry in NODES.items()}
+    unknown_nodes = sorted(set(params) - set(declared) - {WILDCARD})
+    if unknown_nodes:
+        raise ParamsFileError(f'{path}: unknown node name(s) {unknown_nodes}; the nodes are '
+                              f'{sorted(declared)}')
+    unknown = []
+    for node, values in params.items():
+        known = set().union(*declared.values()) if node == WILDCARD else declared[node]
+        unknown += [f'{node}: {key}' for key in sorted(set(values) - known)]
+    if unknown:
+        raise ParamsFileError(f'{path}: unknown parameter(s) {unknown}; doc/parameters.md '
+                              'lists every parameter of every node')
+
+
+def params_file_text(parameters):
+    """Return ``{node: {param: value}}`` as the text of a ROS 2 params file."""
+    data = {node: {'ros__parameters': _nest(values)} for node, values in parameters.items()}
+    return yaml.safe_dump(data, sort_keys=True)
+
+
 def write_params_file(parameters, path):
     """Write ``{node: {param: value}}`` as a ROS 2 params file; return the path."""
-    data = {node: {'ros__parameters': _nest(values)} for node, values in parameters.items()}
-    Path(path).write_text(yaml.safe_dump(data, sort_keys=True))
+    Path(path).write_text(params_file_text(parameters))
     return path
+
+
+class MemoryParamsFile:
+    """
+    A params file that lives only as long as the processes that hold it open.
+
+    It is an anonymous in-memory file (``memfd_create``): nothing is left on disk
+    whatever ends the run, ``kill -9`` included. ``path`` (``/proc/self/fd/N``) opens it
+    in this process and in every child started with ``pass_fds=(fd,)``.
+    """
+
+    def __init__(self, parameters):
+        """Write ``parameters`` into a new in-memory file."""
+        self.fd = os.memfd_create('lqrfl_params', 0)
+        os.write(self.fd, params_file_text(parameters).encode())
+        self.path = f'/proc/self/fd/{self.fd}'
+
+    def close(self):
+        """Release the file (it is gone once no process holds it)."""
+        os.close(self.fd)
 
 
 def _coerce(default, value):
@@ -113,7 +161,9 @@ def suite_parameters(config, record=False):
     """
     layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config, record)]
     if config.params_file:
-        layers.append(read_params_file(config.params_file))
+        user = read_params_file(config.params_file)
+        check_known_names(user, config.params_file)
+        layers.append(user)
     result = {}
     for name in config.node_names():
         merged = {}

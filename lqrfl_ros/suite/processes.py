@@ -13,6 +13,7 @@ import sys
 import time
 
 from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.ros.spin import PARENT_PID_ENV
 
 # The nodes between a state going out and its torque coming back.
 CRITICAL_NODES = ('plant_sim', 'lqr_controller')
@@ -38,10 +39,17 @@ class NodeProcesses:
         """Start with no process."""
         self.children = {}
 
-    def start(self, names, config, ros_args):
-        """Start one process per node of ``names``."""
+    def start(self, names, config, ros_args, pass_fds=()):
+        """
+        Start one process per node of ``names``, each to die with this process.
+
+        ``PARENT_PID_ENV`` tells a node whose death it must not outlive (see
+        ``ros/spin.py``), so that even a ``kill -9`` of this process leaves no orphan.
+        """
+        env = {**os.environ, PARENT_PID_ENV: str(os.getpid())}
         for name in names:
-            self.children[name] = subprocess.Popen(node_command(name, config, ros_args))
+            self.children[name] = subprocess.Popen(node_command(name, config, ros_args),
+                                                   env=env, pass_fds=pass_fds)
 
     def exited(self):
         """Return ``[(name, exit code)]`` of the processes that have ended."""
