@@ -124,8 +124,8 @@ class IkTrajectory(Node):
         except (TypeError, ValueError) as exc:
             self.health.refuse('target_point', str(exc))
             return
-        self.get_logger().info(f'retargeting to {target.tolist()} m, q = '
-                               f'{np.degrees(q_goal).round(2).tolist()} deg')
+        self.health.log(OK, 'retarget', f'retargeting to {target.tolist()} m, q = '
+                                        f'{np.degrees(q_goal).round(2).tolist()} deg')
         self._set_trajectory(move)
         if self._config['mode'] == 'lockstep':
             self._origin = now_ns

@@ -37,6 +37,8 @@ from std_msgs.msg import Float64MultiArray
 LOCKSTEP_RESEND_PERIOD = 0.2
 # The largest torque limit and disturbance a joint of an arm this size can have (N m).
 MAX_TORQUE = 100.0
+# A joint faster than this (rad/s) has diverged: no arm of this kind turns so fast.
+MAX_SPEED = 1000.0
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (wall-clock timer) or 'lockstep' (the plant "
@@ -176,14 +178,15 @@ class PlantSim(Node):
         for _ in range(self._substeps):
             state = self._step(state, applied)
         self._steps += 1
-        if all(map(math.isfinite, state)):
+        if all(map(math.isfinite, state)) and max(abs(state[2]), abs(state[3])) <= MAX_SPEED:
             self._x = np.array(state)
             if self._diverged:
                 self._diverged = None
                 self._report()
             return
-        # The state never goes non-finite: the step is dropped and the last finite state
-        # held until the inputs (torque, parameters) give a finite step again.
+        # The state never goes non-finite: the step is dropped and the last state held
+        # until the inputs (torque, parameters) give a step within bounds again. From a held
+        # state under zero torque the arm keeps its kinetic energy, so sane inputs recover.
         if not self._diverged:
             self.health.count('nonfinite_state_events')
             self._diverged = applied
@@ -192,8 +195,9 @@ class PlantSim(Node):
     def _report(self):
         """Report the worst of: a dropped non-finite step, a command timeout, running."""
         if self._diverged:
-            self.health.report(ERROR, f'integration gave a non-finite state under torque '
-                                      f'{self._diverged}: holding the last finite state')
+            self.health.report(ERROR, f'integration diverged (non-finite, or a joint over '
+                                      f'{MAX_SPEED:g} rad/s) under torque {self._diverged}: '
+                                      'holding the last state')
         elif self._command_lost is not None:
             self.health.report(WARN, f'no torque command for {self._command_lost:.3f} s: '
                                      'applying zero')

@@ -1,11 +1,14 @@
 """Per-node health: a level, a reason and counters, published as a DiagnosticArray."""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from lqrfl_ros.ros.log_limit import LogLimiter, with_held
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.schedule import PhasedTimer
 from lqrfl_ros.ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+# Each reason of a log line goes out at most once per this many seconds.
+LOG_PERIOD = 5.0
 # The diagnostic level of each level name of the ROS-free core (core/control/safety.py).
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
 
@@ -16,8 +19,10 @@ class Health:
 
     It goes out ``phase`` seconds past each whole second of the node clock (see ``schedule``).
 
-    ``refuse(kind, reason)`` counts a rejected input and logs the first of each kind (and
-    then every 100th) so a flood of bad messages does not flood the log.
+    ``refuse(kind, reason)`` counts a rejected input and logs why. Every line this goes
+    through a :class:`~lqrfl_ros.ros.log_limit.LogLimiter`: a new reason at once, each
+    reason repeated at most once per ``LOG_PERIOD``, so a flood of bad messages does not
+    flood the log.
     """
 
     def __init__(self, node, phase, period=1.0):
@@ -28,18 +33,27 @@ class Health:
         self.values = {}
         self._sources = []
         self._timer = PhasedTimer(node, period, self.publish, phase)
+        self._limiter = LogLimiter(LOG_PERIOD)
+
+    def log(self, level, kind, text):
+        """Log ``text`` at ``level`` unless its reason of ``kind`` went out recently."""
+        held = self._limiter.admit(kind, text)
+        if held is None:
+            return
+        text = with_held(text, held, LOG_PERIOD)
+        # rclpy refuses one call site logging at several severities: one line each.
+        log = self._node.get_logger()
+        if level == OK:
+            log.info(text)
+        elif level == WARN:
+            log.warning(text)
+        else:
+            log.error(text)
 
     def report(self, level, message):
-        """Set the level and reason; log when they change."""
+        """Set the level and reason; log when they change (rate-limited per reason)."""
         if (level, message) != (self.level, self.message):
-            # rclpy refuses one call site logging at several severities: one line each.
-            log = self._node.get_logger()
-            if level == OK:
-                log.info(message)
-            elif level == WARN:
-                log.warning(message)
-            else:
-                log.error(message)
+            self.log(level, f'report {level}', message)
         self.level, self.message = level, message
 
     def add_source(self, values):
@@ -54,8 +68,7 @@ class Health:
         """Count a refused input of ``kind`` and log why."""
         self.count(f'refused_{kind}')
         total = self.counters[f'refused_{kind}']
-        if total == 1 or total % 100 == 0:
-            self._node.get_logger().warning(f'refused {kind} (#{total}): {reason}')
+        self.log(WARN, f'refused {kind}', f'refused {kind} (#{total}): {reason}')
 
     def status(self):
         """Return the DiagnosticStatus of this node."""

@@ -10,6 +10,7 @@ changes.
 
 import math
 
+from lqrfl_ros.ros.log_limit import LogLimiter, with_held
 from lqrfl_ros.ros.modes import check_sim_time
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
@@ -97,13 +98,19 @@ def declare(node, specs, apply, clock_source=False):
         raise StartupError(f'{name}: invalid parameters: {exc}') from exc
 
     names = {spec.name for spec in specs}
+    limiter = LogLimiter()
+
+    def warn(text):
+        held = limiter.admit('parameter', text)
+        if held is not None:
+            node.get_logger().warning(with_held(text, held, limiter.period))
 
     def on_set(parameters):
         fixed = sorted(p.name for p in parameters if p.name not in names)
         if fixed:
             reason = (f'{fixed} cannot change at run time: only the parameters this node '
                       'declares for its configuration can (use_sim_time follows the mode)')
-            node.get_logger().warning(f'refused parameter change: {reason}')
+            warn(f'refused parameter change: {reason}')
             return SetParametersResult(successful=False, reason=reason)
         changed = {p.name: p.value for p in parameters}
         if not changed:
@@ -114,7 +121,7 @@ def declare(node, specs, apply, clock_source=False):
             _check_elements(specs, candidate)
             apply(candidate)
         except (TypeError, ValueError) as exc:
-            node.get_logger().warning(f'refused parameter change {sorted(changed)}: {exc}')
+            warn(f'refused parameter change {sorted(changed)}: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
