@@ -26,6 +26,7 @@ from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
+from lqrfl_ros.nodes.plant_sim import MAX_TORQUE
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
@@ -84,11 +85,12 @@ class Loop:
 
     Nothing grows without bound (a soak runs for minutes): states are kept in a deque and
     counted, and every value is checked as it arrives; ``bad`` lists each non-finite value
-    and each applied torque beyond ``TAU_MAX``. Messages the test itself sends are marked
+    and each applied torque beyond ``tau_limit``. Messages the test itself sends are marked
     (``FUZZ``) and ignored.
     """
 
-    def __init__(self, ros, states_topic=topics.JOINT_STATES, keep=2000):
+    def __init__(self, ros, states_topic=topics.JOINT_STATES, keep=2000, tau_limit=TAU_MAX):
+        self.tau_limit = tau_limit
         self.q, self.dq = deque(maxlen=keep), deque(maxlen=keep)
         self.effort = deque(maxlen=keep)
         self.n_states = 0
@@ -117,7 +119,7 @@ class Loop:
             return
         self._check('position', msg.position)
         self._check('velocity', msg.velocity)
-        self._check('applied torque', msg.effort, TAU_MAX)
+        self._check('applied torque', msg.effort, self.tau_limit)
         q = np.array(msg.position)
         self.q.append(q)
         self.dq.append(np.array(msg.velocity))
@@ -859,6 +861,78 @@ def test_random_bad_messages_never_make_nan_and_the_loop_converges(ros, tmp_path
     print(f'fuzz: sent {sent}, counters {counters}, controller level '
           f'{int.from_bytes(health.level, "little")} {health.message!r}, '
           f'final error {loop.error_deg(TARGET):.4f} deg')
+
+
+def hostile_values(rng, spec):
+    """Return a few values no sane user sets for ``spec``: out of range, NaN, wrong kind."""
+    default = spec.default
+    numbers = [1e308, -1e308, 1e-308, -1.0, 0.0, math.nan, math.inf, -math.inf]
+    if isinstance(default, bool):
+        pool = ['yes', 1, 0.5, [True]]
+    elif isinstance(default, str):
+        pool = ['', 'nonsense', '../../etc/passwd', 3.0, ['realtime']]
+    elif isinstance(default, int):
+        pool = [2 ** 62, -(2 ** 62), -1, 0, 1.5, 'ten']
+    elif isinstance(default, float):
+        pool = numbers + ['1.0', [1.0], True]
+    else:
+        length = len(default)
+        pool = [[rng.choice(numbers)] * length, [1.0] * (length + 3), [],
+                [1.0] * max(length - 1, 0), ['a'] * length, 2.0]
+    return rng.sample(pool, k=min(3, len(pool)))
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('ignore:invalid value encountered:RuntimeWarning')
+def test_hostile_parameters_and_messages_kill_nothing_and_the_loop_reconverges(ros, tmp_path):
+    # Every writable parameter of every node (use_sim_time too) gets hostile values while
+    # the loop runs and bad messages arrive on every input; then the defaults come back.
+    nodes = in_process_suite(ros, tmp_path, realtime_parameters())
+    loop = Loop(ros, tau_limit=MAX_TORQUE)
+    assert ros.spin_until(lambda: loop.n_states > 0 and loop.error_deg(TARGET) < 60.0,
+                          LOOP_TIMEOUT), loop.summary()
+    rng = random.Random(15)
+    writable = [(name, spec) for name, node in nodes.items()
+                for spec in NODES[name].specs if not spec.read_only]
+    original = {(name, spec.name): nodes[name].get_parameter(spec.name).value
+                for name, spec in writable}
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    weights = ros.publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    clock = Clock()
+    attempts = accepted = 0
+    for name, spec in writable + [(name, None) for name in nodes]:
+        values = hostile_values(rng, spec) if spec is not None else [True, 'x']
+        for value in values:
+            attempts += 1
+            parameter = Parameter(spec.name if spec is not None else 'use_sim_time',
+                                  value=value)
+            try:
+                result = nodes[name].set_parameters([parameter])[0]
+                accepted += result.successful
+            except Exception as exc:  # rclpy refuses a value of the wrong type by raising
+                assert type(exc).__name__ in ('InvalidParameterTypeException',
+                                              'InvalidParameterValueException',
+                                              'TypeError', 'ValueError'), exc
+            states.publish(bad_joint_state(rng, clock.now().to_msg()))
+            weights.publish(bad_weights(rng))
+            ros.spin_for(0.01)
+    ros.spin_for(1.0)
+    for (name, parameter), value in original.items():
+        result = nodes[name].set_parameters([Parameter(parameter, value=value)])[0]
+        assert result.successful, (name, parameter, result.reason)
+    # Retarget, so a hostile trajectory parameter taken meanwhile does not count.
+    nodes['ik_trajectory'].set_parameters([Parameter('trajectory', value='quintic')])
+    nodes['ik_trajectory'].set_parameters([Parameter('trajectory', value='step')])
+    since = loop.n_states
+    assert ros.spin_until(lambda: loop.near(TARGET, 2.0, since=since), LOOP_TIMEOUT), \
+        loop.summary()
+    assert not loop.bad, loop.bad[:5]
+    for name, node in nodes.items():
+        assert node.get_parameter('use_sim_time').value is False, name
+    print(f'parameter fuzz: {attempts} hostile values on {len(writable)} parameters, '
+          f'{accepted} accepted (in range), final error {loop.error_deg(TARGET):.4f} deg')
 
 
 # ----------------------------------------------------------------------- soak
