@@ -66,7 +66,7 @@ plant_sim:
     # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s); range each in [0,
     #   1]
     noise_std: [0.0, 0.0, 0.0, 0.0]
-    # seed of the measurement noise; range [0, 2147483647]
+    # seed of the measurement noise; range [0, 2147483647]; read-only
     noise_seed: 0
 
 ik_trajectory:

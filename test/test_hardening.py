@@ -269,3 +269,30 @@ def test_a_flood_of_absurd_states_logs_a_few_lines(ros, tmp_path):
     # and 5 s, however long the flood lasted.
     elapsed = time.monotonic() - start
     assert len(lines) <= 6 + 4 * math.ceil(elapsed / 5.0), lines
+
+
+def test_params_file_cannot_contradict_the_controller_chosen(tmp_path):
+    path = tmp_path / 'user.yaml'
+    path.write_text('lqr_controller:\n  ros__parameters:\n    model: exact\n')
+    config = SuiteConfig(scenario=get_scenario('table4'), controller='lqrfl_paper',
+                         params_file=str(path))
+    with pytest.raises(ParamsFileError, match="contradicts the controller 'lqrfl_paper'"):
+        suite_parameters(config)
+    config.controller = 'lqrfl_exact'  # the same choice, said twice: accepted
+    assert suite_parameters(config)['lqr_controller']['model'] == 'exact'
+
+
+@pytest.mark.ros
+def test_exact_model_publishes_each_relinearized_gain(ros):
+    node = ros.add(LqrControllerNode(parameter_overrides=[Parameter('model', value='exact')]))
+    gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN)  # keeps a burst, unlike depth 1
+    assert ros.wait_matched(gains.subscription)
+    ros.spin_for(0.2)
+    before = len(gains)
+    for k in range(3):
+        t = 0.02 * (k + 1)
+        node._state = (int(t * 1e9), np.zeros(4))
+        node._command(int(t * 1e9), np.zeros(4), (np.radians([30.0 * (k + 1), 20.0]),
+                                                  np.zeros(2)))
+    assert ros.spin_until(lambda: len(gains) >= before + 3)
+    assert_allclose(np.reshape(gains.latest.data, (2, 4)), node.gain, rtol=0.0, atol=0.0)

@@ -1,10 +1,13 @@
 """
 lqr_controller: ``tau = -K (x - x_ref)`` for every new joint state.
 
-Subscribes ``joint_states``, ``desired_joint_states`` and ``lqr_weights``; publishes
-``joint_torque_cmd`` (one command per state) and ``lqr_gain`` (2x4, on every redesign).
-Weights arriving on ``lqr_weights`` redesign ``K``; the ``q_diag`` / ``r`` parameters are
-the weights in force until then (plain LQR when no supervisor runs).
+Subscribes ``joint_states``, ``desired_joint_states`` and (with ``supervisor``)
+``lqr_weights``; publishes ``joint_torque_cmd`` (one command per state) and ``lqr_gain``
+(2x4, on every redesign: new weights, a re-linearization). Weights are checked when they
+arrive and redesign ``K`` on the weights tick (realtime) or at once (lockstep); the
+``q_diag`` / ``r`` parameters are the weights in force until then, and the only ones
+without a supervisor (plain LQR). A new gain must stabilize the design model sampled at
+``control_rate``.
 
 Safety: a refused message changes nothing; stale states, the ramp back in and a lost
 supervisor are decided by ``core/control/safety.py`` (realtime mode; in lockstep the loop
@@ -156,7 +159,8 @@ class LqrControllerNode(Node):
         self.health.counters.update(self._safety.counters)
 
     def _publish_gain(self):
-        self._gain_pub.publish(gain_cdr(self._controller.gain))
+        self._published_gain = self._controller.gain
+        self._gain_pub.publish(gain_cdr(self._published_gain))
 
     @property
     def gain(self):
@@ -275,6 +279,8 @@ class LqrControllerNode(Node):
         tau = tau * self._safety.ramp(time.monotonic_ns())
         self._torque_pub.publish(torque_command_cdr(tau.tolist()))
         self.commands_sent += 1
+        if self._controller.gain is not self._published_gain:
+            self._publish_gain()  # the exact model was re-linearized
         if problem is not None:
             self.health.count('zero_torque_errors')
         self._safety.command_sent(problem)

@@ -3,7 +3,8 @@ plant_sim: the nonlinear arm (Eq. 9) integrated with RK4, publishing its joint s
 
 Subscribes ``joint_torque_cmd`` (Float64MultiArray, two torques, N m) and holds the latest
 valid command (zero-order hold; zero after ``command_timeout`` without one). Publishes
-``joint_states`` (JointState; effort = the torque applied) at ``publish_rate``.
+``joint_states`` (JointState; effort = the command after the torque limit, without the
+scenario's disturbance pulse) at ``publish_rate``.
 
 In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advances one
 publish period only when the controller has answered the previous state.
@@ -77,7 +78,8 @@ SPECS = [
                   lo=0.0, hi=1e9),
     ParameterSpec('noise_std', [0.0, 0.0, 0.0, 0.0], 'std of Gaussian noise on the published '
                   '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=1.0),
-    ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1),
+    ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1,
+                  read_only=True),
 ] + arm_parameter_specs()
 
 

@@ -151,6 +151,17 @@ def _scenario_parameters(config, record):
             'fuzzy_supervisor': {'rate': rates.supervisor}}
 
 
+def _check_controller_choice(user, chosen, config):
+    """Refuse a user file that sets what the controller's name already decides."""
+    clash = {key: value for key, value in user.get('lqr_controller', {}).items()
+             if key in ('model', 'supervisor') and value != chosen[key]}
+    if clash:
+        raise ParamsFileError(f'{config.params_file}: lqr_controller {clash} contradicts the '
+                              f'controller {config.controller!r} (model {chosen["model"]!r}, '
+                              f'supervisor {chosen["supervisor"]}); choose the controller '
+                              'by its name instead')
+
+
 def suite_parameters(config, record=False):
     """
     Return ``{node_name: {param: value}}`` for every node of ``config`` (a SuiteConfig).
@@ -163,6 +174,7 @@ def suite_parameters(config, record=False):
     if config.params_file:
         user = read_params_file(config.params_file)
         check_known_names(user, config.params_file)
+        _check_controller_choice(user, layers[1]['lqr_controller'], config)
         layers.append(user)
     result = {}
     for name in config.node_names():

@@ -1,8 +1,12 @@
 """
 Continuous-time LQR design: ``K = R^-1 B^T P`` with ``P`` from the Riccati equation.
 
-The gain comes from python-control's ``lqr``; this module adds the checks that turn a bad
-design into a clear error instead of a silent NaN gain.
+- :func:`lqr_gain`: the full design, python-control's ``lqr`` behind the checks that turn
+  a bad problem into a clear error instead of a silent NaN gain.
+- :class:`WarmRiccati`: the fast redesign for new weights, Newton-Kleinman warm-started
+  from the previous solution, with the full design as its fallback.
+- :func:`check_sampled_stability`: whether a gain also stabilizes the model sampled with
+  a zero-order hold, the loop as it runs at its control rate.
 """
 
 import functools
