@@ -21,9 +21,13 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-networkx</exec_depend>
   <exec_depend>python3-control-pip</exec_depend>
+  <!-- scikit-fuzzy is not on any node's path: lqrfl_ros/bench/fuzzy_reference.py wraps it
+       as the independent reference the fast fuzzy tuner is checked and timed against
+       (the tests and `lqrfl bench`); networkx is a dependency of skfuzzy.control that
+       skfuzzy does not declare. -->
   <exec_depend>python3-scikit-fuzzy-pip</exec_depend>
+  <exec_depend>python3-networkx</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
