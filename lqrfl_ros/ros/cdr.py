@@ -1,13 +1,13 @@
 """
 The suite's 1 kHz messages read from and written as their serialized (CDR) bytes.
 
-rclpy takes about 12 us to build a JointState from the bytes a ``raw=True`` subscription
-receives, and about 18 us to build and serialize one to publish; a Python ROS loop at 1 kHz
-spends much of its time there. The nodes on the 1 kHz path read the fields here instead
-(about 4 us for a JointState, 2 us for a torque command), check them with the same
-functions as a decoded message (:func:`~lqrfl_ros.ros.messages.joint_vectors` and the
-like), and publish the bytes written here in under 1 us (``Publisher.publish`` takes bytes
-as they are).
+Building an rclpy message from the bytes a ``raw=True`` subscription receives, and
+building and serializing one to publish, cost several times what reading and writing the
+few fields of these messages directly does (doc/performance.md has the figures); a Python
+ROS loop at 1 kHz would spend much of its time there. The nodes on the 1 kHz path read the
+fields here instead, check them with the same functions as a decoded message
+(:func:`~lqrfl_ros.ros.messages.joint_vectors` and the like), and publish the bytes
+written here (``Publisher.publish`` takes bytes as they are).
 The messages on the wire are the standard types, so ``ros2 topic echo`` shows them as usual.
 
 The bytes open with a 4-byte encapsulation header: ``00 00`` is plain CDR (XCDR1) big

@@ -24,8 +24,8 @@ def percentiles(values, percents):
     """
     Return ``np.percentile(values, percents)`` (linear interpolation) from one partition.
 
-    np.percentile does the same partition behind layers of Python that cost 0.3-0.8 ms when
-    they run once a second inside the loop (37 us in a tight loop); this is one C call.
+    np.percentile does the same partition behind layers of Python that cost far more when
+    they run once a second inside the loop, where they run cold; this is one C call.
     """
     values = np.asarray(values, dtype=float)
     last = len(values) - 1

@@ -10,8 +10,8 @@ the policy and affinity of the thread that creates them, so both are set before
 limit (``ulimit -r``); without them the process runs at normal priority and says so.
 
 Between two ticks the loop's threads sleep, and an idle CPU halts. On a virtual machine a
-halted vCPU can take a millisecond or more to run again (measured here: 0.07-0.27 % of
-1 ms sleeps woke over 0.8 ms late), a whole period lost. The kernel's PM QoS interface keeps
+halted vCPU can take a millisecond or more to run again (doc/performance.md), a whole
+period lost. The kernel's PM QoS interface keeps
 CPUs out of idle states slower to leave than a requested latency for as long as a process
 holds the request open; with 0 they poll instead of halting, as cyclictest and tuned's
 latency-performance profile do. The request is machine-wide and costs idle power.

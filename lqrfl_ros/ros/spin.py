@@ -1,10 +1,10 @@
 """
 Executors, clean shutdown and the ``main`` of every node.
 
-The EventsExecutor answered a 1 kHz loop with a p50 of 0.10 ms here against 0.36 ms for the
-SingleThreadedExecutor, but its ``spin()`` ran no callback and ignored SIGINT in these
-wheels; so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM themselves,
-which also lets the controller publish a zero torque before the context goes down.
+The nodes spin an EventsExecutor, the faster of rclpy's executors at 1 kHz
+(doc/performance.md). Its ``spin()`` runs no callback and ignores SIGINT in these wheels,
+so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM themselves, which
+also lets the controller publish a zero torque before the context goes down.
 """
 
 import argparse
@@ -86,10 +86,11 @@ def startup_heap_frozen():
     """
     Keep the cyclic garbage collector off everything allocated before the block.
 
-    A process that has imported rclpy, numpy and scipy and built its nodes holds about
-    130 000 objects the collector tracks. A full collection walks all of them: 15-93 ms were
-    measured, some in the middle of a 1 kHz loop, a control blackout of that many periods.
-    Frozen, they are skipped, and a collection walks only what the loop itself allocated.
+    A process that has imported rclpy, numpy and scipy and built its nodes holds some
+    hundred thousand objects the collector tracks. A full collection walks all of them and
+    takes tens of milliseconds (doc/performance.md), a control blackout of that many periods
+    when it falls in a 1 kHz loop. Frozen, they are skipped, and a collection walks only
+    what the loop itself allocated.
     The start-up garbage is collected first, so none of it is frozen.
     """
     gc.collect()
