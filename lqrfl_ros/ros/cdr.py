@@ -3,7 +3,7 @@ The suite's 1 kHz messages read from and written as their serialized (CDR) bytes
 
 Building an rclpy message from the bytes a ``raw=True`` subscription receives, and
 building and serializing one to publish, cost several times what reading and writing the
-few fields of these messages directly does (doc/performance.md has the figures); a Python
+few fields of these messages directly does (doc/design.md has the figures); a Python
 ROS loop at 1 kHz would spend much of its time there. The nodes on the 1 kHz path read the
 fields here instead, check them with the same functions as a decoded message
 (:func:`~lqrfl_ros.ros.messages.joint_vectors` and the like), and publish the bytes
