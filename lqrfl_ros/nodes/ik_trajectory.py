@@ -172,8 +172,8 @@ class IkTrajectory(Node):
         except (TypeError, ValueError) as exc:
             self.health.refuse('target_point', str(exc))
             return
-        self.get_logger().info(f'retargeting to {target.tolist()} m, q = '
-                               f'{np.degrees(q_goal).round(2).tolist()} deg')
+        self.health.log(OK, 'retarget', f'retargeting to {target.tolist()} m, q = '
+                                        f'{np.degrees(q_goal).round(2).tolist()} deg')
         self._replace(move, now_ns, now_ns)
 
     def _on_joint_trajectory(self, msg):
@@ -202,9 +202,9 @@ class IkTrajectory(Node):
         except (TrajectoryRefused, TypeError, ValueError) as exc:
             self.health.refuse(kind, str(exc))
             return
-        self.get_logger().info(f'{kind}: {getattr(trajectory, "interpolation", "hold")} '
-                               f'trajectory of {trajectory.duration:.6g} s from '
-                               f'{start_ns * 1e-9:.9g} s')
+        self.health.log(OK, kind, f'{kind}: {getattr(trajectory, "interpolation", "hold")} '
+                                  f'trajectory of {trajectory.duration:.6g} s from '
+                                  f'{start_ns * 1e-9:.9g} s')
         self._replace(trajectory, start_ns, now_ns)
 
     def _replace(self, trajectory, start_ns, now_ns):

@@ -1,15 +1,17 @@
 """
 Executors, clean shutdown and the ``main`` of every node.
 
-The EventsExecutor answered a 1 kHz loop with a p50 of 0.10 ms here against 0.36 ms for the
-SingleThreadedExecutor, but its ``spin()`` ran no callback and ignored SIGINT in these
-wheels; so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM themselves,
-which also lets the controller publish a zero torque before the context goes down.
+The nodes spin an EventsExecutor, the faster of rclpy's executors at 1 kHz
+(doc/performance.md). Its ``spin()`` runs no callback and ignores SIGINT in these wheels,
+so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM themselves, which
+also lets the controller publish a zero torque before the context goes down.
 """
 
 import argparse
 from contextlib import contextmanager
+import ctypes
 import gc
+import os
 from pathlib import Path
 import signal
 import sys
@@ -25,6 +27,28 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 SPIN_TIMEOUT = 0.05
+# Set by a parent process (the bootstrap) that a node must not outlive: its pid.
+PARENT_PID_ENV = 'LQRFL_PARENT_PID'
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid):
+    """
+    Have the kernel send SIGTERM to this process when ``parent_pid``, its parent, dies.
+
+    SIGTERM winds a node down as Ctrl-C does. Returns False (and changes nothing) where
+    ``prctl`` is not available; exits at once if the parent is already gone.
+    """
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    # The parent may have died before the request: then this process was re-parented.
+    if os.getppid() != parent_pid:
+        raise SystemExit(0)
+    return True
 
 
 def make_executor(kind='events'):
@@ -62,10 +86,11 @@ def startup_heap_frozen():
     """
     Keep the cyclic garbage collector off everything allocated before the block.
 
-    A process that has imported rclpy, numpy and scipy and built its nodes holds about
-    130 000 objects the collector tracks. A full collection walks all of them: 15-93 ms were
-    measured, some in the middle of a 1 kHz loop, a control blackout of that many periods.
-    Frozen, they are skipped, and a collection walks only what the loop itself allocated.
+    A process that has imported rclpy, numpy and scipy and built its nodes holds some
+    hundred thousand objects the collector tracks. A full collection walks all of them and
+    takes tens of milliseconds (doc/performance.md), a control blackout of that many periods
+    when it falls in a 1 kHz loop. Frozen, they are skipped, and a collection walks only
+    what the loop itself allocated.
     The start-up garbage is collected first, so none of it is frozen.
     """
     gc.collect()
@@ -119,6 +144,8 @@ def node_arguments(argv):
 def node_main(node_class, argv=None):
     """Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line."""
     argv = argv if argv is not None else sys.argv
+    if os.environ.get(PARENT_PID_ENV, '').isdigit():
+        die_with_parent(int(os.environ[PARENT_PID_ENV]))
     try:
         options = node_arguments(argv)
     except RuntimeError as exc:
