@@ -233,7 +233,7 @@ class LqrControllerNode(Node):
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
-        self._take_reference(stamp, (*reference, ZERO_ACCELERATION))
+        self._take_reference(stamp, reference)
 
     def _on_reference_point(self, data):
         if not self._uses_acceleration():
@@ -289,7 +289,9 @@ class LqrControllerNode(Node):
         self._command(stamp, x, reference)
 
     def _command(self, stamp, x, reference):
-        q_ref, dq_ref, ddq_ref = reference
+        q_ref, dq_ref = reference[:2]
+        # (q, dq) from desired_joint_states, (q, dq, ddq) from desired_trajectory_point.
+        ddq_ref = reference[2] if len(reference) > 2 else ZERO_ACCELERATION
         problem = None
         try:
             tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, ddq_ref)
