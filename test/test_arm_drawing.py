@@ -7,7 +7,7 @@ from lqrfl_ros.ros.markers import marker_array_cdr, MarkerStyle
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 PARAMS = ArmParams()
@@ -61,8 +61,6 @@ def test_marker_bytes_are_the_standard_message(counts):
     for frame in ('base_link', 'w'):
         data = marker_array_cdr(1_234_567_890_123, frame, markers)
         expected = rclpy_marker_array(1_234_567_890_123, frame, markers)
+        # rclpy's own bytes leave their padding unset, so they cannot be compared byte for
+        # byte: the decoded message must be the one built field by field.
         assert deserialize_message(data, MarkerArray) == expected
-        # The same bytes as rclpy's, except padding (rclpy leaves it unset) and the trailing
-        # alignment rclpy adds: compare re-serialized.
-        assert serialize_message(deserialize_message(data, MarkerArray)) == \
-            serialize_message(expected)

@@ -953,3 +953,15 @@ def test_visualizer_draws_the_arm_its_reference_trail_and_targets(ros):
     assert_allclose(trail[-1], arm[2], atol=1e-12)
     assert_allclose(np.linalg.norm(trail, axis=1), np.linalg.norm(arm[2]), atol=1e-12)
     assert node.health.counters.get('refused_joint_state') is None
+
+
+@pytest.mark.ros
+def test_ik_goal_is_nan_while_a_periodic_trajectory_runs(ros):
+    ik = LockstepIk(ros, trajectory='circle')
+    assert ros.spin_until(lambda: ik.goals)
+    assert np.isnan([ik.goals.latest.point.x, ik.goals.latest.point.y]).all()
+    target = PointStamped()
+    target.point.x, target.point.y = 0.3, 0.3
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    assert ros.publish_until(targets, target, lambda: np.allclose(
+        [ik.goals.latest.point.x, ik.goals.latest.point.y], [0.3, 0.3], atol=1e-12))

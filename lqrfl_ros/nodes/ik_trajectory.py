@@ -5,7 +5,8 @@ Publishes the reference at ``publish_rate`` (realtime) or, in lockstep, once per
 with the stamp of that step's joint state, twice: ``desired_joint_states`` (JointState:
 position and velocity) and ``desired_trajectory_point`` (a JointTrajectory of one point:
 positions, velocities and accelerations, ``time_from_start`` zero), both with the same
-stamp. ``trajectory_goal`` (PointStamped, latched) is where the reference in force ends.
+stamp. ``trajectory_goal`` (PointStamped, latched) is where the reference in force ends
+(x and y NaN while a periodic trajectory, which has no end, is in force).
 
 Three inputs replace the reference while it runs (doc/trajectories.md):
 
@@ -148,10 +149,9 @@ class IkTrajectory(Node):
         return self.get_clock().now().nanoseconds
 
     def _publish_goal(self, trajectory):
-        """Publish where ``trajectory`` ends; a periodic one has no end and publishes none."""
-        if not np.isfinite(trajectory.duration):
-            return
-        goal = forward_kinematics(self._params, trajectory.sample(trajectory.duration)[0])
+        """Publish where ``trajectory`` ends: NaN for a periodic one, which has no end."""
+        goal = (forward_kinematics(self._params, trajectory.sample(trajectory.duration)[0])
+                if np.isfinite(trajectory.duration) else np.full(2, np.nan))
         msg = PointStamped()
         msg.header.stamp = ns_to_stamp(self._now_ns())
         msg.point.x, msg.point.y = goal.tolist()
