@@ -90,19 +90,19 @@ ik_trajectory:
     joint_min_deg: [-180.0, -180.0]
     # upper joint limits [q1, q2] (deg), as joint_min_deg; range each in [-720, 720]
     joint_max_deg: [180.0, 180.0]
-    # step: target joint angles (deg)
+    # step: target joint angles (deg); range each in [-720, 720]
     q_target_deg: [75.0, 45.0]
     # step: time of the step (s); range [0, 1e+06]
     t_step: 0.0
-    # step / quintic: start joint angles (deg)
+    # step / quintic: start joint angles (deg); range each in [-720, 720]
     q_start_deg: [0.0, 0.0]
-    # quintic: goal joint angles (deg)
+    # quintic: goal joint angles (deg); range each in [-720, 720]
     q_goal_deg: [75.0, 45.0]
     # quintic / line: motion time (s); range [0.001, 1e+06]
     duration: 2.0
     # quintic: start time (s); range [0, 1e+06]
     t_start: 0.0
-    # joint_waypoints: flat [q1, q2, q1, q2, ...] (deg)
+    # joint_waypoints: flat [q1, q2, q1, q2, ...] (deg); range each in [-720, 720]
     waypoints_deg: [0.0, 0.0, 75.0, 45.0]
     # waypoints: time of each segment (s)
     segment_durations: [2.0]

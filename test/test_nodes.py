@@ -965,3 +965,15 @@ def test_ik_goal_is_nan_while_a_periodic_trajectory_runs(ros):
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.publish_until(targets, target, lambda: np.allclose(
         [ik.goals.latest.point.x, ik.goals.latest.point.y], [0.3, 0.3], atol=1e-12))
+
+
+@pytest.mark.ros
+def test_ik_refuses_joint_angles_beyond_two_turns(ros):
+    # A step to 1e308 deg would drive the arm to divergence; 720 deg is the most a
+    # configured joint angle can be.
+    node = ros.add(IkTrajectory())
+    for name, value in (('q_target_deg', [-1e308, 0.0]), ('q_goal_deg', [721.0, 0.0]),
+                        ('waypoints_deg', [0.0, 0.0, 0.0, -800.0])):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and 'must be a finite number in' in result.reason
+    assert node.set_parameters([Parameter('q_target_deg', value=[720.0, -720.0])])[0].successful

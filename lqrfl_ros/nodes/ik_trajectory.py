@@ -45,17 +45,24 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+# Joint angles a parameter can give (deg): two turns either way. A reference further out
+# would only wind the arm up (and 1e308 deg drives it to divergence).
+MAX_ANGLE_DEG = 720.0
+
 # One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
 # and only that type's keys are passed on.
 TRAJECTORY_SPECS = [
-    ParameterSpec('q_target_deg', [75.0, 45.0], 'step: target joint angles (deg)'),
+    ParameterSpec('q_target_deg', [75.0, 45.0], 'step: target joint angles (deg)',
+                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('t_step', 0.0, 'step: time of the step (s)', lo=0.0, hi=1e6),
-    ParameterSpec('q_start_deg', [0.0, 0.0], 'step / quintic: start joint angles (deg)'),
-    ParameterSpec('q_goal_deg', [75.0, 45.0], 'quintic: goal joint angles (deg)'),
+    ParameterSpec('q_start_deg', [0.0, 0.0], 'step / quintic: start joint angles (deg)',
+                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
+    ParameterSpec('q_goal_deg', [75.0, 45.0], 'quintic: goal joint angles (deg)',
+                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('duration', 2.0, 'quintic / line: motion time (s)', lo=1e-3, hi=1e6),
     ParameterSpec('t_start', 0.0, 'quintic: start time (s)', lo=0.0, hi=1e6),
     ParameterSpec('waypoints_deg', [0.0, 0.0, 75.0, 45.0], 'joint_waypoints: flat '
-                  '[q1, q2, q1, q2, ...] (deg)'),
+                  '[q1, q2, q1, q2, ...] (deg)', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('segment_durations', [2.0], 'waypoints: time of each segment (s)'),
     ParameterSpec('p_start', [0.2, 0.4], 'line: start point [x, y] (m)'),
     ParameterSpec('p_goal', [0.4, 0.2], 'line: goal point [x, y] (m)'),
@@ -83,9 +90,9 @@ SPECS = [
                   lo=1e-3, hi=1e3),
     ParameterSpec('joint_min_deg', [-180.0, -180.0], 'lower joint limits [q1, q2] (deg) of '
                   'what target_point, ~/joint_trajectory and ~/cartesian_path ask for; '
-                  'refused whole beyond them', lo=-720.0, hi=720.0),
+                  'refused whole beyond them', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('joint_max_deg', [180.0, 180.0], 'upper joint limits [q1, q2] (deg), as '
-                  'joint_min_deg', lo=-720.0, hi=720.0),
+                  'joint_min_deg', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
 ] + TRAJECTORY_SPECS + arm_parameter_specs()
 
 
