@@ -157,6 +157,9 @@ lqr_controller:
     # take the weights from the fuzzy supervisor on lqr_weights (LQR-FL); false: q_diag and r
     #   only (plain LQR); read-only
     supervisor: true
+    # configure and activate at start-up (false: start unconfigured and wait for the lifecycle
+    #   services); read-only
+    autostart: true
     # lockstep only: at multiples of this period (s) wait for the supervisor's weights before
     #   answering; 0 = do not wait; range [0, 1000]; read-only
     lockstep_weights_period: 0.0

@@ -59,6 +59,10 @@ def register(subparsers):
                         help='write the metrics as JSON')
     parser.add_argument('--plots', type=output_dir, metavar='DIR',
                         help='write PNG figures into DIR')
+    parser.add_argument('--inactive', action='store_true',
+                        help='start lqr_controller unconfigured: it answers no state until '
+                             'its lifecycle services configure and activate it (ros2 '
+                             'lifecycle set /lqr_controller configure, then activate)')
     parser.add_argument('--record', type=output_file, metavar='FILE.mcap',
                         help='record every topic into an MCAP file')
     parser.set_defaults(run=run)
@@ -70,7 +74,7 @@ def suite_config(args, controller):
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
-        cpu_latency_us=args.cpu_latency_us)
+        cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False))
 
 
 def scenario_metrics(scenario, results):

@@ -25,17 +25,20 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,
                                torque_command_cdr)
-from lqrfl_ros.ros.diagnostics import Health, LEVELS
+from lqrfl_ros.ros.diagnostics import ERROR, Health, LEVELS, OK, WARN
+from lqrfl_ros.ros.lifecycle import guard_change_state
 from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
-from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.parameters import (apply_checked, current_values, declare, ParameterSpec,
+                                      refused_at_start)
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, WEIGHTS_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -73,6 +76,8 @@ SPECS = [
                   'hold)', lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('supervisor', True, 'take the weights from the fuzzy supervisor on '
                   'lqr_weights (LQR-FL); false: q_diag and r only (plain LQR)', read_only=True),
+    ParameterSpec('autostart', True, 'configure and activate at start-up (false: start '
+                  'unconfigured and wait for the lifecycle services)', read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
@@ -92,50 +97,41 @@ def hold_reference(stamp, reference, now):
     return q_ref + dq_ref * elapsed, dq_ref
 
 
-class LqrControllerNode(Node):
-    """The LQR controller node; its safety decisions are a ControllerSafety's."""
+class LqrControllerNode(LifecycleNode):
+    """
+    The LQR controller, a managed (lifecycle) node; its safety decisions are a ControllerSafety's.
+
+    ``configure`` checks the parameters and designs K (invalid ones fail it with the reason);
+    ``activate`` starts answering states; ``deactivate`` sends one zero-torque command and
+    stops answering; ``cleanup`` and ``shutdown`` release the subscriptions, timers and the
+    torque publisher. With ``autostart`` the node configures and activates itself at
+    start-up, and a configure that fails there is a start-up error.
+    """
 
     def __init__(self, **kwargs):
         super().__init__('lqr_controller', **kwargs)
         self.health = Health(self, HEALTH_PHASES['lqr_controller'])
-        self._controller, self._safety = None, None
+        guard_change_state(self, lambda text: self.health.log(WARN, 'lifecycle', text))
+        self._controller, self._safety, self._configured = None, None, False
+        self._active = self._starting = False
+        self._entities = []
+        self._torque_pub = None
         self._gain_pub = self.create_publisher(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
-        declare(self, SPECS, self._apply)
-        self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
-                                                 STREAM_QOS)
-        self._state = None
-        self._reference = None
-        self._references = {}
-        self._weights_received = 0
-        self._answered_stamp = None
-        self._pending_weights = None
+        declare(self, SPECS, self._apply, apply_at_start=False)
         self.commands_sent = 0
-        # The time mode picks the callbacks, once: lockstep answers a state when its
-        # reference (and on the supervisor's ticks its weights) has come; realtime answers
-        # every state with the latest reference and applies weights on a phased tick.
-        if self._config['mode'] == 'lockstep':
-            self._take_reference, self._on_weights = self._queue_reference, self._weights_lockstep
-            self._answer = self._answer_lockstep
+        self._configure_error = None
+        if not self.get_parameter('autostart').value:
+            self._show_state('unconfigured')
         else:
-            self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
-            self._answer = self._answer_realtime
-            PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
-                        self._config['weights_phase'])
-            # Steady clock: the safety timeouts hold whatever the node clock does.
-            self.create_timer(WATCHDOG_PERIOD, self._watchdog,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        # Messages in and out serialized: see ros/cdr.py for what building them costs.
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
-                                 raw=True)
-        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS, raw=True)
-        if self._config['supervisor']:
-            self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                     LATCHED_QOS, raw=True)
-        self._show_weights()
-        self._sync_health()
+            # A refusal here is the process's one start-up error line, not a log line.
+            self._starting = True
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise refused_at_start(self, self._configure_error)
+            self._starting = False
+            self.trigger_activate()
 
     def _apply(self, values):
+        """Check ``values``; once configured, also put them in force (a new design)."""
         check_mode(values['mode'])
         check_phase(values['weights_phase'], 1.0 / values['weights_rate'])
         controller = LqrController(
@@ -145,13 +141,129 @@ class LqrControllerNode(Node):
             sample_period=1.0 / values['control_rate'])
         limits = SafetyLimits(values['state_timeout'], values['weights_timeout'],
                               values['resume_ramp'])
+        if not self._configured:
+            return
         self._config, self._controller = dict(values), controller
-        if self._safety is None:
-            self._safety = ControllerSafety(limits)
-        else:
-            self._safety.limits = limits
-        self._weights_period_ns = int(round(values['lockstep_weights_period'] * 1e9))
+        self._safety.limits = limits
+        self._show_weights()
         self._publish_gain()
+
+    def _configure(self):
+        """Design from the parameters in force and create what the node runs with."""
+        self._configured = True
+        self._safety = ControllerSafety()
+        try:
+            apply_checked(SPECS, self._apply, current_values(self, SPECS))
+        except (TypeError, ValueError):
+            self._configured = False
+            raise
+        self._weights_period_ns = int(round(self._config['lockstep_weights_period'] * 1e9))
+        self._state = None
+        self._reference = None
+        self._references = {}
+        self._weights_received = 0
+        self._answered_stamp = None
+        self._pending_weights = None
+        self._torque_pub = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.JOINT_TORQUE_CMD, STREAM_QOS)
+        # The time mode picks the callbacks, once: lockstep answers a state when its
+        # reference (and on the supervisor's ticks its weights) has come; realtime answers
+        # every state with the latest reference and applies weights on a phased tick.
+        timers = []
+        if self._config['mode'] == 'lockstep':
+            self._take_reference, self._on_weights = self._queue_reference, self._weights_lockstep
+            self._answer = self._answer_lockstep
+        else:
+            self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
+            self._answer = self._answer_realtime
+            phased = PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
+                                 self._config['weights_phase'])
+            # Steady clock: the safety timeouts hold whatever the node clock does.
+            timers = [phased.timer, phased.starter, self.create_timer(
+                WATCHDOG_PERIOD, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))]
+        # Messages in and out serialized: see ros/cdr.py for what building them costs.
+        subscriptions = [
+            self.create_subscription(JointState, topics.JOINT_STATES, self._on_state,
+                                     STREAM_QOS, raw=True),
+            self.create_subscription(JointState, topics.DESIRED_JOINT_STATES,
+                                     self._on_reference, STREAM_QOS, raw=True)]
+        if self._config['supervisor']:
+            subscriptions.append(self.create_subscription(
+                Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights, LATCHED_QOS, raw=True))
+        self._entities = subscriptions + timers
+        self._sync_health()
+
+    def _release(self):
+        """Destroy what ``configure`` created; the parameters stay."""
+        for entity in self._entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            else:
+                self.destroy_subscription(entity)
+        if self._torque_pub is not None:
+            self.destroy_lifecycle_publisher(self._torque_pub)
+        self._entities, self._torque_pub = [], None
+        self._configured = self._active = False
+
+    def _show_state(self, label):
+        self.health.values['lifecycle_state'] = label
+        if label != 'active' and not self._starting:
+            self.health.report(WARN if label == 'unconfigured' else OK,
+                               f'{label}: not answering joint states')
+
+    def on_configure(self, state):
+        """Check the parameters and design K; a refusal fails the transition."""
+        try:
+            self._configure()
+        except (TypeError, ValueError) as exc:
+            self._configure_error = exc
+            if not self._starting:
+                self.health.log(ERROR, 'configure', f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self._show_state('inactive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Answer joint states from now on, with a fresh safety state."""
+        self._safety = ControllerSafety(self._safety.limits)
+        self._state, self._reference, self._references = None, None, {}
+        self._answered_stamp = None
+        result = super().on_activate(state)
+        self._active = True
+        self._show_state('active')
+        self._sync_health()
+        return result
+
+    def on_deactivate(self, state):
+        """Send one zero-torque command and stop answering."""
+        self._active = False
+        self._torque_pub.publish(ZERO_TORQUE)
+        self._show_state('inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Release everything ``configure`` created."""
+        self._release()
+        self._show_state('unconfigured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state=None):
+        """
+        Command zero torque, wait (briefly) until it is delivered, and release everything.
+
+        Called without a state when the process ends: that runs the lifecycle's own
+        shutdown transition, which calls this again with its state.
+        """
+        if state is None:
+            if self._state_machine.current_state[1] != 'finalized':
+                self.trigger_shutdown()
+            return TransitionCallbackReturn.SUCCESS
+        if self._active:
+            self._torque_pub.publish(ZERO_TORQUE)
+            self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
+        self._release()
+        self._show_state('finalized')
+        return TransitionCallbackReturn.SUCCESS
 
     def _sync_health(self):
         """Mirror the safety state's report and counters into the diagnostics."""
@@ -231,6 +343,8 @@ class LqrControllerNode(Node):
         self._reference = (stamp, reference)
 
     def _on_state(self, data):
+        if not self._active:
+            return
         try:
             stamp, (q, dq) = read_serialized_joint_state(data)
         except InvalidMessage as exc:
@@ -287,15 +401,12 @@ class LqrControllerNode(Node):
         self._sync_health()
 
     def _watchdog(self):
+        if not self._active:
+            return
         weights = f'q_diag={self._controller.q_diag.tolist()}, r={self._controller.r}'
         if self._safety.check(time.monotonic_ns(), weights):
             self._torque_pub.publish(ZERO_TORQUE)
         self._sync_health()
-
-    def on_shutdown(self):
-        """Command zero torque on the way out, and wait (briefly) until it is delivered."""
-        self._torque_pub.publish(ZERO_TORQUE)
-        self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
 
 
 def main(argv=None):

@@ -57,16 +57,36 @@ class ParameterSpec:
         return descriptor
 
 
-def _check_elements(specs, values):
+def apply_checked(specs, apply, values):
+    """Check every array's elements against its range, then ``apply(values)``."""
     for spec in specs:
         spec.check_elements(values[spec.name])
+    apply(values)
+
+
+def current_values(node, specs):
+    """Return ``{name: value}`` of ``specs`` as ``node`` holds them now."""
+    return {spec.name: node.get_parameter(spec.name).value for spec in specs}
+
+
+def refused_at_start(node, exc):
+    """
+    Destroy ``node`` and return the StartupError that says why its values were refused.
+
+    The node is destroyed at once: left to the garbage collector, its middleware entities
+    would be torn down at some later moment, after its context is gone, and Fast DDS has
+    been seen to hang there, deleting the participant.
+    """
+    name = node.get_name()
+    node.destroy_node()
+    return StartupError(f'{name}: invalid parameters: {exc}')
 
 
 class StartupError(ValueError):
     """The node's start-up parameters are invalid; the message says which and why."""
 
 
-def declare(node, specs, apply, clock_source=False):
+def declare(node, specs, apply, clock_source=False, apply_at_start=True):
     """
     Declare ``specs`` on ``node``, apply the start-up values, and guard later changes.
 
@@ -77,25 +97,22 @@ def declare(node, specs, apply, clock_source=False):
 
     :param apply: callable taking ``{name: value}`` for every spec; it validates and then
         commits the configuration, raising ValueError/TypeError without side effects.
+    :param apply_at_start: False for a managed (lifecycle) node, whose ``configure``
+        applies the values instead.
     :raises StartupError: if the declared (params-file) values are refused.
     """
     try:
         node.declare_parameters('', [(spec.name, spec.default, spec.descriptor())
                                      for spec in specs])
-        values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
+        values = current_values(node, specs)
         if 'mode' in values:
             check_sim_time(values['mode'], node.get_parameter('use_sim_time').value,
                            clock_source)
-        _check_elements(specs, values)
-        apply(values)
+        if apply_at_start:
+            apply_checked(specs, apply, values)
     except (ParameterException, TypeError, ValueError) as exc:
         # A params file with a wrong type, an out-of-range or an invalid value lands here.
-        # The node is destroyed now: left to the garbage collector, its middleware entities
-        # would be torn down at some later moment, after its context is gone, and Fast DDS
-        # has been seen to hang there, deleting the participant.
-        name = node.get_name()
-        node.destroy_node()
-        raise StartupError(f'{name}: invalid parameters: {exc}') from exc
+        raise refused_at_start(node, exc) from exc
 
     names = {spec.name for spec in specs}
     limiter = LogLimiter()
@@ -118,8 +135,7 @@ def declare(node, specs, apply, clock_source=False):
         candidate = {name: node.get_parameter(name).value for name in names}
         candidate.update(changed)
         try:
-            _check_elements(specs, candidate)
-            apply(candidate)
+            apply_checked(specs, apply, candidate)
         except (TypeError, ValueError) as exc:
             warn(f'refused parameter change {sorted(changed)}: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))

@@ -61,6 +61,7 @@ class PhasedTimer:
     still cannot hold it), starts the periodic timer and cancels itself. From then on the
     periodic timer keeps the phase: rcl schedules each call from the previous due time.
     ``phase_error_ns`` is how late the periodic timer started (None until it has).
+    ``timer`` and ``starter`` are the two rclpy timers, for a node that destroys them.
     """
 
     def __init__(self, node, period, callback, phase=0.0):
@@ -70,7 +71,7 @@ class PhasedTimer:
         self.timer = node.create_timer(period, callback, autostart=False)
         self.attempts = 0
         self.phase_error_ns = None
-        self._starter = node.create_timer(self._delay_to_start(), self._start)
+        self.starter = node.create_timer(self._delay_to_start(), self._start)
 
     def _delay_to_start(self):
         """Aim at the next phased instant; return the start-up timer's delay (s)."""
@@ -91,9 +92,9 @@ class PhasedTimer:
         late = now - self._target_ns
         if abs(late) > START_TOLERANCE_NS and self.attempts < MAX_START_ATTEMPTS:
             # reset() counts the new delay from now.
-            self._starter.timer_period_ns = self._delay_to_start() * 1e9
-            self._starter.reset()
+            self.starter.timer_period_ns = self._delay_to_start() * 1e9
+            self.starter.reset()
             return
-        self._starter.cancel()
+        self.starter.cancel()
         self.timer.reset()
         self.phase_error_ns = late

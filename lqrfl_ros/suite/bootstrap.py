@@ -46,6 +46,9 @@ class SuiteConfig:
     # CPU wake-up latency request (us) held while the suite runs, None for none. It is
     # machine-wide, so the bootstrap's request covers the node processes too.
     cpu_latency_us: int = None
+    # Start the controller unconfigured: it waits for its lifecycle services (configure,
+    # activate), and until then answers no state.
+    inactive: bool = False
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for a fixed-weight LQR)."""

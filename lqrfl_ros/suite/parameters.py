@@ -144,7 +144,7 @@ def _scenario_parameters(config, record):
                       'disturbance_duration': scenario.disturbance.duration})
     entry = get_controller(config.controller)
     controller = {'model': entry.model, 'supervisor': entry.supervised,
-                  'control_rate': rates.control}
+                  'control_rate': rates.control, 'autostart': not config.inactive}
     if config.mode == 'lockstep' and entry.supervised:
         controller['lockstep_weights_period'] = 1.0 / rates.supervisor
     return {'plant_sim': plant, 'ik_trajectory': ik, 'lqr_controller': controller,
