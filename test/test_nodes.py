@@ -22,7 +22,7 @@ from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import hold_reference, LqrControllerNode, MAX_HOLD
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
+from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, torque_command, weights_message
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -667,3 +667,23 @@ def test_every_parameter_has_a_description(ros, node_class, specs):
         description = node.describe_parameter(spec.name).description
         assert description.strip(), spec.name
         assert description == spec.description
+
+
+@pytest.mark.ros
+def test_plant_reset_service_puts_the_arm_back_to_its_initial_state(ros):
+    from std_srvs.srv import Trigger
+    start = [0.1, -0.2, 0.0, 0.0]
+    plant = ros.add(PlantSim(parameter_overrides=overrides(initial_state=start)))
+    plant._on_command(serialize_message(torque_command([1.0, -1.0])))
+    for _ in range(200):
+        plant._advance()
+    assert np.abs(plant.state - start).max() > 1e-3
+    client = ros.probe.create_client(Trigger, '/plant_sim/reset')
+    assert ros.spin_until(client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done)
+    assert future.result().success and 'initial_state' in future.result().message
+    assert_allclose(plant.state, start, rtol=0.0, atol=0.0)
+    plant._advance()  # zero torque until the next command: at rest, it stays
+    assert_allclose(plant.state, start, rtol=0.0, atol=0.0)
+    assert plant.health.counters['resets'] == 1

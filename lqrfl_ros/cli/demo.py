@@ -30,7 +30,7 @@ def run(args):
         name = get_controller(controller).label
         print(f'running {controller} through the node suite ({args.mode}, scenario '
               f'{args.scenario!r})...')
-        probe = run_suite(config, duration=config.scenario.duration)
+        probe = run_suite(config, duration=config.scenario.duration, check_conflicts=True)
         results[name] = probe.result()
     args.json, args.plots = args.out / 'metrics.json', args.out
     report(config.scenario, results, args)

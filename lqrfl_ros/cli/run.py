@@ -22,6 +22,9 @@ def add_suite_arguments(parser):
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
     add_rates(parser)
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='run every node and topic under this namespace, so that several '
+                             'suites share one ROS_DOMAIN_ID (default: the root namespace)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='ROS 2 params file (node_name: ros__parameters:) applied on top '
                              'of config/params.yaml')
@@ -74,7 +77,8 @@ def suite_config(args, controller):
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
-        cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False))
+        cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False),
+        namespace=args.namespace)
 
 
 def scenario_metrics(scenario, results):
@@ -107,7 +111,8 @@ def run(args):
     name = get_controller(args.controller).label
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
-    probe = run_suite(config, duration=args.duration, recorder_path=args.record)
+    probe = run_suite(config, duration=args.duration, recorder_path=args.record,
+                      check_conflicts=True)
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

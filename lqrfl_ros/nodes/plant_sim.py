@@ -8,6 +8,9 @@ scenario's disturbance pulse) at ``publish_rate``.
 
 In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advances one
 publish period only when the controller has answered the previous state.
+
+The service ``~/reset`` (std_srvs/Trigger) puts the arm back to ``initial_state``, at rest
+under zero torque until the next command; the simulated time goes on.
 """
 
 import math
@@ -33,6 +36,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 # Lockstep start-up: re-send the current state until someone answers it.
 LOCKSTEP_RESEND_PERIOD = 0.2
@@ -106,6 +110,7 @@ class PlantSim(Node):
         self.timing = LoopTiming(self._config['timing_window'],
                                  int(round(self._config['timing_warm_up'] * 1e9)))
         self.health.add_source(self._health_values)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, STREAM_QOS)
         # Serialized in, serialized out: see ros/cdr.py for what building the messages costs.
         self.create_subscription(Float64MultiArray, topics.JOINT_TORQUE_CMD, self._on_command,
@@ -158,6 +163,18 @@ class PlantSim(Node):
         if c['disturbance_start'] <= t < c['disturbance_start'] + c['disturbance_duration']:
             return c['disturbance_torque']
         return np.zeros(2)
+
+    def _on_reset(self, request, response):
+        self._x = as_array(self._config['initial_state'], (4,), 'initial_state').copy()
+        self._tau = np.zeros(2)
+        self._measured = None
+        self._diverged = None
+        self._report()
+        self.health.count('resets')
+        response.success = True
+        response.message = f'arm reset to initial_state {self._x.tolist()}'
+        self.health.log(OK, 'reset', response.message)
+        return response
 
     def _on_command(self, data):
         try:

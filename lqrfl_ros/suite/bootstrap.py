@@ -9,11 +9,14 @@ Either way a :class:`~lqrfl_ros.tools.probe.Probe` in this process listens to th
 
 from dataclasses import dataclass
 import os
+import re
 import sys
+import time
 
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
@@ -49,6 +52,12 @@ class SuiteConfig:
     # Start the controller unconfigured: it waits for its lifecycle services (configure,
     # activate), and until then answers no state.
     inactive: bool = False
+    # The namespace of every node and topic of the suite ('' for the root namespace), so
+    # that several suites share a DDS domain.
+    namespace: str = ''
+
+    def __post_init__(self):
+        self.namespace = check_namespace(self.namespace)
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for a fixed-weight LQR)."""
@@ -57,6 +66,65 @@ class SuiteConfig:
                              f'{self.controller!r}')
         supervised = get_controller(self.controller).supervised
         return [name for name in NODES if name != 'fuzzy_supervisor' or supervised]
+
+
+# A namespace: '/'-separated names of letters, digits and '_', none starting with a digit.
+_NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+# How long after start-up the bootstrap looks for another plant in its namespace (s):
+# discovering the other participants of a domain takes a second or two, more on a loaded
+# machine.
+CONFLICT_WINDOW = 5.0
+
+
+def check_namespace(namespace):
+    """Return ``namespace`` as an absolute ROS namespace ('' for the root), or raise."""
+    if not namespace or namespace == '/':
+        return ''
+    absolute = namespace if namespace.startswith('/') else f'/{namespace}'
+    if not _NAMESPACE.match(absolute.rstrip('/')):
+        raise ValueError(f'namespace {namespace!r} is not a ROS namespace: names of letters, '
+                         "digits and '_' separated by '/', none starting with a digit")
+    return absolute.rstrip('/')
+
+
+def namespace_arguments(namespace):
+    """Return the ROS arguments that put a node, and its /clock, into ``namespace``."""
+    if not namespace:
+        return []
+    return ['-r', f'__ns:={namespace}', '-r', f'{topics.CLOCK}:={topics.CLOCK.lstrip("/")}']
+
+
+class PlantConflict:
+    """
+    Watches the graph for a second plant_sim in the suite's namespace.
+
+    Two suites in one namespace of one DDS domain would mix their messages; the suite that
+    finds the other one within :data:`CONFLICT_WINDOW` of its start stops.
+    """
+
+    def __init__(self, node, namespace):
+        self._node, self._namespace = node, namespace or '/'
+        self._until = time.monotonic() + CONFLICT_WINDOW
+        self._next = 0.0
+
+    def watching(self):
+        """Return True until the window has passed."""
+        return time.monotonic() <= self._until
+
+    def found(self):
+        """Return the reason to stop, or None (asks the graph a few times a second)."""
+        now = time.monotonic()
+        if now > self._until or now < self._next:
+            return None
+        self._next = now + 0.2
+        plants = [name for name, namespace in self._node.get_node_names_and_namespaces()
+                  if name == 'plant_sim' and namespace == self._namespace]
+        if len(plants) < 2:
+            return None
+        domain = os.environ.get('ROS_DOMAIN_ID', '0')
+        return (f'another plant_sim runs in namespace {self._namespace!r} on ROS_DOMAIN_ID '
+                f'{domain}: the two suites would mix their messages; start this one with '
+                '--namespace NAME or another ROS_DOMAIN_ID')
 
 
 def localhost_only():
@@ -69,7 +137,8 @@ def _initial_weights(parameters):
     return np.array(controller['q_diag']), float(controller['r'])
 
 
-def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True):
+def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True,
+              check_conflicts=False):
     """
     Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
 
@@ -77,6 +146,9 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
     :param on_spin: called with the probe after each executor step (live views).
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks).
+    :param check_conflicts: stop with a SuiteError if another plant_sim runs in the
+        namespace (:class:`PlantConflict`); the run then lasts at least
+        :data:`CONFLICT_WINDOW` seconds, the time discovery takes.
     """
     localhost_only()
     check_priority(config.rt_priority)
@@ -89,22 +161,25 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         for problem in (priority_problem, latency_problem):
             if problem:
                 print(f'warning: {problem}', file=sys.stderr)
-        return _run_suite(config, duration, recorder_path, on_spin, record)
+        return _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts)
 
 
-def _run_suite(config, duration, recorder_path, on_spin, record):
+def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts):
     parameters = suite_parameters(config, record)
-    params_file = MemoryParamsFile(parameters)
-    ros_args = ['--ros-args', '--params-file', params_file.path]
+    params_file = MemoryParamsFile(parameters, config.namespace)
+    ros_args = ['--ros-args', '--params-file', params_file.path,
+                *namespace_arguments(config.namespace)]
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     stop = install_stop_handlers()
     nodes, processes = [], NodeProcesses()
     try:
-        probe = Probe(duration, _initial_weights(parameters), record=record)
+        probe = Probe(duration, _initial_weights(parameters), record=record, cli_args=ros_args)
         nodes.append(probe)
+        recorder = None
         if recorder_path:
             from lqrfl_ros.tools.recorder import McapRecorder
-            nodes.append(McapRecorder(recorder_path))
+            recorder = McapRecorder(recorder_path, cli_args=ros_args)
+            nodes.append(recorder)
         if not config.processes:
             nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
         executor = make_executor()
@@ -115,8 +190,24 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         with startup_heap_frozen():
             if config.processes:
                 processes.start(parameters, config, ros_args, pass_fds=(params_file.fd,))
-            spin_until(executor, stop, until=lambda: probe.done() or processes.exited() or (
-                on_spin is not None and on_spin(probe)))
+            conflict = PlantConflict(probe, config.namespace) if check_conflicts else None
+            reasons = []
+
+            def finished():
+                watching = conflict is not None and conflict.watching()
+                if watching and (reason := conflict.found()) is not None:
+                    reasons.append(reason)
+                    return True
+                done = probe.done() or processes.exited() or (
+                    on_spin is not None and on_spin(probe))
+                if done and watching and not processes.exited():
+                    # The run is whole, but discovery has not had its time: the recording
+                    # ends here, and the look for another plant goes on.
+                    if recorder is not None:
+                        recorder.close()
+                    return False
+                return done
+            spin_until(executor, stop, until=finished)
         # A node that ended before it was asked to is a failed run, whatever it printed.
         failed = [f'{name} (exit {code})' for name, code in processes.exited()]
     finally:
@@ -124,6 +215,8 @@ def _run_suite(config, duration, recorder_path, on_spin, record):
         shutdown_nodes(nodes)
         rclpy.try_shutdown()
         params_file.close()
+    if reasons:
+        raise SuiteError(reasons[0])
     if failed:
         raise SuiteError(f'node process(es) failed: {failed} (see the log above)')
     return probe

@@ -84,9 +84,16 @@ def check_known_names(params, path):
                               'lists every parameter of every node')
 
 
-def params_file_text(parameters):
-    """Return ``{node: {param: value}}`` as the text of a ROS 2 params file."""
-    data = {node: {'ros__parameters': _nest(values)} for node, values in parameters.items()}
+def params_file_text(parameters, namespace=''):
+    """
+    Return ``{node: {param: value}}`` as the text of a ROS 2 params file.
+
+    With a ``namespace`` the sections are the nodes' full names (``/ns/plant_sim``): a
+    section of a bare node name applies to that node in the root namespace only.
+    """
+    prefix = f'{namespace}/' if namespace else ''
+    data = {prefix + node if node != WILDCARD else node: {'ros__parameters': _nest(values)}
+            for node, values in parameters.items()}
     return yaml.safe_dump(data, sort_keys=True)
 
 
@@ -105,10 +112,10 @@ class MemoryParamsFile:
     in this process and in every child started with ``pass_fds=(fd,)``.
     """
 
-    def __init__(self, parameters):
-        """Write ``parameters`` into a new in-memory file."""
+    def __init__(self, parameters, namespace=''):
+        """Write ``parameters`` (for the nodes in ``namespace``) into a new in-memory file."""
         self.fd = os.memfd_create('lqrfl_params', 0)
-        os.write(self.fd, params_file_text(parameters).encode())
+        os.write(self.fd, params_file_text(parameters, namespace).encode())
         self.path = f'/proc/self/fd/{self.fd}'
 
     def close(self):

@@ -37,6 +37,8 @@ class Probe(Node):
 
     def __init__(self, duration=None, initial_weights=None, record=True, **kwargs):
         super().__init__('lqrfl_probe', **kwargs)
+        # The plant of this probe's namespace: /diagnostics is shared by every suite.
+        self._plant = f'{self.get_namespace().rstrip("/")}/plant_sim'
         self.duration, self.record = duration, record
         self._states, self._references = [], []
         # Weights in force before any arrive on the topic (the controller's parameters).
@@ -63,6 +65,8 @@ class Probe(Node):
     # States and references are kept serialized and decoded in result(): building a
     # JointState per message would make the probe the slowest node of a lockstep run.
     def _on_state(self, data):
+        if self.done():
+            return  # the run is whole; the suite may run on a little before it stops
         stamp = header_stamp_ns(data)
         if stamp is None or (self._states and stamp <= self._states[-1][0]):
             return  # a lockstep re-send of a state already recorded
@@ -91,7 +95,7 @@ class Probe(Node):
             self.diagnostics[status.name] = {pair.key: pair.value for pair in status.values}
         if not self.record:
             # The plant reports its simulated time once a second.
-            reported = self.diagnostics.get('/plant_sim', {}).get('sim_time')
+            reported = self.diagnostics.get(self._plant, {}).get('sim_time')
             if reported is not None:
                 self._elapsed = max(self._elapsed, float(reported))
 
@@ -142,7 +146,7 @@ class Probe(Node):
 
     def plant_loop_timing(self):
         """Return the plant's last reported loop timing (served %, latency p50 / p99 ms)."""
-        values = self.diagnostics.get('/plant_sim', {})
+        values = self.diagnostics.get(self._plant, {})
         timing = {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
                         else float(values[f'loop_{key}']))
                   for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
