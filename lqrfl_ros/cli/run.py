@@ -24,6 +24,9 @@ def add_suite_arguments(parser):
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
     add_rates(parser)
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='run every node and topic under this namespace, so that several '
+                             'suites share one ROS_DOMAIN_ID (default: the root namespace)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='ROS 2 params file (node_name: ros__parameters:) applied on top '
                              'of config/params.yaml')
@@ -61,6 +64,10 @@ def register(subparsers):
                         help='write the metrics as JSON')
     parser.add_argument('--plots', type=output_dir, metavar='DIR',
                         help='write PNG figures into DIR')
+    parser.add_argument('--inactive', action='store_true',
+                        help='start lqr_controller unconfigured: it answers no state until '
+                             'its lifecycle services configure and activate it (ros2 '
+                             'lifecycle set /lqr_controller configure, then activate)')
     parser.add_argument('--record', type=output_file, metavar='FILE.mcap',
                         help='record every topic into an MCAP file')
     parser.add_argument('--no-viz', action='store_true',
@@ -77,7 +84,8 @@ def suite_config(args, controller):
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
-        cpu_latency_us=args.cpu_latency_us)
+        cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False),
+        namespace=args.namespace)
 
 
 def scenario_metrics(scenario, results):
@@ -113,7 +121,7 @@ def run(args):
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
     probe = run_suite(config, duration=args.duration, recorder_path=args.record,
-                      foxglove_port=args.foxglove)
+                      check_conflicts=True, foxglove_port=args.foxglove)
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

@@ -35,9 +35,9 @@ from rosidl_parser import definition
 from trajectory_msgs.msg import JointTrajectory
 
 DEFAULT_PORT = 8765
-# What a client may publish, and as which type.
+# What a client may publish, and as which type (names relative: in the suite's namespace).
 CLIENT_TOPICS = {
-    '/' + topics.TARGET_POINT: PointStamped,
+    topics.TARGET_POINT: PointStamped,
     IK_JOINT_TRAJECTORY: JointTrajectory,
     IK_CARTESIAN_PATH: PathMsg,
 }
@@ -149,8 +149,10 @@ class FoxgloveBridge(Node):
             self.channels[name] = channel
             self.create_subscription(msg_type, name, self._forwarder(channel), qos_for(topic),
                                      raw=True)
+        # By resolved name: a client advertises the names the server's channels have.
         self._client_publishers = {
-            topic: (self.create_publisher(msg_type, topic, STREAM_QOS), msg_type)
+            self.resolve_topic_name(topic): (self.create_publisher(msg_type, topic, STREAM_QOS),
+                                             msg_type)
             for topic, msg_type in CLIENT_TOPICS.items()}
         self._client_channels = {}
         self._incoming = queue.SimpleQueue()
@@ -178,12 +180,13 @@ class FoxgloveBridge(Node):
     # The server's callbacks (the ServerListener protocol, through _Listener): on the
     # server's thread, so they only record and queue.
     def on_client_advertise(self, client, channel):
-        """Accept a client channel on a topic of :data:`CLIENT_TOPICS` in a known encoding."""
-        if channel.topic not in CLIENT_TOPICS or channel.encoding not in CLIENT_ENCODINGS:
+        """Accept a client channel on a topic of :data:`CLIENT_TOPICS`, in a known encoding."""
+        if (channel.topic not in self._client_publishers
+                or channel.encoding not in CLIENT_ENCODINGS):
             self.get_logger().warning(
                 f'client {client.id} advertised {channel.topic!r} in {channel.encoding!r}; '
-                f'clients may publish on {sorted(CLIENT_TOPICS)} in {list(CLIENT_ENCODINGS)}: '
-                'its messages are dropped')
+                f'clients may publish on {sorted(self._client_publishers)} in '
+                f'{list(CLIENT_ENCODINGS)}: its messages are dropped')
             return
         self._client_channels[(client.id, channel.id)] = (channel.topic, channel.encoding)
 

@@ -38,9 +38,10 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-# ik_trajectory's inputs, by their resolved names (``~/`` would resolve to the recorder's).
-IK_JOINT_TRAJECTORY = '/ik_trajectory/' + topics.JOINT_TRAJECTORY[2:]
-IK_CARTESIAN_PATH = '/ik_trajectory/' + topics.CARTESIAN_PATH[2:]
+# ik_trajectory's inputs, named from outside that node (``~/`` would be the recorder's own),
+# relative so that they follow the suite's namespace.
+IK_JOINT_TRAJECTORY = 'ik_trajectory/' + topics.JOINT_TRAJECTORY[2:]
+IK_CARTESIAN_PATH = 'ik_trajectory/' + topics.CARTESIAN_PATH[2:]
 
 # Every topic of the suite and its message type.
 SUITE_TOPICS = {
