@@ -38,6 +38,7 @@ def realtime_loop(rate, processes, seconds, rt_priority=0):
             {'plant_sim': {'timing_window': int(round(rate * seconds)),
                            'timing_warm_up': WARM_UP_S}}, Path(workdir) / 'timing.yaml')
         config = SuiteConfig(scenario=get_scenario('circle'), controller='lqrfl_paper',
+                             visualizer=False,
                              mode='realtime',
                              rates=Rates(physics=rate, control=rate, supervisor=100.0),
                              params_file=str(params_file), processes=processes,
@@ -55,6 +56,7 @@ def lockstep_wall(record, duration=None):
     """
     scenario = get_scenario('table4')
     config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep',
+                         visualizer=False,
                          rates=Rates(physics=1000.0, control=1000.0, supervisor=100.0))
     start = time.perf_counter()
     probe = run_suite(config, duration=duration or scenario.duration, record=record)
