@@ -27,6 +27,7 @@ from lqrfl_ros.ros.probe import Probe, SuiteError
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
+from lqrfl_ros.ros.transport import prefer_udp
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -184,8 +185,9 @@ def write_params_file(parameters, path):
 
 
 def localhost_only():
-    """Keep discovery on this machine unless the user chose otherwise."""
+    """Keep discovery on this machine, over UDP (see ``transport``), unless the user chose."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    prefer_udp()
 
 
 def _initial_weights(parameters):

@@ -2,16 +2,20 @@
 Test isolation for DDS: every test session gets its own ROS domain, localhost only.
 
 Set before any test imports rclpy, so parallel sessions (or another suite running on the
-machine) never see each other's topics.
+machine) never see each other's topics. The transport is the suite's UDPv4 (see
+``lqrfl_ros.ros.transport``) in this process too: the tests kill node processes, and no
+participant here may share shared-memory ports with them.
 """
 
 import os
 
+from lqrfl_ros.ros.transport import prefer_udp
 import pytest  # pytest does not load rclpy: the lines below still come first
 
 # Domain ids 1..100 stay clear of the default 0 and within Fast DDS's port range.
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+prefer_udp()
 
 
 @pytest.fixture

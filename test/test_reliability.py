@@ -21,13 +21,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.bootstrap import NODES, suite_parameters, SuiteConfig, write_params_file
+from lqrfl_ros.config_paths import config_path
 from lqrfl_ros.core.dynamics import ArmParams
 from lqrfl_ros.core.kinematics import forward_kinematics
 from lqrfl_ros.core.lqr_control import LqrController
 from lqrfl_ros.core.scenarios import get_scenario
 from lqrfl_ros.core.simulation import Rates
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
-from lqrfl_ros.ros import topics
+from lqrfl_ros.ros import topics, transport
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
@@ -595,6 +596,47 @@ def test_killed_nodes_restart_and_the_loop_recovers(ros, node_processes):
         suite.log('fuzzy_supervisor')
     assert len(gains) > count
     assert not loop.bad, loop.bad[:5]
+
+
+def shm_segments(pid='self'):
+    """Return the Fast DDS shared-memory segments that process ``pid`` has mapped."""
+    with open(f'/proc/{pid}/maps') as maps:
+        return {line.split()[-1] for line in maps if '/dev/shm/fastrtps_' in line}
+
+
+@pytest.mark.parametrize('environ, changed, expected', [
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}, True,
+     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT',
+      'FASTRTPS_DEFAULT_PROFILES_FILE': str(config_path(transport.PROFILE))}),
+    ({}, True, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, True,
+     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}, False,
+     None),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+      'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}, False, None),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '192.0.2.7'}, False,
+     None)], ids=['localhost', 'unset', 'subnet', 'user-transports', 'user-profile',
+                  'static-peers'])
+def test_the_transport_is_udp_unless_the_user_chose_one(environ, changed, expected):
+    given = dict(environ)
+    assert transport.prefer_udp(environ) is changed
+    assert environ == (given if expected is None else expected)
+    # Again, as a node started by the bootstrap does, and after a LOCALHOST set anew.
+    assert transport.prefer_udp(environ) is False and environ == (expected or given)
+    if changed and given.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST':
+        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        assert transport.prefer_udp(environ) and environ == expected
+
+
+@pytest.mark.ros
+def test_a_node_process_and_the_test_process_map_no_shared_memory(ros, node_processes):
+    # A killed peer can leave nothing behind in a shared segment for either to trip over.
+    loop = Loop(ros)
+    plant = node_processes(realtime_parameters()).start('plant_sim')
+    assert ros.spin_until(lambda: loop.n_states > 10, START_TIMEOUT), loop.summary()
+    assert shm_segments(plant.pid) == set()
+    assert shm_segments() == set()
 
 
 # ----------------------------------------------------------------------- lqrfl run, SIGINT

@@ -19,6 +19,7 @@ from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.realtime import (
     check_cpu_latency, check_priority, cpu_wakeup_latency, LatencyError, parse_cpus,
     PriorityError, set_cpu_affinity, set_realtime_priority)
+from lqrfl_ros.ros.transport import prefer_udp
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -125,6 +126,7 @@ def node_main(node_class, argv=None):
         # rcl refused the ROS arguments, e.g. a params file that is not valid YAML.
         print(f'error: {exc}', file=sys.stderr)
         return 1
+    prefer_udp()
     # Before rclpy.init, so that the middleware's threads inherit policy and affinity.
     for problem in (set_realtime_priority(options.rt_priority),
                     set_cpu_affinity(options.cpus)):
