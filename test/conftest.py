@@ -12,8 +12,13 @@ import os
 from lqrfl_ros.ros.transport import prefer_udp
 import pytest  # pytest does not load rclpy: the lines below still come first
 
-# Domain ids 1..100 stay clear of the default 0 and within Fast DDS's port range.
+# Domain ids 1..100 stay clear of the default 0 and within Fast DDS's port range. A
+# pytest-xdist worker inherits the domain of the session that started it and takes the
+# one its number past it (gw0 the same, gw1 the next), so no two workers share one.
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+WORKER = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+os.environ['ROS_DOMAIN_ID'] = str(
+    1 + (int(os.environ['ROS_DOMAIN_ID']) - 1 + int(WORKER[2:])) % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 prefer_udp()
 
