@@ -19,7 +19,7 @@ demo: venv
 	$(BIN)/lqrfl demo --out out/demo
 
 test: venv
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile test
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder test
 
 bench: venv
 	$(BIN)/lqrfl bench --json out/bench.json

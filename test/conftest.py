@@ -7,6 +7,7 @@ machine) never see each other's topics. The transport is the suite's UDPv4 (see
 participant here may share shared-memory ports with them.
 """
 
+from collections import Counter
 import os
 
 from lqrfl_ros.ros.transport import prefer_udp
@@ -21,6 +22,17 @@ os.environ['ROS_DOMAIN_ID'] = str(
     1 + (int(os.environ['ROS_DOMAIN_ID']) - 1 + int(WORKER[2:])) % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 prefer_udp()
+
+
+def pytest_collection_modifyitems(config, items):
+    """
+    Put the files with the most ``slow`` tests first, each file's tests in their order.
+
+    On two workers (``make test`` hands out one file at a time, in this order) the longest
+    file then starts at once instead of after the quick ones.
+    """
+    slow = Counter(item.path for item in items if item.get_closest_marker('slow'))
+    items.sort(key=lambda item: -slow[item.path])
 
 
 @pytest.fixture
