@@ -17,9 +17,9 @@ import pytest  # pytest does not load rclpy: the lines below still come first
 # pytest-xdist worker inherits the domain of the session that started it and takes the
 # one its number past it (gw0 the same, gw1 the next), so no two workers share one.
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
-WORKER = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
-os.environ['ROS_DOMAIN_ID'] = str(
-    1 + (int(os.environ['ROS_DOMAIN_ID']) - 1 + int(WORKER[2:])) % 100)
+WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+if WORKER:
+    os.environ['ROS_DOMAIN_ID'] = str(1 + (int(os.environ['ROS_DOMAIN_ID']) - 1 + WORKER) % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 prefer_udp()
 
