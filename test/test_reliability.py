@@ -477,8 +477,12 @@ def test_every_node_publishes_diagnostics_with_refusal_counters(ros, tmp_path):
     states.publish(bad_state)
     references.publish(bad_reference)
     torques.publish(bad_torque)
-    weights.publish(Float64MultiArray(data=[1.0, 1.0, 0.0, 0.0, -1.0]))
     targets.publish(bad_target)
+    # The controller checks weights on its weights tick, and weights the supervisor sends
+    # before that tick supersede the bad ones unchecked: send them until they are checked.
+    controller = nodes['lqr_controller'].health.counters
+    assert ros.publish_until(weights, Float64MultiArray(data=[1.0, 1.0, 0.0, 0.0, -1.0]),
+                             lambda: controller.get('refused_weights', 0) >= 1)
     expected = {'plant_sim': ['refused_torque_command'],
                 'ik_trajectory': ['refused_target_point'],
                 'lqr_controller': ['refused_joint_state', 'refused_reference',
