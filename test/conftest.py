@@ -2,16 +2,37 @@
 Test isolation for DDS: every test session gets its own ROS domain, localhost only.
 
 Set before any test imports rclpy, so parallel sessions (or another suite running on the
-machine) never see each other's topics.
+machine) never see each other's topics. The transport is the suite's UDPv4 (see
+``lqrfl_ros.ros.transport``) in this process too: the tests kill node processes, and no
+participant here may share shared-memory ports with them.
 """
 
+from collections import Counter
 import os
 
+from lqrfl_ros.ros.transport import prefer_udp
 import pytest  # pytest does not load rclpy: the lines below still come first
 
-# Domain ids 1..100 stay clear of the default 0 and within Fast DDS's port range.
+# Domain ids 1..100 stay clear of the default 0 and within Fast DDS's port range. A
+# pytest-xdist worker inherits the domain of the session that started it and takes the
+# one its number past it (gw0 the same, gw1 the next), so no two workers share one.
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+if WORKER:
+    os.environ['ROS_DOMAIN_ID'] = str(1 + (int(os.environ['ROS_DOMAIN_ID']) - 1 + WORKER) % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+prefer_udp()
+
+
+def pytest_collection_modifyitems(config, items):
+    """
+    Put the files with the most ``slow`` tests first, each file's tests in their order.
+
+    On two workers (``make test`` hands out one file at a time, in this order) the longest
+    file then starts at once instead of after the quick ones.
+    """
+    slow = Counter(item.path for item in items if item.get_closest_marker('slow'))
+    items.sort(key=lambda item: -slow[item.path])
 
 
 @pytest.fixture

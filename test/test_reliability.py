@@ -22,13 +22,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import forward_kinematics
+from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import MAX_TORQUE
 from lqrfl_ros.nodes.registry import NODES
-from lqrfl_ros.ros import topics
+from lqrfl_ros.ros import topics, transport
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.suite.bootstrap import SuiteConfig
@@ -480,8 +481,12 @@ def test_every_node_publishes_diagnostics_with_refusal_counters(ros, tmp_path):
     states.publish(bad_state)
     references.publish(bad_reference)
     torques.publish(bad_torque)
-    weights.publish(Float64MultiArray(data=[1.0, 1.0, 0.0, 0.0, -1.0]))
     targets.publish(bad_target)
+    # The controller checks weights on its weights tick, and weights the supervisor sends
+    # before that tick supersede the bad ones unchecked: send them until they are checked.
+    controller = nodes['lqr_controller'].health.counters
+    assert ros.publish_until(weights, Float64MultiArray(data=[1.0, 1.0, 0.0, 0.0, -1.0]),
+                             lambda: controller.get('refused_weights', 0) >= 1)
     expected = {'plant_sim': ['refused_torque_command'],
                 'ik_trajectory': ['refused_target_point'],
                 'lqr_controller': ['refused_joint_state', 'refused_reference',
@@ -599,6 +604,47 @@ def test_killed_nodes_restart_and_the_loop_recovers(ros, node_processes):
         suite.log('fuzzy_supervisor')
     assert len(gains) > count
     assert not loop.bad, loop.bad[:5]
+
+
+def shm_segments(pid='self'):
+    """Return the Fast DDS shared-memory segments that process ``pid`` has mapped."""
+    with open(f'/proc/{pid}/maps') as maps:
+        return {line.split()[-1] for line in maps if '/dev/shm/fastrtps_' in line}
+
+
+@pytest.mark.parametrize('environ, changed, expected', [
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}, True,
+     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT',
+      'FASTRTPS_DEFAULT_PROFILES_FILE': str(config_path(transport.PROFILE))}),
+    ({}, True, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, True,
+     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}, False,
+     None),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+      'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}, False, None),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '192.0.2.7'}, False,
+     None)], ids=['localhost', 'unset', 'subnet', 'user-transports', 'user-profile',
+                  'static-peers'])
+def test_the_transport_is_udp_unless_the_user_chose_one(environ, changed, expected):
+    given = dict(environ)
+    assert transport.prefer_udp(environ) is changed
+    assert environ == (given if expected is None else expected)
+    # Again, as a node started by the bootstrap does, and after a LOCALHOST set anew.
+    assert transport.prefer_udp(environ) is False and environ == (expected or given)
+    if changed and given.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST':
+        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        assert transport.prefer_udp(environ) and environ == expected
+
+
+@pytest.mark.ros
+def test_a_node_process_and_the_test_process_map_no_shared_memory(ros, node_processes):
+    # A killed peer can leave nothing behind in a shared segment for either to trip over.
+    loop = Loop(ros)
+    plant = node_processes(realtime_parameters()).start('plant_sim')
+    assert ros.spin_until(lambda: loop.n_states > 10, START_TIMEOUT), loop.summary()
+    assert shm_segments(plant.pid) == set()
+    assert shm_segments() == set()
 
 
 # ----------------------------------------------------------------------- lqrfl run, SIGINT

@@ -20,6 +20,7 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
+from lqrfl_ros.ros.transport import prefer_udp
 from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.processes import NodeProcesses
 from lqrfl_ros.tools.probe import Probe, SuiteError
@@ -133,8 +134,9 @@ class PlantConflict:
 
 
 def localhost_only():
-    """Keep discovery on this machine unless the user chose otherwise."""
+    """Keep discovery on this machine, over UDP (see ``transport``), unless the user chose."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    prefer_udp()
 
 
 def _initial_weights(parameters):
