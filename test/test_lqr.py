@@ -5,8 +5,9 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.riccati import (closed_loop_poles, lqr_gain, LqrDesignError,
-                                            lyapunov_operator_basis, riccati_residual, WarmRiccati,
-                                            weight_matrices)
+                                            lyapunov_operator_basis, riccati_residual,
+                                            symmetric_lyapunov_basis, symmetric_unknowns,
+                                            WarmRiccati, weight_matrices)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -137,3 +138,13 @@ def test_lyapunov_operator_basis_builds_the_lyapunov_operator():
     ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
     operator = (lyapunov_operator_basis(4) @ ac.reshape(-1)).reshape(16, 16)
     assert_allclose(operator @ p.reshape(-1), (ac.T @ p + p @ ac).reshape(-1), atol=1e-12)
+
+
+def test_symmetric_lyapunov_basis_gives_the_upper_triangle_of_the_operator():
+    rng = np.random.default_rng(4)
+    ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
+    p = p + p.T
+    upper, full = symmetric_unknowns(4)
+    operator = (symmetric_lyapunov_basis(4) @ ac.reshape(-1)).reshape(10, 10)
+    assert_allclose(operator @ p.take(upper), (ac.T @ p + p @ ac).take(upper), atol=1e-12)
+    assert_allclose(p.take(upper).take(full).reshape(4, 4), p, atol=0)

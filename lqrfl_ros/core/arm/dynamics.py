@@ -7,13 +7,20 @@ Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N 
 The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1``
 (doc/paper_reading.md): the paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the
 unforced arm gain energy.
+
+The closed forms of ``M^-1 (tau - V dq)`` and ``M ddq + V dq`` are written once, for
+arguments that are either Python floats (one arm, ``math.cos``) or numpy arrays of one
+value per arm (a batch of arms, ``np.cos``): the caller passes the ``cos`` and ``sin`` that
+fit. The scalar path keeps the speed of float arithmetic; the batched path
+(:func:`make_batch_stepper`, :func:`batch_inertia_constants`) does the same operations in
+the same order on every arm at once.
 """
 
 from dataclasses import asdict, dataclass, fields
 import math
 
 from lqrfl_ros.core.arm.integration import rk4
-from lqrfl_ros.core.validation import as_array, as_positive
+from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
 import numpy as np
 
 
@@ -62,6 +69,24 @@ class ArmParams:
         values['m2'] *= as_positive(factor, 'payload factor')
         return ArmParams(**values)
 
+    def with_tip_mass(self, mass):
+        """
+        Return a copy carrying a point mass ``mass`` (kg) at the end of link 2.
+
+        The load joins link 2: with ``m = m2 + mass``, its centre of mass moves to
+        ``r2' = (m2 r2 + mass l2) / m`` and its inertia about it becomes
+        ``iz2 + m2 (r2 - r2')^2 + mass (l2 - r2')^2`` (parallel axes).
+        """
+        mass = as_scalar(mass, 'tip mass')
+        if mass < 0.0:
+            raise ValueError(f'tip mass must be >= 0 kg, got {mass}')
+        values = self.as_dict()
+        total = self.m2 + mass
+        r2 = (self.m2 * self.r2 + mass * self.l2) / total
+        values.update(m2=total, r2=r2, iz2=(self.iz2 + self.m2 * (self.r2 - r2) ** 2
+                                            + mass * (self.l2 - r2) ** 2))
+        return ArmParams(**values)
+
 
 def inertia_constants(params):
     """
@@ -76,15 +101,44 @@ def inertia_constants(params):
     return alpha, params.m2 * params.l1 * params.r2, params.m2 * params.r2 ** 2 + params.iz2
 
 
-def _accelerations(constants, q2, dq1, dq2, tau1, tau2):
-    """Return ``ddq = M^-1 (tau - V dq)`` in scalar closed form (the hot path of RK4)."""
+def batch_inertia_constants(params):
+    """Return ``(alpha, beta, delta)`` of a sequence of ArmParams, each an array (one per arm)."""
+    return tuple(np.array(values) for values in zip(*map(inertia_constants, params)))
+
+
+def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.sin):
+    """
+    Return ``ddq = M^-1 (tau - V dq)`` in closed form (the hot path of RK4).
+
+    Floats with ``math.cos``/``math.sin`` for one arm, arrays with ``np.cos``/``np.sin``
+    for a batch; the operations are the same.
+    """
     alpha, beta, delta = constants
-    c, h = math.cos(q2), beta * math.sin(q2)
+    c, h = cos(q2), beta * sin(q2)
     m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
     rhs1 = tau1 + h * (2.0 * dq1 * dq2 + dq2 * dq2)
     rhs2 = tau2 - h * dq1 * dq1
     det = m11 * delta - m12 * m12
     return (delta * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
+
+
+def _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
+    """Return ``tau = M ddq + V dq`` in closed form; floats or arrays as :func:`_accelerations`."""
+    alpha, beta, delta = constants
+    c, h = cos(q2), beta * sin(q2)
+    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    return (m11 * ddq1 + m12 * ddq2 - h * (dq2 * dq1 + (dq1 + dq2) * dq2),
+            m12 * ddq1 + delta * ddq2 + h * dq1 * dq1)
+
+
+def batch_inverse_dynamics(constants, q2, dq1, dq2, ddq1, ddq2):
+    """
+    Return ``(tau1, tau2)`` of ``M ddq + V dq`` for a batch of arms.
+
+    ``constants`` from :func:`batch_inertia_constants`; the other arguments hold one value
+    per arm (arrays that broadcast together).
+    """
+    return _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, np.cos, np.sin)
 
 
 def mass_matrix(params, q):
@@ -126,8 +180,11 @@ def forward_dynamics(params, q, dq, tau):
 
 def inverse_dynamics(params, q, dq, ddq):
     """Return the torques ``tau = M(q) ddq + V(q, dq) dq`` that produce ``ddq``."""
-    ddq = as_array(ddq, (2,), 'ddq')
-    return mass_matrix(params, q) @ ddq + coriolis_matrix(params, q, dq) @ np.asarray(dq)
+    q = as_array(q, (2,), 'q').tolist()
+    dq = as_array(dq, (2,), 'dq').tolist()
+    ddq = as_array(ddq, (2,), 'ddq').tolist()
+    return np.array(_inverse_torques(inertia_constants(params), q[1], dq[0], dq[1], ddq[0],
+                                     ddq[1]))
 
 
 def state_derivative(params, x, tau):
@@ -172,15 +229,29 @@ def make_stepper(params, dt):
     ``step`` takes and returns plain sequences of floats without re-checking them, so the
     caller must pass finite values (``rk4_step`` is the checked version).
     """
-    constants = inertia_constants(params)
-    dt = as_positive(dt, 'dt')
+    return _stepper(inertia_constants(params), as_positive(dt, 'dt'), math.cos, math.sin)
 
+
+def make_batch_stepper(params, dt):
+    """
+    Return ``step(x, tau) -> x_next`` for a batch of arms, one per entry of ``params``.
+
+    ``x`` is a sequence of the 4 state components, each an array with one value per arm
+    (for example the rows of a (4, N) array), and ``tau`` the 2 torques likewise; ``step``
+    returns the 4 components of the next state as a list of arrays. The arithmetic is
+    :func:`make_stepper`'s, arm by arm; as there, inputs are not re-checked.
+    """
+    return _stepper(batch_inertia_constants(params), as_positive(dt, 'dt'), np.cos, np.sin)
+
+
+def _stepper(constants, dt, cos, sin):
+    """Return the RK4 step of ``dt`` under constant torque for ``constants``."""
     def step(x, tau):
         tau1, tau2 = tau
 
         def derivative(state):
-            return (state[2], state[3],
-                    *_accelerations(constants, state[1], state[2], state[3], tau1, tau2))
+            return (state[2], state[3], *_accelerations(constants, state[1], state[2],
+                                                        state[3], tau1, tau2, cos, sin))
         return rk4(derivative, x, dt)
     return step
 

@@ -10,7 +10,9 @@ Two readings of the paper (doc/paper_reading.md):
   at rest it is ``A = [[0, I], [0, 0]]`` and ``B = [[0], [M(q)^-1]]``.
 """
 
-from lqrfl_ros.core.arm.dynamics import mass_matrix, mass_matrix_dq2
+import math
+
+from lqrfl_ros.core.arm.dynamics import inertia_constants
 from lqrfl_ros.core.validation import as_array
 import numpy as np
 
@@ -38,6 +40,42 @@ def paper_model():
     return PAPER_A.copy(), PAPER_B.copy()
 
 
+def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
+    """
+    Return the entries of the exact model that depend on the operating point.
+
+    ``(a21, a31, a22, a23, a32, a33, i11, i12, i22)``: column 1 and the velocity block of
+    ``A`` (0-based indices), and ``M^-1`` (symmetric), for floats with ``math.cos`` or
+    arrays (one value per arm) with ``np.cos``, as ``dynamics._accelerations``.
+    """
+    alpha, beta, delta = constants
+    c, s = cos(q2), sin(q2)
+    h, dh = beta * s, beta * c
+    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    det = m11 * delta - m12 * m12
+    i11, i12, i22 = delta / det, -m12 / det, m11 / det
+    # dM/dq2 ddq + dh s(dq), with dM/dq2 = -h [[2, 1], [1, 0]].
+    v1 = dh * (-2.0 * dq1 * dq2 - dq2 * dq2) - h * (2.0 * ddq1 + ddq2)
+    v2 = dh * (dq1 * dq1) - h * ddq1
+    # h ds/ddq = [[w11, w12], [w21, 0]].
+    w11, w12, w21 = -2.0 * h * dq2, -2.0 * h * (dq1 + dq2), 2.0 * h * dq1
+    return (-(i11 * v1 + i12 * v2), -(i12 * v1 + i22 * v2),
+            -(i11 * w11 + i12 * w21), -(i11 * w12), -(i12 * w11 + i22 * w21), -(i12 * w12),
+            i11, i12, i22)
+
+
+def _assemble(terms, lead=()):
+    """Return ``(A, B)`` of shape ``lead + (4, 4)``, ``lead + (4, 2)`` from :func:`_exact_terms`."""
+    a21, a31, a22, a23, a32, a33, i11, i12, i22 = terms
+    a = np.zeros(lead + (4, 4))
+    a[..., 0, 2] = a[..., 1, 3] = 1.0
+    a[..., 2, 1], a[..., 3, 1] = a21, a31
+    a[..., 2, 2], a[..., 2, 3], a[..., 3, 2], a[..., 3, 3] = a22, a23, a32, a33
+    b = np.zeros(lead + (4, 2))
+    b[..., 2, 0], b[..., 2, 1], b[..., 3, 0], b[..., 3, 1] = i11, i12, i12, i22
+    return a, b
+
+
 def exact_model(params, q, dq=(0.0, 0.0), ddq=(0.0, 0.0)):
     """
     Return ``(A, B)``, the Jacobian of Eq. 9 about the operating point ``(q, dq, ddq)``.
@@ -49,23 +87,23 @@ def exact_model(params, q, dq=(0.0, 0.0), ddq=(0.0, 0.0)):
     * ``df/ddq = -M^-1 d(V dq)/ddq``;
     * ``df/dtau = M^-1``.
     """
-    q = as_array(q, (2,), 'q')
-    dq = as_array(dq, (2,), 'dq')
-    ddq = as_array(ddq, (2,), 'ddq')
-    m_inv = np.linalg.inv(mass_matrix(params, q))
-    # V dq = h s(dq) with h = m2 l1 r2 sin(q2), s = [-2 dq1 dq2 - dq2^2, dq1^2].
-    k = params.m2 * params.l1 * params.r2
-    h, dh = k * np.sin(q[1]), k * np.cos(q[1])
-    s = np.array([-2.0 * dq[0] * dq[1] - dq[1] ** 2, dq[0] ** 2])
-    ds_ddq = np.array([[-2.0 * dq[1], -2.0 * (dq[0] + dq[1])],
-                       [2.0 * dq[0], 0.0]])
-    a = np.zeros((4, 4))
-    a[0:2, 2:4] = np.eye(2)
-    a[2:4, 1] = -m_inv @ (mass_matrix_dq2(params, q) @ ddq + dh * s)
-    a[2:4, 2:4] = -m_inv @ (h * ds_ddq)
-    b = np.zeros((4, 2))
-    b[2:4, :] = m_inv
-    return a, b
+    q = as_array(q, (2,), 'q').tolist()
+    dq = as_array(dq, (2,), 'dq').tolist()
+    ddq = as_array(ddq, (2,), 'ddq').tolist()
+    return _assemble(_exact_terms(inertia_constants(params), q[1], dq[0], dq[1], ddq[0],
+                                  ddq[1]))
+
+
+def batch_exact_model(constants, q2, dq1, dq2, ddq1, ddq2):
+    """
+    Return ``(A, B)`` of :func:`exact_model` for N arms, shapes (N, 4, 4) and (N, 4, 2).
+
+    ``constants`` from ``dynamics.batch_inertia_constants``; the operating point as arrays
+    of N values (or values that broadcast to N).
+    """
+    terms = np.broadcast_arrays(*_exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, np.cos,
+                                              np.sin))
+    return _assemble(terms, terms[0].shape)
 
 
 def check_model_name(name):

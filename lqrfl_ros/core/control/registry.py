@@ -6,12 +6,15 @@ of its family (``LQR``, ``LQR-FL``; Table 4 is written with these), the linear m
 LQR design uses, and whether the fuzzy supervisor retunes it. ``make_controller(name,
 params, **options) -> (controller, tuner)`` builds one; ``tuner`` is the fuzzy supervisor
 (a FuzzyTuner) for the supervised designs and None for the others. ``params`` is the arm
-model the controller is designed on (ArmParams).
+model the controller is designed on (ArmParams). ``make_batch_controller(name, params)``
+builds the same controller for N closed loops at once (``core/control/batch.py``), each
+designed on its own entry of ``params``, for ``core/sim/batch.py``.
 """
 
 from dataclasses import dataclass
 
 from lqrfl_ros.core.arm.linear_models import check_model_name
+from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch, LqrBatch
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, DEFAULT_ZETA, JointPD,
                                               second_order_gains)
 from lqrfl_ros.core.control.lqr import LqrController
@@ -40,6 +43,8 @@ class ControllerEntry:
     description: str
     model: str = None
     supervised: bool = False
+    #: The batch class that stacks N controllers built by ``build`` (core/control/batch.py).
+    batch: type = LqrBatch
 
 
 def _lqr(model, supervised):
@@ -100,9 +105,10 @@ _ENTRIES = (
     _lqr_entry(True, 'exact', 'LQR on Eq. 9 linearized along the reference, fuzzy weights'),
     ControllerEntry('pd', 'PD', _pd, _BASELINE_OPTIONS,
                     'joint PD, Kp_i = M_ii(0) wn^2, Kd_i = 2 zeta wn M_ii(0), '
-                    'wn = 2 pi 1.5 rad/s, zeta = 1'),
+                    'wn = 2 pi 1.5 rad/s, zeta = 1', batch=JointPDBatch),
     ControllerEntry('computed_torque', 'CT', _computed_torque, _BASELINE_OPTIONS,
-                    'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1'),
+                    'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1',
+                    batch=ComputedTorqueBatch),
 )
 REGISTRY = {entry.name: entry for entry in _ENTRIES}
 CONTROLLER_NAMES = tuple(REGISTRY)
@@ -148,3 +154,28 @@ def make_controller(name, params, **options):
         raise UnknownControllerError(f'controller {name!r} does not take {unknown}; it takes '
                                      f'{list(entry.options)}')
     return entry.build(params, **options)
+
+
+def make_batch_controller(name, params, options=None):
+    """
+    Return ``(batch controller, tuner_or_None)``: controller ``name`` for N closed loops.
+
+    ``params`` holds the N arm models the loops' controllers are designed on, and
+    ``options`` is one mapping of :func:`make_controller` options for every loop, or a
+    sequence of N such mappings (for example each loop's own ``q_diag`` and ``r``). Loops
+    with equal model and options share one design. Every supervised loop uses one tuner.
+    """
+    params = list(params)
+    per_loop = [options or {}] * len(params) if options is None or isinstance(options, dict) \
+        else list(options)
+    if len(per_loop) != len(params):
+        raise UnknownControllerError(f'give one options mapping or one per loop: '
+                                     f'{len(per_loop)} for {len(params)} loops')
+    designs, controllers = {}, []
+    for model, loop_options in zip(params, per_loop):
+        key = (model, repr(sorted(loop_options.items())))
+        if key not in designs:
+            designs[key] = make_controller(name, model, **loop_options)
+        controllers.append(designs[key][0])
+    tuner = next(iter(designs.values()))[1] if designs else None
+    return get_controller(name).batch(controllers), tuner

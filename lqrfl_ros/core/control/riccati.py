@@ -152,6 +152,77 @@ def lyapunov_operator_basis(n):
     return basis
 
 
+@functools.lru_cache(maxsize=None)
+def symmetric_unknowns(n):
+    """
+    Return ``(upper, full)``: the flat indices of the upper triangle of an n x n matrix, and
+    for each of its n^2 entries the position of that entry (or its mirror) among them.
+
+    A symmetric ``P`` has ``n (n + 1) / 2`` unknowns ``P.take(upper)``; ``x.take(full)``
+    rebuilds ``vec(P)`` from them.
+    """
+    rows, cols = np.triu_indices(n)
+    upper = rows * n + cols
+    position = np.empty((n, n), dtype=int)
+    position[rows, cols] = position[cols, rows] = np.arange(len(upper))
+    for array in (upper, position):
+        array.flags.writeable = False
+    return upper, position.reshape(-1)
+
+
+@functools.lru_cache(maxsize=None)
+def symmetric_lyapunov_basis(n):
+    """
+    Return ``E_s`` (m^2 x n^2, ``m = n (n + 1) / 2``): the Lyapunov operator on symmetric P.
+
+    ``(E_s vec(A)).reshape(m, m)`` maps the unknowns of a symmetric ``P`` (see
+    :func:`symmetric_unknowns`) to the upper-triangle entries of ``A^T P + P A``, which is
+    symmetric too: its row ``(i, j)`` of :func:`lyapunov_operator_basis` with the columns of
+    ``P[k, l]`` and ``P[l, k]`` added up. The symmetric Lyapunov equation has the solution
+    of the full one with ``m`` unknowns instead of ``n^2`` (10 instead of 16 for the arm).
+    """
+    upper, full = symmetric_unknowns(n)
+    m = len(upper)
+    # Rows: the upper-triangle equations; columns: every entry of P; last axis: vec(A).
+    operator = lyapunov_operator_basis(n).reshape(n * n, n * n, n * n)[upper]
+    reduced = np.zeros((m, m, n * n))
+    np.add.at(reduced, (slice(None), full), operator)
+    basis = reduced.reshape(m * m, n * n)
+    basis.flags.writeable = False
+    return basis
+
+
+def lyapunov_operator_parts(a, b):
+    """
+    Return ``(L_A, L_BK)``: the symmetric Lyapunov operator of ``A - B K`` (see
+    :func:`symmetric_lyapunov_basis`) is ``L_A - L_BK vec(K)``.
+
+    The operator of ``A - B K`` is affine in ``K``, because ``vec(B K) = (B kron I) vec(K)``:
+    building it for a new gain is one matrix-vector product. Both parts are kept
+    transposed (``L_A`` flattened, ``L_BK`` with one column per gain entry), so the operator
+    comes out in Fortran order, which LAPACK takes as is instead of copying it. ``a``,
+    ``b`` are one model, (n, n) and (n, m), or a stack of them, (N, n, n) and (N, n, m);
+    the parts then have a leading N.
+    """
+    n, m = b.shape[-2:]
+    lead = a.shape[:-2]
+    basis = symmetric_lyapunov_basis(n)
+    size = len(symmetric_unknowns(n)[0])
+    operator_a = np.matmul(basis, a.reshape(lead + (n * n, 1))).reshape(lead + (size, size))
+    kron = (b[..., :, None, :, None] * np.eye(n)[:, None, :]).reshape(lead + (n * n, n * m))
+    operator_bk = np.matmul(basis, kron).reshape(lead + (size, size, n * m))
+    return (operator_a.swapaxes(-1, -2).reshape(lead + (size * size,)),
+            operator_bk.swapaxes(-3, -2).reshape(lead + (size * size, n * m)))
+
+
+def _q_embedding(n):
+    """Return ``E_q`` (m x n) with ``-E_q q`` the upper triangle of ``diag(q)``."""
+    upper = symmetric_unknowns(n)[0]
+    embed = np.zeros((len(upper), n))
+    embed[np.searchsorted(upper, np.arange(n) * (n + 1)), np.arange(n)] = -1.0
+    return embed
+
+
 class WarmRiccati:
     """
     Continuous Riccati solutions for a fixed ``(A, B)`` and changing weights, warm-started.
@@ -161,7 +232,8 @@ class WarmRiccati:
     ``(A - B K_i)^T P + P (A - B K_i) + Q + r K_i^T K_i = 0`` and set
     ``K_{i+1} = B^T P / r``. Started from the previous solution, whose gain stabilizes the
     same ``(A, B)``, it converges quadratically, so a small weight change costs one or two
-    4x4 Lyapunov solves (done as one 16x16 linear solve) instead of a full Schur-based CARE.
+    4x4 Lyapunov solves (each one 10x10 linear solve for the 10 unknowns of the symmetric
+    ``P``) instead of a full Schur-based CARE.
     A step below ``step_tol`` (relative) leaves an error of order ``step_tol^2``.
     """
 
@@ -174,20 +246,11 @@ class WarmRiccati:
 
     def _set_model(self, a, b):
         self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        n = self.a.shape[0]
-        basis = lyapunov_operator_basis(n)
-        # The Lyapunov operator of A - B K is affine in K, because vec(B K) = (B kron I) vec(K):
-        # building it for a new gain is one matrix-vector product. Both parts are kept
-        # transposed, so the operator comes out in Fortran order, which LAPACK takes as is
-        # instead of copying it.
-        operator_a = (basis @ self.a.reshape(-1)).reshape(n * n, n * n)
-        operator_bk = (basis @ np.kron(self.b, np.eye(n))).reshape(n * n, n * n, -1)
-        self._operator_a_t = operator_a.T.reshape(-1)
-        self._operator_bk_t = operator_bk.transpose(1, 0, 2).reshape(n ** 4, -1)
+        self._operator_a_t, self._operator_bk_t = lyapunov_operator_parts(self.a, self.b)
         self._bt = self.b.T.copy()
-        # vec(diag(q)) = E_q q: the right-hand side is -(E_q q + r vec(K^T K)).
-        self._q_embed = np.zeros((n * n, n))
-        self._q_embed[np.arange(n) * (n + 1), np.arange(n)] = -1.0
+        # The right-hand side is -(diag(q) + r K^T K), its upper triangle.
+        self._q_embed = _q_embedding(self.a.shape[0])
+        self._upper, self._full = symmetric_unknowns(self.a.shape[0])
 
     def retarget(self, a, b):
         """
@@ -201,26 +264,28 @@ class WarmRiccati:
 
     def _newton_kleinman(self, q_diag, r):
         """Iterate from the current solution; on convergence store it and return True."""
-        n = self.a.shape[0]
+        n, size = self.a.shape[0], len(self._upper)
         bt_over_r = self._bt * (1.0 / r)
-        gain, p_flat = self.gain, self.p.reshape(-1)
+        gain, p_sym = self.gain, self.p.take(self._upper)
         q_rhs = self._q_embed.dot(q_diag)
         for iteration in range(1, self.max_iter + 1):
             # ndarray.dot, not @: for arrays this small matmul's dispatch costs twice as much.
             operator = (self._operator_a_t - self._operator_bk_t.dot(gain.ravel())).reshape(
-                n * n, n * n).T
-            rhs = q_rhs - gain.T.dot(gain).reshape(-1) * r
-            # LAPACK directly: np.linalg.solve's checks cost more than this 16x16 solve.
+                size, size).T
+            rhs = q_rhs - gain.T.dot(gain).take(self._upper) * r
+            # LAPACK directly: np.linalg.solve's checks cost more than this 10x10 solve.
             _, _, p_next, info = dgesv(operator, rhs, overwrite_a=1, overwrite_b=1)
             values = p_next.tolist()
             # A sum is non-finite if any term is NaN or Inf; the max below would skip a NaN.
             if info != 0 or not math.isfinite(sum(values)):
                 return False
             # Max-norms over Python floats: cheaper than two numpy reductions at this size.
-            step = max(map(abs, (p_next - p_flat).tolist()))
-            p_flat, gain = p_next, bt_over_r.dot(p_next.reshape(n, n))
+            # Over the unknowns they are the max-norms over every entry of the symmetric P.
+            step = max(map(abs, (p_next - p_sym).tolist()))
+            p_full = p_next.take(self._full).reshape(n, n)
+            p_sym, gain = p_next, bt_over_r.dot(p_full)
             if step <= self.step_tol * max(map(abs, values)):
-                return self._accept(gain, p_next.reshape(n, n), iteration)
+                return self._accept(gain, p_full, iteration)
         return False
 
     def _accept(self, gain, p, iterations):
@@ -249,3 +314,143 @@ class WarmRiccati:
         self._verify = False
         self.iterations = self.max_iter
         return self.gain, self.p
+
+
+class BatchWarmRiccati:
+    """
+    :class:`WarmRiccati` for N systems at once, each with its own model and weights.
+
+    Built from N :class:`WarmRiccati` (their models, solutions and settings), it runs the
+    same Newton-Kleinman iteration on the rows asked for: the same operator
+    (:func:`lyapunov_operator_parts`), the same right-hand side, one batched LAPACK solve
+    per iteration for the rows still iterating, the same stopping rule and acceptance
+    checks row by row, and for a row that does not converge the same fallback to
+    :func:`lqr_gain`. Rows that share one model (every row of the paper model) share one
+    copy of its operator until a :meth:`retarget` gives them their own.
+    """
+
+    def __init__(self, solvers):
+        """Stack the state of the :class:`WarmRiccati` ``solvers``, one per row."""
+        settings = {(solver.step_tol, solver.max_iter) for solver in solvers}
+        if len(settings) != 1:
+            raise ValueError(f'every solver of a batch needs the same step_tol and max_iter, '
+                             f'got {sorted(settings)}')
+        (self.step_tol, self.max_iter), = settings
+        self.a = np.stack([solver.a for solver in solvers])
+        self.b = np.stack([solver.b for solver in solvers])
+        self.gain = np.stack([solver.gain for solver in solvers])
+        self.p = np.stack([solver.p for solver in solvers])
+        self.iterations = np.array([solver.iterations for solver in solvers])
+        self._verify = np.array([solver._verify for solver in solvers])
+        n = self.a.shape[-1]
+        self._q_embed = _q_embedding(n)
+        self._upper, self._full = symmetric_unknowns(n)
+        if all(np.array_equal(self.a[0], a) and np.array_equal(self.b[0], b)
+               for a, b in zip(self.a, self.b)):
+            # One operator for all rows: index 0 of a leading axis of length 1.
+            parts = lyapunov_operator_parts(self.a[0], self.b[0])
+            self._operator_a_t, self._operator_bk_t = (part[None] for part in parts)
+        else:
+            self._operator_a_t, self._operator_bk_t = lyapunov_operator_parts(self.a, self.b)
+
+    def retarget(self, a, b, rows):
+        """Give ``rows`` the new models ``a`` (M, n, n), ``b`` (M, n, m); see WarmRiccati."""
+        if len(self._operator_a_t) == 1:
+            count = len(self.a)
+            self._operator_a_t = np.repeat(self._operator_a_t, count, axis=0)
+            self._operator_bk_t = np.repeat(self._operator_bk_t, count, axis=0)
+        self.a[rows], self.b[rows] = a, b
+        self._operator_a_t[rows], self._operator_bk_t[rows] = lyapunov_operator_parts(a, b)
+        self._verify[rows] = True
+
+    def solve(self, q_diag, r, rows):
+        """
+        Move ``rows`` to the solutions for ``Q = diag(q_diag[i])``, ``R = r[i] I``.
+
+        ``rows`` is an index array of M rows, ``q_diag`` (M, n) and ``r`` (M,), checked as
+        :meth:`WarmRiccati.solve` requires. Returns ``{row: LqrDesignError}`` for the rows
+        whose full design was refused; those keep their previous solution.
+        """
+        rows = np.asarray(rows)
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            failed = self._newton_kleinman(q_diag, r, rows)
+        errors = {}
+        for row, q_row, r_row in zip(rows[failed], q_diag[failed], r[failed]):
+            try:
+                gain, p = lqr_gain(self.a[row], self.b[row], *weight_matrices(q_row, r_row))
+            except LqrDesignError as exc:
+                errors[int(row)] = exc
+                continue
+            self.gain[row], self.p[row] = gain, p
+            self._verify[row], self.iterations[row] = False, self.max_iter
+        return errors
+
+    def _newton_kleinman(self, q_diag, r, rows):
+        """Iterate every row from its solution; store the converged; return the failed mask."""
+        n, size = self.a.shape[-1], len(self._upper)
+        count = len(rows)
+        failed = np.zeros(count, dtype=bool)
+        # Positions (into rows) still iterating, with their current iterate.
+        todo = np.arange(count)
+        bt_over_r = self.b[rows].swapaxes(-1, -2) * (1.0 / r)[:, None, None]
+        q_rhs = q_diag.dot(self._q_embed.T)
+        gain, p_sym = self.gain[rows], self.p[rows].reshape(count, -1)[:, self._upper]
+        for iteration in range(1, self.max_iter + 1):
+            live = rows[todo]
+            operator = (self._operator(live, gain)).reshape(len(todo), size, size).swapaxes(-1, -2)
+            rhs = q_rhs[todo] - np.matmul(gain.swapaxes(-1, -2), gain).reshape(
+                len(todo), -1)[:, self._upper] * r[todo, None]
+            p_next, solved = _solve_each(operator, rhs)
+            finite = solved & np.isfinite(p_next.sum(axis=1))
+            step = np.abs(p_next - p_sym).max(axis=1)
+            p_full = p_next[:, self._full].reshape(-1, n, n)
+            p_sym, gain = p_next, np.matmul(bt_over_r[todo], p_full)
+            done = finite & (step <= self.step_tol * np.abs(p_next).max(axis=1))
+            accepted = done & self._acceptable(gain, live)
+            keep = live[accepted]
+            self.gain[keep], self.p[keep] = gain[accepted], p_full[accepted]
+            self.iterations[keep], self._verify[keep] = iteration, False
+            failed[todo[~finite | (done & ~accepted)]] = True
+            going = finite & ~done
+            todo, gain, p_sym = todo[going], gain[going], p_sym[going]
+            if not len(todo):
+                break
+        failed[todo] = True
+        return failed
+
+    def _operator(self, rows, gain):
+        """Return ``L_A - L_BK vec(K)`` of ``rows`` for their gains, flattened (transposed)."""
+        flat = gain.reshape(len(gain), -1)
+        if len(self._operator_a_t) == 1:
+            # One shared model: a single matrix product for every row.
+            return self._operator_a_t - flat.dot(self._operator_bk_t[0].T)
+        return self._operator_a_t[rows] - np.matmul(self._operator_bk_t[rows],
+                                                    flat[:, :, None])[..., 0]
+
+    def _acceptable(self, gain, rows):
+        """Return, per row, whether the gain is finite and (after a retarget) stabilizing."""
+        ok = np.isfinite(gain.reshape(len(rows), -1).sum(axis=1))
+        verify = ok & self._verify[rows]
+        if verify.any():
+            closed = self.a[rows[verify]] - np.matmul(self.b[rows[verify]], gain[verify])
+            ok[verify] = np.linalg.eigvals(closed).real.max(axis=1) < 0.0
+        return ok
+
+
+def _solve_each(operator, rhs):
+    """
+    Solve ``operator[i] x = rhs[i]`` for every i; return ``(x, solved)``.
+
+    One batched LAPACK call; if a matrix of the batch is singular, that call refuses the
+    whole batch, and each is then solved alone so the others still get their answer.
+    """
+    try:
+        return np.linalg.solve(operator, rhs[..., None])[..., 0], np.ones(len(rhs), dtype=bool)
+    except np.linalg.LinAlgError:
+        answers = np.full(rhs.shape, np.nan)
+        solved = np.zeros(len(rhs), dtype=bool)
+        for i, (matrix, vector) in enumerate(zip(operator, rhs)):
+            _, _, x, info = dgesv(matrix, vector)
+            if info == 0:
+                answers[i], solved[i] = x, True
+        return answers, solved

@@ -23,6 +23,11 @@ A call fires only the rules whose two input sets are both active (four at most w
 neighbouring sets overlap pairwise), gathers the cuts, forms ``s, s^2, s^3`` for every
 piece and multiplies by one precomputed matrix, for all five outputs at once.
 
+:meth:`FuzzyTuner.batch_weights` evaluates the same tables for N inputs at once: the rules
+of every cell are padded to a common count with rules that never fire, so each input's
+cell is one row of an array, and the cuts, pieces and polynomials are those of the scalar
+path (:meth:`FuzzyTuner._sums` serves both).
+
 scikit-fuzzy's ``ControlSystemSimulation`` computes the same centroid on a sampled
 universe; the two differ by O(h^2) for sample spacing h, about 2e-7 for the paper's rule
 base with 1001 samples (checked in ``test/test_fuzzy.py``).
@@ -146,6 +151,7 @@ class FuzzyTuner:
         self._e_breaks, e_pieces = _input_pieces(e_var)
         self._de_breaks, de_pieces = _input_pieces(de_var)
         self._cells = _rule_cells(e_pieces, de_pieces, then)
+        self._batch_cells = _padded_cells(self._cells, self._cut_count)
         member_groups, t0, dt, poly = [], [], [], []
         for row, (offset, var) in enumerate(zip(cut_offsets, outputs)):
             for sign, subset, start, stop, area, moment in _output_pieces(var):
@@ -157,7 +163,7 @@ class FuzzyTuner:
                 column[:, row] = np.multiply(sign, area)
                 column[:, len(outputs) + row] = np.multiply(sign, moment)
                 poly.append(column)
-        self._member_order, self._member_starts = _groups(member_groups)
+        self._members = _member_columns(member_groups)
         self._t0, self._dt = np.array(t0), np.array(dt)
         # Rows ordered [s of every piece, s^2 of every piece, s^3 of every piece].
         self._poly = np.stack(poly, axis=1).reshape(3 * len(poly), -1)
@@ -194,16 +200,58 @@ class FuzzyTuner:
             for k in raised:
                 if firing > cuts[k]:
                     cuts[k] = firing
-        c_t = np.minimum.reduceat(np.array(cuts)[self._member_order], self._member_starts)
-        s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
-        s2 = s * s
-        sums = np.concatenate((s, s2, s2 * s)).dot(self._poly).tolist()
+        sums = self._sums(np.array(cuts)).tolist()
         area, moment = sums[:len(sums) // 2], sums[len(sums) // 2:]
         # Every s is exactly 0 when no rule fires, so the areas are exactly 0.
         if min(area) <= 0.0:
             return np.array(self._fallback[:4]), self._fallback[4]
         centroid = [m / a for m, a in zip(moment, area)]
         return np.array(centroid[:4]), centroid[4]
+
+    def _sums(self, cuts):
+        """
+        Return the areas then the moments of the five aggregates, from the output cuts.
+
+        ``cuts`` has shape (..., cut count): one input (the scalar path) or one row per
+        input (the batched path); the result has shape (..., 10).
+        """
+        # c_T, the smallest cut of each subset T.
+        c_t = cuts.take(self._members[0], axis=-1)
+        for column in self._members[1:]:
+            c_t = np.minimum(c_t, cuts.take(column, axis=-1))
+        s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
+        s2 = s * s
+        return np.concatenate((s, s2, s2 * s), axis=-1).dot(self._poly)
+
+    def batch_weights(self, e, de):
+        """
+        Return :meth:`weights` for N inputs at once: ``q_diag`` (N, 4) and ``r`` (N,).
+
+        ``e`` and ``de`` are arrays of N finite values (not re-checked: the batched loop
+        leaves non-finite rollouts out before it asks). Clipping, the cells, the cuts and
+        the centroid are those of :meth:`weights`, input by input.
+        """
+        e = np.minimum(np.maximum(e, self._e_range[0]), self._e_range[1])
+        de = np.minimum(np.maximum(de, self._de_range[0]), self._de_range[1])
+        params, raises = self._batch_cells
+        cell = (np.searchsorted(self._e_breaks, e, side='right') * len(self._cells[0])
+                + np.searchsorted(self._de_breaks, de, side='right'))
+        rule = params[cell]
+        firing = np.minimum(rule[..., 0] + (e[:, None] - rule[..., 1]) * rule[..., 2],
+                            rule[..., 3] + (de[:, None] - rule[..., 4]) * rule[..., 5])
+        # Each cut is the largest firing among the rules that raise it, and 0 if none does.
+        raised = raises[cell]
+        cuts = np.zeros(raised.shape[::2])
+        for k in range(raised.shape[1]):
+            cuts = np.maximum(cuts, firing[:, k, None] * raised[:, k])
+        sums = self._sums(cuts)
+        half = sums.shape[-1] // 2
+        area, moment = sums[:, :half], sums[:, half:]
+        unfired = area.min(axis=1) <= 0.0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            centroid = moment / area
+        centroid[unfired] = self._fallback
+        return centroid[:, :4], centroid[:, 4]
 
     def select_joint(self, e_vec, de_vec):
         """
@@ -215,10 +263,7 @@ class FuzzyTuner:
         """
         e_vec = as_array(e_vec, (2,), 'e_vec').tolist()
         de_vec = as_array(de_vec, (2,), 'de_vec').tolist()
-        if self.selection == 'max_abs':
-            joint = int(abs(e_vec[1]) > abs(e_vec[0]))
-        else:
-            joint = int(self.selection == 'joint2')
+        joint = int(second_joint(self.selection, e_vec[0], e_vec[1]))
         return e_vec[joint], de_vec[joint]
 
     def weights_for_joints(self, e_vec, de_vec):
@@ -229,13 +274,36 @@ class FuzzyTuner:
         """Return :meth:`weights_for_joints` of the :func:`tracking_error` of state ``x``."""
         return self.weights_for_joints(*tracking_error(x, q_ref, dq_ref))
 
+    def batch_weights_for_states(self, x, q_ref, dq_ref):
+        """
+        Return :meth:`batch_weights` for N states, each input picked as :meth:`select_joint`.
+
+        ``x`` is (4, N), component first; ``q_ref``, ``dq_ref`` are (2, N) or (2, 1).
+        """
+        e, de = tracking_error(x, q_ref, dq_ref)
+        second = second_joint(self.selection, e[0], e[1])
+        return self.batch_weights(np.where(second, e[1], e[0]), np.where(second, de[1], de[0]))
+
+
+def second_joint(selection, e1, e2):
+    """
+    Return whether joint 2 feeds the supervisor (True) rather than joint 1 (False).
+
+    ``max_abs`` picks the joint with the larger ``|e|``, joint 1 on a tie; ``joint1`` and
+    ``joint2`` pick that joint. ``e1``, ``e2`` are floats or arrays (then so is the answer).
+    """
+    if selection == 'max_abs':
+        return abs(e2) > abs(e1)
+    return selection == 'joint2'
+
 
 def tracking_error(x, q_ref, dq_ref):
     """
     Return the supervisor's inputs ``(e, de) = (q_ref - q, dq_ref - dq)`` per joint.
 
     The error is reference minus measurement (doc/paper_reading.md), for the state
-    ``x = [q1, q2, dq1, dq2]``.
+    ``x = [q1, q2, dq1, dq2]``, or for N states as a (4, N) array (then ``e`` and ``de``
+    are (2, N)).
     """
     return np.asarray(q_ref) - x[:2], np.asarray(dq_ref) - x[2:]
 
@@ -256,10 +324,36 @@ def _rule_cells(e_pieces, de_pieces, then):
             for e_piece in e_pieces]
 
 
-def _groups(groups):
-    """Flatten index groups for ``ufunc.reduceat``: return ``(order, starts)``."""
-    starts = np.cumsum([0] + [len(group) for group in groups[:-1]])
-    return np.array([index for group in groups for index in group]), starts
+def _padded_cells(cells, cut_count):
+    """
+    Return ``(params, raises)``: the rules of every cell as arrays, for the batched path.
+
+    Cell ``(m, n)`` is row ``m * len(cells[0]) + n``. ``params[row, k]`` holds rule ``k``'s
+    ``(e_base, e_anchor, e_slope, de_base, de_anchor, de_slope)`` and ``raises[row, k]`` is 1
+    for the cuts it raises. Cells with fewer rules are padded with rules whose memberships
+    are 0 everywhere and that raise nothing, so they change no cut.
+    """
+    flat = [cell for row in cells for cell in row]
+    count = max(1, max(len(cell) for cell in flat))
+    params = np.zeros((len(flat), count, 6))
+    raises = np.zeros((len(flat), count, cut_count))
+    for row, cell in enumerate(flat):
+        for k, (*memberships, raised) in enumerate(cell):
+            params[row, k] = memberships
+            raises[row, k, list(raised)] = 1.0
+    return params, raises
+
+
+def _member_columns(groups):
+    """
+    Return index groups as columns: ``min`` over ``x[column]`` gives each group's minimum.
+
+    Column ``g`` holds member ``g`` of every group, or the group's first member where the
+    group is smaller (a repeated member does not change a minimum).
+    """
+    width = max(len(group) for group in groups)
+    return tuple(np.array([group[g] if g < len(group) else group[0] for group in groups])
+                 for g in range(width))
 
 
 def paper_tuner():

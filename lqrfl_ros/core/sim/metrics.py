@@ -16,6 +16,11 @@ Unlike ``control.step_info``, nothing here assumes ``y0 = 0``, and the delay tim
 is included. All returned numbers are plain Python floats (and lists of floats), so the
 dicts serialize with ``json`` directly; note that ``json`` writes ``nan`` as ``NaN``,
 which strict JSON parsers reject.
+
+:class:`OnlineMetrics` computes the same metrics for N runs at once while they run, one
+sample at a time, keeping only the few samples each definition needs (the two around a
+crossing, the three around a peak, the two around the last exit from the band); the
+interpolations at those samples are the functions the offline definitions use.
 """
 
 import math
@@ -76,6 +81,12 @@ def _settling_band(settling_band):
     return band
 
 
+def _level_time(t0, t1, z0, z1, level):
+    """Return the time ``z`` reaches ``level`` between samples ``(t0, z0)`` and ``(t1, z1)``."""
+    fraction = (level - z0) / (z1 - z0)
+    return t0 + fraction * (t1 - t0)
+
+
 def _crossing(times, z, level):
     """Return the first time ``z`` reaches ``level`` from below, or ``nan`` if it never does."""
     reached = np.flatnonzero(z >= level)
@@ -84,8 +95,25 @@ def _crossing(times, z, level):
     i = reached[0]
     if i == 0:
         return float(times[0])
-    fraction = (level - z[i - 1]) / (z[i] - z[i - 1])
-    return float(times[i - 1] + fraction * (times[i] - times[i - 1]))
+    return float(_level_time(times[i - 1], times[i], z[i - 1], z[i], level))
+
+
+def _vertex(t0, t1, t2, z0, z1, z2):
+    """
+    Return ``(time, value)`` of the vertex of the parabola through three samples.
+
+    Newton divided differences, so uneven sample spacing needs no special case. Where the
+    parabola does not open downwards, the middle sample is returned. Floats or arrays.
+    """
+    slope_left = (z1 - z0) / (t1 - t0)
+    slope_right = (z2 - z1) / (t2 - t1)
+    curvature = (slope_right - slope_left) / (t2 - t0)
+    opens_down = curvature < 0.0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        slope_mid = slope_left + curvature * (t1 - t0)
+        vertex = t1 - slope_mid / (2.0 * curvature)
+        value = z1 + slope_mid * (vertex - t1) + curvature * (vertex - t1) ** 2
+    return np.where(opens_down, vertex, t1), np.where(opens_down, value, z1)
 
 
 def _peak(times, z, i):
@@ -98,17 +126,7 @@ def _peak(times, z, i):
     """
     if i == 0 or i == len(z) - 1 or not z[i - 1] <= z[i] >= z[i + 1]:
         return float(times[i]), float(z[i])
-    t0, t1, t2 = times[i - 1:i + 2]
-    z0, z1, z2 = z[i - 1:i + 2]
-    # Newton divided differences, so uneven sample spacing needs no special case.
-    slope_left = (z1 - z0) / (t1 - t0)
-    slope_right = (z2 - z1) / (t2 - t1)
-    curvature = (slope_right - slope_left) / (t2 - t0)
-    if curvature >= 0.0:
-        return float(t1), float(z1)
-    slope_mid = slope_left + curvature * (t1 - t0)
-    vertex = t1 - slope_mid / (2.0 * curvature)
-    value = z1 + slope_mid * (vertex - t1) + curvature * (vertex - t1) ** 2
+    vertex, value = _vertex(*times[i - 1:i + 2], *z[i - 1:i + 2])
     return float(vertex), float(value)
 
 
@@ -129,9 +147,13 @@ def _settling_time(times, z, band):
     i = outside[-1]
     if i == len(z) - 1:
         return math.nan
-    edge = 1.0 + band if z[i] > 1.0 else 1.0 - band
-    fraction = (z[i] - edge) / (z[i] - z[i + 1])
-    return float(times[i] + fraction * (times[i + 1] - times[i]))
+    return float(_band_exit(times[i], times[i + 1], z[i], z[i + 1], band))
+
+
+def _band_exit(t0, t1, z0, z1, band):
+    """Return the time ``z`` enters ``1 +- band`` between an outside and an inside sample."""
+    edge = np.where(z0 > 1.0, 1.0 + band, 1.0 - band)
+    return _level_time(t0, t1, z0, z1, edge)
 
 
 def step_info(t, y, y0=None, yf=None, settling_band=0.02):
@@ -320,3 +342,215 @@ def tracking_metrics(t, q, q_ref, tau):
         'control_energy': control_energy(times, torque),
         'peak_torque': peak_abs(torque).tolist(),
     }
+
+
+class _Extremum:
+    """
+    The first largest sample of a signal, with its two neighbours, kept online.
+
+    ``update(mask, t, z, t_prev, z_prev)`` offers sample ``(t, z)`` to the entries in
+    ``mask``: a strictly larger one replaces the kept sample (so the first of equal maxima
+    stays, as ``np.argmax``), and the next sample offered to :meth:`neighbour` becomes its
+    right neighbour. Arrays hold one entry per signal.
+    """
+
+    def __init__(self, shape):
+        self.value = np.full(shape, -np.inf)
+        self.time, self.first = np.full(shape, np.nan), np.zeros(shape, dtype=bool)
+        self.left_t, self.left_z = np.full(shape, np.nan), np.full(shape, np.nan)
+        self.right_t, self.right_z = np.full(shape, np.nan), np.full(shape, np.nan)
+        self.waiting = np.zeros(shape, dtype=bool)
+
+    def neighbour(self, t, z, mask):
+        """Give the entries that wait for a right neighbour the sample ``(t, z)``."""
+        fill = self.waiting & mask
+        if fill.any():
+            self.right_t = np.where(fill, t, self.right_t)
+            self.right_z = np.where(fill, z, self.right_z)
+            self.waiting &= ~fill
+
+    def update(self, mask, t, z, t_prev, z_prev, first):
+        """Keep ``(t, z)`` where ``mask`` and larger than the kept value."""
+        larger = mask & (z > self.value)
+        if larger.any():
+            self.value = np.where(larger, z, self.value)
+            self.time = np.where(larger, t, self.time)
+            self.left_t = np.where(larger, t_prev, self.left_t)
+            self.left_z = np.where(larger, z_prev, self.left_z)
+            self.first = np.where(larger, first, self.first)
+            self.waiting |= larger
+
+    def refined(self):
+        """Return ``(time, value)`` of each kept sample refined as :func:`_peak` does."""
+        vertex, value = _vertex(self.left_t, self.time, self.right_t, self.left_z, self.value,
+                                self.right_z)
+        # At either end of the record the sample itself; the kept sample is never below a
+        # neighbour, so the three samples always bracket it otherwise.
+        edge = self.first | self.waiting
+        return np.where(edge, self.time, vertex), np.where(edge, self.value, value)
+
+
+class OnlineMetrics:
+    """
+    :func:`tracking_metrics`, the torque saturation and, for steps,
+    :func:`step_metrics_per_joint` of N runs, accumulated sample by sample.
+
+    Memory does not grow with the length of the runs. Call :meth:`add` with every sample
+    (the same times for every run) and :meth:`result` at the end. The integrals are the
+    trapezoid rule of the offline functions, term by term (summed in time order, so they
+    agree with them to rounding); the step metrics keep, per joint and run, the samples
+    that their definitions read.
+
+    :param count: the number of runs N.
+    :param tau_limit: the torque limit per joint (2,) for the saturation share, or None.
+    :param step: None, or ``(q_target, t_step)``: the step's target angles (2, N) and the
+        time it is applied (N,); its metrics then cover the samples from ``t_step`` on,
+        from the angles at the first of them, as the experiment measures a step.
+    :param settling_band: as in :func:`step_info`.
+    """
+
+    LEVELS = (0.1, 0.5, 0.9, 1.0)
+
+    def __init__(self, count, tau_limit=None, step=None, settling_band=0.02):
+        shape = (2, count)
+        self.count, self.samples = count, 0
+        self.limit = None if tau_limit is None else np.asarray(tau_limit, dtype=float)[:, None]
+        self.t0 = self.t_prev = None
+        self._previous = None
+        self.integrals = {key: np.zeros(shape) for key in ('e2', 'abs', 'itae')}
+        self.energy = np.zeros(count)
+        self.max_error, self.peak_torque = np.zeros(shape), np.zeros(shape)
+        self.saturated = np.zeros(count)
+        self.final_error = np.full(shape, np.nan)
+        self.step = step is not None
+        if self.step:
+            self.band = _settling_band(settling_band)
+            self.target = np.broadcast_to(np.asarray(step[0], dtype=float), shape)
+            self.t_step = np.broadcast_to(np.asarray(step[1], dtype=float), (count,))
+            self.started = np.zeros(shape, dtype=bool)
+            self.start_q, self.start_t = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.z_prev, self.el_prev = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.crossings = {level: np.full(shape, np.nan) for level in self.LEVELS}
+            self.peak = _Extremum(shape)
+            self.excursion = _Extremum(shape)
+            self.excursion_state = np.zeros(shape, dtype=np.int8)  # 0 before, 1 in, 2 after
+            self.last_out_t, self.last_out_z = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.next_t, self.next_z = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.out_waiting = np.zeros(shape, dtype=bool)
+            self.ever_out = np.zeros(shape, dtype=bool)
+            self.final_q = np.full(shape, np.nan)
+
+    def add(self, t, q, q_ref, tau):
+        """Add the sample at time ``t``: angles ``q``, ``q_ref`` and torques ``tau``, (2, N)."""
+        error = q_ref - q
+        magnitude = np.abs(error)
+        if self.t0 is None:
+            self.t0 = t
+        elapsed = t - self.t0
+        terms = {'e2': error * error, 'abs': magnitude, 'itae': elapsed * magnitude}
+        power = tau[0] * tau[0] + tau[1] * tau[1]
+        if self._previous is not None:
+            d = t - self.t_prev
+            previous_terms, previous_power = self._previous
+            for key, value in terms.items():
+                self.integrals[key] += d * (value + previous_terms[key]) / 2.0
+            self.energy += d * (power + previous_power) / 2.0
+        self._previous, self.t_prev = (terms, power), t
+        np.maximum(self.max_error, magnitude, out=self.max_error)
+        np.maximum(self.peak_torque, np.abs(tau), out=self.peak_torque)
+        if self.limit is not None:
+            self.saturated += np.any(np.abs(tau) >= self.limit * (1.0 - 1e-12), axis=0)
+        self.final_error = magnitude
+        self.samples += 1
+        if self.step:
+            self._add_step(t, q)
+
+    def _add_step(self, t, q):
+        after = np.broadcast_to(t >= self.t_step, q.shape)
+        if not after.any():
+            return
+        with np.errstate(divide='ignore', invalid='ignore'):
+            self._add_step_sample(t, q, after)
+
+    def _add_step_sample(self, t, q, after):
+        first = after & ~self.started
+        if first.any():
+            self.start_q = np.where(first, q, self.start_q)
+            self.start_t = np.where(first, t, self.start_t)
+            self.started |= first
+        z = (q - self.start_q) / (self.target - self.start_q)
+        el = t - self.start_t
+        # The crossings of each level, from the sample before (none at the first sample).
+        for level, crossing in self.crossings.items():
+            reached = after & np.isnan(crossing) & (z >= level)
+            if reached.any():
+                time = np.where(first, el, _level_time(self.el_prev, el, self.z_prev, z, level))
+                self.crossings[level] = np.where(reached, time, crossing)
+        # The global peak and the first excursion above 1, with their neighbours.
+        self.peak.neighbour(el, z, after)
+        self.excursion.neighbour(el, z, after)
+        self.peak.update(after, el, z, self.el_prev, self.z_prev, first)
+        above = after & (z > 1.0)
+        self.excursion_state[after & (self.excursion_state == 1) & ~above] = 2
+        self.excursion_state[above & (self.excursion_state == 0)] = 1
+        self.excursion.update(above & (self.excursion_state == 1), el, z, self.el_prev,
+                              self.z_prev, first)
+        # The last sample outside the settling band and the one after it.
+        fill = self.out_waiting & after
+        self.next_t = np.where(fill, el, self.next_t)
+        self.next_z = np.where(fill, z, self.next_z)
+        outside = after & (np.abs(z - 1.0) > self.band)
+        self.last_out_t = np.where(outside, el, self.last_out_t)
+        self.last_out_z = np.where(outside, z, self.last_out_z)
+        self.out_waiting = np.where(after, outside, self.out_waiting)
+        self.ever_out |= outside
+        self.z_prev = np.where(after, z, self.z_prev)
+        self.el_prev = np.where(after, el, self.el_prev)
+        self.final_q = np.where(after, q, self.final_q)
+
+    def result(self):
+        """
+        Return the metrics as arrays with one entry (or one row of 2 joints) per run.
+
+        Keys and units as :func:`tracking_metrics`, per joint shaped (N, 2), plus
+        ``saturation_pct`` (N,), ``final_error_deg`` (N,, the larger joint's ``|e|`` at
+        the last sample) and, for a step, ``step``: ``{'joint1': {...}, 'joint2': {...}}``
+        with the keys of :func:`step_metrics_per_joint`, each (N,).
+        """
+        if self.samples < 2:
+            raise ShapeError(f'need at least 2 samples, got {self.samples}')
+        span = self.t_prev - self.t0
+        rms_deg = np.degrees(np.sqrt(self.integrals['e2'] / span)).T
+        max_deg = np.degrees(self.max_error).T
+        metrics = {
+            'rms_error_deg': rms_deg,
+            'rms_error_deg_overall': np.sqrt(np.mean(rms_deg ** 2, axis=1)),
+            'max_error_deg': max_deg,
+            'max_error_deg_overall': np.max(max_deg, axis=1),
+            'iae': self.integrals['abs'].T,
+            'itae': self.integrals['itae'].T,
+            'control_energy': self.energy,
+            'peak_torque': self.peak_torque.T,
+            'saturation_pct': 100.0 * (self.saturated / self.samples),
+            'final_error_deg': np.degrees(np.max(self.final_error, axis=0)),
+        }
+        if self.step:
+            metrics['step'] = self._step_result()
+        return metrics
+
+    def _step_result(self):
+        with np.errstate(divide='ignore', invalid='ignore'):
+            return self._step_values()
+
+    def _step_values(self):
+        overshoots = self.peak.value > 1.0
+        peak_value = self.peak.refined()[1]
+        rise = np.where(overshoots, self.crossings[1.0], self.crossings[0.9] - self.crossings[0.1])
+        peak_time = np.where(overshoots, self.excursion.refined()[0], np.nan)
+        settling = np.where(self.ever_out, np.where(self.out_waiting, np.nan, _band_exit(
+            self.last_out_t, self.next_t, self.last_out_z, self.next_z, self.band)), 0.0)
+        values = {'td': self.crossings[0.5], 'tr': rise, 'tp': peak_time, 'ts': settling,
+                  'overshoot_pct': np.where(overshoots, 100.0 * (peak_value - 1.0), 0.0),
+                  'final_deg': np.degrees(self.final_q)}
+        return {f'joint{j + 1}': {key: value[j] for key, value in values.items()}
+                for j in range(_JOINTS)}

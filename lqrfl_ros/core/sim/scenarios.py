@@ -32,9 +32,14 @@ class Disturbance:
 
     def __call__(self, t):
         """Return the disturbance torque at time ``t``."""
-        if self.start <= t < self.start + self.duration:
+        if pulse_on(self.start, self.duration, t):
             return np.asarray(self.torque, dtype=float)
         return np.zeros(2)
+
+
+def pulse_on(start, duration, t):
+    """Return whether a pulse from ``start`` lasting ``duration`` is on at ``t`` (floats or arrays)."""
+    return (start <= t) & (t < start + duration)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,20 @@ class Rates:
         self.ratio(self.physics, self.control, 'physics', 'control')
         self.ratio(self.control, self.supervisor, 'control', 'supervisor')
 
+    def clocks(self, duration):
+        """
+        Return ``(per_control, per_supervisor, t)`` of a run of ``duration`` seconds.
+
+        Physics steps per control step, control steps per supervisor update, and the
+        control instants ``t`` (s), the first at 0 and the last at ``duration``; the
+        supervisor updates at every ``per_supervisor``-th of them, from the first.
+        """
+        duration = as_positive(duration, 'duration')
+        per_control = self.ratio(self.physics, self.control, 'physics', 'control')
+        per_supervisor = self.ratio(self.control, self.supervisor, 'control', 'supervisor')
+        return (per_control, per_supervisor,
+                np.arange(int(round(duration * self.control)) + 1) / self.control)
+
     @staticmethod
     def ratio(fast, slow, fast_name, slow_name):
         """Return ``fast / slow`` as an int, or raise RateError."""
@@ -79,11 +93,9 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     :param noise_std: standard deviation of Gaussian noise on the measured state.
     :param seed: seed of the measurement noise.
     """
-    duration = as_positive(duration, 'duration')
-    per_control = Rates.ratio(rates.physics, rates.control, 'physics', 'control')
-    per_supervisor = Rates.ratio(rates.control, rates.supervisor, 'control', 'supervisor')
+    per_control, per_supervisor, t_log = rates.clocks(duration)
     step = make_stepper(plant_params, 1.0 / rates.physics)
-    n_steps = int(round(duration * rates.control)) + 1
+    n_steps = len(t_log)
     if x0 is None:
         x0 = np.concatenate([reference.sample(0.0)[0], np.zeros(2)])
     x = as_array(x0, (4,), 'x0').copy()
@@ -92,7 +104,6 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     limit = torque_limit(tau_max)
     rng = np.random.default_rng(seed)
 
-    t_log = np.arange(n_steps) / rates.control
     x_log, x_ref_log = np.empty((n_steps, 4)), np.empty((n_steps, 4))
     tau_log, q_log, r_log = np.empty((n_steps, 2)), np.empty((n_steps, 4)), np.empty(n_steps)
     logs_weights = controller.tunable

@@ -1,0 +1,266 @@
+"""
+N independent closed loops advanced together: :func:`simulate` for a batch of rollouts.
+
+Every rollout has its own plant (ArmParams), controller design and weights (a batch
+controller from ``registry.make_batch_controller``), reference, initial state, torque
+pulse, measurement noise level and noise seed. The loop is ``simulate``'s: the same three
+clocks (``Rates.clocks``), the same supervisor schedule, torque limit, zero-order hold and
+RK4 step, on arrays with one entry per rollout, through the same closed forms
+(``dynamics.make_batch_stepper``, ``FuzzyTuner.batch_weights``, ``BatchWarmRiccati``). Each
+rollout of a batch follows the scalar ``simulate`` of its own inputs to rounding.
+
+The metrics are accumulated while the loop runs (``metrics.OnlineMetrics``), so memory
+does not grow with rollouts x steps; full traces are kept only for the rollouts asked for.
+
+A rollout that the scalar ``simulate`` would stop with an error (a non-finite state, a
+gain redesign refused) is marked failed with that error and left out of the supervisor
+from then on; its metrics are NaN. The other rollouts are unaffected.
+"""
+
+from dataclasses import dataclass
+
+from lqrfl_ros.core.arm.dynamics import clip_torque, make_batch_stepper, torque_limit
+from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.sim.metrics import OnlineMetrics
+from lqrfl_ros.core.sim.scenarios import Disturbance, pulse_on
+from lqrfl_ros.core.sim.simulation import Rates, SimResult
+from lqrfl_ros.core.validation import as_array, ShapeError
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+# Control steps of measurement noise drawn at once per rollout: one generator call per
+# block instead of per step, the same numbers (a generator's normal stream does not
+# depend on how it is split into calls).
+NOISE_BLOCK = 256
+
+
+@dataclass
+class BatchResult:
+    """
+    The outcome of a batch: metrics per rollout, failures, the traces asked for.
+
+    ``metrics`` maps each key of ``OnlineMetrics.result`` to an array with one entry (or
+    row) per rollout, NaN for failed rollouts; ``errors[i]`` is None or the message the
+    scalar ``simulate`` would have raised; ``traces`` maps a rollout index to its
+    :class:`SimResult`, sampled every ``trace_every`` control steps.
+    """
+
+    metrics: dict
+    errors: list
+    traces: dict
+
+
+class _References:
+    """The references of N rollouts, each distinct object sampled once per instant."""
+
+    def __init__(self, reference, count):
+        if hasattr(reference, 'sample'):
+            self.distinct, self.index = [reference], None
+        else:
+            if len(reference) != count:
+                raise ShapeError(f'give one reference or one per rollout: {len(reference)} '
+                                 f'for {count} rollouts')
+            ids = {}
+            self.distinct = []
+            index = []
+            for item in reference:
+                if id(item) not in ids:
+                    ids[id(item)] = len(self.distinct)
+                    self.distinct.append(item)
+                index.append(ids[id(item)])
+            self.index = np.array(index) if len(self.distinct) > 1 else None
+        self.count = count
+        self.per_rollout = [self.distinct[0]] * count if self.index is None else [
+            self.distinct[i] for i in self.index]
+
+    def sample(self, t):
+        """Return ``(q_ref, dq_ref, ddq_ref)``, each (2, N) (a broadcast view if shared)."""
+        samples = [reference.sample(t) for reference in self.distinct]
+        if self.index is None:
+            return tuple(np.broadcast_to(np.asarray(value, dtype=float)[:, None],
+                                         (2, self.count)) for value in samples[0])
+        return tuple(np.stack([np.asarray(sample[part], dtype=float) for sample in samples],
+                              axis=1)[:, self.index] for part in range(3))
+
+
+class _Noise:
+    """Measurement noise of N rollouts, each from its own generator, drawn in blocks."""
+
+    def __init__(self, noise_std, seeds, count):
+        self.std = as_array(np.broadcast_to(noise_std, (count, 4)), (count, 4), 'noise_std').T
+        self.on = bool(self.std.any())
+        seeds = [seeds] * count if np.ndim(seeds) == 0 else list(seeds)
+        if len(seeds) != count:
+            raise ShapeError(f'give one seed or one per rollout: {len(seeds)} for {count}')
+        self.generators = [np.random.default_rng(seed) for seed in seeds] if self.on else []
+        self.block, self.position = None, NOISE_BLOCK
+
+    def __call__(self):
+        """Return the next step's noise (4, N), scaled by each rollout's std."""
+        if self.position == NOISE_BLOCK:
+            self.block = np.stack([generator.standard_normal((NOISE_BLOCK, 4))
+                                   for generator in self.generators], axis=2)
+            self.position = 0
+        draw = self.block[self.position]
+        self.position += 1
+        return self.std * draw
+
+
+class _Pulses:
+    """The torque pulses of N rollouts (``scenarios.Disturbance``), or none."""
+
+    def __init__(self, disturbance, count):
+        pulses = [disturbance] * count if disturbance is None or isinstance(
+            disturbance, Disturbance) else list(disturbance)
+        if len(pulses) != count:
+            raise ShapeError(f'give one disturbance or one per rollout: {len(pulses)} for '
+                             f'{count} rollouts')
+        self.on = any(pulse is not None for pulse in pulses)
+        pulses = [pulse or Disturbance() for pulse in pulses]
+        self.torque = np.array([pulse.torque for pulse in pulses], dtype=float).T
+        self.start = np.array([pulse.start for pulse in pulses], dtype=float)
+        self.duration = np.array([pulse.duration for pulse in pulses], dtype=float)
+
+    def __call__(self, t):
+        """Return the disturbance torques (2, N) at time ``t``."""
+        return np.where(pulse_on(self.start, self.duration, t), self.torque, 0.0)
+
+
+def _initial_states(x0, references, count):
+    """Return the initial states (4, N): given, or each reference's start at rest."""
+    if x0 is None:
+        starts = {}
+        for reference in references.per_rollout:
+            if id(reference) not in starts:
+                starts[id(reference)] = np.concatenate([reference.sample(0.0)[0], np.zeros(2)])
+        return np.stack([starts[id(reference)] for reference in references.per_rollout], axis=1)
+    return as_array(np.broadcast_to(x0, (count, 4)), (count, 4), 'x0').T.copy()
+
+
+def _step_definition(references):
+    """Return ``(q_target (2, N), t_step (N,))`` if every reference is a step, else None."""
+    if not all(isinstance(reference, JointStep) for reference in references.per_rollout):
+        return None
+    return (np.stack([reference.q_target for reference in references.per_rollout], axis=1),
+            np.array([reference.t_step for reference in references.per_rollout]))
+
+
+class _Traces:
+    """The full time series of the rollouts asked for, every ``every`` control steps."""
+
+    def __init__(self, rows, every, n_steps):
+        self.rows = np.array(sorted(set(int(row) for row in rows)), dtype=int)
+        self.every = int(every)
+        if self.every < 1:
+            raise ValueError(f'trace_every must be a positive integer, got {every!r}')
+        size = (n_steps - 1) // self.every + 1
+        count = len(self.rows)
+        self.t = np.empty(size)
+        self.x, self.x_ref = np.empty((size, count, 4)), np.empty((size, count, 4))
+        self.tau, self.q_diag = np.empty((size, count, 2)), np.full((size, count, 4), np.nan)
+        self.r = np.full((size, count), np.nan)
+
+    def add(self, k, t, x, q_ref, dq_ref, tau, controller):
+        """Record control step ``k`` if it is one of the kept ones."""
+        if not len(self.rows) or k % self.every:
+            return
+        i, rows = k // self.every, self.rows
+        self.t[i] = t
+        self.x[i] = x[:, rows].T
+        self.x_ref[i, :, :2], self.x_ref[i, :, 2:] = q_ref[:, rows].T, dq_ref[:, rows].T
+        self.tau[i] = tau[:, rows].T
+        if controller.tunable:
+            self.q_diag[i], self.r[i] = controller.q_diag[rows], controller.r[rows]
+
+    def results(self):
+        """Return ``{rollout: SimResult}``."""
+        return {int(row): SimResult(self.t.copy(), self.x[:, j].copy(), self.x_ref[:, j].copy(),
+                                    self.tau[:, j].copy(), self.q_diag[:, j].copy(),
+                                    self.r[:, j].copy())
+                for j, row in enumerate(self.rows)}
+
+
+def simulate_batch(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
+                   x0=None, tau_max=None, disturbance=None, noise_std=0.0, seeds=0,
+                   trace=(), trace_every=1):
+    """
+    Run N closed loops for ``duration`` seconds and return a :class:`BatchResult`.
+
+    The arguments are those of ``simulate``, one per rollout or one for all:
+
+    :param plant_params: a sequence of N ArmParams, the simulated arms.
+    :param reference: one reference for every rollout, or a sequence of N.
+    :param controller: a batch controller of N loops (``registry.make_batch_controller``);
+        with a ``tuner`` it must be tunable.
+    :param tuner: a FuzzyTuner for every rollout (LQR-FL), or None for fixed weights.
+    :param x0: initial states, (4,) or (N, 4); default: each reference's start at rest.
+    :param tau_max: torque limit per joint (N m), or None.
+    :param disturbance: None, one ``scenarios.Disturbance`` or a sequence of N (or None).
+    :param noise_std: measurement noise std, scalar, (4,) or (N, 4).
+    :param seeds: the noise seed, one for all or a sequence of N.
+    :param trace: indices of the rollouts whose time series are returned.
+    :param trace_every: keep every this many control steps of those series.
+    """
+    count = len(plant_params)
+    if controller.count != count:
+        raise ShapeError(f'the controller has {controller.count} loops for {count} plants')
+    if tuner is not None and not controller.tunable:
+        raise TypeError(f'{type(controller).__name__} has no weights for the tuner to set')
+    per_control, per_supervisor, times = rates.clocks(duration)
+    step = make_batch_stepper(plant_params, 1.0 / rates.physics)
+    references = _References(reference, count)
+    x = _initial_states(x0, references, count)
+    noise = _Noise(noise_std, seeds, count)
+    pulses = _Pulses(disturbance, count)
+    limit = torque_limit(tau_max)
+    limit_t = None if limit is None else limit[:, None]
+    metrics = OnlineMetrics(count, limit, _step_definition(references))
+    traces = _Traces(trace, trace_every, len(times))
+    errors = [None] * count
+    alive = np.ones(count, dtype=bool)
+    # Parallelism comes from processes, one batch each: threaded BLAS on small products
+    # only contends with them.
+    with threadpool_limits(1, user_api='blas'), np.errstate(all='ignore'):
+        for k, t in enumerate(times.tolist()):
+            q_ref, dq_ref, ddq_ref = references.sample(t)
+            x_meas = x + noise() if noise.on else x
+            finite = np.isfinite(x_meas).all(axis=0)
+            if not finite[alive].all():
+                for row in np.flatnonzero(alive & ~finite):
+                    errors[row] = f'NonFiniteError: the measured state is not finite at t={t}'
+                alive &= finite
+            if tuner is not None and k % per_supervisor == 0:
+                rows = np.flatnonzero(alive)
+                q_diag, r = tuner.batch_weights_for_states(x_meas[:, rows], q_ref[:, rows],
+                                                           dq_ref[:, rows])
+                controller.set_weights(q_diag, r, rows)
+            tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
+            if controller.errors:
+                for row, message in controller.errors.items():
+                    errors[row] = errors[row] or message
+                    alive[row] = False
+                controller.errors.clear()
+            if limit_t is not None:
+                tau = clip_torque(tau, limit_t)
+            metrics.add(t, x[:2], q_ref, tau)
+            traces.add(k, t, x, q_ref, dq_ref, tau, controller)
+            applied = tau + pulses(t) if pulses.on else tau
+            state = x
+            for _ in range(per_control):
+                state = step(state, applied)
+            x = np.array(state)
+    result = metrics.result()
+    failed = ~alive
+    if failed.any():
+        _blank(result, failed)
+    return BatchResult(result, errors, traces.results())
+
+
+def _blank(metrics, failed):
+    """Set the metrics of the ``failed`` rollouts to NaN, in place."""
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            _blank(value, failed)
+        else:
+            metrics[key] = np.where(failed if value.ndim == 1 else failed[:, None], np.nan,
+                                    value)
