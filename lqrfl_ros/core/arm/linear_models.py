@@ -65,7 +65,7 @@ def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin
 
 
 def _assemble(terms, lead=()):
-    """Return ``(A, B)`` of shape ``lead + (4, 4)``, ``lead + (4, 2)`` from :func:`_exact_terms`."""
+    """Return ``(A, B)``, shapes ``lead + (4, 4)`` and ``lead + (4, 2)``, from the terms."""
     a21, a31, a22, a23, a32, a33, i11, i12, i22 = terms
     a = np.zeros(lead + (4, 4))
     a[..., 0, 2] = a[..., 1, 3] = 1.0

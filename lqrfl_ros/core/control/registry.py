@@ -14,9 +14,9 @@ designed on its own entry of ``params``, for ``core/sim/batch.py``.
 from dataclasses import dataclass
 
 from lqrfl_ros.core.arm.linear_models import check_model_name
-from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch, LqrBatch
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, DEFAULT_ZETA, JointPD,
                                               second_order_gains)
+from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch, LqrBatch
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
 

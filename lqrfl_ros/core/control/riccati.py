@@ -155,11 +155,12 @@ def lyapunov_operator_basis(n):
 @functools.lru_cache(maxsize=None)
 def symmetric_unknowns(n):
     """
-    Return ``(upper, full)``: the flat indices of the upper triangle of an n x n matrix, and
-    for each of its n^2 entries the position of that entry (or its mirror) among them.
+    Return ``(upper, full)``, the indices that hold a symmetric n x n matrix's unknowns.
 
-    A symmetric ``P`` has ``n (n + 1) / 2`` unknowns ``P.take(upper)``; ``x.take(full)``
-    rebuilds ``vec(P)`` from them.
+    ``upper`` lists the flat indices of the upper triangle; ``full`` gives, for each of the
+    n^2 entries, the position of that entry (or its mirror) in ``upper``. A symmetric ``P``
+    has ``n (n + 1) / 2`` unknowns ``P.take(upper)``; ``x.take(full)`` rebuilds ``vec(P)``
+    from them.
     """
     rows, cols = np.triu_indices(n)
     upper = rows * n + cols
@@ -194,9 +195,9 @@ def symmetric_lyapunov_basis(n):
 
 def lyapunov_operator_parts(a, b):
     """
-    Return ``(L_A, L_BK)``: the symmetric Lyapunov operator of ``A - B K`` (see
-    :func:`symmetric_lyapunov_basis`) is ``L_A - L_BK vec(K)``.
+    Return ``(L_A, L_BK)``: the symmetric Lyapunov operator of ``A - B K`` is their affine form.
 
+    The operator (see :func:`symmetric_lyapunov_basis`) is ``L_A - L_BK vec(K)``.
     The operator of ``A - B K`` is affine in ``K``, because ``vec(B K) = (B kron I) vec(K)``:
     building it for a new gain is one matrix-vector product. Both parts are kept
     transposed (``L_A`` flattened, ``L_BK`` with one column per gain entry), so the operator

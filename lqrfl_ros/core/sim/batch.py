@@ -149,7 +149,7 @@ class _Traces:
     """The full time series of the rollouts asked for, every ``every`` control steps."""
 
     def __init__(self, rows, every, n_steps):
-        self.rows = np.array(sorted(set(int(row) for row in rows)), dtype=int)
+        self.rows = np.array(sorted({int(row) for row in rows}), dtype=int)
         self.every = int(every)
         if self.every < 1:
             raise ValueError(f'trace_every must be a positive integer, got {every!r}')

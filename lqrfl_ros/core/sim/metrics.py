@@ -392,14 +392,14 @@ class _Extremum:
 
 class OnlineMetrics:
     """
-    :func:`tracking_metrics`, the torque saturation and, for steps,
-    :func:`step_metrics_per_joint` of N runs, accumulated sample by sample.
+    The offline metrics of N runs, accumulated sample by sample while the runs go.
 
-    Memory does not grow with the length of the runs. Call :meth:`add` with every sample
-    (the same times for every run) and :meth:`result` at the end. The integrals are the
-    trapezoid rule of the offline functions, term by term (summed in time order, so they
-    agree with them to rounding); the step metrics keep, per joint and run, the samples
-    that their definitions read.
+    Those of :func:`tracking_metrics`, the torque saturation and, for steps, those of
+    :func:`step_metrics_per_joint`. Memory does not grow with the length of the runs.
+    Call :meth:`add` with every sample (the same times for every run) and :meth:`result`
+    at the end. The integrals are the trapezoid rule of the offline functions, term by
+    term (summed in time order, so they agree with them to rounding); the step metrics
+    keep, per joint and run, the samples that their definitions read.
 
     :param count: the number of runs N.
     :param tau_limit: the torque limit per joint (2,) for the saturation share, or None.

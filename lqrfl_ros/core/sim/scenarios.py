@@ -38,7 +38,7 @@ class Disturbance:
 
 
 def pulse_on(start, duration, t):
-    """Return whether a pulse from ``start`` lasting ``duration`` is on at ``t`` (floats or arrays)."""
+    """Return whether a pulse from ``start`` lasting ``duration`` is on at ``t`` (or arrays)."""
     return (start <= t) & (t < start + duration)
 
 
