@@ -3,8 +3,8 @@ The registry's controllers for N closed loops at once.
 
 A batch controller is built from N scalar controllers of one class (their designs,
 gains, weights and options, one per loop) and computes the torques of every loop in one
-call. States come component first, ``x`` of shape (4, N), references (2, N), and torques
-go back as (2, N): one array per component keeps every operation a plain elementwise one
+call. States come component first, ``x`` of shape (4, N), references (2, N) (or (2, 1),
+one reference for every loop), and torques go back as (2, N): one array per component keeps every operation a plain elementwise one
 over the loops. The arithmetic is the scalar controller's, loop by loop, through the same
 closed forms (``dynamics``, ``linear_models``) and the same warm-started Riccati iteration
 (``riccati.BatchWarmRiccati``).
@@ -126,13 +126,16 @@ class LqrBatch(BatchController):
                 check_weights(q_row, r_row)
             except LqrDesignError as exc:
                 self._fail(row, exc)
-        rows, q_diag, r = rows[valid], q_diag[valid], r[valid]
+        if not valid.all():
+            rows, q_diag, r = rows[valid], q_diag[valid], r[valid]
         errors = self._riccati.solve(q_diag, r, rows)
-        ok = np.array([int(row) not in errors for row in rows], dtype=bool)
-        for row, exc in errors.items():
-            self._fail(row, exc)
-        self.q_diag[rows[ok]], self.r[rows[ok]] = q_diag[ok], r[ok]
-        self._refresh(rows[ok])
+        if errors:
+            ok = ~np.isin(rows, list(errors))
+            rows, q_diag, r = rows[ok], q_diag[ok], r[ok]
+            for row, exc in errors.items():
+                self._fail(row, exc)
+        self.q_diag[rows], self.r[rows] = q_diag, r
+        self._refresh(rows)
 
     def _relinearize(self, t, q_ref, dq_ref, ddq_ref):
         """Re-linearize the loops that are due, as ``LqrController.set_operating_point``."""
@@ -140,13 +143,15 @@ class LqrBatch(BatchController):
         if not len(due):
             return
         constants = tuple(value[due] for value in self.constants)
-        a, b = batch_exact_model(constants, q_ref[1][due], dq_ref[0][due], dq_ref[1][due],
-                                 ddq_ref[0][due], ddq_ref[1][due])
+        q_ref, dq_ref, ddq_ref = (np.broadcast_to(value, (2, self.count))[:, due]
+                                  for value in (q_ref, dq_ref, ddq_ref))
+        a, b = batch_exact_model(constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0],
+                                 ddq_ref[1])
         previous = self._riccati.a[due].copy(), self._riccati.b[due].copy()
         self._riccati.retarget(a, b, due)
         errors = self._riccati.solve(self.q_diag[due], self.r[due], due)
-        failed = np.array([int(row) in errors for row in due], dtype=bool)
-        if failed.any():
+        failed = np.isin(due, list(errors))
+        if errors:
             self._riccati.retarget(previous[0][failed], previous[1][failed], due[failed])
             for row, exc in errors.items():
                 self._fail(row, exc)

@@ -346,20 +346,23 @@ class BatchWarmRiccati:
         n = self.a.shape[-1]
         self._q_embed = _q_embedding(n)
         self._upper, self._full = symmetric_unknowns(n)
+        self._shared_bk = None
         if all(np.array_equal(self.a[0], a) and np.array_equal(self.b[0], b)
                for a, b in zip(self.a, self.b)):
             # One operator for all rows: index 0 of a leading axis of length 1.
             parts = lyapunov_operator_parts(self.a[0], self.b[0])
             self._operator_a_t, self._operator_bk_t = (part[None] for part in parts)
+            self._shared_bk = np.ascontiguousarray(parts[1].T)
         else:
             self._operator_a_t, self._operator_bk_t = lyapunov_operator_parts(self.a, self.b)
 
     def retarget(self, a, b, rows):
         """Give ``rows`` the new models ``a`` (M, n, n), ``b`` (M, n, m); see WarmRiccati."""
-        if len(self._operator_a_t) == 1:
+        if self._shared_bk is not None:
             count = len(self.a)
             self._operator_a_t = np.repeat(self._operator_a_t, count, axis=0)
             self._operator_bk_t = np.repeat(self._operator_bk_t, count, axis=0)
+            self._shared_bk = None
         self.a[rows], self.b[rows] = a, b
         self._operator_a_t[rows], self._operator_bk_t[rows] = lyapunov_operator_parts(a, b)
         self._verify[rows] = True
@@ -396,16 +399,20 @@ class BatchWarmRiccati:
         bt_over_r = self.b[rows].swapaxes(-1, -2) * (1.0 / r)[:, None, None]
         q_rhs = q_diag.dot(self._q_embed.T)
         gain, p_sym = self.gain[rows], self.p[rows].reshape(count, -1)[:, self._upper]
+        r = r[:, None]
+        # The upper triangle of K^T K, entry (i, j) = sum_k K[k, i] K[k, j], per row.
+        left, right = np.divmod(self._upper, n)
         for iteration in range(1, self.max_iter + 1):
-            live = rows[todo]
-            operator = (self._operator(live, gain)).reshape(len(todo), size, size).swapaxes(-1, -2)
-            rhs = q_rhs[todo] - np.matmul(gain.swapaxes(-1, -2), gain).reshape(
-                len(todo), -1)[:, self._upper] * r[todo, None]
+            every = len(todo) == count
+            live = rows if every else rows[todo]
+            operator = self._operator(live, gain).reshape(len(todo), size, size).swapaxes(-1, -2)
+            rhs = sum(gain[:, k, left] * gain[:, k, right] for k in range(gain.shape[1]))
+            rhs = (q_rhs - rhs * r) if every else (q_rhs[todo] - rhs * r[todo])
             p_next, solved = _solve_each(operator, rhs)
             finite = solved & np.isfinite(p_next.sum(axis=1))
             step = np.abs(p_next - p_sym).max(axis=1)
             p_full = p_next[:, self._full].reshape(-1, n, n)
-            p_sym, gain = p_next, np.matmul(bt_over_r[todo], p_full)
+            p_sym, gain = p_next, np.matmul(bt_over_r if every else bt_over_r[todo], p_full)
             done = finite & (step <= self.step_tol * np.abs(p_next).max(axis=1))
             accepted = done & self._acceptable(gain, live)
             keep = live[accepted]
@@ -422,9 +429,9 @@ class BatchWarmRiccati:
     def _operator(self, rows, gain):
         """Return ``L_A - L_BK vec(K)`` of ``rows`` for their gains, flattened (transposed)."""
         flat = gain.reshape(len(gain), -1)
-        if len(self._operator_a_t) == 1:
+        if self._shared_bk is not None:
             # One shared model: a single matrix product for every row.
-            return self._operator_a_t - flat.dot(self._operator_bk_t[0].T)
+            return self._operator_a_t - flat.dot(self._shared_bk)
         return self._operator_a_t[rows] - np.matmul(self._operator_bk_t[rows],
                                                     flat[:, :, None])[..., 0]
 

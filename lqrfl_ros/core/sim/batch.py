@@ -17,7 +17,10 @@ gain redesign refused) is marked failed with that error and left out of the supe
 from then on; its metrics are NaN. The other rollouts are unaffected.
 """
 
+import ctypes
 from dataclasses import dataclass
+import functools
+import sys
 
 from lqrfl_ros.core.arm.dynamics import clip_torque, make_batch_stepper, torque_limit
 from lqrfl_ros.core.reference.trajectories import JointStep
@@ -32,6 +35,29 @@ from threadpoolctl import threadpool_limits
 # block instead of per step, the same numbers (a generator's normal stream does not
 # depend on how it is split into calls).
 NOISE_BLOCK = 256
+# glibc's mallopt parameters and the values the batch sets (see _keep_freed_memory).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_TRIM_THRESHOLD, _MMAP_THRESHOLD = 1 << 30, 32 << 20
+
+
+@functools.lru_cache(maxsize=None)
+def _keep_freed_memory():
+    """
+    Keep the batch's large temporaries in the heap once freed (glibc only; once per process).
+
+    By default glibc serves each allocation over 128 KB with its own mapping and unmaps it
+    when freed, or trims the heap top back to the OS, so every temporary of a large batch
+    starts with page faults; the loop allocates hundreds per step. Raising the mapping and
+    trim thresholds lets freed blocks be reused instead. Elsewhere this does nothing.
+    """
+    if not sys.platform.startswith('linux'):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)
+                and mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
 
 
 @dataclass
@@ -74,11 +100,10 @@ class _References:
             self.distinct[i] for i in self.index]
 
     def sample(self, t):
-        """Return ``(q_ref, dq_ref, ddq_ref)``, each (2, N) (a broadcast view if shared)."""
+        """Return ``(q_ref, dq_ref, ddq_ref)``, each (2, N), or (2, 1) if one is shared."""
         samples = [reference.sample(t) for reference in self.distinct]
         if self.index is None:
-            return tuple(np.broadcast_to(np.asarray(value, dtype=float)[:, None],
-                                         (2, self.count)) for value in samples[0])
+            return tuple(np.asarray(value, dtype=float)[:, None] for value in samples[0])
         return tuple(np.stack([np.asarray(sample[part], dtype=float) for sample in samples],
                               axis=1)[:, self.index] for part in range(3))
 
@@ -167,7 +192,8 @@ class _Traces:
         i, rows = k // self.every, self.rows
         self.t[i] = t
         self.x[i] = x[:, rows].T
-        self.x_ref[i, :, :2], self.x_ref[i, :, 2:] = q_ref[:, rows].T, dq_ref[:, rows].T
+        self.x_ref[i, :, :2], self.x_ref[i, :, 2:] = _columns(q_ref, rows).T, _columns(
+            dq_ref, rows).T
         self.tau[i] = tau[:, rows].T
         if controller.tunable:
             self.q_diag[i], self.r[i] = controller.q_diag[rows], controller.r[rows]
@@ -178,6 +204,11 @@ class _Traces:
                                     self.tau[:, j].copy(), self.q_diag[:, j].copy(),
                                     self.r[:, j].copy())
                 for j, row in enumerate(self.rows)}
+
+
+def _columns(values, rows):
+    """Return the columns ``rows`` of (2, N) ``values``; a shared (2, 1) one as it is."""
+    return values if values.shape[1] == 1 else values[:, rows]
 
 
 def simulate_batch(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
@@ -218,6 +249,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     traces = _Traces(trace, trace_every, len(times))
     errors = [None] * count
     alive = np.ones(count, dtype=bool)
+    _keep_freed_memory()
     # Parallelism comes from processes, one batch each: threaded BLAS on small products
     # only contends with them.
     with threadpool_limits(1, user_api='blas'), np.errstate(all='ignore'):
@@ -231,8 +263,9 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
                 alive &= finite
             if tuner is not None and k % per_supervisor == 0:
                 rows = np.flatnonzero(alive)
-                q_diag, r = tuner.batch_weights_for_states(x_meas[:, rows], q_ref[:, rows],
-                                                           dq_ref[:, rows])
+                q_diag, r = tuner.batch_weights_for_states(
+                    x_meas if len(rows) == count else x_meas[:, rows], _columns(q_ref, rows),
+                    _columns(dq_ref, rows))
                 controller.set_weights(q_diag, r, rows)
             tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
             if controller.errors:

@@ -344,14 +344,18 @@ def tracking_metrics(t, q, q_ref, tau):
     }
 
 
+def _keep(mask, new, old):
+    """Return ``new`` where ``mask``, else ``old``; ``mask`` True (every entry) skips the work."""
+    return new if mask is True else np.where(mask, new, old)
+
+
 class _Extremum:
     """
     The first largest sample of a signal, with its two neighbours, kept online.
 
-    ``update(mask, t, z, t_prev, z_prev)`` offers sample ``(t, z)`` to the entries in
-    ``mask``: a strictly larger one replaces the kept sample (so the first of equal maxima
-    stays, as ``np.argmax``), and the next sample offered to :meth:`neighbour` becomes its
-    right neighbour. Arrays hold one entry per signal.
+    :meth:`store` replaces the kept sample where a strictly larger one comes (so the first
+    of equal maxima stays, as ``np.argmax``), and the next sample given to
+    :meth:`neighbour` becomes its right neighbour. Arrays hold one entry per signal.
     """
 
     def __init__(self, shape):
@@ -362,16 +366,15 @@ class _Extremum:
         self.waiting = np.zeros(shape, dtype=bool)
 
     def neighbour(self, t, z, mask):
-        """Give the entries that wait for a right neighbour the sample ``(t, z)``."""
-        fill = self.waiting & mask
+        """Give the entries (in ``mask``) that wait for a right neighbour the sample ``(t, z)``."""
+        fill = self.waiting if mask is True else self.waiting & mask
         if fill.any():
             self.right_t = np.where(fill, t, self.right_t)
             self.right_z = np.where(fill, z, self.right_z)
             self.waiting &= ~fill
 
-    def update(self, mask, t, z, t_prev, z_prev, first):
-        """Keep ``(t, z)`` where ``mask`` and larger than the kept value."""
-        larger = mask & (z > self.value)
+    def store(self, larger, t, z, t_prev, z_prev, first):
+        """Keep ``(t, z)`` and its left neighbour where ``larger``; ``first``: it has none."""
         if larger.any():
             self.value = np.where(larger, z, self.value)
             self.time = np.where(larger, t, self.time)
@@ -399,7 +402,10 @@ class OnlineMetrics:
     Call :meth:`add` with every sample (the same times for every run) and :meth:`result`
     at the end. The integrals are the trapezoid rule of the offline functions, term by
     term (summed in time order, so they agree with them to rounding); the step metrics
-    keep, per joint and run, the samples that their definitions read.
+    keep, per joint and run, the samples that their definitions read: the two around
+    each level's first crossing, the three around the peak and around the highest point
+    of the first excursion above the target, and the two around the last exit from the
+    settling band.
 
     :param count: the number of runs N.
     :param tau_limit: the torque limit per joint (2,) for the saturation share, or None.
@@ -410,103 +416,121 @@ class OnlineMetrics:
     """
 
     LEVELS = (0.1, 0.5, 0.9, 1.0)
+    # Rows of the integrands: e^2 (2 joints), |e| (2), t |e| (2), tau^T tau (1).
+    _ROWS = 7
 
     def __init__(self, count, tau_limit=None, step=None, settling_band=0.02):
         shape = (2, count)
         self.count, self.samples = count, 0
-        self.limit = None if tau_limit is None else np.asarray(tau_limit, dtype=float)[:, None]
+        self.limit = None if tau_limit is None else (
+            np.asarray(tau_limit, dtype=float) * (1.0 - 1e-12))[:, None]
         self.t0 = self.t_prev = None
         self._previous = None
-        self.integrals = {key: np.zeros(shape) for key in ('e2', 'abs', 'itae')}
-        self.energy = np.zeros(count)
+        # Twice the trapezoid integrals: the halving is exact, so it waits for the end.
+        self.sums = np.zeros((self._ROWS, count))
         self.max_error, self.peak_torque = np.zeros(shape), np.zeros(shape)
         self.saturated = np.zeros(count)
         self.final_error = np.full(shape, np.nan)
         self.step = step is not None
         if self.step:
             self.band = _settling_band(settling_band)
-            self.target = np.broadcast_to(np.asarray(step[0], dtype=float), shape)
-            self.t_step = np.broadcast_to(np.asarray(step[1], dtype=float), (count,))
+            self.target = np.broadcast_to(np.asarray(step[0], dtype=float), shape).copy()
+            self.t_step = np.broadcast_to(np.asarray(step[1], dtype=float), (count,)).copy()
+            self.all_started = False
             self.started = np.zeros(shape, dtype=bool)
             self.start_q, self.start_t = np.full(shape, np.nan), np.full(shape, np.nan)
             self.z_prev, self.el_prev = np.full(shape, np.nan), np.full(shape, np.nan)
             self.crossings = {level: np.full(shape, np.nan) for level in self.LEVELS}
-            self.peak = _Extremum(shape)
-            self.excursion = _Extremum(shape)
-            self.excursion_state = np.zeros(shape, dtype=np.int8)  # 0 before, 1 in, 2 after
-            self.last_out_t, self.last_out_z = np.full(shape, np.nan), np.full(shape, np.nan)
-            self.next_t, self.next_z = np.full(shape, np.nan), np.full(shape, np.nan)
-            self.out_waiting = np.zeros(shape, dtype=bool)
-            self.ever_out = np.zeros(shape, dtype=bool)
+            self.peak, self.excursion = _Extremum(shape), _Extremum(shape)
+            self.in_excursion = np.zeros(shape, dtype=bool)
+            self.excursion_over = np.zeros(shape, dtype=bool)
+            self.outside = np.zeros(shape, dtype=bool)
+            self.exited = np.zeros(shape, dtype=bool)
+            self.exit = [np.full(shape, np.nan) for _ in range(4)]  # t0, t1, z0, z1
             self.final_q = np.full(shape, np.nan)
 
     def add(self, t, q, q_ref, tau):
-        """Add the sample at time ``t``: angles ``q``, ``q_ref`` and torques ``tau``, (2, N)."""
-        error = q_ref - q
-        magnitude = np.abs(error)
+        """Add the sample at ``t``: angles ``q`` (2, N), ``q_ref`` (2, N or 1), ``tau`` (2, N)."""
         if self.t0 is None:
             self.t0 = t
-        elapsed = t - self.t0
-        terms = {'e2': error * error, 'abs': magnitude, 'itae': elapsed * magnitude}
-        power = tau[0] * tau[0] + tau[1] * tau[1]
+        values = np.empty((self._ROWS, self.count))
+        error = q_ref - q
+        np.multiply(error, error, out=values[0:2])
+        magnitude = np.abs(error, out=values[2:4])
+        np.multiply(t - self.t0, magnitude, out=values[4:6])
+        np.add(tau[0] * tau[0], tau[1] * tau[1], out=values[6])
         if self._previous is not None:
-            d = t - self.t_prev
-            previous_terms, previous_power = self._previous
-            for key, value in terms.items():
-                self.integrals[key] += d * (value + previous_terms[key]) / 2.0
-            self.energy += d * (power + previous_power) / 2.0
-        self._previous, self.t_prev = (terms, power), t
+            self.sums += (t - self.t_prev) * (values + self._previous)
+        self._previous, self.t_prev = values, t
         np.maximum(self.max_error, magnitude, out=self.max_error)
-        np.maximum(self.peak_torque, np.abs(tau), out=self.peak_torque)
+        torque = np.abs(tau)
+        np.maximum(self.peak_torque, torque, out=self.peak_torque)
         if self.limit is not None:
-            self.saturated += np.any(np.abs(tau) >= self.limit * (1.0 - 1e-12), axis=0)
+            at_limit = torque >= self.limit
+            self.saturated += at_limit[0] | at_limit[1]
         self.final_error = magnitude
         self.samples += 1
         if self.step:
-            self._add_step(t, q)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                self._add_step(t, q)
 
     def _add_step(self, t, q):
-        after = np.broadcast_to(t >= self.t_step, q.shape)
-        if not after.any():
-            return
-        with np.errstate(divide='ignore', invalid='ignore'):
-            self._add_step_sample(t, q, after)
-
-    def _add_step_sample(self, t, q, after):
-        first = after & ~self.started
-        if first.any():
+        first = False
+        if self.all_started:
+            after = True
+        else:
+            after = np.broadcast_to(t >= self.t_step, q.shape)
+            if not after.any():
+                return
+            first = after & ~self.started
             self.start_q = np.where(first, q, self.start_q)
             self.start_t = np.where(first, t, self.start_t)
             self.started |= first
+            self.all_started = bool(self.started.all())
+            after = True if after.all() else after
         z = (q - self.start_q) / (self.target - self.start_q)
         el = t - self.start_t
-        # The crossings of each level, from the sample before (none at the first sample).
-        for level, crossing in self.crossings.items():
-            reached = after & np.isnan(crossing) & (z >= level)
-            if reached.any():
-                time = np.where(first, el, _level_time(self.el_prev, el, self.z_prev, z, level))
-                self.crossings[level] = np.where(reached, time, crossing)
-        # The global peak and the first excursion above 1, with their neighbours.
+        # The global peak, and each level's first crossing: where z rises above its maximum.
         self.peak.neighbour(el, z, after)
+        larger = z > self.peak.value
+        if after is not True:
+            larger &= after
+        if larger.any():
+            for level, crossing in self.crossings.items():
+                reached = larger & (z >= level) & (self.peak.value < level)
+                if reached.any():
+                    # Reached at the first sample: at time 0, as the offline crossing.
+                    time = _level_time(self.el_prev, el, self.z_prev, z, level)
+                    if first is not False:
+                        time = np.where(first, el, time)
+                    self.crossings[level] = np.where(reached, time, crossing)
+            self.peak.store(larger, el, z, self.el_prev, self.z_prev, first)
+        # The first excursion above 1 and its highest point.
         self.excursion.neighbour(el, z, after)
-        self.peak.update(after, el, z, self.el_prev, self.z_prev, first)
-        above = after & (z > 1.0)
-        self.excursion_state[after & (self.excursion_state == 1) & ~above] = 2
-        self.excursion_state[above & (self.excursion_state == 0)] = 1
-        self.excursion.update(above & (self.excursion_state == 1), el, z, self.el_prev,
-                              self.z_prev, first)
-        # The last sample outside the settling band and the one after it.
-        fill = self.out_waiting & after
-        self.next_t = np.where(fill, el, self.next_t)
-        self.next_z = np.where(fill, z, self.next_z)
-        outside = after & (np.abs(z - 1.0) > self.band)
-        self.last_out_t = np.where(outside, el, self.last_out_t)
-        self.last_out_z = np.where(outside, z, self.last_out_z)
-        self.out_waiting = np.where(after, outside, self.out_waiting)
-        self.ever_out |= outside
-        self.z_prev = np.where(after, z, self.z_prev)
-        self.el_prev = np.where(after, el, self.el_prev)
-        self.final_q = np.where(after, q, self.final_q)
+        above = z > 1.0
+        if after is not True:
+            above &= after
+        if self.in_excursion.any():
+            ending = self.in_excursion & ~above if after is True else \
+                self.in_excursion & ~above & after
+            self.excursion_over |= ending
+            self.in_excursion &= ~ending
+        if above.any():
+            self.in_excursion |= above & ~self.excursion_over
+            self.excursion.store(above & self.in_excursion & (z > self.excursion.value), el, z,
+                                 self.el_prev, self.z_prev, first)
+        # The last exit from the settling band: an outside sample followed by an inside one.
+        outside = np.abs(z - 1.0) > self.band
+        exits = self.outside & ~outside
+        if after is not True:
+            exits &= after
+        if exits.any():
+            for index, value in enumerate((self.el_prev, el, self.z_prev, z)):
+                self.exit[index] = np.where(exits, value, self.exit[index])
+            self.exited |= exits
+        self.outside = _keep(after, outside, self.outside)
+        self.z_prev, self.el_prev = _keep(after, z, self.z_prev), _keep(after, el, self.el_prev)
+        self.final_q = _keep(after, q, self.final_q)
 
     def result(self):
         """
@@ -519,36 +543,35 @@ class OnlineMetrics:
         """
         if self.samples < 2:
             raise ShapeError(f'need at least 2 samples, got {self.samples}')
+        integrals = self.sums / 2.0
         span = self.t_prev - self.t0
-        rms_deg = np.degrees(np.sqrt(self.integrals['e2'] / span)).T
+        rms_deg = np.degrees(np.sqrt(integrals[0:2] / span)).T
         max_deg = np.degrees(self.max_error).T
         metrics = {
             'rms_error_deg': rms_deg,
             'rms_error_deg_overall': np.sqrt(np.mean(rms_deg ** 2, axis=1)),
             'max_error_deg': max_deg,
             'max_error_deg_overall': np.max(max_deg, axis=1),
-            'iae': self.integrals['abs'].T,
-            'itae': self.integrals['itae'].T,
-            'control_energy': self.energy,
+            'iae': integrals[2:4].T,
+            'itae': integrals[4:6].T,
+            'control_energy': integrals[6],
             'peak_torque': self.peak_torque.T,
             'saturation_pct': 100.0 * (self.saturated / self.samples),
             'final_error_deg': np.degrees(np.max(self.final_error, axis=0)),
         }
         if self.step:
-            metrics['step'] = self._step_result()
+            with np.errstate(divide='ignore', invalid='ignore'):
+                metrics['step'] = self._step_result()
         return metrics
 
     def _step_result(self):
-        with np.errstate(divide='ignore', invalid='ignore'):
-            return self._step_values()
-
-    def _step_values(self):
         overshoots = self.peak.value > 1.0
         peak_value = self.peak.refined()[1]
         rise = np.where(overshoots, self.crossings[1.0], self.crossings[0.9] - self.crossings[0.1])
         peak_time = np.where(overshoots, self.excursion.refined()[0], np.nan)
-        settling = np.where(self.ever_out, np.where(self.out_waiting, np.nan, _band_exit(
-            self.last_out_t, self.next_t, self.last_out_z, self.next_z, self.band)), 0.0)
+        # Outside at the last sample: not settled; never outside: settled from the start.
+        settling = np.where(self.outside, np.nan, np.where(
+            self.exited, _band_exit(*self.exit, self.band), 0.0))
         values = {'td': self.crossings[0.5], 'tr': rise, 'tp': peak_time, 'ts': settling,
                   'overshoot_pct': np.where(overshoots, 100.0 * (peak_value - 1.0), 0.0),
                   'final_deg': np.degrees(self.final_q)}
