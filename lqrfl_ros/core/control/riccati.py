@@ -322,12 +322,13 @@ class BatchWarmRiccati:
     :class:`WarmRiccati` for N systems at once, each with its own model and weights.
 
     Built from N :class:`WarmRiccati` (their models, solutions and settings), it runs the
-    same Newton-Kleinman iteration on the rows asked for: the same operator
-    (:func:`lyapunov_operator_parts`), the same right-hand side, one batched LAPACK solve
-    per iteration for the rows still iterating, the same stopping rule and acceptance
-    checks row by row, and for a row that does not converge the same fallback to
-    :func:`lqr_gain`. Rows that share one model (every row of the paper model) share one
-    copy of its operator until a :meth:`retarget` gives them their own.
+    same Newton-Kleinman iteration on the rows asked for: the same symmetric Lyapunov
+    operator (:func:`symmetric_lyapunov_basis` applied to ``A - B K``, built for all rows
+    in one matrix product rather than from per-row affine parts, whose construction would
+    cost more than it saves when every row's model changes), the same right-hand side, one
+    batched LAPACK solve per iteration for the rows still iterating, the same stopping
+    rule and acceptance checks row by row, and for a row that does not converge the same
+    fallback to :func:`lqr_gain`.
     """
 
     def __init__(self, solvers):
@@ -346,26 +347,16 @@ class BatchWarmRiccati:
         n = self.a.shape[-1]
         self._q_embed = _q_embedding(n)
         self._upper, self._full = symmetric_unknowns(n)
-        self._shared_bk = None
-        if all(np.array_equal(self.a[0], a) and np.array_equal(self.b[0], b)
-               for a, b in zip(self.a, self.b)):
-            # One operator for all rows: index 0 of a leading axis of length 1.
-            parts = lyapunov_operator_parts(self.a[0], self.b[0])
-            self._operator_a_t, self._operator_bk_t = (part[None] for part in parts)
-            self._shared_bk = np.ascontiguousarray(parts[1].T)
-        else:
-            self._operator_a_t, self._operator_bk_t = lyapunov_operator_parts(self.a, self.b)
+        self._basis_t = np.ascontiguousarray(symmetric_lyapunov_basis(n).T)
+        # Rows that all share one model (the paper model) are computed from one copy.
+        self._shared = all(np.array_equal(self.a[0], a) and np.array_equal(self.b[0], b)
+                           for a, b in zip(self.a, self.b))
 
     def retarget(self, a, b, rows):
         """Give ``rows`` the new models ``a`` (M, n, n), ``b`` (M, n, m); see WarmRiccati."""
-        if self._shared_bk is not None:
-            count = len(self.a)
-            self._operator_a_t = np.repeat(self._operator_a_t, count, axis=0)
-            self._operator_bk_t = np.repeat(self._operator_bk_t, count, axis=0)
-            self._shared_bk = None
         self.a[rows], self.b[rows] = a, b
-        self._operator_a_t[rows], self._operator_bk_t[rows] = lyapunov_operator_parts(a, b)
         self._verify[rows] = True
+        self._shared = False
 
     def solve(self, q_diag, r, rows):
         """
@@ -405,7 +396,7 @@ class BatchWarmRiccati:
         for iteration in range(1, self.max_iter + 1):
             every = len(todo) == count
             live = rows if every else rows[todo]
-            operator = self._operator(live, gain).reshape(len(todo), size, size).swapaxes(-1, -2)
+            operator = self._operator(live, gain)
             rhs = sum(gain[:, k, left] * gain[:, k, right] for k in range(gain.shape[1]))
             rhs = (q_rhs - rhs * r) if every else (q_rhs[todo] - rhs * r[todo])
             p_next, solved = _solve_each(operator, rhs)
@@ -427,13 +418,11 @@ class BatchWarmRiccati:
         return failed
 
     def _operator(self, rows, gain):
-        """Return ``L_A - L_BK vec(K)`` of ``rows`` for their gains, flattened (transposed)."""
-        flat = gain.reshape(len(gain), -1)
-        if self._shared_bk is not None:
-            # One shared model: a single matrix product for every row.
-            return self._operator_a_t - flat.dot(self._shared_bk)
-        return self._operator_a_t[rows] - np.matmul(self._operator_bk_t[rows],
-                                                    flat[:, :, None])[..., 0]
+        """Return the symmetric Lyapunov operators of ``A - B K`` for ``rows``, (M, m, m)."""
+        a, b = (self.a[0], self.b[0]) if self._shared else (self.a[rows], self.b[rows])
+        closed = (a - np.matmul(b, gain)).reshape(len(gain), -1)
+        size = len(self._upper)
+        return closed.dot(self._basis_t).reshape(len(gain), size, size)
 
     def _acceptable(self, gain, rows):
         """Return, per row, whether the gain is finite and (after a retarget) stabilizing."""
