@@ -94,7 +94,7 @@ def _pick(items, names, kind):
     return tuple(key[name] for name in names)
 
 
-def _controller_spec(entry):
+def controller_spec(entry):
     """Return a :class:`ControllerSpec` from a name or ``{controller: name, ...}``."""
     if isinstance(entry, str):
         entry = {'controller': entry}
@@ -142,7 +142,7 @@ def experiment_from_dict(data, base_dir='.', source=None):
         if not limit > 0.0:
             raise ExperimentError(f'max_duration must be > 0 s, got {limit}')
         scenarios = [replace(s, duration=min(s.duration, limit)) for s in scenarios]
-    controllers = tuple(_controller_spec(entry)
+    controllers = tuple(controller_spec(entry)
                         for entry in _as_list(data.get('controllers'), 'controllers'))
     labels = [spec.label for spec in controllers]
     if len(set(labels)) != len(labels):

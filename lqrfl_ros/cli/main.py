@@ -3,10 +3,10 @@
 import argparse
 import sys
 
-from lqrfl_ros.cli import bench, demo, experiment, monitor, reproduce, run
+from lqrfl_ros.cli import bench, demo, experiment, monitor, reproduce, robustness, run
 from lqrfl_ros.tools.probe import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, bench)
+COMMANDS = (reproduce, run, demo, monitor, experiment, robustness, bench)
 
 
 def build_parser():
@@ -14,7 +14,7 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog='lqrfl',
         description='Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm: reproduce the '
-                    'paper offline, run the ROS 2 node suite, benchmark, experiment.')
+                    'paper offline, run the ROS 2 node suite, benchmark, experiment, test robustness.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for command in COMMANDS:
         command.register(subparsers)

@@ -66,8 +66,9 @@ class BatchResult:
     The outcome of a batch: metrics per rollout, failures, the traces asked for.
 
     ``metrics`` maps each key of ``OnlineMetrics.result`` to an array with one entry (or
-    row) per rollout, NaN for failed rollouts; ``errors[i]`` is None or the message the
-    scalar ``simulate`` would have raised; ``traces`` maps a rollout index to its
+    row) per rollout, NaN for failed rollouts; ``errors[i]`` is None or why the rollout
+    failed where the scalar ``simulate`` raises (a state that is no longer finite, a gain
+    redesign refused); ``traces`` maps a rollout index to its
     :class:`SimResult`, sampled every ``trace_every`` control steps.
     """
 

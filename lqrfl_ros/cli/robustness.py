@@ -1,0 +1,109 @@
+"""``lqrfl robustness``: a Monte Carlo campaign over arms that differ from the model."""
+
+import os
+from pathlib import Path
+import platform
+import shlex
+import sys
+import time
+
+from lqrfl_ros.analysis.robustness import (DEFAULT_CONFIG, load_campaign, replay,
+                                           RobustnessError, run_campaign)
+from lqrfl_ros.analysis.robustness_report import write_outputs
+from lqrfl_ros.core.config_paths import config_path
+
+
+def register(subparsers):
+    """Add the ``robustness`` subcommand."""
+    parser = subparsers.add_parser(
+        'robustness', help='Monte Carlo campaign: controllers on sampled arms',
+        description='Run every controller of a campaign file on N arms drawn around the '
+                    'model (masses, lengths, inertias, payload, noise, torque pulses), '
+                    'batched, and write report.md (success rates, median / p95 / worst '
+                    'metrics, CVaR95 of ITAE), samples.csv, results.json and plots. '
+                    '--replay INDEX re-runs one sample through the scalar loop.')
+    parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
+                        metavar='FILE', help='campaign file (default: %(default)s)')
+    parser.add_argument('--samples', type=int, metavar='N',
+                        help="sampled arms (default: the file's)")
+    parser.add_argument('--controllers', nargs='+', metavar='LABEL',
+                        help="run only these controllers (the file's labels or registry "
+                             'names)')
+    parser.add_argument('--scenarios', nargs='+', metavar='NAME',
+                        help='run only these scenarios')
+    parser.add_argument('--seed', type=int, metavar='S', help="sampling seed (default: the "
+                                                              "file's)")
+    parser.add_argument('--workers', type=int, default=os.cpu_count(), metavar='W',
+                        help='worker processes on this machine (default: %(default)s)')
+    parser.add_argument('--scheduler', metavar='ADDRESS',
+                        help='run the chunks on this Dask distributed scheduler '
+                             '(e.g. tcp://10.0.0.5:8786) instead of local workers')
+    parser.add_argument('--out', type=Path, default=Path('out/robustness'), metavar='DIR',
+                        help='output directory, created if missing (default: %(default)s)')
+    parser.add_argument('--max-duration', type=float, metavar='S',
+                        help='shorten every longer scenario to S seconds')
+    parser.add_argument('--replay', type=int, metavar='INDEX',
+                        help='re-run sample INDEX through the scalar simulate and the '
+                             'batched loop and print both metric sets')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.set_defaults(run=run)
+
+
+def rerun_command(args):
+    """Return the shell command that repeats this campaign."""
+    words = ['lqrfl', 'robustness', '--config', str(args.config), '--out', str(args.out)]
+    for option in ('samples', 'seed', 'max_duration'):
+        if getattr(args, option) is not None:
+            words += [f'--{option.replace("_", "-")}', str(getattr(args, option))]
+    for option in ('scenarios', 'controllers'):
+        if getattr(args, option):
+            words += [f'--{option}'] + getattr(args, option)
+    return shlex.join(words)
+
+
+def _progress(total, quiet):
+    """Return ``(update, close)`` of a progress bar over ``total`` samples (tqdm)."""
+    if quiet:
+        return (lambda count: None), (lambda: None)
+    from tqdm import tqdm
+    bar = tqdm(total=total, unit='run', desc='rollouts', file=sys.stderr, smoothing=0.1)
+    return bar.update, bar.close
+
+
+def run(args):
+    """Run the campaign (or replay one sample) and write the outputs."""
+    if args.workers is not None and args.workers < 1:
+        raise RobustnessError(f'--workers must be >= 1, got {args.workers}')
+    campaign = load_campaign(args.config).select(args.scenarios, args.controllers,
+                                                 args.samples, args.seed, args.max_duration)
+    if args.replay is not None:
+        if not 0 <= args.replay:
+            raise RobustnessError(f'--replay needs a sample index >= 0, got {args.replay}')
+        agree = replay(campaign, args.replay)
+        print('the scalar and batched metrics agree' if agree else
+              'the scalar and batched metrics DIFFER')
+        return 0 if agree else 1
+    where = (f'the Dask scheduler {args.scheduler}' if args.scheduler else
+             f'{args.workers} process(es) of {platform.node() or "this machine"} '
+             f'({os.cpu_count()} cores)')
+    runs = campaign.samples * len(campaign.scenarios) * len(campaign.controllers)
+    print(f'{campaign.samples} samples x {len(campaign.scenarios)} scenarios x '
+          f'{len(campaign.controllers)} controllers = {runs} runs on {where}', flush=True)
+    update, close = _progress(runs, args.quiet)
+    start = time.perf_counter()
+    try:
+        pairs = run_campaign(campaign, workers=args.workers, scheduler=args.scheduler,
+                             progress=update)
+    finally:
+        close()
+    wall_time = time.perf_counter() - start
+    paths, stats = write_outputs(campaign, pairs, args.out, rerun_command(args), wall_time,
+                                 where, args.config)
+    for summary in sorted(stats.values(), key=lambda s: (s['scenario'], s['controller'])):
+        itae = summary['metrics']['itae']
+        print(f'{summary["scenario"]:>14s} {summary["controller"]:<16s} success '
+              f'{summary["success_pct"]:5.1f} %, unstable {summary["unstable"]}, ITAE median '
+              f'{itae["median"]:.4g} p95 {itae["p95"]:.4g}')
+    print(f'\n{runs} runs in {wall_time:.1f} s; wrote {paths[0]}, {paths[1]}, {paths[2]} and '
+          f'{len(paths) - 3} plots')
+    return 0
