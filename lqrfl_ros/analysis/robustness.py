@@ -18,6 +18,7 @@ the scalar ``simulate`` beside the batched loop.
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
+import functools
 import math
 from pathlib import Path
 import re
@@ -216,17 +217,28 @@ class Campaign:
     tau_max: float = 10.0
     model_params: ArmParams = ArmParams()
     overlay_samples: int = 40
+    max_duration: float = None
     description: str = ''
     source: str = None
     all_scenarios: dict = field(default=None, compare=False, repr=False)
 
     def select(self, scenarios=None, controllers=None, samples=None, seed=None,
                max_duration=None):
-        """Return a copy with other scenarios, controllers, sample count, seed or duration cap."""
+        """
+        Return a copy with other scenarios, controllers, sample count, seed or duration cap.
+
+        The duration cap, once set, applies to every scenario selected later too.
+        """
         campaign = self
-        if scenarios is not None:
-            campaign = replace(campaign, scenarios=tuple(
-                _scenario(campaign.all_scenarios, name) for name in scenarios))
+        if max_duration is not None:
+            limit = float(max_duration)
+            if not limit > 0.0:
+                raise RobustnessError(f'max_duration must be > 0 s, got {limit:g}')
+            campaign = replace(campaign, max_duration=limit)
+        names = [s.name for s in campaign.scenarios] if scenarios is None else scenarios
+        campaign = replace(campaign, scenarios=tuple(
+            _capped(_scenario(campaign.all_scenarios, name), campaign.max_duration)
+            for name in names))
         if controllers is not None:
             campaign = replace(campaign, controllers=tuple(
                 _controller(campaign.controllers, name) for name in controllers))
@@ -234,12 +246,6 @@ class Campaign:
             campaign = replace(campaign, samples=_positive_int(samples, 'samples'))
         if seed is not None:
             campaign = replace(campaign, seed=_seed(seed))
-        if max_duration is not None:
-            limit = float(max_duration)
-            if not limit > 0.0:
-                raise RobustnessError(f'max_duration must be > 0 s, got {limit:g}')
-            campaign = replace(campaign, scenarios=tuple(
-                replace(s, duration=min(s.duration, limit)) for s in campaign.scenarios))
         campaign.check_scenarios()
         return campaign
 
@@ -255,6 +261,12 @@ class Campaign:
     def uncertain_names(self):
         """Return the names of the uncertain parameters."""
         return tuple(name for name, _ in self.uncertain)
+
+
+def _capped(scenario, limit):
+    """Return ``scenario`` shortened to ``limit`` seconds if it is longer (None: as it is)."""
+    return scenario if limit is None else replace(scenario, duration=min(scenario.duration,
+                                                                        limit))
 
 
 def _scenario(available, name):
@@ -295,8 +307,7 @@ def campaign_from_dict(data, base_dir='.', source=None):
     if unknown:
         raise RobustnessError(f'unknown campaign keys {unknown}; allowed {sorted(_KEYS)}')
     scenarios_file = data.get('scenarios_file')
-    available = load_scenarios(None if scenarios_file is None
-                               else Path(base_dir) / scenarios_file)
+    available = _scenarios(None if scenarios_file is None else Path(base_dir) / scenarios_file)
     names = data.get('scenarios', list(available))
     if not isinstance(names, list) or not names:
         raise RobustnessError(f'scenarios must be a non-empty list, got {names!r}')
@@ -339,6 +350,18 @@ def campaign_from_dict(data, base_dir='.', source=None):
         description=str(data.get('description', '')), source=source,
         all_scenarios=available)
     return campaign.select(max_duration=data.get('max_duration'))
+
+
+def _scenarios(path):
+    """Return the scenarios of ``path`` (default: the package's), read once per file version."""
+    path = Path(path) if path is not None else config_path('scenarios.yaml')
+    return _read_scenarios(str(path), path.stat().st_mtime_ns if path.exists() else None)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_scenarios(path, version):
+    # Checking the Cartesian references takes most of the time: cached per file version.
+    return load_scenarios(path)
 
 
 def load_campaign(path=None):

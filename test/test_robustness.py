@@ -1,0 +1,173 @@
+"""``lqrfl robustness``: campaign files, sampling, workers and Dask, outputs, replay, refusals."""
+
+import csv
+import json
+
+from lqrfl_ros.analysis.robustness import (campaign_from_dict, load_campaign, parse_distribution,
+                                           PARAMETERS, RobustnessError, run_campaign,
+                                           sample_inputs)
+from lqrfl_ros.cli.main import main
+import numpy as np
+import pytest
+import yaml
+
+# Small and quick: 6 samples in chunks of 4 (two chunks, the second short), 0.3 s runs.
+QUICK = {
+    'samples': 6, 'seed': 11, 'chunk_size': 4, 'overlay_samples': 3,
+    'scenarios': ['table4', 'circle'], 'controllers': ['lqrfl_paper', 'pd'],
+    'rates': {'physics': 1000.0, 'control': 500.0, 'supervisor': 100.0},
+    'max_duration': 0.3,
+    'uncertain': {'m1': '+/- 20 %', 'm2': {'std': 0.03}, 'iz2': [0.014, 0.018],
+                  'payload': {'uniform': [0.0, 0.2]}, 'noise_q_deg': 0.1,
+                  'disturbance_torque': {'uniform': [-0.5, 0.5]},
+                  'disturbance_start': 0.1, 'disturbance_duration': 0.05},
+    'success': {'final_error_deg': 90.0},
+}
+
+
+def write_config(tmp_path, data, name='campaign.yaml'):
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def columns_text(pairs):
+    """Return every sample's metrics as text, where NaN equals NaN."""
+    return {key: {name: repr(values.tolist()) for name, values in pair.columns.items()}
+            for key, pair in pairs.items()}
+
+
+@pytest.fixture(scope='module')
+def campaign():
+    return campaign_from_dict(QUICK, source='quick')
+
+
+@pytest.fixture(scope='module')
+def in_process(campaign):
+    return run_campaign(campaign, workers=1)
+
+
+def test_same_numbers_on_one_or_two_local_workers(campaign, in_process):
+    assert columns_text(run_campaign(campaign, workers=2)) == columns_text(in_process)
+    pair = in_process[(0, 0)]
+    assert len(pair.errors) == 6 and pair.errors == [None] * 6
+    assert sorted(pair.traces) == [-1, 0, 1, 2]
+
+
+def test_same_numbers_on_a_dask_cluster(campaign, in_process):
+    """
+    Two worker processes of a local Dask cluster run the chunks; the numbers are the same.
+
+    The workers are forked, not spawned: they start with the package already imported, as
+    the workers of a cluster in use have it, instead of spending seconds importing it.
+    """
+    dask = pytest.importorskip('dask')
+    distributed = pytest.importorskip('distributed')
+    # One scenario: its four chunks are enough to use both workers.
+    step = campaign.select(scenarios=['table4'])
+    with dask.config.set({'distributed.worker.multiprocessing-method': 'fork'}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        on_cluster = run_campaign(step, scheduler=client)
+        assert len(client.scheduler_info()['workers']) == 2
+    assert columns_text(on_cluster) == {key: value for key, value in
+                                        columns_text(in_process).items() if key[0] == 0}
+
+
+def test_a_sample_is_the_same_arm_whatever_the_campaign_size(campaign):
+    larger = campaign.select(samples=50)
+    scenario = campaign.scenarios[0]
+    assert sample_inputs(larger, scenario, 4) == sample_inputs(campaign, scenario, 4)
+    assert sample_inputs(campaign.select(seed=12), scenario, 4) != sample_inputs(
+        campaign, scenario, 4)
+    values = [sample_inputs(larger, scenario, index).values for index in range(50)]
+    m1 = np.array([value['m1'] for value in values])
+    assert np.all(np.abs(m1 / 0.53 - 1.0) <= 0.2) and m1.std() > 0.02
+    assert {value['iz2'] for value in values} == {0.014, 0.018}
+    assert all(value['noise_q_deg'] == 0.1 for value in values)
+    # The payload sits at the tip: more mass on link 2, its centre of mass further out.
+    sample = sample_inputs(larger, scenario, 0)
+    assert sample.plant.m2 == pytest.approx(sample.values['m2'] + sample.values['payload'])
+    assert sample.plant.r2 > sample.values['r2']
+
+
+def test_command_line_outputs_and_replay(tmp_path, capsys):
+    config = write_config(tmp_path, QUICK)
+    out = tmp_path / 'new' / 'nested'
+    assert main(['robustness', '--config', str(config), '--out', str(out), '--workers', '1',
+                 '--scenarios', 'table4', '--quiet']) == 0
+    printed = capsys.readouterr().out
+    assert '12 runs' in printed
+    report = (out / 'report.md').read_text()
+    for text in ('## Uncertainty', '## Summary', '### table4', '| lqrfl_paper |',
+                 'CVaR95 ITAE', '--replay'):
+        assert text in report, text
+    with open(out / 'samples.csv') as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 6 * 2
+    assert set(PARAMETERS) | {'itae', 'success', 'noise_seed'} <= set(rows[0])
+    results = json.loads((out / 'results.json').read_text())
+    worst = results['results'][0]['worst_sample']
+    assert 0 <= worst['index'] < 6 and worst['seed'] == 11
+    for kind in ('overlay', 'itae_ecdf', 'boxes'):
+        assert (out / 'plots' / f'table4_{kind}.png').stat().st_size > 0
+    code = main(['robustness', '--config', str(config), '--replay', str(worst['index']),
+                 '--controllers', 'lqrfl_paper', '--scenarios', 'table4'])
+    printed = capsys.readouterr().out
+    assert code == 0 and 'agree' in printed and 'DIFFER' not in printed
+    assert 'ITAE' in printed and 'ts (s)' in printed
+
+
+def edited(**changes):
+    data = json.loads(json.dumps(QUICK))
+    for key, value in changes.items():
+        if key == 'uncertain':
+            data['uncertain'] = value
+        else:
+            data[key] = value
+    return data
+
+
+@pytest.mark.parametrize('data, arguments, message', [
+    (edited(uncertain={'mass1': '+/- 5 %'}), [], "unknown uncertain parameter(s) ['mass1']"),
+    (edited(uncertain={'m2': {'std': -0.1}}), [], 'std must be >= 0'),
+    (edited(uncertain={'iz1': '+/- 120 %'}), [], 'makes iz1 non-positive'),
+    (edited(uncertain={'m1': '+/- 100 %'}), [], 'makes m1 non-positive'),
+    (edited(uncertain={'m1': {'mean': 0.1, 'std': 0.05}}), [], 'makes m1 non-positive'),
+    (edited(uncertain={'payload': {'uniform': [-0.1, 0.1]}}), [], 'makes payload negative'),
+    (edited(uncertain={'m1': 'lots'}), [], 'is not a distribution'),
+    (QUICK, ['--controllers', 'nope'], "unknown controller 'nope'"),
+    (QUICK, ['--scenarios', 'moon'], "unknown scenario 'moon'"),
+    (edited(controllers=['nope']), [], "unknown controller 'nope'"),
+    (edited(scenarios=['moon']), [], "unknown scenario 'moon'"),
+    (QUICK, ['--workers', '0'], '--workers must be >= 1'),
+])
+def test_bad_input_is_one_clear_line_and_exit_2(tmp_path, capsys, data, arguments, message):
+    config = write_config(tmp_path, data)
+    code = main(['robustness', '--config', str(config), '--out', str(tmp_path / 'out'),
+                 '--quiet'] + arguments)
+    error = capsys.readouterr().err
+    assert code == 2
+    assert error.count('\n') == 1 and error.startswith('lqrfl robustness: error: '), error
+    assert message in error, error
+
+
+@pytest.mark.parametrize('spec, kind, values', [
+    ('+/- 12.5 %', 'percent', (12.5,)), ({'std': 0.2}, 'normal', (None, 0.2)),
+    ({'mean': 1.0, 'std': 0.2}, 'normal', (1.0, 0.2)), ({'uniform': [1, 2]}, 'uniform', (1, 2)),
+    ([1, 2, 3], 'choice', (1.0, 2.0, 3.0)), (0.5, 'fixed', (0.5,)),
+])
+def test_distribution_formats(spec, kind, values):
+    distribution = parse_distribution(spec, 'x')
+    assert distribution.kind == kind and distribution.values == values
+
+
+def test_default_campaign_file():
+    campaign = load_campaign()
+    labels = [spec.label for spec in campaign.controllers]
+    assert {'lqr_paper', 'lqrfl_paper', 'lqr_exact', 'lqrfl_exact', 'lqr_exact_ff',
+            'lqrfl_exact_ff', 'pd', 'computed_torque'} == set(labels)
+    assert campaign.samples >= 500 and len(campaign.scenarios) >= 3
+    with pytest.raises(RobustnessError, match='unknown campaign keys'):
+        campaign_from_dict(dict(QUICK, speed=2))
