@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench experiment clean
+.PHONY: venv demo test bench experiment robustness clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,9 @@ bench: venv
 
 experiment: venv
 	$(BIN)/lqrfl experiment --out out/experiment
+
+robustness: venv
+	$(BIN)/lqrfl robustness --out out/robustness
 
 clean:
 	rm -rf $(VENV) build install log out *.egg-info

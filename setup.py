@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
+        ('share/' + PACKAGE + '/config/robustness', glob('config/robustness/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

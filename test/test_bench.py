@@ -19,16 +19,22 @@ def test_offline_fast_and_reference_loops_agree():
 @pytest.mark.slow
 def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     path = tmp_path / 'bench.json'
-    assert main(['bench', '--skip-ros', '--json', str(path)]) == 0
+    # Small batches, short runs and a small campaign: the keys, not the figures.
+    assert main(['bench', '--skip-ros', '--json', str(path), '--batch-sizes', '20', '40',
+                 '--batch-seconds', '0.2', '--rss-samples', '30', '--rss-seconds', '0.1']) == 0
     figures = json.loads(path.read_text())
     for key in ('fuzzy_speedup', 'gain_update_ms_median', 'offline_realtime_factor',
-                'offline_speedup_vs_reference'):
+                'offline_speedup_vs_reference', 'batch_rollout_steps_per_s',
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb'):
         assert figures[key] > 0.0, key
+    assert figures['details']['batch']['best_count'] in (20, 40)
+    assert figures['details']['robustness_rss']['samples'] == 30
     assert figures['details']['fuzzy']['max_abs_difference'] < 1e-6
     assert figures['details']['gain']['max_relative_error'] < 1e-6
     assert 'cores' in figures['machine']
     table = capsys.readouterr().out
-    for key in ('fuzzy_speedup', 'offline_realtime_factor'):
+    for key in ('fuzzy_speedup', 'offline_realtime_factor', 'batch_rollout_steps_per_s',
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb'):
         assert f'| {key} |' in table and TARGETS[key] in table
 
 

@@ -6,8 +6,8 @@ from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.riccati import (closed_loop_poles, lqr_gain, LqrDesignError,
                                             lyapunov_operator_basis, riccati_residual,
-                                            symmetric_lyapunov_basis, symmetric_unknowns,
-                                            WarmRiccati, weight_matrices)
+                                            surely_hurwitz, symmetric_lyapunov_basis,
+                                            symmetric_unknowns, WarmRiccati, weight_matrices)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -148,3 +148,20 @@ def test_symmetric_lyapunov_basis_gives_the_upper_triangle_of_the_operator():
     operator = (symmetric_lyapunov_basis(4) @ ac.reshape(-1)).reshape(10, 10)
     assert_allclose(operator @ p.take(upper), (ac.T @ p + p @ ac).take(upper), atol=1e-12)
     assert_allclose(p.take(upper).take(full).reshape(4, 4), p, atol=0)
+
+
+def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
+    rng = np.random.default_rng(6)
+    matrices = rng.normal(size=(2000, 4, 4)) + rng.uniform(-2.0, 1.0, (2000, 1, 1)) * np.eye(4)
+    # Closed loops of the paper model, and a marginal one (a pole pair on the axis).
+    a, b = paper_model()
+    closed = np.stack([a - b @ lqr_gain(a, b, *weight_matrices([q, 1.0, 0.1, 0.1], 1.0))[0]
+                       for q in (0.5, 1.0, 2.0)])
+    marginal = np.array([[0.0, 1.0, 0, 0], [-4.0, 0.0, 0, 0], [0, 0, -1.0, 0], [0, 0, 0, -2.0]])
+    matrices = np.concatenate([matrices, closed, marginal[None]])
+    sure = surely_hurwitz(matrices)
+    stable = np.linalg.eigvals(matrices).real.max(axis=1) < 0.0
+    assert np.all(stable[sure])
+    assert sure[-4:-1].all() and not sure[-1]
+    # Most stable random matrices are vouched for; the rest go to the eigenvalues.
+    assert sure.sum() > 0.9 * stable.sum()

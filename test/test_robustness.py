@@ -3,8 +3,8 @@
 import csv
 import json
 
-from lqrfl_ros.analysis.robustness import (campaign_from_dict, load_campaign, parse_distribution,
-                                           PARAMETERS, RobustnessError, run_campaign,
+from lqrfl_ros.analysis.robustness import (campaign_from_dict, load_campaign, PARAMETERS,
+                                           parse_distribution, RobustnessError, run_campaign,
                                            sample_inputs)
 from lqrfl_ros.cli.main import main
 import numpy as np

@@ -145,8 +145,10 @@ def plot_ecdf(values, path, title, xlabel):
 
 def plot_boxes(metrics, path, title):
     """
-    Box plots of several metrics, controllers side by side: ``metrics`` maps a metric's
-    label to ``{controller: values}``; non-finite values (failed samples) are left out.
+    Box plots of several metrics, the controllers side by side.
+
+    ``metrics`` maps a metric's label to ``{controller: values}``; non-finite values
+    (failed samples) are left out.
     """
     fig = Figure(figsize=(11, 2.8 * len(metrics)))
     axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]

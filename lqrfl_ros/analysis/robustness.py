@@ -43,11 +43,11 @@ PULSE_FIELDS = ('disturbance_torque', 'disturbance_start', 'disturbance_duration
 #: Every parameter a campaign may make uncertain, in the order they are drawn.
 PARAMETERS = ARM_FIELDS + ('payload',) + NOISE_FIELDS + PULSE_FIELDS
 UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',
-          'iz1': 'kg m^2', 'iz2': 'kg m^2', 'payload': 'kg at the tip of link 2',
-          'noise_q_deg': 'deg, std of both angle measurements',
-          'noise_dq_deg': 'deg/s, std of both rate measurements',
-          'disturbance_torque': 'N m, on both joints', 'disturbance_start': 's',
-          'disturbance_duration': 's'}
+         'iz1': 'kg m^2', 'iz2': 'kg m^2', 'payload': 'kg at the tip of link 2',
+         'noise_q_deg': 'deg, std of both angle measurements',
+         'noise_dq_deg': 'deg/s, std of both rate measurements',
+         'disturbance_torque': 'N m, on both joints', 'disturbance_start': 's',
+         'disturbance_duration': 's'}
 # The values a parameter may take: > 0 for the arm, >= 0 for the rest but the pulse torque.
 _POSITIVE = set(ARM_FIELDS)
 _SIGNED = {'disturbance_torque'}
@@ -265,8 +265,9 @@ class Campaign:
 
 def _capped(scenario, limit):
     """Return ``scenario`` shortened to ``limit`` seconds if it is longer (None: as it is)."""
-    return scenario if limit is None else replace(scenario, duration=min(scenario.duration,
-                                                                        limit))
+    if limit is None:
+        return scenario
+    return replace(scenario, duration=min(scenario.duration, limit))
 
 
 def _scenario(available, name):
@@ -700,9 +701,11 @@ def pair_summary(campaign, pair):
 
 def replay(campaign, index, write=print, rtol=1e-9, atol=1e-12):
     """
-    Run sample ``index`` of every selected scenario and controller through the scalar
-    ``simulate`` and through the batched loop, write both metric sets, and return whether
-    they agree (within ``rtol``, ``atol``; NaN equals NaN; both failing agrees).
+    Run one sample through the scalar ``simulate`` and the batched loop; compare.
+
+    Sample ``index`` of every selected scenario and controller: both metric sets are
+    written, and the result says whether they agree (within ``rtol``, ``atol``; NaN
+    equals NaN; both failing agrees).
     """
     agree = True
     model = campaign.model_params

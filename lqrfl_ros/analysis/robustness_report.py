@@ -17,9 +17,9 @@ import shlex
 
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_boxes, plot_ecdf, plot_overlay
-from lqrfl_ros.analysis.robustness import (is_step, METRICS, nominal_values, PARAMETERS,
-                                           pair_summary, sample_inputs, STEP_METRICS,
-                                           UNITS, verdicts)
+from lqrfl_ros.analysis.robustness import (is_step, METRICS, nominal_values, pair_summary,
+                                           PARAMETERS, sample_inputs, STEP_METRICS, UNITS,
+                                           verdicts)
 from lqrfl_ros.core.control.registry import describe_controller
 import numpy as np
 
@@ -240,8 +240,8 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
               'Statistics over the samples; a failed sample counts as inf. `success`: share '
               'of samples meeting the criteria; `unstable`: samples that diverged; '
               '`CVaR95 ITAE`: the mean ITAE of the worst 5 % of samples; `nominal`: the '
-              'model arm itself. `worst sample`: its index for `--replay` (with this '
-              'campaign\'s `--config` and `--seed`).']
+              'model arm itself. `worst sample`: its index for `--replay` (with the '
+              'campaign file and seed of this run).']
     for i, scenario in enumerate(campaign.scenarios):
         lines += ['', f'### {scenario.name}', '',
                   f'{scenario.description} ({scenario.duration:g} s).', '',

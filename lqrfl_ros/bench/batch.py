@@ -75,11 +75,12 @@ def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, work
     """
     Return the batched throughput at the best N on ``workers`` processes and its speed-up.
 
-    Each N of ``counts`` runs ``search_duration`` seconds once per worker, all at once;
-    the best then runs the whole ``duration``. The scalar loop runs the same ``duration``
-    in this process, alone.
+    Each N of ``counts`` runs ``search_duration`` seconds (at most ``duration``) once per
+    worker, all at once; the best then runs the whole ``duration``. The scalar loop runs
+    the same ``duration`` in this process, alone.
     """
     workers = workers or os.cpu_count()
+    search_duration = min(search_duration, duration)
     scalar = scalar_run(duration)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         # Start the workers and their imports before anything is timed.

@@ -47,4 +47,4 @@ def gain_update(q_diags, rs):
         errors.append(np.abs(solver.solve(q_diag, r)[0] - exact).max() / np.abs(exact).max())
     return {'warm_ms': warm * 1e3, 'control_lqr_ms': full * 1e3, 'speedup': full / warm,
             'max_relative_error': float(max(errors)),
-            'method': 'warm-started Newton-Kleinman (16x16 Lyapunov solve per step)'}
+            'method': 'warm-started Newton-Kleinman (10x10 symmetric Lyapunov solve per step)'}

@@ -15,6 +15,9 @@ TARGETS = {
     'ros_processes_1khz': '>= 99.5 %, p99 <= 1 ms',
     'ros_processes_500hz': '>= 99.5 %, p99 <= 1 ms',
     'lockstep_wall_s': '<= 3 s',
+    'batch_rollout_steps_per_s': '>= 1,000,000',
+    'batch_speedup_vs_scalar': '>= 50x',
+    'robustness_peak_rss_mb': '<= 1024 MB',
 }
 
 
@@ -31,6 +34,18 @@ def register(subparsers):
                              'cover every state after the first second (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
+    parser.add_argument('--batch-sizes', type=int, nargs='+', default=None, metavar='N',
+                        help='rollouts per batch tried for the batched throughput (default: '
+                             '500 1000 2000 4000)')
+    parser.add_argument('--batch-seconds', type=float, default=None, metavar='S',
+                        help='simulated seconds of the batched and scalar runs compared '
+                             '(default: 10, the Table 4 run)')
+    parser.add_argument('--rss-samples', type=int, default=10000, metavar='N',
+                        help='samples of the campaign whose peak RSS is measured (default: '
+                             '%(default)s)')
+    parser.add_argument('--rss-seconds', type=float, default=1.0, metavar='S',
+                        help='run length of that campaign; its memory does not grow with it '
+                             '(default: %(default)s)')
     parser.add_argument('--repeats', type=int, default=3, metavar='N',
                         help='runs of each realtime and lockstep ROS measurement; the '
                              'median run is reported, every run is in the JSON details '
@@ -77,6 +92,7 @@ def _loop_row(name, measured, plain, baseline):
 
 def run(args):
     """Measure everything, print the table, write the JSON."""
+    from lqrfl_ros.bench.batch import batch_throughput, robustness_peak_rss
     from lqrfl_ros.bench.fuzzy_gain import fuzzy_speedup, gain_update
     from lqrfl_ros.bench.offline import offline_speed
     from lqrfl_ros.suite.bootstrap import localhost_only
@@ -113,6 +129,26 @@ def run(args):
     rows.append(('gain_update_ms_median', f'{gain["warm_ms"]:.4f} ms ({gain["method"]}, max '
                  f'rel. error {gain["max_relative_error"]:.1e})',
                  f'control.lqr {gain["control_lqr_ms"]:.3f} ms'))
+
+    print('batched loop against the scalar loop...', flush=True)
+    batch = batch_throughput(**{key: value for key, value in (
+        ('counts', args.batch_sizes), ('duration', args.batch_seconds)) if value is not None})
+    figures['batch_rollout_steps_per_s'] = batch['rollout_steps_per_s']
+    figures['batch_speedup_vs_scalar'] = batch['speedup_vs_scalar']
+    details['batch'] = batch
+    rows.append(('batch_rollout_steps_per_s', f'{batch["rollout_steps_per_s"]:,.0f} '
+                 f'({batch["workers"]} processes x {batch["best_count"]} rollouts, LQR-FL '
+                 f'paper model, supervisor {batch["supervisor_hz"]:g} Hz, '
+                 f'{batch["duration_s"]:g} s runs)',
+                 f'scalar simulate: {1e6 / batch["scalar_us_per_step"]:,.0f} steps/s'))
+    rows.append(('batch_speedup_vs_scalar', f'{batch["speedup_vs_scalar"]:.0f}x',
+                 f'scalar simulate {batch["scalar_us_per_step"]:.1f} us/step, one process'))
+    print('robustness campaign memory...', flush=True)
+    rss = robustness_peak_rss(args.rss_samples, max_duration=args.rss_seconds)
+    figures['robustness_peak_rss_mb'], details['robustness_rss'] = rss['peak_rss_mb'], rss
+    rows.append(('robustness_peak_rss_mb', f'{rss["peak_rss_mb"]:.0f} MB ({rss["samples"]} '
+                 f'samples of {rss["scenario"]}, {rss["controller"]}, one process)',
+                 'no trace kept but the overlays'))
 
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure

@@ -14,7 +14,8 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog='lqrfl',
         description='Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm: reproduce the '
-                    'paper offline, run the ROS 2 node suite, benchmark, experiment, test robustness.')
+                    'paper offline, run the ROS 2 node suite, benchmark, experiment, '
+                    'test robustness.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for command in COMMANDS:
         command.register(subparsers)

@@ -31,8 +31,8 @@ def register(subparsers):
                              'names)')
     parser.add_argument('--scenarios', nargs='+', metavar='NAME',
                         help='run only these scenarios')
-    parser.add_argument('--seed', type=int, metavar='S', help="sampling seed (default: the "
-                                                              "file's)")
+    parser.add_argument('--seed', type=int, metavar='S',
+                        help="sampling seed (default: the file's)")
     parser.add_argument('--workers', type=int, default=os.cpu_count(), metavar='W',
                         help='worker processes on this machine (default: %(default)s)')
     parser.add_argument('--scheduler', metavar='ADDRESS',

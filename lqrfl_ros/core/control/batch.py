@@ -4,9 +4,10 @@ The registry's controllers for N closed loops at once.
 A batch controller is built from N scalar controllers of one class (their designs,
 gains, weights and options, one per loop) and computes the torques of every loop in one
 call. States come component first, ``x`` of shape (4, N), references (2, N) (or (2, 1),
-one reference for every loop), and torques go back as (2, N): one array per component keeps every operation a plain elementwise one
-over the loops. The arithmetic is the scalar controller's, loop by loop, through the same
-closed forms (``dynamics``, ``linear_models``) and the same warm-started Riccati iteration
+one reference for every loop), and torques go back as (2, N): one array per component
+keeps every operation a plain elementwise one over the loops. The arithmetic is the
+scalar controller's, loop by loop, through the same closed forms (``dynamics``,
+``linear_models``) and the same warm-started Riccati iteration
 (``riccati.BatchWarmRiccati``).
 
 A loop whose gain redesign is refused keeps its previous gain and weights, as the scalar

@@ -382,7 +382,7 @@ class BatchWarmRiccati:
 
     def _newton_kleinman(self, q_diag, r, rows):
         """Iterate every row from its solution; store the converged; return the failed mask."""
-        n, size = self.a.shape[-1], len(self._upper)
+        n = self.a.shape[-1]
         count = len(rows)
         failed = np.zeros(count, dtype=bool)
         # Positions (into rows) still iterating, with their current iterate.
@@ -425,13 +425,59 @@ class BatchWarmRiccati:
         return closed.dot(self._basis_t).reshape(len(gain), size, size)
 
     def _acceptable(self, gain, rows):
-        """Return, per row, whether the gain is finite and (after a retarget) stabilizing."""
+        """
+        Return, per row, whether the gain is finite and (after a retarget) stabilizing.
+
+        The stability check is WarmRiccati's (the eigenvalues of ``A - B K``), done only
+        for the rows :func:`surely_hurwitz` cannot vouch for.
+        """
         ok = np.isfinite(gain.reshape(len(rows), -1).sum(axis=1))
         verify = ok & self._verify[rows]
         if verify.any():
             closed = self.a[rows[verify]] - np.matmul(self.b[rows[verify]], gain[verify])
-            ok[verify] = np.linalg.eigvals(closed).real.max(axis=1) < 0.0
+            stable = surely_hurwitz(closed)
+            unsure = ~stable
+            if unsure.any():
+                stable[unsure] = np.linalg.eigvals(closed[unsure]).real.max(axis=1) < 0.0
+            ok[verify] = stable
         return ok
+
+
+# Relative margin of surely_hurwitz: far above the rounding of the eigenvalue computation
+# it stands in for, so that where it vouches, the eigenvalues agree.
+HURWITZ_MARGIN = 1e-6
+
+
+def surely_hurwitz(matrices):
+    """
+    Return, per 4x4 matrix of the stack ``matrices``, whether it is surely Hurwitz.
+
+    True where the Routh-Hurwitz conditions of the characteristic polynomial
+    ``s^4 + a1 s^3 + a2 s^2 + a3 s + a4`` (coefficients by Faddeev-LeVerrier) hold with a
+    relative margin of :data:`HURWITZ_MARGIN`: ``a1 > 0``, ``D2 = a1 a2 - a3 > 0``,
+    ``D3 = a3 D2 - a1^2 a4 > 0``, ``a4 > 0``. Then every eigenvalue lies in the open left
+    half plane by more than rounding moves it. False means not sure (near the boundary or
+    unstable): ask ``np.linalg.eigvals``. Other sizes than 4 are never vouched for.
+    """
+    if matrices.shape[-2:] != (4, 4):
+        return np.zeros(matrices.shape[:-2], dtype=bool)
+    eye = np.eye(4)
+    trace = functools.partial(np.trace, axis1=-2, axis2=-1)
+    a1 = -trace(matrices)
+    power = matrices + a1[:, None, None] * eye
+    a2 = -trace(np.matmul(matrices, power)) / 2.0
+    power = np.matmul(matrices, power) + a2[:, None, None] * eye
+    a3 = -trace(np.matmul(matrices, power)) / 3.0
+    power = np.matmul(matrices, power) + a3[:, None, None] * eye
+    a4 = -trace(np.matmul(matrices, power)) / 4.0
+    scale = np.abs(matrices).max(axis=(-2, -1))
+    d2 = a1 * a2 - a3
+    d3 = a3 * d2 - a1 * a1 * a4
+    margin = HURWITZ_MARGIN
+    with np.errstate(invalid='ignore', over='ignore'):
+        return ((a1 > margin * 4.0 * scale) & (a4 > margin * 24.0 * scale ** 4)
+                & (d2 > margin * (np.abs(a1 * a2) + np.abs(a3)))
+                & (d3 > margin * (np.abs(a3 * d2) + a1 * a1 * np.abs(a4))))
 
 
 def _solve_each(operator, rhs):
