@@ -114,8 +114,9 @@ def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.s
     for a batch; the operations are the same.
     """
     alpha, beta, delta = constants
-    c, h = cos(q2), beta * sin(q2)
-    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    # beta c once: 2 (beta c) is exactly (2 beta) c, doubling does not round.
+    bc, h = beta * cos(q2), beta * sin(q2)
+    m11, m12 = alpha + 2.0 * bc, delta + bc
     rhs1 = tau1 + h * (2.0 * dq1 * dq2 + dq2 * dq2)
     rhs2 = tau2 - h * dq1 * dq1
     det = m11 * delta - m12 * m12
@@ -125,8 +126,8 @@ def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.s
 def _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
     """Return ``tau = M ddq + V dq`` in closed form; floats or arrays as :func:`_accelerations`."""
     alpha, beta, delta = constants
-    c, h = cos(q2), beta * sin(q2)
-    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    bc, h = beta * cos(q2), beta * sin(q2)
+    m11, m12 = alpha + 2.0 * bc, delta + bc
     return (m11 * ddq1 + m12 * ddq2 - h * (dq2 * dq1 + (dq1 + dq2) * dq2),
             m12 * ddq1 + delta * ddq2 + h * dq1 * dq1)
 

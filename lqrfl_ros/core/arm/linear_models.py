@@ -49,9 +49,8 @@ def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin
     arrays (one value per arm) with ``np.cos``, as ``dynamics._accelerations``.
     """
     alpha, beta, delta = constants
-    c, s = cos(q2), sin(q2)
-    h, dh = beta * s, beta * c
-    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    h, dh = beta * sin(q2), beta * cos(q2)
+    m11, m12 = alpha + 2.0 * dh, delta + dh
     det = m11 * delta - m12 * m12
     i11, i12, i22 = delta / det, -m12 / det, m11 / det
     # dM/dq2 ddq + dh s(dq), with dM/dq2 = -h [[2, 1], [1, 0]].

@@ -406,6 +406,12 @@ class BatchWarmRiccati:
             p_sym, gain = p_next, np.matmul(bt_over_r if every else bt_over_r[todo], p_full)
             done = finite & (step <= self.step_tol * np.abs(p_next).max(axis=1))
             accepted = done & self._acceptable(gain, live)
+            if accepted.all():
+                # The common case: every row converged; no row to select.
+                self.gain[live], self.p[live] = gain, p_full
+                self.iterations[live], self._verify[live] = iteration, False
+                todo = todo[:0]
+                break
             keep = live[accepted]
             self.gain[keep], self.p[keep] = gain[accepted], p_full[accepted]
             self.iterations[keep], self._verify[keep] = iteration, False
