@@ -26,8 +26,8 @@ import numpy as np
 
 RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
 CONTROLLER = 'lqrfl_paper'
-# Batch sizes tried for the best throughput.
-COUNTS = (500, 1000, 2000, 4000)
+# Batch sizes tried for the best throughput (larger batches spread numpy's per-call cost).
+COUNTS = (1000, 2000, 4000, 8000)
 
 
 def _arms(count, seed=0):

@@ -36,7 +36,7 @@ def register(subparsers):
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
     parser.add_argument('--batch-sizes', type=int, nargs='+', default=None, metavar='N',
                         help='rollouts per batch tried for the batched throughput (default: '
-                             '500 1000 2000 4000)')
+                             '1000 2000 4000 8000)')
     parser.add_argument('--batch-seconds', type=float, default=None, metavar='S',
                         help='simulated seconds of the batched and scalar runs compared '
                              '(default: 10, the Table 4 run)')

@@ -257,8 +257,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
         for k, t in enumerate(times.tolist()):
             q_ref, dq_ref, ddq_ref = references.sample(t)
             x_meas = x + noise() if noise.on else x
-            finite = np.isfinite(x_meas).all(axis=0)
-            if not finite[alive].all():
+            if not np.isfinite(x_meas).all():
+                finite = np.isfinite(x_meas).all(axis=0)
                 for row in np.flatnonzero(alive & ~finite):
                     errors[row] = f'NonFiniteError: the measured state is not finite at t={t}'
                 alive &= finite
