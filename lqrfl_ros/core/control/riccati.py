@@ -323,12 +323,13 @@ class BatchWarmRiccati:
 
     Built from N :class:`WarmRiccati` (their models, solutions and settings), it runs the
     same Newton-Kleinman iteration on the rows asked for: the same symmetric Lyapunov
-    operator (:func:`symmetric_lyapunov_basis` applied to ``A - B K``, built for all rows
-    in one matrix product rather than from per-row affine parts, whose construction would
-    cost more than it saves when every row's model changes), the same right-hand side, one
-    batched LAPACK solve per iteration for the rows still iterating, the same stopping
-    rule and acceptance checks row by row, and for a row that does not converge the same
-    fallback to :func:`lqr_gain`.
+    operator (while every row has the model it started with and they all share it, from
+    the same affine parts as WarmRiccati, :func:`lyapunov_operator_parts`; once models
+    differ, :func:`symmetric_lyapunov_basis` applied to each row's ``A - B K`` in one matrix
+    product, as per-row affine parts would cost more to rebuild at every re-linearization
+    than they save), the same right-hand side, one batched LAPACK solve per iteration for
+    the rows still iterating, the same stopping rule and acceptance checks row by row,
+    and for a row that does not converge the same fallback to :func:`lqr_gain`.
     """
 
     def __init__(self, solvers):
@@ -351,6 +352,9 @@ class BatchWarmRiccati:
         # Rows that all share one model (the paper model) are computed from one copy.
         self._shared = all(np.array_equal(self.a[0], a) and np.array_equal(self.b[0], b)
                            for a, b in zip(self.a, self.b))
+        if self._shared:
+            operator_a_t, operator_bk_t = lyapunov_operator_parts(self.a[0], self.b[0])
+            self._shared_parts = operator_a_t, np.ascontiguousarray(operator_bk_t.T)
 
     def retarget(self, a, b, rows):
         """Give ``rows`` the new models ``a`` (M, n, n), ``b`` (M, n, m); see WarmRiccati."""
@@ -425,9 +429,13 @@ class BatchWarmRiccati:
 
     def _operator(self, rows, gain):
         """Return the symmetric Lyapunov operators of ``A - B K`` for ``rows``, (M, m, m)."""
-        a, b = (self.a[0], self.b[0]) if self._shared else (self.a[rows], self.b[rows])
-        closed = (a - np.matmul(b, gain)).reshape(len(gain), -1)
         size = len(self._upper)
+        if self._shared:
+            # Built transposed, as WarmRiccati builds it: the transpose is the operator.
+            operator_a_t, operator_bk = self._shared_parts
+            return (operator_a_t - gain.reshape(len(gain), -1).dot(operator_bk)).reshape(
+                len(gain), size, size).swapaxes(-1, -2)
+        closed = (self.a[rows] - np.matmul(self.b[rows], gain)).reshape(len(gain), -1)
         return closed.dot(self._basis_t).reshape(len(gain), size, size)
 
     def _acceptable(self, gain, rows):
