@@ -155,13 +155,20 @@ def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
     matrices = rng.normal(size=(2000, 4, 4)) + rng.uniform(-2.0, 1.0, (2000, 1, 1)) * np.eye(4)
     # Closed loops of the paper model, and a marginal one (a pole pair on the axis).
     a, b = paper_model()
-    closed = np.stack([a - b @ lqr_gain(a, b, *weight_matrices([q, 1.0, 0.1, 0.1], 1.0))[0]
-                       for q in (0.5, 1.0, 2.0)])
+    closed = [a - b @ lqr_gain(a, b, *weight_matrices([q, 1.0, 0.1, 0.1], 1.0))[0]
+              for q in (0.5, 1.0, 2.0)]
+    # The exact model has entries of order 100: its closed loops must be vouched for too.
+    a, b = exact_model(ArmParams(), [0.3, 0.9], [0.5, -0.2], [0.1, 0.1])
+    closed = np.stack(closed + [a - b @ lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.1, 0.1],
+                                                                         1.0))[0]])
     marginal = np.array([[0.0, 1.0, 0, 0], [-4.0, 0.0, 0, 0], [0, 0, -1.0, 0], [0, 0, 0, -2.0]])
-    matrices = np.concatenate([matrices, closed, marginal[None]])
+    # Nearly marginal: a pole pair 1e-12 left of the axis is left to the eigenvalues.
+    near = marginal - 1e-12 * np.eye(4)
+    matrices = np.concatenate([matrices, near[None], closed, marginal[None]])
     sure = surely_hurwitz(matrices)
     stable = np.linalg.eigvals(matrices).real.max(axis=1) < 0.0
     assert np.all(stable[sure])
-    assert sure[-4:-1].all() and not sure[-1]
+    assert sure[-5:-1].all() and not sure[-1]
+    assert not sure[-6]
     # Most stable random matrices are vouched for; the rest go to the eigenvalues.
     assert sure.sum() > 0.9 * stable.sum()

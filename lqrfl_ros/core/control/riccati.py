@@ -459,7 +459,7 @@ class BatchWarmRiccati:
 
 # Relative margin of surely_hurwitz: far above the rounding of the eigenvalue computation
 # it stands in for, so that where it vouches, the eigenvalues agree.
-HURWITZ_MARGIN = 1e-6
+HURWITZ_MARGIN = 1e-9
 
 
 def surely_hurwitz(matrices):
