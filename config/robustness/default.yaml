@@ -32,7 +32,7 @@ description: >-
 samples: 500
 seed: 0
 chunk_size: 500
-scenarios: [table4, quintic, circle, figure_eight]
+scenarios: [table4, quintic, circle]
 controllers:
   - lqr_paper
   - lqrfl_paper
