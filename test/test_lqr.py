@@ -159,8 +159,8 @@ def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
               for q in (0.5, 1.0, 2.0)]
     # The exact model has entries of order 100: its closed loops must be vouched for too.
     a, b = exact_model(ArmParams(), [0.3, 0.9], [0.5, -0.2], [0.1, 0.1])
-    closed = np.stack(closed + [a - b @ lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.1, 0.1],
-                                                                         1.0))[0]])
+    gain = lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.1, 0.1], 1.0))[0]
+    closed = np.stack(closed + [a - b @ gain])
     marginal = np.array([[0.0, 1.0, 0, 0], [-4.0, 0.0, 0, 0], [0, 0, -1.0, 0], [0, 0, 0, -2.0]])
     # Nearly marginal: a pole pair 1e-12 left of the axis is left to the eigenvalues.
     near = marginal - 1e-12 * np.eye(4)

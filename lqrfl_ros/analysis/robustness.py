@@ -294,6 +294,12 @@ def _positive_int(value, key):
     return value
 
 
+def _count(value, key):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise RobustnessError(f'{key} must be a non-negative integer, got {value!r}')
+    return value
+
+
 def _seed(value):
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise RobustnessError(f'seed must be a non-negative integer, got {value!r}')
@@ -347,7 +353,8 @@ def campaign_from_dict(data, base_dir='.', source=None):
         chunk_size=_positive_int(data.get('chunk_size', Campaign.chunk_size), 'chunk_size'),
         rates=Rates(**(data.get('rates') or {})),
         tau_max=None if tau_max is None else float(tau_max), model_params=model,
-        overlay_samples=int(data.get('overlay_samples', Campaign.overlay_samples)),
+        overlay_samples=_count(data.get('overlay_samples', Campaign.overlay_samples),
+                               'overlay_samples'),
         description=str(data.get('description', '')), source=source,
         all_scenarios=available)
     return campaign.select(max_duration=data.get('max_duration'))
