@@ -254,8 +254,10 @@ class Campaign:
         for scenario in self.scenarios:
             nominal = nominal_values(self, scenario)
             for name, distribution in self.uncertain:
-                check_distribution(name, distribution, nominal[name],
-                                   where=f'uncertain (scenario {scenario.name})')
+                # Only the noise and the pulse have nominal values of the scenario's own.
+                own = name in NOISE_FIELDS or name in PULSE_FIELDS
+                check_distribution(name, distribution, nominal[name], where=(
+                    f'uncertain (scenario {scenario.name})' if own else 'uncertain'))
 
     @property
     def uncertain_names(self):
