@@ -16,13 +16,14 @@ from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
 from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
+from lqrfl_ros.core.reference.trajectories import JointQuintic
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.lqr_controller import hold_reference, LqrControllerNode, MAX_HOLD
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
+from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, torque_command, weights_message
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -667,3 +668,332 @@ def test_every_parameter_has_a_description(ros, node_class, specs):
         description = node.describe_parameter(spec.name).description
         assert description.strip(), spec.name
         assert description == spec.description
+
+
+@pytest.mark.ros
+def test_plant_reset_service_puts_the_arm_back_to_its_initial_state(ros):
+    from std_srvs.srv import Trigger
+    start = [0.1, -0.2, 0.0, 0.0]
+    plant = ros.add(PlantSim(parameter_overrides=overrides(initial_state=start)))
+    plant._on_command(serialize_message(torque_command([1.0, -1.0])))
+    for _ in range(200):
+        plant._advance()
+    assert np.abs(plant.state - start).max() > 1e-3
+    client = ros.probe.create_client(Trigger, '/plant_sim/reset')
+    assert ros.spin_until(client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done)
+    assert future.result().success and 'initial_state' in future.result().message
+    assert_allclose(plant.state, start, rtol=0.0, atol=0.0)
+    plant._advance()  # zero torque until the next command: at rest, it stays
+    assert_allclose(plant.state, start, rtol=0.0, atol=0.0)
+    assert plant.health.counters['resets'] == 1
+
+
+# ------------------------------------------- ik_trajectory: trajectories from the topics
+
+
+def trajectory_msg(names, points, stamp_seconds=0.0):
+    """Return a JointTrajectory of ``points`` = [(positions, velocities, accelerations, t)]."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=list(names))
+    msg.header.stamp = stamp(stamp_seconds)
+    for positions, velocities, accelerations, t in points:
+        nanoseconds = int(round(t * 1e9))
+        msg.points.append(JointTrajectoryPoint(
+            positions=list(positions), velocities=list(velocities),
+            accelerations=list(accelerations),
+            time_from_start=Duration(sec=nanoseconds // 10 ** 9, nanosec=nanoseconds % 10 ** 9)))
+    return msg
+
+
+def path_msg(xy_times, stamp_seconds=0.0):
+    """Return a nav_msgs/Path through ``xy_times`` = [(x, y, pose stamp in s)]."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    msg = Path()
+    msg.header.stamp = stamp(stamp_seconds)
+    for x, y, t in xy_times:
+        pose = PoseStamped()
+        pose.header.stamp = stamp(t)
+        pose.pose.position.x, pose.pose.position.y = x, y
+        msg.poses.append(pose)
+    return msg
+
+
+# Two points with velocities and accelerations (quintic), the last at rest.
+QUINTIC_MSG_POINTS = [([1.0, 0.5], [0.4, -0.3], [2.0, -1.0], 0.5),
+                      ([1.2, 0.4], [0.0, 0.0], [0.0, 0.0], 1.0)]
+
+
+class LockstepIk:
+    """
+    ik_trajectory in lockstep on sim time 0 (no /clock): references answer probe states.
+
+    A zero-stamped trajectory therefore starts at 0 s; every reference asked for at a
+    stamp can be compared with the core's trajectory there, exactly.
+    """
+
+    def __init__(self, ros, **params):
+        from trajectory_msgs.msg import JointTrajectory
+        values = {'mode': 'lockstep', 'use_sim_time': True}
+        values.update(params)
+        self.ros = ros
+        self.node = ros.add(IkTrajectory(parameter_overrides=overrides(**values)))
+        self.states = ros.publisher(JointState, topics.JOINT_STATES)
+        self.points = ros.inbox(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT)
+        self.refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+        self.goals = ros.inbox(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
+        self.trajectories = ros.publisher(JointTrajectory, '/ik_trajectory/joint_trajectory')
+        from nav_msgs.msg import Path
+        self.paths = ros.publisher(Path, '/ik_trajectory/cartesian_path')
+        assert ros.wait_matched(self.states, self.points.subscription, self.refs.subscription,
+                                self.trajectories, self.paths, self.goals.subscription)
+
+    def reference_at(self, t):
+        """Ask for the reference at ``t`` s; return ``(q, dq, ddq)`` from both topics."""
+        target = stamp_ns(stamp(t))
+        seen = {id(box): len(box) for box in (self.points, self.refs)}
+
+        def answered(box):
+            return [msg for msg in box[seen[id(box)]:] if stamp_ns(msg.header.stamp) == target]
+        assert self.ros.publish_until(
+            self.states, state_msg(t, [0.0, 0.0], [0.0, 0.0]),
+            lambda: answered(self.points) and answered(self.refs), period=0.2)
+        point = answered(self.points)[-1]
+        state = answered(self.refs)[-1]
+        assert list(point.joint_names) == list(JOINT_NAMES) and len(point.points) == 1
+        sample = point.points[0]
+        q, dq = np.array(sample.positions), np.array(sample.velocities)
+        # Both topics carry the same reference.
+        assert_allclose(position(state), q, atol=0.0)
+        assert_allclose(state.velocity, dq, atol=0.0)
+        return q, dq, np.array(sample.accelerations)
+
+    def wait_goal(self, q):
+        """Wait until trajectory_goal is the end effector at joint angles ``q``."""
+        goal = forward_kinematics(ArmParams(), q)
+        assert self.ros.spin_until(lambda: self.goals and np.allclose(
+            [self.goals.latest.point.x, self.goals.latest.point.y], goal, atol=1e-12))
+
+
+@pytest.mark.ros
+def test_ik_follows_a_joint_trajectory_from_the_reference_in_force(ros):
+    from lqrfl_ros.core.reference.joint_trajectory import (build_joint_trajectory,
+                                                           JointLimits, TrajectoryPoint)
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    start = ik.reference_at(0.0)
+    assert_allclose(start[0], np.radians([10.0, 20.0]), atol=1e-12)
+    # Joints in the other order: matched by name.
+    swapped = [(p[::-1], v[::-1], a[::-1], t) for p, v, a, t in QUINTIC_MSG_POINTS]
+    ik.trajectories.publish(trajectory_msg(('joint2', 'joint1'), swapped))
+    ik.wait_goal(QUINTIC_MSG_POINTS[-1][0])
+    expected = build_joint_trajectory(
+        JOINT_NAMES, [TrajectoryPoint(*point) for point in QUINTIC_MSG_POINTS], start,
+        JointLimits(np.radians([-180.0] * 2), np.radians([180.0] * 2)))
+    assert expected.interpolation == 'quintic'
+    for t in (0.25, 0.5, 0.75, 1.0, 2.0):
+        got = ik.reference_at(t)
+        for k in range(3):
+            assert_allclose(got[k], expected.sample(t)[k], atol=1e-12)
+    assert_allclose(ik.reference_at(0.5)[2], [2.0, -1.0], atol=1e-12)
+    assert 'refused_joint_trajectory' not in ik.node.health.counters
+
+
+@pytest.mark.ros
+def test_ik_empty_trajectory_holds_the_reference(ros):
+    quintic = JointQuintic([0.0, 0.0], np.radians([40.0, 40.0]), 2.0)
+    ik = LockstepIk(ros, trajectory='quintic', q_start_deg=[0.0, 0.0],
+                    q_goal_deg=[40.0, 40.0], duration=2.0)
+    ik.wait_goal(quintic.q_goal)
+    # No points, stamped 1 s: from then on the reference holds where it is at 1 s.
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, [], stamp_seconds=1.0))
+    held = quintic.sample(1.0)[0]
+    ik.wait_goal(held)
+    assert_allclose(ik.reference_at(0.5)[0], quintic.sample(0.5)[0], atol=1e-12)
+    for t in (1.0, 1.5, 3.0):
+        q, dq, ddq = ik.reference_at(t)
+        assert_allclose(q, held, atol=1e-12)
+        assert not dq.any() and not ddq.any()
+
+
+@pytest.mark.ros
+def test_ik_refuses_bad_trajectories_whole_and_keeps_the_reference(ros):
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    before = ik.reference_at(0.3)
+    good = [([0.1, 0.2], [], [], 1.0)]
+    bad_trajectories = [
+        trajectory_msg(('joint1', 'joint3'), good),
+        trajectory_msg(('joint1',), [([0.1], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, math.nan], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 0.2, 0.3], [], [], 1.0)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 0.2], [], [], 1.0), ([0.2, 0.2], [], [], 0.5)]),
+        trajectory_msg(JOINT_NAMES, [([0.1, 4.0], [], [], 1.0)]),  # beyond 180 deg
+    ]
+    bad_paths = [path_msg([(0.2, 0.4, 1.0), (0.9, 0.9, 2.0)]),  # unreachable
+                 path_msg([(0.2, 0.4, 2.0), (0.3, 0.3, 1.0)])]
+    counters = ik.node.health.counters
+    for number, msg in enumerate(bad_trajectories, start=1):
+        ik.trajectories.publish(msg)
+        assert ros.spin_until(lambda: counters.get('refused_joint_trajectory') == number)
+    for number, msg in enumerate(bad_paths, start=1):
+        ik.paths.publish(msg)
+        assert ros.spin_until(lambda: counters.get('refused_cartesian_path') == number)
+    after = ik.reference_at(0.31)
+    assert_allclose(after[0], before[0], atol=0.0)
+    # A limit of 10 deg on joint 2 refuses what was accepted before.
+    result = ik.node.set_parameters([Parameter('joint_max_deg', value=[180.0, 10.0])])[0]
+    assert result.successful
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, [([0.1, 0.2], [], [], 1.0)]))
+    assert ros.spin_until(lambda: counters.get('refused_joint_trajectory') == 7)
+    refused = ik.node.set_parameters([Parameter('joint_max_deg', value=[-200.0, 10.0])])[0]
+    assert not refused.successful and 'below its upper' in refused.reason
+
+
+@pytest.mark.ros
+def test_ik_follows_a_cartesian_path_through_ik(ros):
+    ik = LockstepIk(ros, elbow='down', q_target_deg=[10.0, -20.0])
+    ik.reference_at(0.0)
+    xy = [(0.2, 0.4, 0.5), (0.35, 0.25, 1.0)]
+    ik.paths.publish(path_msg(xy))  # zero stamp: pose stamps are times from now (0 s)
+    last = inverse_kinematics(ArmParams(), xy[-1][:2], 'down')
+    ik.wait_goal(last)
+    for x, y, t in xy:
+        q = ik.reference_at(t)[0]
+        assert_allclose(forward_kinematics(ArmParams(), q), [x, y], atol=1e-12)
+        assert q[1] < 0.0
+    # Absolute stamps: a path stamped 3 s reaches its pose at 4 s.
+    ik.paths.publish(path_msg([(0.3, 0.3, 4.0)], stamp_seconds=3.0))
+    ik.wait_goal(inverse_kinematics(ArmParams(), [0.3, 0.3], 'down'))
+    assert_allclose(ik.reference_at(3.0)[0], last, atol=1e-12)
+    assert_allclose(forward_kinematics(ArmParams(), ik.reference_at(4.0)[0]), [0.3, 0.3],
+                    atol=1e-12)
+
+
+@pytest.mark.ros
+def test_feedforward_torque_includes_m_ddq_of_the_trajectory(ros):
+    from lqrfl_ros.core.arm.dynamics import inverse_dynamics
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    controller = ros.add(LqrControllerNode(parameter_overrides=overrides(
+        mode='lockstep', use_sim_time=True, feedforward=True)))
+    torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
+    assert ros.spin_until(lambda: ik.states.get_subscription_count() >= 2)
+    assert ros.wait_matched(torques.subscription)
+    ik.trajectories.publish(trajectory_msg(JOINT_NAMES, QUINTIC_MSG_POINTS))
+    ik.wait_goal(QUINTIC_MSG_POINTS[-1][0])
+    params, gain = ArmParams(), LqrController().gain
+    for t, x in ((0.5, [0.9, 0.6, 0.1, -0.2]), (0.6, [1.0, 0.5, 0.3, 0.0])):
+        count = len(torques)
+        ik.states.publish(state_msg(t, x[:2], x[2:]))
+        assert ros.spin_until(lambda: len(torques) > count)
+        q_ref, dq_ref, ddq_ref = ik.reference_at(t)
+        assert np.linalg.norm(ddq_ref) > 0.5
+        feedback = gain @ (np.concatenate([q_ref, dq_ref]) - x)
+        feedforward = inverse_dynamics(params, q_ref, dq_ref, ddq_ref)
+        assert_allclose(data(torques.latest), feedback + feedforward, atol=1e-9)
+        # The acceleration's share: M(q_ref) ddq_ref, far from zero.
+        inertial = mass_matrix(params, q_ref) @ ddq_ref
+        assert np.linalg.norm(inertial) > 0.01
+        assert_allclose(feedforward - inverse_dynamics(params, q_ref, dq_ref, np.zeros(2)),
+                        inertial, atol=1e-12)
+    assert not any(key.startswith('refused') for key in controller.health.counters)
+
+
+# ------------------------------------------------------------------------ arm_visualizer
+
+
+def markers_by_ns(array):
+    """Return ``{(ns, id): Marker}`` of a MarkerArray."""
+    return {(marker.ns, marker.id): marker for marker in array.markers}
+
+
+def xy(marker):
+    """Return a marker's points as an (n, 2) array (z must be 0: the arm plane)."""
+    points = np.array([[p.x, p.y, p.z] for p in marker.points]).reshape(-1, 3)
+    assert not points[:, 2].any()
+    return points[:, :2]
+
+
+@pytest.mark.ros
+def test_visualizer_draws_the_arm_its_reference_trail_and_targets(ros):
+    from lqrfl_ros.core.arm.drawing import link_points
+    from lqrfl_ros.nodes.arm_visualizer import ArmVisualizer
+    from visualization_msgs.msg import Marker, MarkerArray
+    node = ros.add(ArmVisualizer(parameter_overrides=overrides(rate=20.0, trail_duration=0.5,
+                                                               frame_id='world')))
+    drawings = ros.inbox(MarkerArray, topics.ARM_MARKERS)
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    goals = ros.publisher(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
+    assert ros.wait_matched(states, references, targets, goals, drawings.subscription)
+    # Before any state only the workspace is drawn.
+    assert ros.spin_until(lambda: drawings)
+    assert set(markers_by_ns(drawings[0])) == {('workspace', 0)}
+    assert_allclose(np.linalg.norm(xy(drawings[0].markers[0]), axis=1),
+                    ArmParams().l1 + ArmParams().l2, atol=1e-12)
+    q_ref = np.array([0.4, 0.9])
+    target, goal = PointStamped(), PointStamped()
+    target.point.x, target.point.y = 0.3, 0.2
+    goal.point.x, goal.point.y = 0.25, 0.3
+    targets.publish(target)
+    goals.publish(goal)
+    step = [0]
+
+    def send():
+        # The arm turns 0.01 rad per state, one state per 0.1 s of stamps.
+        step[0] += 1
+        references.publish(state_msg(0.1 * step[0], q_ref, [0.0, 0.0]))
+        return state_msg(0.1 * step[0], [0.01 * step[0], 0.5], [0.0, 0.0])
+
+    def complete():
+        drawn = markers_by_ns(drawings.latest) if drawings else {}
+        return (len(drawn) == 8 and len(drawn[('trail', 0)].points) >= 4 and step[0] >= 10)
+    assert ros.publish_until(states, send, complete, period=0.05)
+    latest = drawings.latest
+    drawn = markers_by_ns(latest)
+    assert {marker.header.frame_id for marker in latest.markers} == {'world'}
+    # The arm is at the state drawn with it: links through shoulder, elbow and hand.
+    arm = xy(drawn[('arm', 0)])
+    assert drawn[('arm', 0)].type == Marker.LINE_STRIP
+    assert_allclose(arm[0], [0.0, 0.0], atol=0.0)
+    q1 = math.atan2(arm[1][0], arm[1][1])
+    assert_allclose(arm, link_points(ArmParams(), [q1, 0.5]), atol=1e-12)
+    assert_allclose(xy(drawn[('arm', 1)]), arm, atol=0.0)
+    # The ghost is the reference, translucent.
+    assert_allclose(xy(drawn[('reference', 0)]), link_points(ArmParams(), q_ref), atol=1e-12)
+    assert drawn[('reference', 0)].color.a < drawn[('arm', 0)].color.a
+    assert_allclose(xy(drawn[('target', 0)]), [[0.3, 0.2]], atol=0.0)
+    assert_allclose(xy(drawn[('goal', 0)]), [[0.25, 0.3]], atol=0.0)
+    # The trail covers 0.5 s of stamps (0.1 s apart): at most 6 hand positions, the last
+    # being the hand drawn.
+    trail = xy(drawn[('trail', 0)])
+    assert 4 <= len(trail) <= 6
+    assert_allclose(trail[-1], arm[2], atol=1e-12)
+    assert_allclose(np.linalg.norm(trail, axis=1), np.linalg.norm(arm[2]), atol=1e-12)
+    assert node.health.counters.get('refused_joint_state') is None
+
+
+@pytest.mark.ros
+def test_ik_goal_is_nan_while_a_periodic_trajectory_runs(ros):
+    ik = LockstepIk(ros, trajectory='circle')
+    assert ros.spin_until(lambda: ik.goals)
+    assert np.isnan([ik.goals.latest.point.x, ik.goals.latest.point.y]).all()
+    target = PointStamped()
+    target.point.x, target.point.y = 0.3, 0.3
+    targets = ros.publisher(PointStamped, topics.TARGET_POINT)
+    assert ros.publish_until(targets, target, lambda: np.allclose(
+        [ik.goals.latest.point.x, ik.goals.latest.point.y], [0.3, 0.3], atol=1e-12))
+
+
+@pytest.mark.ros
+def test_ik_refuses_joint_angles_beyond_two_turns(ros):
+    # A step to 1e308 deg would drive the arm to divergence; 720 deg is the most a
+    # configured joint angle can be.
+    node = ros.add(IkTrajectory())
+    for name, value in (('q_target_deg', [-1e308, 0.0]), ('q_goal_deg', [721.0, 0.0]),
+                        ('waypoints_deg', [0.0, 0.0, 0.0, -800.0])):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and 'must be a finite number in' in result.reason
+    assert node.set_parameters([Parameter('q_target_deg', value=[720.0, -720.0])])[0].successful

@@ -141,7 +141,7 @@ def edited(**changes):
     (QUICK, ['--scenarios', 'moon'], "unknown scenario 'moon'"),
     (edited(controllers=['nope']), [], "unknown controller 'nope'"),
     (edited(scenarios=['moon']), [], "unknown scenario 'moon'"),
-    (QUICK, ['--workers', '0'], '--workers must be >= 1'),
+    (QUICK, ['--replay', '-1'], '--replay needs a sample index >= 0'),
 ])
 def test_bad_input_is_one_clear_line_and_exit_2(tmp_path, capsys, data, arguments, message):
     config = write_config(tmp_path, data)

@@ -2,8 +2,9 @@
 
 import json
 import os
-from pathlib import Path
 import platform
+
+from lqrfl_ros.cli.options import output_file, positive_int, positive_seconds
 
 # The performance targets, printed beside the measurements.
 TARGETS = {
@@ -28,25 +29,27 @@ def register(subparsers):
         description='Time the fuzzy fast path, the gain update, the offline loop and the ROS '
                     'loop (realtime in one process and in one process per node, lockstep), '
                     'each beside a baseline measured in the same run.')
-    parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures as JSON')
+    parser.add_argument('--json', type=output_file, metavar='PATH',
+                        help='write the figures as JSON')
     parser.add_argument('--seconds', type=float, default=10.0,
                         help='plant seconds per realtime ROS measurement; its figures '
                              'cover every state after the first second (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
-    parser.add_argument('--batch-sizes', type=int, nargs='+', default=None, metavar='N',
+    parser.add_argument('--batch-sizes', type=positive_int, nargs='+', default=None,
+                        metavar='N',
                         help='rollouts per batch tried for the batched throughput (default: '
                              '1000 2000 4000 8000)')
-    parser.add_argument('--batch-seconds', type=float, default=None, metavar='S',
+    parser.add_argument('--batch-seconds', type=positive_seconds, default=None, metavar='S',
                         help='simulated seconds of the batched and scalar runs compared '
                              '(default: 10, the Table 4 run)')
-    parser.add_argument('--rss-samples', type=int, default=10000, metavar='N',
+    parser.add_argument('--rss-samples', type=positive_int, default=10000, metavar='N',
                         help='samples of the campaign whose peak RSS is measured (default: '
                              '%(default)s)')
-    parser.add_argument('--rss-seconds', type=float, default=1.0, metavar='S',
+    parser.add_argument('--rss-seconds', type=positive_seconds, default=1.0, metavar='S',
                         help='run length of that campaign; its memory does not grow with it '
                              '(default: %(default)s)')
-    parser.add_argument('--repeats', type=int, default=3, metavar='N',
+    parser.add_argument('--repeats', type=positive_int, default=3, metavar='N',
                         help='runs of each realtime and lockstep ROS measurement; the '
                              'median run is reported, every run is in the JSON details '
                              '(default: %(default)s)')
@@ -201,7 +204,6 @@ def run(args):
     for name, measured, baseline in rows:
         print(f'| {name} | {measured} | {baseline} | {TARGETS[name]} |')
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({**figures, 'details': details, 'machine': machine},
                                         indent=2) + '\n')
         print(f'\nwrote {args.json}')

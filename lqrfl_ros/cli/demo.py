@@ -1,9 +1,8 @@
 """``lqrfl demo``: the Table 4 scenario through the node suite, both controllers."""
 
-from pathlib import Path
 
 from lqrfl_ros.analysis.reproduction import table4_controllers
-from lqrfl_ros.cli.options import add_model
+from lqrfl_ros.cli.options import add_model, output_dir
 from lqrfl_ros.cli.run import add_suite_arguments, report, suite_config
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.suite.bootstrap import run_suite
@@ -18,7 +17,7 @@ def register(subparsers):
                     'the plots and JSON (what `make demo` runs).')
     add_model(parser)
     add_suite_arguments(parser)
-    parser.add_argument('--out', type=Path, default=Path('out/demo'),
+    parser.add_argument('--out', type=output_dir, default='out/demo',
                         help='output directory (default: %(default)s)')
     parser.set_defaults(run=run)
 
@@ -31,7 +30,7 @@ def run(args):
         name = get_controller(controller).label
         print(f'running {controller} through the node suite ({args.mode}, scenario '
               f'{args.scenario!r})...')
-        probe = run_suite(config, duration=config.scenario.duration)
+        probe = run_suite(config, duration=config.scenario.duration, check_conflicts=True)
         results[name] = probe.result()
     args.json, args.plots = args.out / 'metrics.json', args.out
     report(config.scenario, results, args)

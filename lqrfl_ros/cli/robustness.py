@@ -10,6 +10,7 @@ import time
 from lqrfl_ros.analysis.robustness import (DEFAULT_CONFIG, load_campaign, replay,
                                            RobustnessError, run_campaign)
 from lqrfl_ros.analysis.robustness_report import write_outputs
+from lqrfl_ros.cli.options import output_dir, positive_int, positive_seconds
 from lqrfl_ros.core.config_paths import config_path
 
 
@@ -24,7 +25,7 @@ def register(subparsers):
                     '--replay INDEX re-runs one sample through the scalar loop.')
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='FILE', help='campaign file (default: %(default)s)')
-    parser.add_argument('--samples', type=int, metavar='N',
+    parser.add_argument('--samples', type=positive_int, metavar='N',
                         help="sampled arms (default: the file's)")
     parser.add_argument('--controllers', nargs='+', metavar='LABEL',
                         help="run only these controllers (the file's labels or registry "
@@ -33,14 +34,14 @@ def register(subparsers):
                         help='run only these scenarios')
     parser.add_argument('--seed', type=int, metavar='S',
                         help="sampling seed (default: the file's)")
-    parser.add_argument('--workers', type=int, default=os.cpu_count(), metavar='W',
+    parser.add_argument('--workers', type=positive_int, default=os.cpu_count(), metavar='W',
                         help='worker processes on this machine (default: %(default)s)')
     parser.add_argument('--scheduler', metavar='ADDRESS',
                         help='run the chunks on this Dask distributed scheduler '
                              '(e.g. tcp://10.0.0.5:8786) instead of local workers')
-    parser.add_argument('--out', type=Path, default=Path('out/robustness'), metavar='DIR',
+    parser.add_argument('--out', type=output_dir, default='out/robustness', metavar='DIR',
                         help='output directory, created if missing (default: %(default)s)')
-    parser.add_argument('--max-duration', type=float, metavar='S',
+    parser.add_argument('--max-duration', type=positive_seconds, metavar='S',
                         help='shorten every longer scenario to S seconds')
     parser.add_argument('--replay', type=int, metavar='INDEX',
                         help='re-run sample INDEX through the scalar simulate and the '
@@ -72,12 +73,10 @@ def _progress(total, quiet):
 
 def run(args):
     """Run the campaign (or replay one sample) and write the outputs."""
-    if args.workers is not None and args.workers < 1:
-        raise RobustnessError(f'--workers must be >= 1, got {args.workers}')
     campaign = load_campaign(args.config).select(args.scenarios, args.controllers,
                                                  args.samples, args.seed, args.max_duration)
     if args.replay is not None:
-        if not 0 <= args.replay:
+        if args.replay < 0:
             raise RobustnessError(f'--replay needs a sample index >= 0, got {args.replay}')
         agree = replay(campaign, args.replay)
         print('the scalar and batched metrics agree' if agree else

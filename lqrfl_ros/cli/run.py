@@ -1,16 +1,18 @@
 """``lqrfl run``: start the node suite (the bootstrap) and report what it did."""
 
 import json
-from pathlib import Path
 
+from lqrfl_ros.analysis.animation import write_arm_gif
 from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import add_rates, rates_from
+from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
+                                   rates_from)
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+from lqrfl_ros.tools.foxglove_bridge import DEFAULT_PORT
 
 
 def add_suite_arguments(parser):
@@ -22,6 +24,9 @@ def add_suite_arguments(parser):
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
     add_rates(parser)
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='run every node and topic under this namespace, so that several '
+                             'suites share one ROS_DOMAIN_ID (default: the root namespace)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='ROS 2 params file (node_name: ros__parameters:) applied on top '
                              'of config/params.yaml')
@@ -53,12 +58,23 @@ def register(subparsers):
                              '*_paper: designed on Eq. 22-23, *_exact: on Eq. 9 linearized '
                              'along the reference (default: %(default)s)')
     add_suite_arguments(parser)
-    parser.add_argument('--duration', type=float, metavar='S',
+    parser.add_argument('--duration', type=positive_seconds, metavar='S',
                         help='stop after S seconds of plant time and print the metrics')
-    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
-    parser.add_argument('--plots', type=Path, metavar='DIR', help='write PNG figures into DIR')
-    parser.add_argument('--record', type=Path, metavar='FILE.mcap',
+    parser.add_argument('--json', type=output_file, metavar='PATH',
+                        help='write the metrics as JSON')
+    parser.add_argument('--plots', type=output_dir, metavar='DIR',
+                        help='write PNG figures into DIR')
+    parser.add_argument('--inactive', action='store_true',
+                        help='start lqr_controller unconfigured: it answers no state until '
+                             'its lifecycle services configure and activate it (ros2 '
+                             'lifecycle set /lqr_controller configure, then activate)')
+    parser.add_argument('--record', type=output_file, metavar='FILE.mcap',
                         help='record every topic into an MCAP file')
+    parser.add_argument('--no-viz', action='store_true',
+                        help='leave out arm_visualizer (the arm as markers on /arm_markers)')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, metavar='PORT',
+                        help='serve the live suite to the Foxglove app on ws://127.0.0.1:PORT '
+                             '(default port %(const)s)')
     parser.set_defaults(run=run)
 
 
@@ -68,7 +84,8 @@ def suite_config(args, controller):
         scenario=get_scenario(args.scenario), controller=controller, mode=args.mode,
         rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
-        cpu_latency_us=args.cpu_latency_us)
+        cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False),
+        namespace=args.namespace)
 
 
 def scenario_metrics(scenario, results):
@@ -87,22 +104,24 @@ def report(scenario, results, args):
     else:
         print(json.dumps(metrics, indent=2))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2) + '\n')
         print(f'wrote {args.json}')
     if args.plots:
         for path in plot_all(results, args.plots):
             print(f'wrote {path}')
+        print(f'wrote {write_arm_gif(results, args.plots / "arm.gif")}')
     return metrics
 
 
 def run(args):
     """Run the suite once with the chosen controller."""
     config = suite_config(args, args.controller)
+    config.visualizer = not args.no_viz
     name = get_controller(args.controller).label
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
-    probe = run_suite(config, duration=args.duration, recorder_path=args.record)
+    probe = run_suite(config, duration=args.duration, recorder_path=args.record,
+                      check_conflicts=True, foxglove_port=args.foxglove)
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

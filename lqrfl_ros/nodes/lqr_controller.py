@@ -1,14 +1,18 @@
 """
 lqr_controller: ``tau = -K (x - x_ref)`` for every new joint state.
 
-Subscribes ``joint_states``, ``desired_joint_states`` and ``lqr_weights``; publishes
-``joint_torque_cmd`` (one command per state) and ``lqr_gain`` (2x4, on every redesign).
-Weights arriving on ``lqr_weights`` redesign ``K``; the ``q_diag`` / ``r`` parameters are
-the weights in force until then (plain LQR when no supervisor runs).
+Subscribes ``joint_states``, ``desired_joint_states`` (or, when the law uses the reference
+acceleration, ``desired_trajectory_point``: feedforward or the exact model) and (with
+``supervisor``) ``lqr_weights``; publishes ``joint_torque_cmd`` (one command per state)
+and ``lqr_gain`` (2x4, on every redesign: new weights, a re-linearization). Weights are
+checked when they arrive and redesign ``K`` on the weights tick (realtime) or at once
+(lockstep); the ``q_diag`` / ``r`` parameters are the weights in force until then, and the
+only ones without a supervisor (plain LQR). A new gain must stabilize the design model
+sampled at ``control_rate``.
 
-Safety: a refused message changes nothing; without a valid state for ``state_timeout`` (steady
-clock) the controller commands zero torque, and when states return it ramps the torque back
-in over ``resume_ramp`` so the arm gets no torque step.
+Safety: a refused message changes nothing; stale states, the ramp back in and a lost
+supervisor are decided by ``core/control/safety.py`` (realtime mode; in lockstep the loop
+waits for every node by design).
 """
 
 import math
@@ -17,28 +21,35 @@ import time
 from lqrfl_ros.core.arm.linear_models import check_model_name, MODELS
 from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.core.control.riccati import LqrDesignError
+from lqrfl_ros.core.control.safety import ControllerSafety, SafetyLimits
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state, read_serialized_weights,
+from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state,
+                               read_serialized_reference_point, read_serialized_weights,
                                torque_command_cdr)
-from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
+from lqrfl_ros.ros.diagnostics import ERROR, Health, LEVELS, OK, WARN
+from lqrfl_ros.ros.lifecycle import guard_change_state
 from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
-from lqrfl_ros.ros.parameters import declare, ParameterSpec
+from lqrfl_ros.ros.parameters import (apply_checked, current_values, declare, ParameterSpec,
+                                      refused_at_start)
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, WEIGHTS_PHASE
 from lqrfl_ros.ros.spin import node_main
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 WATCHDOG_PERIOD = 0.01
 ZERO_TORQUE = torque_command_cdr([0.0, 0.0])
 SHUTDOWN_ACK_TIMEOUT = 0.5
 MAX_HOLD = 0.1
+ZERO_ACCELERATION = np.zeros(2)
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
@@ -47,8 +58,8 @@ SPECS = [
     ParameterSpec('q_diag', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), each >= 0',
                   lo=0.0, hi=1e6),
     ParameterSpec('r', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
-    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref (ddq_ref = 0: the '
-                  'reference message carries no acceleration)'),
+    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref; the reference then '
+                  'comes with ddq_ref on desired_trajectory_point'),
     ParameterSpec('relinearize_period', 0.01, "re-linearization period of the 'exact' model (s)",
                   lo=1e-4, hi=1e3),
     ParameterSpec('state_timeout', 0.1, 'zero torque after this long without a valid state '
@@ -64,6 +75,13 @@ SPECS = [
     ParameterSpec('weights_phase', WEIGHTS_PHASE, 'realtime: offset (s) of the gain updates from '
                   'whole multiples of their period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=10.0, read_only=True),
+    ParameterSpec('control_rate', 1000.0, 'rate (Hz) of the joint states answered, the '
+                  'sampling rate a new gain must stabilize the design model at (zero-order '
+                  'hold)', lo=1.0, hi=10000.0, read_only=True),
+    ParameterSpec('supervisor', True, 'take the weights from the fuzzy supervisor on '
+                  'lqr_weights (LQR-FL); false: q_diag and r only (plain LQR)', read_only=True),
+    ParameterSpec('autostart', True, 'configure and activate at start-up (false: start '
+                  'unconfigured and wait for the lifecycle services)', read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
@@ -78,146 +96,294 @@ def hold_reference(stamp, reference, now):
     keeps a moving reference from lagging by up to one reference period. The hold is
     limited to ``MAX_HOLD`` so a stalled reference node does not send the arm away.
     """
-    q_ref, dq_ref = reference
+    q_ref, dq_ref = reference[:2]
     elapsed = min(max((now - stamp) * 1e-9, 0.0), MAX_HOLD)
-    return q_ref + dq_ref * elapsed, dq_ref
+    return (q_ref + dq_ref * elapsed, *reference[1:])
 
 
-class LqrControllerNode(Node):
-    """The LQR controller node."""
+class LqrControllerNode(LifecycleNode):
+    """
+    The LQR controller, a managed (lifecycle) node; its safety decisions are a ControllerSafety's.
+
+    ``configure`` checks the parameters and designs K (invalid ones fail it with the reason);
+    ``activate`` starts answering states; ``deactivate`` sends one zero-torque command and
+    stops answering; ``cleanup`` and ``shutdown`` release the subscriptions, timers and the
+    torque publisher. With ``autostart`` the node configures and activates itself at
+    start-up, and a configure that fails there is a start-up error.
+    """
 
     def __init__(self, **kwargs):
         super().__init__('lqr_controller', **kwargs)
         self.health = Health(self, HEALTH_PHASES['lqr_controller'])
-        self._controller = None
+        guard_change_state(self, lambda text: self.health.log(WARN, 'lifecycle', text))
+        self._controller, self._safety, self._configured = None, None, False
+        self._active = self._starting = False
+        self._entities = []
+        self._torque_pub = None
         self._gain_pub = self.create_publisher(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)
-        declare(self, SPECS, self._apply)
-        self._lockstep = self._config['mode'] == 'lockstep'
-        self._torque_pub = self.create_publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD,
-                                                 STREAM_QOS)
-        # Messages in and out serialized: see ros/cdr.py for what building them costs.
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
-                                 raw=True)
-        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
-                                 STREAM_QOS, raw=True)
-        self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                 LATCHED_QOS, raw=True)
-        # Steady-clock times are int ns of time.monotonic_ns, the clock rclpy's STEADY_TIME
-        # reads, without the microseconds a Clock.now() costs at 1 kHz.
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._last_state_time = None
-        self._last_stamp = None
-        self._stale = False
-        self._resumed_at = None
-        self._state = None
-        self._reference = None
-        self._references = {}
-        self._weights_received = 0
-        self._last_weights_time = None
-        self._supervisor_lost = False
-        self._answered_stamp = None
+        declare(self, SPECS, self._apply, apply_at_start=False)
         self.commands_sent = 0
-        self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=self._steady)
-        self._pending_weights = None
-        if not self._lockstep:
-            PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
-                        self._config['weights_phase'])
-        self.health.report(WARN, 'waiting for joint states and a reference')
+        self._configure_error = None
+        if not self.get_parameter('autostart').value:
+            self._show_state('unconfigured')
+        else:
+            # A refusal here is the process's one start-up error line, not a log line.
+            self._starting = True
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise refused_at_start(self, self._configure_error)
+            self._starting = False
+            self.trigger_activate()
 
     def _apply(self, values):
+        """Check ``values``; once configured, also put them in force (a new design)."""
         check_mode(values['mode'])
         check_phase(values['weights_phase'], 1.0 / values['weights_rate'])
         controller = LqrController(
             model=check_model_name(values['model']), params=arm_params_from(values),
             q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
-            relinearize_period=values['relinearize_period'])
+            relinearize_period=values['relinearize_period'],
+            sample_period=1.0 / values['control_rate'])
+        limits = SafetyLimits(values['state_timeout'], values['weights_timeout'],
+                              values['resume_ramp'])
+        if not self._configured:
+            return
         self._config, self._controller = dict(values), controller
-        self._weights_period_ns = int(round(values['lockstep_weights_period'] * 1e9))
+        self._safety.limits = limits
+        self._show_weights()
         self._publish_gain()
 
+    def _configure(self):
+        """Design from the parameters in force and create what the node runs with."""
+        self._configured = True
+        self._safety = ControllerSafety()
+        try:
+            apply_checked(SPECS, self._apply, current_values(self, SPECS))
+        except (TypeError, ValueError):
+            self._configured = False
+            raise
+        self._weights_period_ns = int(round(self._config['lockstep_weights_period'] * 1e9))
+        self._state = None
+        self._reference = None
+        self._references = {}
+        self._weights_received = 0
+        self._answered_stamp = None
+        self._pending_weights = None
+        self._torque_pub = self.create_lifecycle_publisher(
+            Float64MultiArray, topics.JOINT_TORQUE_CMD, STREAM_QOS)
+        # The time mode picks the callbacks, once: lockstep answers a state when its
+        # reference (and on the supervisor's ticks its weights) has come; realtime answers
+        # every state with the latest reference and applies weights on a phased tick.
+        timers = []
+        if self._config['mode'] == 'lockstep':
+            self._take_reference, self._on_weights = self._queue_reference, self._weights_lockstep
+            self._answer = self._answer_lockstep
+        else:
+            self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
+            self._answer = self._answer_realtime
+            phased = PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
+                                 self._config['weights_phase'])
+            # Steady clock: the safety timeouts hold whatever the node clock does.
+            timers = [phased.timer, phased.starter, self.create_timer(
+                WATCHDOG_PERIOD, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))]
+        # Messages in and out serialized: see ros/cdr.py for what building them costs.
+        subscriptions = [
+            self.create_subscription(JointState, topics.JOINT_STATES, self._on_state,
+                                     STREAM_QOS, raw=True),
+            self.create_subscription(JointState, topics.DESIRED_JOINT_STATES,
+                                     self._on_reference, STREAM_QOS, raw=True),
+            self.create_subscription(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
+                                     self._on_reference_point, STREAM_QOS, raw=True)]
+        if self._config['supervisor']:
+            subscriptions.append(self.create_subscription(
+                Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights, LATCHED_QOS, raw=True))
+        self._entities = subscriptions + timers
+        self._sync_health()
+
+    def _release(self):
+        """Destroy what ``configure`` created; the parameters stay."""
+        for entity in self._entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            else:
+                self.destroy_subscription(entity)
+        if self._torque_pub is not None:
+            self.destroy_lifecycle_publisher(self._torque_pub)
+        self._entities, self._torque_pub = [], None
+        self._configured = self._active = False
+
+    def _show_state(self, label):
+        self.health.values['lifecycle_state'] = label
+        if label != 'active' and not self._starting:
+            self.health.report(WARN if label == 'unconfigured' else OK,
+                               f'{label}: not answering joint states')
+
+    def on_configure(self, state):
+        """Check the parameters and design K; a refusal fails the transition."""
+        try:
+            self._configure()
+        except (TypeError, ValueError) as exc:
+            self._configure_error = exc
+            if not self._starting:
+                self.health.log(ERROR, 'configure', f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self._show_state('inactive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Answer joint states from now on, with a fresh safety state."""
+        self._safety = ControllerSafety(self._safety.limits)
+        self._state, self._reference, self._references = None, None, {}
+        self._answered_stamp = None
+        result = super().on_activate(state)
+        self._active = True
+        self._show_state('active')
+        self._sync_health()
+        return result
+
+    def on_deactivate(self, state):
+        """Send one zero-torque command and stop answering."""
+        self._active = False
+        self._torque_pub.publish(ZERO_TORQUE)
+        self._show_state('inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Release everything ``configure`` created."""
+        self._release()
+        self._show_state('unconfigured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state=None):
+        """
+        Command zero torque, wait (briefly) until it is delivered, and release everything.
+
+        Called without a state when the process ends: that runs the lifecycle's own
+        shutdown transition, which calls this again with its state.
+        """
+        if state is None:
+            if self._state_machine.current_state[1] != 'finalized':
+                self.trigger_shutdown()
+            return TransitionCallbackReturn.SUCCESS
+        if self._active:
+            self._torque_pub.publish(ZERO_TORQUE)
+            self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
+        self._release()
+        self._show_state('finalized')
+        return TransitionCallbackReturn.SUCCESS
+
+    def _sync_health(self):
+        """Mirror the safety state's report and counters into the diagnostics."""
+        self.health.report(LEVELS[self._safety.level], self._safety.message)
+        self.health.counters.update(self._safety.counters)
+
     def _publish_gain(self):
-        self._gain_pub.publish(gain_cdr(self._controller.gain))
+        self._published_gain = self._controller.gain
+        self._gain_pub.publish(gain_cdr(self._published_gain))
 
     @property
     def gain(self):
         """Return the gain in force (2x4)."""
         return self._controller.gain.copy()
 
-    def _on_weights(self, data):
-        if self._lockstep:
-            if self._use_weights(data):
-                self._answer_lockstep()
+    def _read_weights(self, data):
+        """Return the weights of serialized bytes, or None (counted) if they are invalid."""
+        try:
+            return read_serialized_weights(data)
+        except InvalidMessage as exc:
+            self.health.refuse('weights', str(exc))
+            return None
+
+    def _weights_lockstep(self, data):
+        weights = self._read_weights(data)
+        if weights is not None and self._use_weights(weights):
+            self._answer_lockstep()
+
+    def _weights_pending(self, data):
+        # Checked at once, so every bad message is counted whatever the rate; the gain
+        # update waits for this node's weights tick, which the schedule keeps off the
+        # plant's ticks (see ros/schedule.py).
+        weights = self._read_weights(data)
+        if weights is None:
             return
-        # Realtime: the gain update waits for this node's weights tick, which the schedule
-        # keeps off the plant's ticks (see ros/schedule.py).
         if self._pending_weights is not None:
             self.health.count('weights_superseded')
-        self._pending_weights = data
+        self._pending_weights = weights
 
     def _weights_tick(self):
         if self._pending_weights is not None:
-            data, self._pending_weights = self._pending_weights, None
-            self._use_weights(data)
+            weights, self._pending_weights = self._pending_weights, None
+            self._use_weights(weights)
 
-    def _use_weights(self, data):
-        """Redesign the gain for serialized weights; return False if they are refused."""
+    def _use_weights(self, weights):
+        """Redesign the gain for ``(q_diag, r)``; return False if they are refused."""
         try:
-            q_diag, r = read_serialized_weights(data)
-            self._controller.set_weights(q_diag, r)
-        except (InvalidMessage, LqrDesignError) as exc:
+            self._controller.set_weights(*weights)
+        except LqrDesignError as exc:
             self.health.refuse('weights', str(exc))
             return False
         self._weights_received += 1
-        self._last_weights_time = time.monotonic_ns()
-        if self._supervisor_lost:
-            self._supervisor_lost = False
-            if self._stale:
-                self.health.report(WARN, 'supervisor weights resumed; still no valid joint '
-                                         'state: zero torque')
-            else:
-                self.health.report(OK, 'supervisor weights resumed')
-        self.health.values['q_diag'] = np.round(q_diag, 4).tolist()
-        self.health.values['r'] = round(r, 4)
+        self._safety.weights_received(time.monotonic_ns())
+        self._sync_health()
+        self._show_weights()
         self._publish_gain()
         return True
 
+    def _show_weights(self):
+        """Put the weights in force into the diagnostics, with six significant digits."""
+        self.health.values['q_diag'] = [float(f'{v:.6g}') for v in self._controller.q_diag]
+        self.health.values['r'] = float(f'{self._controller.r:.6g}')
+
+    def _uses_acceleration(self):
+        # One source at a time, so a lockstep answer never depends on which came first.
+        return self._config['feedforward'] or self._config['model'] == 'exact'
+
     def _on_reference(self, data):
+        if self._uses_acceleration():
+            return
         try:
             stamp, reference = read_serialized_joint_state(data)
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
-        if self._lockstep:
-            self._references[stamp] = reference
-            self._answer_lockstep()
-        else:
-            self._reference = (stamp, reference)
+        self._take_reference(stamp, reference)
+
+    def _on_reference_point(self, data):
+        if not self._uses_acceleration():
+            return
+        try:
+            stamp, reference = read_serialized_reference_point(data)
+        except InvalidMessage as exc:
+            self.health.refuse('reference', str(exc))
+            return
+        self._take_reference(stamp, reference)
+
+    def _queue_reference(self, stamp, reference):
+        self._references[stamp] = reference
+        self._answer_lockstep()
+
+    def _latest_reference(self, stamp, reference):
+        self._reference = (stamp, reference)
 
     def _on_state(self, data):
+        if not self._active:
+            return
         try:
             stamp, (q, dq) = read_serialized_joint_state(data)
         except InvalidMessage as exc:
             self.health.refuse('joint_state', str(exc))
             return
-        if self._last_stamp is not None and stamp < self._last_stamp:
-            self.health.refuse('joint_state', f'stamp went backward ({stamp} < '
-                                              f'{self._last_stamp} ns)')
+        refusal = self._safety.state_refusal(stamp)
+        if refusal is not None:
+            self.health.refuse('joint_state', refusal)
             return
-        self._last_stamp = stamp
+        self._safety.state_received(stamp, time.monotonic_ns())
         self._state = (stamp, np.concatenate([q, dq]))
-        self._last_state_time = time.monotonic_ns()
-        if self._stale:
-            self._stale = False
-            self._resumed_at = self._last_state_time
-            if self._supervisor_lost:
-                self.health.report(WARN, 'joint states resumed: ramping torque in; supervisor '
-                                         'still lost, keeping the last weights')
-            else:
-                self.health.report(OK, 'joint states resumed: ramping torque in')
-        if self._lockstep:
-            self._answer_lockstep()
-        elif self._reference is not None:
-            self._command(stamp, self._state[1], hold_reference(*self._reference, stamp))
+        self._answer()
+
+    def _answer_realtime(self):
+        if self._reference is not None:
+            stamp, x = self._state
+            self._command(stamp, x, hold_reference(*self._reference, stamp))
 
     def _answer_lockstep(self):
         if self._state is None or self._state[0] == self._answered_stamp:
@@ -237,64 +403,34 @@ class LqrControllerNode(Node):
         self._command(stamp, x, reference)
 
     def _command(self, stamp, x, reference):
-        q_ref, dq_ref = reference
+        q_ref, dq_ref = reference[:2]
+        # (q, dq) from desired_joint_states, (q, dq, ddq) from desired_trajectory_point.
+        ddq_ref = reference[2] if len(reference) > 2 else ZERO_ACCELERATION
         problem = None
         try:
-            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, np.zeros(2))
+            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, ddq_ref)
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
             problem, tau = f'gain redesign failed: {exc}', np.zeros(2)
         if not all(map(math.isfinite, tau.tolist())):
             problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
-        tau = tau * self._ramp()
+        tau = tau * self._safety.ramp(time.monotonic_ns())
         self._torque_pub.publish(torque_command_cdr(tau.tolist()))
         self.commands_sent += 1
+        if self._controller.gain is not self._published_gain:
+            self._publish_gain()  # the exact model was re-linearized
         if problem is not None:
             self.health.count('zero_torque_errors')
-            self.health.report(ERROR, problem)
-        elif self.health.level != OK and not (self._stale or self._supervisor_lost):
-            self.health.report(OK, 'controlling')
-
-    def _ramp(self):
-        if self._resumed_at is None:
-            return 1.0
-        elapsed = (time.monotonic_ns() - self._resumed_at) * 1e-9
-        ramp = self._config['resume_ramp']
-        if elapsed >= ramp:
-            self._resumed_at = None
-            if not self._supervisor_lost:
-                self.health.report(OK, 'controlling')
-            return 1.0
-        return elapsed / ramp
+        self._safety.command_sent(problem)
+        self._sync_health()
 
     def _watchdog(self):
-        if self._lockstep:
-            return  # in lockstep the loop waits for every node by design
-        now = time.monotonic_ns()
-        if self._last_weights_time is not None and not self._supervisor_lost:
-            silent = (now - self._last_weights_time) * 1e-9
-            if silent > self._config['weights_timeout']:
-                self._supervisor_lost = True
-                self.health.count('supervisor_lost_events')
-                self.health.report(WARN, f'no weights for {silent:.3f} s: supervisor lost, '
-                                         f'keeping q_diag={self._controller.q_diag.tolist()}, '
-                                         f'r={self._controller.r}')
-        if self._last_state_time is None or self._stale:
+        if not self._active:
             return
-        age = (now - self._last_state_time) * 1e-9
-        if age > self._config['state_timeout']:
-            self._stale = True
-            # Order stamps afresh: one state stamped in the future must not lock the real
-            # states out for good (they would all be refused as going backward).
-            self._last_stamp = None
+        weights = f'q_diag={self._controller.q_diag.tolist()}, r={self._controller.r}'
+        if self._safety.check(time.monotonic_ns(), weights):
             self._torque_pub.publish(ZERO_TORQUE)
-            self.health.count('stale_state_events')
-            self.health.report(WARN, f'no valid joint state for {age:.3f} s: zero torque')
-
-    def on_shutdown(self):
-        """Command zero torque on the way out, and wait (briefly) until it is delivered."""
-        self._torque_pub.publish(ZERO_TORQUE)
-        self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
+        self._sync_health()
 
 
 def main(argv=None):

@@ -89,7 +89,10 @@ class LqrBatch(BatchController):
 
     def __init__(self, controllers):
         """Stack ``controllers`` (LqrController, one per loop)."""
-        first = _same(controllers, LqrController, ('model', 'feedforward'))
+        first = _same(controllers, LqrController, ('model', 'feedforward', 'sample_period'))
+        if first.sample_period is not None:
+            raise BatchError('the batched LQR does not check the sampled loop: build the '
+                             'controllers without sample_period')
         super().__init__(len(controllers))
         self.model, self.feedforward = first.model, first.feedforward
         self.constants = batch_inertia_constants([c.params for c in controllers])
