@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
+        ('share/' + PACKAGE + '/config/robustness', glob('config/robustness/*.yaml')),
         ('share/' + PACKAGE + '/config', ['config/lqrfl.rviz', 'config/foxglove_layout.json']),
     ],
     install_requires=['setuptools'],

@@ -5,8 +5,9 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.riccati import (closed_loop_poles, lqr_gain, LqrDesignError,
-                                            lyapunov_operator_basis, riccati_residual, WarmRiccati,
-                                            weight_matrices)
+                                            lyapunov_operator_basis, riccati_residual,
+                                            surely_hurwitz, symmetric_lyapunov_basis,
+                                            symmetric_unknowns, WarmRiccati, weight_matrices)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -137,3 +138,37 @@ def test_lyapunov_operator_basis_builds_the_lyapunov_operator():
     ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
     operator = (lyapunov_operator_basis(4) @ ac.reshape(-1)).reshape(16, 16)
     assert_allclose(operator @ p.reshape(-1), (ac.T @ p + p @ ac).reshape(-1), atol=1e-12)
+
+
+def test_symmetric_lyapunov_basis_gives_the_upper_triangle_of_the_operator():
+    rng = np.random.default_rng(4)
+    ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
+    p = p + p.T
+    upper, full = symmetric_unknowns(4)
+    operator = (symmetric_lyapunov_basis(4) @ ac.reshape(-1)).reshape(10, 10)
+    assert_allclose(operator @ p.take(upper), (ac.T @ p + p @ ac).take(upper), atol=1e-12)
+    assert_allclose(p.take(upper).take(full).reshape(4, 4), p, atol=0)
+
+
+def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
+    rng = np.random.default_rng(6)
+    matrices = rng.normal(size=(2000, 4, 4)) + rng.uniform(-2.0, 1.0, (2000, 1, 1)) * np.eye(4)
+    # Closed loops of the paper model, and a marginal one (a pole pair on the axis).
+    a, b = paper_model()
+    closed = [a - b @ lqr_gain(a, b, *weight_matrices([q, 1.0, 0.1, 0.1], 1.0))[0]
+              for q in (0.5, 1.0, 2.0)]
+    # The exact model has entries of order 100: its closed loops must be vouched for too.
+    a, b = exact_model(ArmParams(), [0.3, 0.9], [0.5, -0.2], [0.1, 0.1])
+    gain = lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.1, 0.1], 1.0))[0]
+    closed = np.stack(closed + [a - b @ gain])
+    marginal = np.array([[0.0, 1.0, 0, 0], [-4.0, 0.0, 0, 0], [0, 0, -1.0, 0], [0, 0, 0, -2.0]])
+    # Nearly marginal: a pole pair 1e-12 left of the axis is left to the eigenvalues.
+    near = marginal - 1e-12 * np.eye(4)
+    matrices = np.concatenate([matrices, near[None], closed, marginal[None]])
+    sure = surely_hurwitz(matrices)
+    stable = np.linalg.eigvals(matrices).real.max(axis=1) < 0.0
+    assert np.all(stable[sure])
+    assert sure[-5:-1].all() and not sure[-1]
+    assert not sure[-6]
+    # Most stable random matrices are vouched for; the rest go to the eigenvalues.
+    assert sure.sum() > 0.9 * stable.sum()

@@ -3,11 +3,12 @@
 import argparse
 import sys
 
-from lqrfl_ros.cli import bench, demo, experiment, monitor, params, recover, reproduce, run
+from lqrfl_ros.cli import (bench, demo, experiment, monitor, params, recover, reproduce,
+                           robustness, run)
 from lqrfl_ros.cli.options import make_output_directories
 from lqrfl_ros.tools.probe import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, bench, recover, params)
+COMMANDS = (reproduce, run, demo, monitor, experiment, robustness, bench, recover, params)
 
 
 def build_parser():
@@ -15,7 +16,8 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog='lqrfl',
         description='Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm: reproduce the '
-                    'paper offline, run the ROS 2 node suite, benchmark, experiment.')
+                    'paper offline, run the ROS 2 node suite, benchmark, experiment, '
+                    'test robustness.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for command in COMMANDS:
         command.register(subparsers)

@@ -16,6 +16,11 @@ Unlike ``control.step_info``, nothing here assumes ``y0 = 0``, and the delay tim
 is included. All returned numbers are plain Python floats (and lists of floats), so the
 dicts serialize with ``json`` directly; note that ``json`` writes ``nan`` as ``NaN``,
 which strict JSON parsers reject.
+
+:class:`OnlineMetrics` computes the same metrics for N runs at once while they run, one
+sample at a time, keeping only the few samples each definition needs (the two around a
+crossing, the three around a peak, the two around the last exit from the band); the
+interpolations at those samples are the functions the offline definitions use.
 """
 
 import math
@@ -76,6 +81,12 @@ def _settling_band(settling_band):
     return band
 
 
+def _level_time(t0, t1, z0, z1, level):
+    """Return the time ``z`` reaches ``level`` between samples ``(t0, z0)`` and ``(t1, z1)``."""
+    fraction = (level - z0) / (z1 - z0)
+    return t0 + fraction * (t1 - t0)
+
+
 def _crossing(times, z, level):
     """Return the first time ``z`` reaches ``level`` from below, or ``nan`` if it never does."""
     reached = np.flatnonzero(z >= level)
@@ -84,8 +95,25 @@ def _crossing(times, z, level):
     i = reached[0]
     if i == 0:
         return float(times[0])
-    fraction = (level - z[i - 1]) / (z[i] - z[i - 1])
-    return float(times[i - 1] + fraction * (times[i] - times[i - 1]))
+    return float(_level_time(times[i - 1], times[i], z[i - 1], z[i], level))
+
+
+def _vertex(t0, t1, t2, z0, z1, z2):
+    """
+    Return ``(time, value)`` of the vertex of the parabola through three samples.
+
+    Newton divided differences, so uneven sample spacing needs no special case. Where the
+    parabola does not open downwards, the middle sample is returned. Floats or arrays.
+    """
+    slope_left = (z1 - z0) / (t1 - t0)
+    slope_right = (z2 - z1) / (t2 - t1)
+    curvature = (slope_right - slope_left) / (t2 - t0)
+    opens_down = curvature < 0.0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        slope_mid = slope_left + curvature * (t1 - t0)
+        vertex = t1 - slope_mid / (2.0 * curvature)
+        value = z1 + slope_mid * (vertex - t1) + curvature * (vertex - t1) ** 2
+    return np.where(opens_down, vertex, t1), np.where(opens_down, value, z1)
 
 
 def _peak(times, z, i):
@@ -98,17 +126,7 @@ def _peak(times, z, i):
     """
     if i == 0 or i == len(z) - 1 or not z[i - 1] <= z[i] >= z[i + 1]:
         return float(times[i]), float(z[i])
-    t0, t1, t2 = times[i - 1:i + 2]
-    z0, z1, z2 = z[i - 1:i + 2]
-    # Newton divided differences, so uneven sample spacing needs no special case.
-    slope_left = (z1 - z0) / (t1 - t0)
-    slope_right = (z2 - z1) / (t2 - t1)
-    curvature = (slope_right - slope_left) / (t2 - t0)
-    if curvature >= 0.0:
-        return float(t1), float(z1)
-    slope_mid = slope_left + curvature * (t1 - t0)
-    vertex = t1 - slope_mid / (2.0 * curvature)
-    value = z1 + slope_mid * (vertex - t1) + curvature * (vertex - t1) ** 2
+    vertex, value = _vertex(*times[i - 1:i + 2], *z[i - 1:i + 2])
     return float(vertex), float(value)
 
 
@@ -129,9 +147,13 @@ def _settling_time(times, z, band):
     i = outside[-1]
     if i == len(z) - 1:
         return math.nan
-    edge = 1.0 + band if z[i] > 1.0 else 1.0 - band
-    fraction = (z[i] - edge) / (z[i] - z[i + 1])
-    return float(times[i] + fraction * (times[i + 1] - times[i]))
+    return float(_band_exit(times[i], times[i + 1], z[i], z[i + 1], band))
+
+
+def _band_exit(t0, t1, z0, z1, band):
+    """Return the time ``z`` enters ``1 +- band`` between an outside and an inside sample."""
+    edge = np.where(z0 > 1.0, 1.0 + band, 1.0 - band)
+    return _level_time(t0, t1, z0, z1, edge)
 
 
 def step_info(t, y, y0=None, yf=None, settling_band=0.02):
@@ -320,3 +342,238 @@ def tracking_metrics(t, q, q_ref, tau):
         'control_energy': control_energy(times, torque),
         'peak_torque': peak_abs(torque).tolist(),
     }
+
+
+def _keep(mask, new, old):
+    """Return ``new`` where ``mask``, else ``old``; ``mask`` True (every entry) skips the work."""
+    return new if mask is True else np.where(mask, new, old)
+
+
+class _Extremum:
+    """
+    The first largest sample of a signal, with its two neighbours, kept online.
+
+    :meth:`store` replaces the kept sample where a strictly larger one comes (so the first
+    of equal maxima stays, as ``np.argmax``), and the next sample given to
+    :meth:`neighbour` becomes its right neighbour. Arrays hold one entry per signal.
+    """
+
+    def __init__(self, shape):
+        self.value = np.full(shape, -np.inf)
+        self.time, self.first = np.full(shape, np.nan), np.zeros(shape, dtype=bool)
+        self.left_t, self.left_z = np.full(shape, np.nan), np.full(shape, np.nan)
+        self.right_t, self.right_z = np.full(shape, np.nan), np.full(shape, np.nan)
+        self.waiting = np.zeros(shape, dtype=bool)
+
+    def neighbour(self, t, z, mask):
+        """Give the entries (in ``mask``) that wait for a right neighbour the sample ``(t, z)``."""
+        fill = self.waiting if mask is True else self.waiting & mask
+        if fill.any():
+            self.right_t = np.where(fill, t, self.right_t)
+            self.right_z = np.where(fill, z, self.right_z)
+            self.waiting &= ~fill
+
+    def store(self, larger, t, z, t_prev, z_prev, first):
+        """Keep ``(t, z)`` and its left neighbour where ``larger``; ``first``: it has none."""
+        if larger.any():
+            self.value = np.where(larger, z, self.value)
+            self.time = np.where(larger, t, self.time)
+            self.left_t = np.where(larger, t_prev, self.left_t)
+            self.left_z = np.where(larger, z_prev, self.left_z)
+            self.first = np.where(larger, first, self.first)
+            self.waiting |= larger
+
+    def refined(self):
+        """Return ``(time, value)`` of each kept sample refined as :func:`_peak` does."""
+        vertex, value = _vertex(self.left_t, self.time, self.right_t, self.left_z, self.value,
+                                self.right_z)
+        # At either end of the record the sample itself; the kept sample is never below a
+        # neighbour, so the three samples always bracket it otherwise.
+        edge = self.first | self.waiting
+        return np.where(edge, self.time, vertex), np.where(edge, self.value, value)
+
+
+class OnlineMetrics:
+    """
+    The offline metrics of N runs, accumulated sample by sample while the runs go.
+
+    Those of :func:`tracking_metrics`, the torque saturation and, for steps, those of
+    :func:`step_metrics_per_joint`. Memory does not grow with the length of the runs.
+    Call :meth:`add` with every sample (the same times for every run) and :meth:`result`
+    at the end. The integrals are the trapezoid rule of the offline functions, term by
+    term (summed in time order, so they agree with them to rounding); the step metrics
+    keep, per joint and run, the samples that their definitions read: the two around
+    each level's first crossing, the three around the peak and around the highest point
+    of the first excursion above the target, and the two around the last exit from the
+    settling band.
+
+    :param count: the number of runs N.
+    :param tau_limit: the torque limit per joint (2,) for the saturation share, or None.
+    :param step: None, or ``(q_target, t_step)``: the step's target angles (2, N) and the
+        time it is applied (N,); its metrics then cover the samples from ``t_step`` on,
+        from the angles at the first of them, as the experiment measures a step.
+    :param settling_band: as in :func:`step_info`.
+    """
+
+    LEVELS = (0.1, 0.5, 0.9, 1.0)
+    # Rows of the integrands: e^2 (2 joints), |e| (2), t |e| (2), tau^T tau (1).
+    _ROWS = 7
+
+    def __init__(self, count, tau_limit=None, step=None, settling_band=0.02):
+        shape = (2, count)
+        self.count, self.samples = count, 0
+        self.limit = None if tau_limit is None else (
+            np.asarray(tau_limit, dtype=float) * (1.0 - 1e-12))[:, None]
+        self.t0 = self.t_prev = None
+        self._previous = None
+        # Twice the trapezoid integrals: the halving is exact, so it waits for the end.
+        self.sums = np.zeros((self._ROWS, count))
+        self.max_error, self.peak_torque = np.zeros(shape), np.zeros(shape)
+        self.saturated = np.zeros(count)
+        self.final_error = np.full(shape, np.nan)
+        self.step = step is not None
+        if self.step:
+            self.band = _settling_band(settling_band)
+            self.target = np.broadcast_to(np.asarray(step[0], dtype=float), shape).copy()
+            self.t_step = np.broadcast_to(np.asarray(step[1], dtype=float), (count,)).copy()
+            self.all_started = False
+            self.started = np.zeros(shape, dtype=bool)
+            self.start_q, self.start_t = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.z_prev, self.el_prev = np.full(shape, np.nan), np.full(shape, np.nan)
+            self.crossings = {level: np.full(shape, np.nan) for level in self.LEVELS}
+            self.peak, self.excursion = _Extremum(shape), _Extremum(shape)
+            self.in_excursion = np.zeros(shape, dtype=bool)
+            self.excursion_over = np.zeros(shape, dtype=bool)
+            self.outside = np.zeros(shape, dtype=bool)
+            self.exited = np.zeros(shape, dtype=bool)
+            self.exit = [np.full(shape, np.nan) for _ in range(4)]  # t0, t1, z0, z1
+            self.final_q = np.full(shape, np.nan)
+
+    def add(self, t, q, q_ref, tau):
+        """Add the sample at ``t``: angles ``q`` (2, N), ``q_ref`` (2, N or 1), ``tau`` (2, N)."""
+        if self.t0 is None:
+            self.t0 = t
+        values = np.empty((self._ROWS, self.count))
+        error = q_ref - q
+        np.multiply(error, error, out=values[0:2])
+        magnitude = np.abs(error, out=values[2:4])
+        np.multiply(t - self.t0, magnitude, out=values[4:6])
+        np.add(tau[0] * tau[0], tau[1] * tau[1], out=values[6])
+        if self._previous is not None:
+            self.sums += (t - self.t_prev) * (values + self._previous)
+        self._previous, self.t_prev = values, t
+        np.maximum(self.max_error, magnitude, out=self.max_error)
+        torque = np.abs(tau)
+        np.maximum(self.peak_torque, torque, out=self.peak_torque)
+        if self.limit is not None:
+            at_limit = torque >= self.limit
+            self.saturated += at_limit[0] | at_limit[1]
+        self.final_error = magnitude
+        self.samples += 1
+        if self.step:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                self._add_step(t, q)
+
+    def _add_step(self, t, q):
+        first = False
+        if self.all_started:
+            after = True
+        else:
+            after = np.broadcast_to(t >= self.t_step, q.shape)
+            if not after.any():
+                return
+            first = after & ~self.started
+            self.start_q = np.where(first, q, self.start_q)
+            self.start_t = np.where(first, t, self.start_t)
+            self.started |= first
+            self.all_started = bool(self.started.all())
+            after = True if after.all() else after
+        z = (q - self.start_q) / (self.target - self.start_q)
+        el = t - self.start_t
+        # The global peak, and each level's first crossing: where z rises above its maximum.
+        self.peak.neighbour(el, z, after)
+        larger = z > self.peak.value
+        if after is not True:
+            larger &= after
+        if larger.any():
+            for level, crossing in self.crossings.items():
+                reached = larger & (z >= level) & (self.peak.value < level)
+                if reached.any():
+                    # Reached at the first sample: at time 0, as the offline crossing.
+                    time = _level_time(self.el_prev, el, self.z_prev, z, level)
+                    if first is not False:
+                        time = np.where(first, el, time)
+                    self.crossings[level] = np.where(reached, time, crossing)
+            self.peak.store(larger, el, z, self.el_prev, self.z_prev, first)
+        # The first excursion above 1 and its highest point.
+        self.excursion.neighbour(el, z, after)
+        above = z > 1.0
+        if after is not True:
+            above &= after
+        if self.in_excursion.any():
+            ending = self.in_excursion & ~above if after is True else \
+                self.in_excursion & ~above & after
+            self.excursion_over |= ending
+            self.in_excursion &= ~ending
+        if above.any():
+            self.in_excursion |= above & ~self.excursion_over
+            self.excursion.store(above & self.in_excursion & (z > self.excursion.value), el, z,
+                                 self.el_prev, self.z_prev, first)
+        # The last exit from the settling band: an outside sample followed by an inside one.
+        outside = np.abs(z - 1.0) > self.band
+        exits = self.outside & ~outside
+        if after is not True:
+            exits &= after
+        if exits.any():
+            for index, value in enumerate((self.el_prev, el, self.z_prev, z)):
+                self.exit[index] = np.where(exits, value, self.exit[index])
+            self.exited |= exits
+        self.outside = _keep(after, outside, self.outside)
+        self.z_prev, self.el_prev = _keep(after, z, self.z_prev), _keep(after, el, self.el_prev)
+        self.final_q = _keep(after, q, self.final_q)
+
+    def result(self):
+        """
+        Return the metrics as arrays with one entry (or one row of 2 joints) per run.
+
+        Keys and units as :func:`tracking_metrics`, per joint shaped (N, 2), plus
+        ``saturation_pct`` (N,), ``final_error_deg`` (N,, the larger joint's ``|e|`` at
+        the last sample) and, for a step, ``step``: ``{'joint1': {...}, 'joint2': {...}}``
+        with the keys of :func:`step_metrics_per_joint`, each (N,).
+        """
+        if self.samples < 2:
+            raise ShapeError(f'need at least 2 samples, got {self.samples}')
+        integrals = self.sums / 2.0
+        span = self.t_prev - self.t0
+        rms_deg = np.degrees(np.sqrt(integrals[0:2] / span)).T
+        max_deg = np.degrees(self.max_error).T
+        metrics = {
+            'rms_error_deg': rms_deg,
+            'rms_error_deg_overall': np.sqrt(np.mean(rms_deg ** 2, axis=1)),
+            'max_error_deg': max_deg,
+            'max_error_deg_overall': np.max(max_deg, axis=1),
+            'iae': integrals[2:4].T,
+            'itae': integrals[4:6].T,
+            'control_energy': integrals[6],
+            'peak_torque': self.peak_torque.T,
+            'saturation_pct': 100.0 * (self.saturated / self.samples),
+            'final_error_deg': np.degrees(np.max(self.final_error, axis=0)),
+        }
+        if self.step:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                metrics['step'] = self._step_result()
+        return metrics
+
+    def _step_result(self):
+        overshoots = self.peak.value > 1.0
+        peak_value = self.peak.refined()[1]
+        rise = np.where(overshoots, self.crossings[1.0], self.crossings[0.9] - self.crossings[0.1])
+        peak_time = np.where(overshoots, self.excursion.refined()[0], np.nan)
+        # Outside at the last sample: not settled; never outside: settled from the start.
+        settling = np.where(self.outside, np.nan, np.where(
+            self.exited, _band_exit(*self.exit, self.band), 0.0))
+        values = {'td': self.crossings[0.5], 'tr': rise, 'tp': peak_time, 'ts': settling,
+                  'overshoot_pct': np.where(overshoots, 100.0 * (peak_value - 1.0), 0.0),
+                  'final_deg': np.degrees(self.final_q)}
+        return {f'joint{j + 1}': {key: value[j] for key, value in values.items()}
+                for j in range(_JOINTS)}
