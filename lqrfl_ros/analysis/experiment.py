@@ -9,13 +9,14 @@ gives the same numbers whatever the number of workers. :mod:`lqrfl_ros.analysis.
 the results up.
 """
 
-from concurrent.futures import as_completed, ProcessPoolExecutor
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 import sys
 import time
 
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
 from lqrfl_ros.core.config_paths import config_path
@@ -350,7 +351,7 @@ def run_experiment(experiment, jobs=2, progress=sys.stderr):
         for scenario, spec in tasks:
             finished(run_one(experiment, scenario, spec))
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        with process_pool(jobs) as pool:
             futures = [pool.submit(run_one, experiment, scenario, spec)
                        for scenario, spec in tasks]
             for future in as_completed(futures):

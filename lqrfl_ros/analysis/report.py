@@ -6,7 +6,6 @@ value of each column in bold, links to the plots and a generated summary of who 
 what. ``results.json`` holds every metric of every run, NaN written as ``null``.
 """
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
 import math
@@ -15,6 +14,7 @@ from pathlib import Path
 from lqrfl_ros.analysis.experiment import RECOVERY_BAND_DEG
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_errors, plot_positions, plot_torques, plot_weights
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.control.registry import describe_controller, get_controller
 import numpy as np
 
@@ -288,7 +288,7 @@ def write_plots(runs, out_dir, jobs=1):
             traces.setdefault(run.scenario, {})[run.controller] = run.trace
     if jobs == 1:
         return {name: plot_scenario(name, group, out_dir) for name, group in traces.items()}
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with process_pool(jobs) as pool:
         futures = {name: pool.submit(plot_scenario, name, group, out_dir)
                    for name, group in traces.items()}
         return {name: future.result() for name, future in futures.items()}

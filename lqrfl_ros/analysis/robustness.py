@@ -16,7 +16,7 @@ campaign's numbers do not depend on where it ran. :func:`replay` runs one sample
 the scalar ``simulate`` beside the batched loop.
 """
 
-from concurrent.futures import as_completed, ProcessPoolExecutor
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field, replace
 import functools
 import math
@@ -24,6 +24,7 @@ from pathlib import Path
 import re
 
 from lqrfl_ros.analysis.experiment import controller_spec, ControllerSpec
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_batch_controller,
@@ -616,7 +617,7 @@ def run_campaign(campaign, workers=1, scheduler=None, progress=None):
             results.append(run_chunk(campaign, chunk))
             done(chunk.stop - chunk.start)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             futures = {pool.submit(run_chunk, campaign, chunk): chunk for chunk in chunks}
             for future in as_completed(futures):
                 results.append(future.result())

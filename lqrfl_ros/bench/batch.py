@@ -8,7 +8,6 @@ model arm, the batched loop on N arms that differ from the model (masses and ine
 control step of one rollout, the unit of both figures.
 """
 
-from concurrent.futures import ProcessPoolExecutor
 import os
 import resource
 import subprocess
@@ -17,6 +16,7 @@ import tempfile
 import time
 
 from lqrfl_ros.analysis.reproduction import DURATION, step_reference
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.bench.timing import wall_seconds
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import make_batch_controller, make_controller
@@ -82,7 +82,7 @@ def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, work
     workers = workers or os.cpu_count()
     search_duration = min(search_duration, duration)
     scalar = scalar_run(duration)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with process_pool(workers) as pool:
         # Start the workers and their imports before anything is timed.
         list(pool.map(batch_run, [2] * workers, [0.01] * workers))
         search = {count: _parallel(pool, workers, count, search_duration) for count in counts}
