@@ -23,6 +23,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- python-control is the reference the LQR design is checked and timed against (the
+       tests and `lqrfl bench`); the nodes solve the Riccati equation with SciPy. -->
   <exec_depend>python3-control-pip</exec_depend>
   <!-- scikit-fuzzy is not on any node's path: lqrfl_ros/bench/fuzzy_reference.py wraps it
        as the independent reference the fast fuzzy tuner is checked and timed against

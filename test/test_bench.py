@@ -20,7 +20,8 @@ def test_offline_fast_and_reference_loops_agree():
 def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     path = tmp_path / 'bench.json'
     # Small batches, short runs and a small campaign: the keys, not the figures.
-    assert main(['bench', '--skip-ros', '--json', str(path), '--batch-sizes', '20', '40',
+    assert main(['bench', '--skip-ros', '--json', str(path), '--reference-seconds', '0.02',
+                 '--batch-sizes', '20', '40',
                  '--batch-seconds', '0.2', '--rss-samples', '30', '--rss-seconds', '0.1']) == 0
     figures = json.loads(path.read_text())
     for key in ('fuzzy_speedup', 'gain_update_ms_median', 'offline_realtime_factor',

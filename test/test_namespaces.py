@@ -17,7 +17,7 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
-from lqrfl_ros.suite.bootstrap import check_namespace, namespace_arguments
+from lqrfl_ros.suite.namespaces import check_namespace, ConflictWatch, namespace_arguments
 from lqrfl_ros.suite.parameters import params_file_text
 from mcap_ros2.reader import read_ros2_messages
 import numpy as np
@@ -71,6 +71,26 @@ def test_namespaces_are_checked_and_put_into_the_arguments():
     text = params_file_text({'plant_sim': {'tau_max': [1.0, 1.0]}, '/**': {'arm.m1': 1.0}},
                             '/arm_a')
     assert set(yaml.safe_load(text)) == {'/arm_a/plant_sim', '/**'}
+
+
+def test_the_suite_that_came_later_stops():
+    first, second = ConflictWatch((100, 'a:1'), grace=1.0), ConflictWatch((200, 'b:2'), grace=1.0)
+    assert not first.must_stop(1, now=0.0) and not second.must_stop(1, now=0.0)
+    # Both plants in the graph before either announcement: the grace holds.
+    assert not first.must_stop(2, now=0.1) and not second.must_stop(2, now=0.1)
+    first.announced((200, 'b:2'))
+    second.announced((100, 'a:1'))
+    second.announced((200, 'b:2'))  # its own announcement, heard back
+    assert not first.must_stop(2, now=0.5)
+    assert second.must_stop(2, now=0.5)
+    # A plant started by hand announces nothing: after the grace the suite stops.
+    lonely = ConflictWatch((300, 'c:3'), grace=1.0)
+    assert not lonely.must_stop(2, now=0.0) and not lonely.must_stop(2, now=0.9)
+    assert lonely.must_stop(2, now=1.1)
+    # Alone again before the grace ends: nothing to stop for.
+    alone = ConflictWatch((300, 'c:3'), grace=1.0)
+    assert not alone.must_stop(2, now=0.0) and not alone.must_stop(1, now=0.5)
+    assert not alone.must_stop(2, now=1.2)
 
 
 @pytest.mark.slow

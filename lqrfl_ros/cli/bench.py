@@ -36,6 +36,9 @@ def register(subparsers):
                              'cover every state after the first second (default: '
                              '%(default)s)')
     parser.add_argument('--skip-ros', action='store_true', help='offline figures only')
+    parser.add_argument('--reference-seconds', type=positive_seconds, default=0.3, metavar='S',
+                        help='plant seconds of the straightforward reference loop the '
+                             'offline loop is compared with per step (default: %(default)s)')
     parser.add_argument('--batch-sizes', type=positive_int, nargs='+', default=None,
                         metavar='N',
                         help='rollouts per batch tried for the batched throughput (default: '
@@ -113,7 +116,7 @@ def run(args):
                  f'scikit-fuzzy ControlSystemSimulation {fuzzy["skfuzzy_ms"]:.1f} ms/call'))
 
     print('offline loop and reference loop...', flush=True)
-    offline = offline_speed()
+    offline = offline_speed(args.reference_seconds)
     result = offline.pop('result')
     figures['offline_realtime_factor'] = offline['realtime_factor']
     figures['offline_speedup_vs_reference'] = offline['speedup_vs_reference']

@@ -9,18 +9,16 @@ Either way a :class:`~lqrfl_ros.tools.probe.Probe` in this process listens to th
 
 from dataclasses import dataclass
 import os
-import re
 import sys
-import time
 
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.registry import NODES
-from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
 from lqrfl_ros.ros.transport import prefer_udp
+from lqrfl_ros.suite.namespaces import check_namespace, namespace_arguments, PlantConflict
 from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.processes import NodeProcesses
 from lqrfl_ros.tools.probe import Probe, SuiteError
@@ -74,65 +72,6 @@ class SuiteConfig:
         return [name for name in NODES if name not in left_out]
 
 
-# A namespace: '/'-separated names of letters, digits and '_', none starting with a digit.
-_NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
-# How long after start-up the bootstrap looks for another plant in its namespace (s):
-# discovering the other participants of a domain takes a second or two, more on a loaded
-# machine.
-CONFLICT_WINDOW = 5.0
-
-
-def check_namespace(namespace):
-    """Return ``namespace`` as an absolute ROS namespace ('' for the root), or raise."""
-    if not namespace or namespace == '/':
-        return ''
-    absolute = namespace if namespace.startswith('/') else f'/{namespace}'
-    if not _NAMESPACE.match(absolute.rstrip('/')):
-        raise ValueError(f'namespace {namespace!r} is not a ROS namespace: names of letters, '
-                         "digits and '_' separated by '/', none starting with a digit")
-    return absolute.rstrip('/')
-
-
-def namespace_arguments(namespace):
-    """Return the ROS arguments that put a node, and its /clock, into ``namespace``."""
-    if not namespace:
-        return []
-    return ['-r', f'__ns:={namespace}', '-r', f'{topics.CLOCK}:={topics.CLOCK.lstrip("/")}']
-
-
-class PlantConflict:
-    """
-    Watches the graph for a second plant_sim in the suite's namespace.
-
-    Two suites in one namespace of one DDS domain would mix their messages; the suite that
-    finds the other one within :data:`CONFLICT_WINDOW` of its start stops.
-    """
-
-    def __init__(self, node, namespace):
-        self._node, self._namespace = node, namespace or '/'
-        self._until = time.monotonic() + CONFLICT_WINDOW
-        self._next = 0.0
-
-    def watching(self):
-        """Return True until the window has passed."""
-        return time.monotonic() <= self._until
-
-    def found(self):
-        """Return the reason to stop, or None (asks the graph a few times a second)."""
-        now = time.monotonic()
-        if now > self._until or now < self._next:
-            return None
-        self._next = now + 0.2
-        plants = [name for name, namespace in self._node.get_node_names_and_namespaces()
-                  if name == 'plant_sim' and namespace == self._namespace]
-        if len(plants) < 2:
-            return None
-        domain = os.environ.get('ROS_DOMAIN_ID', '0')
-        return (f'another plant_sim runs in namespace {self._namespace!r} on ROS_DOMAIN_ID '
-                f'{domain}: the two suites would mix their messages; start this one with '
-                '--namespace NAME or another ROS_DOMAIN_ID')
-
-
 def localhost_only():
     """Keep discovery on this machine, over UDP (see ``transport``), unless the user chose."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -156,7 +95,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         ``/diagnostics`` only (benchmarks).
     :param check_conflicts: stop with a SuiteError if another plant_sim runs in the
         namespace (:class:`PlantConflict`); the run then lasts at least
-        :data:`CONFLICT_WINDOW` seconds, the time discovery takes.
+        :data:`~lqrfl_ros.suite.namespaces.CONFLICT_WINDOW` seconds, the time discovery
+        takes.
     """
     localhost_only()
     check_priority(config.rt_priority)

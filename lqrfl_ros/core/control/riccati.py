@@ -1,8 +1,11 @@
 """
 Continuous-time LQR design: ``K = R^-1 B^T P`` with ``P`` from the Riccati equation.
 
-- :func:`lqr_gain`: the full design, python-control's ``lqr`` behind the checks that turn
-  a bad problem into a clear error instead of a silent NaN gain.
+- :func:`lqr_gain`: the full design, SciPy's Schur-based CARE solver (the one
+  python-control's ``lqr`` calls) behind the checks that turn a bad problem into a clear
+  error instead of a silent NaN gain. python-control itself is the independent reference
+  the tests and the bench hold both designs to; a node does not import it (its import
+  alone takes seconds).
 - :class:`WarmRiccati`: the fast redesign for new weights, Newton-Kleinman warm-started
   from the previous solution, with the full design as its fallback.
 - :func:`check_sampled_stability`: whether a gain also stabilizes the model sampled with
@@ -12,10 +15,9 @@ Continuous-time LQR design: ``K = R^-1 B^T P`` with ``P`` from the Riccati equat
 import functools
 import math
 
-import control
 from lqrfl_ros.core.validation import as_array, as_scalar
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_continuous_are
 from scipy.linalg.lapack import dgesv
 
 # Relative tolerances for the symmetry / definiteness and stabilizability checks.
@@ -111,10 +113,10 @@ def lqr_gain(a, b, q, r):
     """
     a, b, q, r = check_lqr_problem(a, b, q, r)
     try:
-        k, p, _ = control.lqr(a, b, q, r)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        p = solve_continuous_are(a, b, q, r)
+        k = np.linalg.solve(r, b.T @ p)
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise LqrDesignError(f'Riccati equation has no stabilizing solution: {exc}') from exc
-    k, p = np.asarray(k, dtype=float), np.asarray(p, dtype=float)
     if not (np.all(np.isfinite(k)) and np.all(np.isfinite(p))):
         raise LqrDesignError('Riccati solve returned a non-finite gain')
     # A mode that Q does not see can get a zero gain: the Riccati solver then returns a
