@@ -671,17 +671,34 @@ def alive(pid):
     return os.path.exists(f'/proc/{pid}')
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_lqrfl_run_processes_sigint_stops_every_child(ros, tmp_path):
-    loop = Loop(ros)
-    log_path = tmp_path / 'lqrfl_run.log'
+def start_lqrfl_run_processes(directory, **environ):
+    """Start ``lqrfl run --processes`` in realtime; return the process and its log's path."""
+    log_path = directory / 'lqrfl_run.log'
     with open(log_path, 'w') as log:
         process = subprocess.Popen(
             [sys.executable, '-m', 'lqrfl_ros.cli.main', 'run', '--processes', '--mode',
              'realtime', '--control-rate', str(RATES.control), '--supervisor-rate',
              str(RATES.supervisor)],
-            cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+            cwd=REPO, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **environ})
+    return process, log_path
+
+
+def kill_all(process, children):
+    """SIGKILL ``process`` and its ``children`` (pids) that are still there; reap it."""
+    for pid in children + [process.pid]:
+        if alive(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    process.wait()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_lqrfl_run_processes_sigint_stops_every_child(ros, tmp_path):
+    loop = Loop(ros)
+    process, log_path = start_lqrfl_run_processes(tmp_path)
     children = []
     try:
         def running():
@@ -696,13 +713,7 @@ def test_lqrfl_run_processes_sigint_stops_every_child(ros, tmp_path):
         assert ros.spin_until(lambda: not any(map(alive, children)), STOP_TIMEOUT), children
         assert 'Traceback' not in log_path.read_text(), log_path.read_text()
     finally:
-        for pid in children + [process.pid]:
-            if alive(pid):
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-        process.wait()
+        kill_all(process, children)
 
 
 @pytest.mark.slow
@@ -711,14 +722,7 @@ def test_lqrfl_run_processes_killed_leaves_no_orphan_and_no_file(tmp_path):
     # and nothing it wrote may be left (its params file lives in memory).
     scratch = tmp_path / 'tmp'
     scratch.mkdir()
-    env = {**os.environ, 'TMPDIR': str(scratch)}
-    log_path = tmp_path / 'lqrfl_run.log'
-    with open(log_path, 'w') as log:
-        process = subprocess.Popen(
-            [sys.executable, '-m', 'lqrfl_ros.cli.main', 'run', '--processes', '--mode',
-             'realtime', '--control-rate', str(RATES.control), '--supervisor-rate',
-             str(RATES.supervisor)],
-            cwd=REPO, stdout=log, stderr=subprocess.STDOUT, env=env)
+    process, log_path = start_lqrfl_run_processes(tmp_path, TMPDIR=str(scratch))
     children = []
     try:
         deadline = time.monotonic() + START_TIMEOUT
@@ -736,13 +740,7 @@ def test_lqrfl_run_processes_killed_leaves_no_orphan_and_no_file(tmp_path):
         assert not any(map(alive, children)), (children, log_path.read_text())
         assert list(scratch.iterdir()) == []
     finally:
-        for pid in children + [process.pid]:
-            if alive(pid):
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-        process.wait()
+        kill_all(process, children)
 
 
 # ----------------------------------------------------------------------- message loss
