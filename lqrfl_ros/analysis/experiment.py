@@ -19,7 +19,7 @@ import time
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.baselines import ComputedTorque
 from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.control.registry import controller_options, make_controller
@@ -28,7 +28,6 @@ from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import load_scenarios
 from lqrfl_ros.core.sim.simulation import Rates, SimResult, simulate_scenario
 import numpy as np
-import yaml
 
 DEFAULT_CONFIG = 'experiments/default.yaml'
 _KEYS = {'description', 'scenarios', 'controllers', 'rates', 'tau_max', 'seed',
@@ -165,16 +164,8 @@ def experiment_from_dict(data, base_dir='.', source=None):
 
 def load_experiment(path=None):
     """Return the :class:`Experiment` of a YAML file (default ``config/experiments/default``)."""
-    path = Path(path) if path is not None else config_path(DEFAULT_CONFIG)
-    try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream)
-    except yaml.YAMLError as exc:
-        raise ExperimentError(f'{path}: not valid YAML: {exc}') from exc
-    try:
-        return experiment_from_dict(data, base_dir=path.parent, source=str(path))
-    except (TypeError, ValueError) as exc:
-        raise ExperimentError(f'{path}: {exc}') from exc
+    return load_config(path if path is not None else config_path(DEFAULT_CONFIG),
+                       experiment_from_dict, ExperimentError)
 
 
 class GainRecorder(Controller):

@@ -26,7 +26,7 @@ import re
 from lqrfl_ros.analysis.experiment import controller_spec, ControllerSpec
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_batch_controller,
                                              make_controller)
 from lqrfl_ros.core.reference.trajectories import JointStep
@@ -35,7 +35,6 @@ from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, load_scenarios
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np
-import yaml
 
 DEFAULT_CONFIG = 'robustness/default.yaml'
 ARM_FIELDS = tuple(ArmParams().as_dict())
@@ -377,16 +376,8 @@ def _read_scenarios(path, version):
 
 def load_campaign(path=None):
     """Return the :class:`Campaign` of a YAML file (default ``config/robustness/default``)."""
-    path = Path(path) if path is not None else config_path(DEFAULT_CONFIG)
-    try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream)
-    except yaml.YAMLError as exc:
-        raise RobustnessError(f'{path}: not valid YAML: {exc}') from exc
-    try:
-        return campaign_from_dict(data, base_dir=path.parent, source=str(path))
-    except (TypeError, ValueError) as exc:
-        raise RobustnessError(f'{path}: {exc}') from exc
+    return load_config(path if path is not None else config_path(DEFAULT_CONFIG),
+                       campaign_from_dict, RobustnessError)
 
 
 def nominal_values(campaign, scenario):

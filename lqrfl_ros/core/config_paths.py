@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import yaml
+
 PACKAGE = 'lqrfl_ros'
 
 
@@ -23,3 +25,23 @@ def config_dir():
 def config_path(name):
     """Return the path of the configuration file ``name`` (e.g. ``'fuzzy.yaml'``)."""
     return config_dir() / name
+
+
+def load_config(path, build, error):
+    """
+    Return ``build(data, base_dir=..., source=...)`` of the YAML file ``path``.
+
+    ``build`` turns the parsed mapping into a validated object; invalid YAML and every
+    ValueError or TypeError it raises come out as ``error`` (a ValueError subclass) with
+    the file named, so the user knows where to look.
+    """
+    path = Path(path)
+    try:
+        with open(path) as stream:
+            data = yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise error(f'{path}: not valid YAML: {exc}') from exc
+    try:
+        return build(data, base_dir=path.parent, source=str(path))
+    except (TypeError, ValueError) as exc:
+        raise error(f'{path}: {exc}') from exc
