@@ -1,17 +1,22 @@
 """The batched closed loop against the scalar ``simulate``: every rollout, every controller."""
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_batch_controller,
-                                             make_controller)
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, get_controller,
+                                             make_batch_controller, make_controller)
 from lqrfl_ros.core.control.riccati import BatchWarmRiccati, WarmRiccati
-from lqrfl_ros.core.fuzzy.inference import paper_tuner
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.fuzzy.layout import rule_base_data
+from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.metrics import OnlineMetrics, step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate
+from lqrfl_ros.core.validation import ShapeError
 import numpy as np
 import pytest
+import yaml
 
 NOMINAL = ArmParams()
 # Two physics steps per control step, five control steps per supervisor update.
@@ -20,7 +25,8 @@ RATES = Rates(physics=1000.0, control=500.0, supervisor=100.0)
 # and the trigonometric functions (numpy's against libm's) may differ, by rounding.
 STATE_ATOL = 1e-9
 METRIC_RTOL = 1e-9
-VARIANTS = [(name, {}) for name in CONTROLLER_NAMES] + [
+# lqr_flmean* are lqr_paper / lqr_exact on given weights (test_experiment checks them).
+VARIANTS = [(name, {}) for name in CONTROLLER_NAMES if get_controller(name).weights_of is None] + [
     ('lqr_exact', {'feedforward': True}), ('lqrfl_exact', {'feedforward': True})]
 
 
@@ -80,7 +86,7 @@ def test_every_rollout_of_every_controller_matches_the_scalar_loop():
             assert_metrics_agree(batch, i, tracking_metrics(scalar.t, scalar.q,
                                                             scalar.q_ref, scalar.tau))
             worst[name] = max(worst.get(name, 0.0), float(np.abs(trace.x - scalar.x).max()))
-    assert set(worst) == set(CONTROLLER_NAMES)
+    assert set(worst) == {name for name, _ in VARIANTS}
 
 
 def test_own_weights_references_and_a_failing_rollout():
@@ -189,3 +195,28 @@ def test_batched_gain_update_matches_warm_riccati_row_by_row():
         for row in range(count):
             np.testing.assert_allclose(batch.gain[row], solvers[row].gain, rtol=1e-12,
                                        atol=1e-14)
+
+
+def test_each_rollout_may_have_a_rule_base_of_its_own():
+    """Rollouts 0 and 2 on the paper's rule base, 1 on other output ranges: each = scalar."""
+    base = yaml.safe_load(config_path('fuzzy.yaml').read_text())
+    other = FuzzyTuner(parse_rule_base(rule_base_data(
+        base, output_ranges={'q1': (5.0, 50.0), 'q3': (0.5, 2.0), 'r': (0.05, 0.2)})))
+    paper = paper_tuner()
+    tuners = [paper, other, paper]
+    scenario, duration = get_scenario('quintic'), 0.6
+    reference = scenario.reference(NOMINAL)
+    arms, pulses, noise, seeds = rollout_inputs(3, seed=11)
+    controller, _ = make_batch_controller('lqrfl_paper', [NOMINAL] * 3)
+    batch = simulate_batch(arms, reference, controller, duration, rates=RATES, tuner=tuners,
+                           tau_max=10.0, disturbance=pulses, noise_std=noise, seeds=seeds,
+                           trace=range(3))
+    for i, tuner in enumerate(tuners):
+        scalar = simulate(arms[i], reference, make_controller('lqrfl_paper', NOMINAL)[0],
+                          duration, rates=RATES, tuner=tuner, tau_max=10.0,
+                          disturbance=pulses[i], noise_std=noise[i], seed=seeds[i])
+        np.testing.assert_allclose(batch.traces[i].x, scalar.x, rtol=0.0, atol=STATE_ATOL)
+        np.testing.assert_allclose(batch.traces[i].r, scalar.r, rtol=1e-12, atol=0.0)
+    assert batch.traces[1].q_diag[:, 0].min() >= 5.0 > batch.traces[0].q_diag[:, 0].max()
+    with pytest.raises(ShapeError, match='one per rollout'):
+        simulate_batch(arms, reference, controller, duration, rates=RATES, tuner=tuners[:2])

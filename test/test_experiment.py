@@ -8,8 +8,9 @@ from lqrfl_ros.analysis.experiment import (experiment_from_dict, ExperimentError
                                            simulate_run)
 from lqrfl_ros.analysis.report import write_report
 from lqrfl_ros.cli.main import main
+from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
-from lqrfl_ros.core.control.registry import CONTROLLER_NAMES
+from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, make_controller
 from lqrfl_ros.core.sim.scenarios import load_scenarios
 import numpy as np
 import pytest
@@ -77,6 +78,22 @@ def test_report_files_hold_every_controller_and_scenario(batch):
         runs[0].metrics['step']['joint1']['td'])
 
 
+def test_lqr_flmean_runs_on_the_time_average_of_the_supervised_runs_weights(batch):
+    """Its weights are constant and equal the mean of the weights in the lqrfl run's trace."""
+    _, runs, _ = batch
+    by_key = {(run.scenario, run.controller): run for run in runs}
+    for scenario in load_scenarios():
+        for mean, twin in (('lqr_flmean', 'lqrfl_paper'), ('lqr_flmean_exact', 'lqrfl_exact')):
+            fixed, supervised = by_key[(scenario, mean)].trace, by_key[(scenario, twin)].trace
+            assert len(supervised.r) == len(fixed.r)
+            np.testing.assert_allclose(fixed.r, supervised.r.mean(), rtol=1e-12, atol=0.0)
+            np.testing.assert_allclose(fixed.q_diag, np.broadcast_to(
+                supervised.q_diag.mean(axis=0), fixed.q_diag.shape), rtol=1e-12, atol=0.0)
+            assert supervised.r.std() > 0.0, scenario
+    with pytest.raises(ValueError, match='time-average weights of lqrfl_paper'):
+        make_controller('lqr_flmean', ArmParams())
+
+
 def test_same_seed_same_numbers_on_one_or_two_workers(batch):
     experiment, runs, _ = batch
     subset = experiment.select(['noise', 'circle'], ['lqrfl_paper', 'pd'])
@@ -107,7 +124,7 @@ def test_gain_recorder_keeps_the_design_model_of_each_gain():
     experiment = experiment_from_dict(quick(scenarios=['circle'], controllers=['lqr_exact'],
                                             max_duration=0.1))
     scenario, spec = experiment.scenarios[0], experiment.controllers[0]
-    _, recorder, controller = simulate_run(experiment, scenario, spec)
+    _, recorder, controller = simulate_run(experiment, scenario, spec, spec.options)
     assert isinstance(recorder, GainRecorder) and recorder.model == 'exact'
     assert len(recorder.updates) > 5
     for t, k, a, b, reference in recorder.updates:
@@ -125,7 +142,7 @@ def test_default_experiment_file():
     experiment = load_experiment()
     assert [s.name for s in experiment.scenarios] == list(load_scenarios())
     labels = [spec.label for spec in experiment.controllers]
-    assert {'lqr_paper', 'lqrfl_paper', 'lqr_exact', 'lqrfl_exact', 'pd',
+    assert {'lqr_paper', 'lqrfl_paper', 'lqr_flmean', 'lqr_exact', 'lqrfl_exact', 'pd',
             'computed_torque'} <= set(labels)
     assert experiment.tau_max == 10.0 and experiment.seed == 0
 

@@ -6,6 +6,7 @@ import math
 from lqrfl_ros.bench.fuzzy_reference import paper_reference, ReferenceTuner
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.fuzzy.layout import input_sets, output_sets, rule_base_data
 from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base, RuleBaseError
 from lqrfl_ros.core.validation import NonFiniteError
@@ -217,3 +218,45 @@ def test_membership_matches_skfuzzy(shape, points):
 def test_membership_errors(shape, points, message):
     with pytest.raises(MembershipError, match=message):
         MembershipFunction(shape, points)
+
+
+def test_the_layout_on_the_paper_ranges_is_the_packaged_rule_base():
+    """``layout`` writes ``config/fuzzy.yaml``'s sets from its ranges (closed forms)."""
+    data = paper_data()
+    for name, var in data['inputs'].items():
+        for set_name, spec in input_sets(*var['range']).items():
+            assert spec['shape'] == var['sets'][set_name]['shape']
+            assert_allclose(spec['points'], var['sets'][set_name]['points'], rtol=0, atol=1e-12)
+    for name, var in data['outputs'].items():
+        for set_name, spec in output_sets(*var['range']).items():
+            assert_allclose(spec['points'], var['sets'][set_name]['points'], rtol=0, atol=1e-12)
+    assert rule_base_data(data) == data
+
+
+def test_a_rule_base_of_other_ranges_and_rules_loads_and_matches_skfuzzy(tmp_path):
+    """Other ranges and consequents: the written YAML loads, fast path = scikit-fuzzy."""
+    data = rule_base_data(paper_data(), input_ranges={'e': (-0.4, 0.9), 'de': (-3.0, 1.0)},
+                          output_ranges={'q1': (2.0, 40.0), 'r': (0.01, 0.3)},
+                          rules={('Z', 'Z'): ('B', 'S', 'S', 'B', 'S'), ('NB', 'PB'): '-'})
+    assert data['fallback']['q1'] == pytest.approx(21.0, abs=1e-12)
+    assert data['rules']['Z']['Z'] == 'B S S B / S' and data['rules']['NB']['PB'] == '-'
+    rule_base = load_rule_base(write_yaml(tmp_path, data))
+    fast, reference = FuzzyTuner(rule_base), ReferenceTuner(rule_base)
+    rng = np.random.default_rng(7)
+    for e, de in zip(rng.uniform(-0.6, 1.1, 60), rng.uniform(-3.5, 1.5, 60)):
+        assert_allclose(np.append(*fast.weights(e, de)), np.append(*reference.weights(e, de)),
+                        atol=1e-6 * 40, rtol=0)
+    q_diag, r = fast.weights(0.25, -1.0)
+    assert 2.0 <= q_diag[0] <= 40.0 and 0.01 <= r <= 0.3
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'output_ranges': {'q1': (1.0, 1.0)}}, 'lo < hi'),
+    ({'output_ranges': {'q9': (1.0, 2.0)}}, 'unknown output'),
+    ({'input_ranges': {'e': (0.0,)}}, 'two numbers'),
+    ({'rules': {('Z', 'XX'): ('S',) * 5}}, 'keyed by two of'),
+    ({'rules': {('Z', 'Z'): ('S', 'S', 'S', 'S')}}, 'one of'),
+])
+def test_layout_refuses_bad_ranges_and_rules(change, message):
+    with pytest.raises(RuleBaseError, match=message):
+        rule_base_data(paper_data(), **change)

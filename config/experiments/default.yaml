@@ -10,12 +10,14 @@
 #   arm: optional ArmParams overrides of the model (default: the paper's Table 2)
 description: >-
   Every scenario with LQR and LQR-FL on the paper's model and on the exact
-  linearization (with and without inverse-dynamics feedforward), against joint PD
-  and computed torque.
+  linearization (with and without inverse-dynamics feedforward), the paper-model LQR on
+  the fuzzy supervisor's average weights (lqr_flmean), against joint PD and computed
+  torque.
 scenarios: [table4, quintic, circle, figure_eight, disturbance, noise, payload, boundary]
 controllers:
   - lqr_paper
   - lqrfl_paper
+  - lqr_flmean
   - lqr_exact
   - lqrfl_exact
   - {controller: lqr_exact, feedforward: true}

@@ -24,6 +24,7 @@ from lqrfl_ros.core.control.baselines import ComputedTorque
 from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.control.registry import controller_options, make_controller
 from lqrfl_ros.core.control.stability import updates_stability
+from lqrfl_ros.core.sim.mean_weights import with_mean_weights
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import load_scenarios
 from lqrfl_ros.core.sim.simulation import Rates, SimResult, simulate_scenario
@@ -261,9 +262,16 @@ def _thinned(result):
                      result.tau[::every], result.q_diag[::every], result.r[::every])
 
 
-def simulate_run(experiment, scenario, spec):
-    """Simulate one run; return ``(SimResult, GainRecorder, controller)``."""
-    controller, tuner = make_controller(spec.name, experiment.model_params, **spec.options)
+def run_options(experiment, scenario, spec):
+    """Return the controller options of ``spec`` in ``scenario`` (with mean weights if any)."""
+    return with_mean_weights(spec.name, spec.options, scenario,
+                             model_params=experiment.model_params, rates=experiment.rates,
+                             tau_max=experiment.tau_max, seed=experiment.seed)
+
+
+def simulate_run(experiment, scenario, spec, options):
+    """Simulate one run with ``options``; return ``(SimResult, GainRecorder, controller)``."""
+    controller, tuner = make_controller(spec.name, experiment.model_params, **options)
     recorder = GainRecorder(controller)
     result = simulate_scenario(scenario, recorder, tuner=tuner,
                                model_params=experiment.model_params, rates=experiment.rates,
@@ -279,7 +287,8 @@ def run_metrics(experiment, scenario, spec):
     a step reference, ``disturbance`` for a scenario with a torque pulse,
     ``saturation_pct`` (share of samples with a torque at the limit) and ``stability``.
     """
-    result, recorder, controller = simulate_run(experiment, scenario, spec)
+    options = run_options(experiment, scenario, spec)
+    result, recorder, controller = simulate_run(experiment, scenario, spec, options)
     metrics = tracking_metrics(result.t, result.q, result.q_ref, result.tau)
     step = _step_target(scenario)
     if step is not None:
@@ -287,7 +296,8 @@ def run_metrics(experiment, scenario, spec):
         metrics['step'] = step_metrics_per_joint(result.t[after], result.q[after],
                                                  result.q[after][0], step[0])
     if scenario.disturbance is not None:
-        twin, _, _ = simulate_run(experiment, replace(scenario, disturbance=None), spec)
+        twin, _, _ = simulate_run(experiment, replace(scenario, disturbance=None), spec,
+                                  options)
         metrics['disturbance'] = _disturbance_metrics(scenario, result, twin)
     limit = np.inf if experiment.tau_max is None else experiment.tau_max
     at_limit = np.any(np.abs(result.tau) >= limit * (1.0 - 1e-12), axis=1)

@@ -31,6 +31,7 @@ from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_batch_contro
                                              make_controller)
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
+from lqrfl_ros.core.sim.mean_weights import with_mean_weights
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, load_scenarios
 from lqrfl_ros.core.sim.simulation import Rates, simulate
@@ -526,6 +527,13 @@ def plan(campaign):
         c.scenario].duration * cost[campaign.controllers[c.controller].name.endswith('exact')])
 
 
+def run_options(campaign, scenario, spec):
+    """Return the options of ``spec`` in ``scenario``: mean weights from the nominal run."""
+    return with_mean_weights(spec.name, spec.options, scenario,
+                             model_params=campaign.model_params, rates=campaign.rates,
+                             tau_max=campaign.tau_max, seed=noise_seed(campaign.seed, -1))
+
+
 def run_chunk(campaign, chunk):
     """Run one chunk through the batched loop; return its :class:`ChunkResult`."""
     scenario = campaign.scenarios[chunk.scenario]
@@ -534,7 +542,8 @@ def run_chunk(campaign, chunk):
     inputs = [sample_inputs(campaign, scenario, index) for index in indices]
     model = campaign.model_params
     reference = scenario.reference(model)
-    controller, tuner = make_batch_controller(spec.name, [model] * len(inputs), spec.options)
+    controller, tuner = make_batch_controller(spec.name, [model] * len(inputs),
+                                              run_options(campaign, scenario, spec))
     position = {index: k for k, index in enumerate(indices)}
     traced = [position[index] for index in chunk.traced] + (
         [len(indices) - 1] if chunk.nominal else [])
@@ -718,7 +727,8 @@ def replay(campaign, index, write=print, rtol=1e-9, atol=1e-12):
             reference = scenario.reference(model)
             scalar_error = None
             try:
-                controller, tuner = make_controller(spec.name, model, **spec.options)
+                controller, tuner = make_controller(spec.name, model,
+                                                    **run_options(campaign, scenario, spec))
                 run = simulate(sample.plant, reference, controller, scenario.duration,
                                rates=campaign.rates, tuner=tuner,
                                x0=scenario.initial_state_for(reference),

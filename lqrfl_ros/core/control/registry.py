@@ -9,6 +9,12 @@ params, **options) -> (controller, tuner)`` builds one; ``tuner`` is the fuzzy s
 model the controller is designed on (ArmParams). ``make_batch_controller(name, params)``
 builds the same controller for N closed loops at once (``core/control/batch.py``), each
 designed on its own entry of ``params``, for ``core/sim/batch.py``.
+
+``lqr_flmean`` (``lqr_flmean_exact``) is plain LQR whose fixed weights are the time
+average of those the supervisor produced with ``lqrfl_paper`` (``lqrfl_exact``) in the
+same run: it tells what the online adaptation adds from what different average weights
+add. Its weights depend on the scenario, so it is built with them given
+(``core/sim/mean_weights.py`` finds them); ``weights_of`` names the supervised twin.
 """
 
 from dataclasses import dataclass
@@ -30,6 +36,8 @@ _EXACT_OPTIONS = _LQR_OPTIONS + ('relinearize_period',)
 _BASELINE_OPTIONS = ('kp', 'kd', 'wn', 'zeta')
 # The paper's names of the two designs it compares.
 LQR_LABEL, LQRFL_LABEL = 'LQR', 'LQR-FL'
+# The fixed-weight LQR on the supervisor's average weights.
+MEAN_LABEL = 'LQR-FLmean'
 
 
 @dataclass(frozen=True)
@@ -45,6 +53,8 @@ class ControllerEntry:
     supervised: bool = False
     #: The batch class that stacks N controllers built by ``build`` (core/control/batch.py).
     batch: type = LqrBatch
+    #: The supervised controller whose time-average weights this one uses, if any.
+    weights_of: str = None
 
 
 def _lqr(model, supervised):
@@ -52,6 +62,24 @@ def _lqr(model, supervised):
         tuner = paper_tuner() if supervised else None
         return LqrController(model=model, params=params, **options), tuner
     return build
+
+
+def _mean_of(twin, model):
+    build = _lqr(model, supervised=False)
+
+    def mean_build(params, **options):
+        missing = [key for key in ('q_diag', 'r') if key not in options]
+        if missing:
+            raise UnknownControllerError(
+                f'this LQR takes the time-average weights of {twin} in the same run: give '
+                f'{missing} (core/sim/mean_weights.py finds them for a scenario)')
+        return build(params, **options)
+    return mean_build
+
+
+def _mean_entry(twin, name, description):
+    return ControllerEntry(name, MEAN_LABEL, _mean_of(twin.name, twin.model), twin.options,
+                           description, model=twin.model, weights_of=twin.name)
 
 
 def _explicit_gains(options):
@@ -111,8 +139,14 @@ _ENTRIES = (
                     batch=ComputedTorqueBatch),
 )
 REGISTRY = {entry.name: entry for entry in _ENTRIES}
+REGISTRY.update({entry.name: entry for entry in (
+    _mean_entry(REGISTRY['lqrfl_paper'], 'lqr_flmean', 'LQR on the paper model, fixed '
+                'weights: the time average of those of lqrfl_paper in the same run'),
+    _mean_entry(REGISTRY['lqrfl_exact'], 'lqr_flmean_exact', 'LQR on Eq. 9 linearized along '
+                'the reference, fixed weights: the time average of those of lqrfl_exact'))})
 CONTROLLER_NAMES = tuple(REGISTRY)
-# The controllers the node suite runs: the LQR designs (the nodes hold no baseline).
+# The controllers the node suite runs: the LQR designs whose weights are parameters (the
+# nodes hold no baseline; an lqr_flmean run is an LQR with the weights in a params file).
 SUITE_CONTROLLERS = tuple(entry.name for entry in _ENTRIES if entry.model is not None)
 
 

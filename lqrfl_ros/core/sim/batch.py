@@ -152,6 +152,40 @@ class _Pulses:
         return np.where(pulse_on(self.start, self.duration, t), self.torque, 0.0)
 
 
+class _Tuners:
+    """The fuzzy supervisors of N rollouts: one for all, or one each (objects may repeat)."""
+
+    def __init__(self, tuner, count):
+        if tuner is None or hasattr(tuner, 'batch_weights_for_states'):
+            self.distinct, self.index = [tuner] if tuner is not None else [], None
+        else:
+            tuners = list(tuner)
+            if len(tuners) != count:
+                raise ShapeError(f'give one tuner or one per rollout: {len(tuners)} for '
+                                 f'{count} rollouts')
+            ids = {}
+            for item in tuners:
+                ids.setdefault(id(item), (len(ids), item))
+            self.distinct = [item for _, item in sorted(ids.values(), key=lambda v: v[0])]
+            self.index = np.array([ids[id(item)][0] for item in tuners])
+        self.on = bool(self.distinct)
+
+    def weights(self, x, q_ref, dq_ref, rows):
+        """Return ``(q_diag (R, 4), r (R,))`` of the rollouts ``rows``, each from its tuner."""
+        if self.index is None:
+            return self.distinct[0].batch_weights_for_states(
+                x if len(rows) == x.shape[1] else x[:, rows], _columns(q_ref, rows),
+                _columns(dq_ref, rows))
+        q_diag, r = np.empty((len(rows), 4)), np.empty(len(rows))
+        for k, tuner in enumerate(self.distinct):
+            mine = np.flatnonzero(self.index[rows] == k)
+            if len(mine):
+                chosen = rows[mine]
+                q_diag[mine], r[mine] = tuner.batch_weights_for_states(
+                    x[:, chosen], _columns(q_ref, chosen), _columns(dq_ref, chosen))
+        return q_diag, r
+
+
 def _initial_states(x0, references, count):
     """Return the initial states (4, N): given, or each reference's start at rest."""
     if x0 is None:
@@ -224,7 +258,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     :param reference: one reference for every rollout, or a sequence of N.
     :param controller: a batch controller of N loops (``registry.make_batch_controller``);
         with a ``tuner`` it must be tunable.
-    :param tuner: a FuzzyTuner for every rollout (LQR-FL), or None for fixed weights.
+    :param tuner: a FuzzyTuner for every rollout (LQR-FL), a sequence of N (each
+        rollout's own rule base), or None for fixed weights.
     :param x0: initial states, (4,) or (N, 4); default: each reference's start at rest.
     :param tau_max: torque limit per joint (N m), or None.
     :param disturbance: None, one ``scenarios.Disturbance`` or a sequence of N (or None).
@@ -236,7 +271,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     count = len(plant_params)
     if controller.count != count:
         raise ShapeError(f'the controller has {controller.count} loops for {count} plants')
-    if tuner is not None and not controller.tunable:
+    tuners = _Tuners(tuner, count)
+    if tuners.on and not controller.tunable:
         raise TypeError(f'{type(controller).__name__} has no weights for the tuner to set')
     per_control, per_supervisor, times = rates.clocks(duration)
     step = make_batch_stepper(plant_params, 1.0 / rates.physics)
@@ -262,11 +298,9 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
                 for row in np.flatnonzero(alive & ~finite):
                     errors[row] = f'NonFiniteError: the measured state is not finite at t={t}'
                 alive &= finite
-            if tuner is not None and k % per_supervisor == 0:
+            if tuners.on and k % per_supervisor == 0:
                 rows = np.flatnonzero(alive)
-                q_diag, r = tuner.batch_weights_for_states(
-                    x_meas if len(rows) == count else x_meas[:, rows], _columns(q_ref, rows),
-                    _columns(dq_ref, rows))
+                q_diag, r = tuners.weights(x_meas, q_ref, dq_ref, rows)
                 controller.set_weights(q_diag, r, rows)
             tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
             if controller.errors:
