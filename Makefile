@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench experiment robustness clean
+.PHONY: venv demo test bench experiment robustness tune clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,9 @@ experiment: venv
 
 robustness: venv
 	$(BIN)/lqrfl robustness --out out/robustness
+
+tune: venv
+	$(BIN)/lqrfl tune --out out/tune
 
 clean:
 	rm -rf $(VENV) build install log out *.egg-info

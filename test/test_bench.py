@@ -22,12 +22,15 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     # Small batches, short runs and a small campaign: the keys, not the figures.
     assert main(['bench', '--skip-ros', '--json', str(path), '--reference-seconds', '0.02',
                  '--batch-sizes', '20', '40',
-                 '--batch-seconds', '0.2', '--rss-samples', '30', '--rss-seconds', '0.1']) == 0
+                 '--batch-seconds', '0.2', '--rss-samples', '30', '--rss-seconds', '0.1',
+                 '--tune-seconds', '0.1']) == 0
     figures = json.loads(path.read_text())
     for key in ('fuzzy_speedup', 'gain_update_ms_median', 'offline_realtime_factor',
                 'offline_speedup_vs_reference', 'batch_rollout_steps_per_s',
-                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb'):
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min'):
         assert figures[key] > 0.0, key
+    # The batched and the scalar evaluation of the same trials agree to rounding.
+    assert figures['details']['tune']['max_relative_difference'] < 1e-9
     assert figures['details']['batch']['best_count'] in (20, 40)
     assert figures['details']['robustness_rss']['samples'] == 30
     assert figures['details']['fuzzy']['max_abs_difference'] < 1e-6
@@ -35,7 +38,7 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     assert 'cores' in figures['machine']
     table = capsys.readouterr().out
     for key in ('fuzzy_speedup', 'offline_realtime_factor', 'batch_rollout_steps_per_s',
-                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb'):
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min'):
         assert f'| {key} |' in table and TARGETS[key] in table
 
 

@@ -17,7 +17,8 @@ def _figure(title, rows):
     return fig, axes[:, 0]
 
 
-def _save(fig, path):
+def save_figure(fig, path):
+    """Lay out ``fig`` and write it to ``path`` as PNG; return the path."""
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
@@ -35,7 +36,7 @@ def _plot_joints(results, path, title, series, unit, reference=None):
         ax.set_ylabel(f'{JOINTS[joint]} ({unit})')
         ax.grid(True)
         ax.legend(loc='best')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_positions(results, path):
@@ -72,7 +73,7 @@ def plot_weights(results, path):
         ax.set_ylabel(labels[index])
         ax.grid(True)
         ax.legend(loc='upper right')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_all(results, out_dir, prefix=''):
@@ -140,7 +141,7 @@ def plot_ecdf(values, path, title, xlabel):
     ax.set_title(title)
     ax.grid(True, which='both')
     ax.legend(loc='lower right', fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_boxes(metrics, path, title):
@@ -162,4 +163,4 @@ def plot_boxes(metrics, path, title):
         if all(np.all(values[np.isfinite(values)] > 0.0) for values in data):
             ax.set_yscale('log')
         ax.grid(True, axis='y')
-    return _save(fig, path)
+    return save_figure(fig, path)

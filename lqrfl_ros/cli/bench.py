@@ -19,6 +19,7 @@ TARGETS = {
     'batch_rollout_steps_per_s': '>= 1,000,000',
     'batch_speedup_vs_scalar': '>= 50x',
     'robustness_peak_rss_mb': '<= 1024 MB',
+    'tune_trials_per_min': '>= 10x the scalar loop',
 }
 
 
@@ -52,6 +53,9 @@ def register(subparsers):
     parser.add_argument('--rss-seconds', type=positive_seconds, default=1.0, metavar='S',
                         help='run length of that campaign; its memory does not grow with it '
                              '(default: %(default)s)')
+    parser.add_argument('--tune-seconds', type=positive_seconds, default=None, metavar='S',
+                        help='cap on the training scenarios of the tuning throughput '
+                             "(default: the tuning file's)")
     parser.add_argument('--repeats', type=positive_int, default=3, metavar='N',
                         help='runs of each realtime and lockstep ROS measurement; the '
                              'median run is reported, every run is in the JSON details '
@@ -101,6 +105,7 @@ def run(args):
     from lqrfl_ros.bench.batch import batch_throughput, robustness_peak_rss
     from lqrfl_ros.bench.fuzzy_gain import fuzzy_speedup, gain_update
     from lqrfl_ros.bench.offline import offline_speed
+    from lqrfl_ros.bench.tune import tune_throughput
     from lqrfl_ros.suite.bootstrap import localhost_only
     localhost_only()
     if not args.skip_ros:
@@ -155,6 +160,14 @@ def run(args):
     rows.append(('robustness_peak_rss_mb', f'{rss["peak_rss_mb"]:.0f} MB ({rss["samples"]} '
                  f'samples of {rss["scenario"]}, {rss["controller"]}, one process)',
                  'no trace kept but the overlays'))
+    print('tuning throughput...', flush=True)
+    tune = tune_throughput(max_duration=args.tune_seconds)
+    figures['tune_trials_per_min'], details['tune'] = tune['trials_per_min'], tune
+    rows.append(('tune_trials_per_min', f'{tune["trials_per_min"]:.1f} ({tune["trials"]} LQR-FL '
+                 f'trials in one batch, {len(tune["scenarios"])} scenarios x {tune["arms"]} '
+                 f'arms; {tune["speedup_vs_scalar"]:.0f}x, agree to '
+                 f'{tune["max_relative_difference"]:.1e})',
+                 f'scalar simulate: {tune["scalar_trials_per_min"]:.2f} trials/min'))
 
     if not args.skip_ros:
         from lqrfl_ros.bench.bare_loop import measure

@@ -4,11 +4,12 @@ import argparse
 import sys
 
 from lqrfl_ros.cli import (bench, demo, experiment, monitor, params, recover, reproduce,
-                           robustness, run)
+                           robustness, run, tune)
 from lqrfl_ros.cli.options import make_output_directories
 from lqrfl_ros.tools.probe import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, robustness, bench, recover, params)
+COMMANDS = (reproduce, run, demo, monitor, experiment, robustness, tune, bench, recover,
+            params)
 
 
 def build_parser():
@@ -17,7 +18,7 @@ def build_parser():
         prog='lqrfl',
         description='Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm: reproduce the '
                     'paper offline, run the ROS 2 node suite, benchmark, experiment, '
-                    'test robustness.')
+                    'test robustness, tune.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for command in COMMANDS:
         command.register(subparsers)

@@ -1,0 +1,126 @@
+"""``lqrfl tune``: equal-budget tuning of LQR and LQR-FL in a database, and its comparison."""
+
+import datetime
+import os
+from pathlib import Path
+import platform
+import shlex
+import sys
+import time
+
+from lqrfl_ros.cli.options import output_dir, positive_int
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.tuning.comparison import compare
+from lqrfl_ros.tuning.config import DEFAULT_CONFIG, load_tuning, TuningError
+from lqrfl_ros.tuning.report import best_candidates, collect, write_outputs
+from lqrfl_ros.tuning.runner import run_tuning
+from lqrfl_ros.tuning.space import family
+
+
+def register(subparsers):
+    """Add the ``tune`` subcommand."""
+    parser = subparsers.add_parser(
+        'tune', help='tune controllers with one trial budget (Optuna) and compare them',
+        description='Tune each controller (LQR: q1..q4, r; LQR-FL: the output ranges of '
+                    'Table 3, with --rules also the input ranges and the 25 rules; PD and '
+                    'computed torque: their gains) on sampled arms with Optuna, one study '
+                    'per controller and seed in a database; rerunning resumes. Then run '
+                    'the paper, average-weight and tuned controllers on held-out arms and '
+                    'write report.md, results.json, plots and each best as a params file.')
+    parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
+                        metavar='FILE', help='tuning file (default: %(default)s)')
+    parser.add_argument('--controller', nargs='+', metavar='NAME',
+                        help="controllers to tune (default: the file's)")
+    parser.add_argument('--trials', type=positive_int, metavar='N',
+                        help="trials per study (default: the file's)")
+    parser.add_argument('--seed', type=int, nargs='+', metavar='S',
+                        help="optimizer seeds, one study each (default: the file's)")
+    parser.add_argument('--storage', metavar='URL',
+                        help='Optuna RDB storage URL (default: sqlite:///DIR/study.db); '
+                             'several processes or machines on one URL share the studies')
+    parser.add_argument('--study', metavar='NAME',
+                        help='prefix of the study names (NAME-CONTROLLER-seedS)')
+    parser.add_argument('--scenarios', nargs='+', metavar='NAME',
+                        help="training scenarios (default: the file's)")
+    parser.add_argument('--samples', type=positive_int, metavar='K',
+                        help="sampled arms per training scenario (default: the file's)")
+    parser.add_argument('--batch', type=positive_int, metavar='B',
+                        help="trials asked at once per study (default: the file's)")
+    parser.add_argument('--rules', action='store_true',
+                        help='LQR-FL: tune the input ranges and the rule consequents too')
+    parser.add_argument('--workers', type=positive_int, default=os.cpu_count(), metavar='W',
+                        help='worker processes (default: %(default)s)')
+    parser.add_argument('--out', type=output_dir, default='out/tune', metavar='DIR',
+                        help='output directory, created if missing (default: %(default)s)')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.set_defaults(run=run)
+
+
+def rerun_command(args):
+    """Return the shell command that repeats (and so resumes) this tuning run."""
+    words = ['lqrfl', 'tune', '--config', str(args.config), '--out', str(args.out)]
+    for option in ('trials', 'storage', 'study', 'samples', 'batch'):
+        if getattr(args, option) is not None:
+            words += [f'--{option}', str(getattr(args, option))]
+    for option in ('controller', 'seed', 'scenarios'):
+        if getattr(args, option):
+            words += [f'--{option}'] + [str(value) for value in getattr(args, option)]
+    return shlex.join(words + (['--rules'] if args.rules else []))
+
+
+def _progress(total, quiet):
+    """Return ``(update, close)`` of a bar over ``total`` trials (tqdm), set to a count."""
+    if quiet:
+        return None, (lambda: None)
+    from tqdm import tqdm
+    bar = tqdm(total=total, unit='trial', desc='trials', file=sys.stderr, smoothing=0.1)
+
+    def update(count):
+        bar.update(max(0, min(count, total) - bar.n))
+    return update, bar.close
+
+
+def run(args):
+    """Tune, compare on the held-out set, write the outputs."""
+    tuning = load_tuning(args.config).select(args.controller, args.seed, args.trials,
+                                             args.scenarios, args.samples, args.batch)
+    if args.rules and not any(family(name) == 'fuzzy' for name in tuning.controllers):
+        raise TuningError('--rules tunes LQR-FL rule bases: give an lqrfl_* controller')
+    if args.rules and any(family(name) != 'fuzzy' for name in tuning.controllers):
+        raise TuningError('--rules applies to every tuned controller: give lqrfl_* only')
+    storage = args.storage or f'sqlite:///{Path(args.out).resolve() / "study.db"}'
+    total = tuning.trials * len(tuning.seeds) * len(tuning.controllers)
+    print(f'{len(tuning.controllers)} controller(s) x {len(tuning.seeds)} seed(s) x '
+          f'{tuning.trials} trials on {len(tuning.training.scenarios)} scenarios x '
+          f'{tuning.training.samples} arms; storage {storage}', flush=True)
+    update, close = _progress(total, args.quiet)
+    start = time.perf_counter()
+    try:
+        told = run_tuning(tuning, storage, rules=args.rules, prefix=args.study,
+                          workers=args.workers, progress=update)
+    finally:
+        close()
+    tune_time = time.perf_counter() - start
+    studies = collect(tuning, storage, args.rules, args.study)
+    candidates, _ = best_candidates(studies)
+    if not candidates:
+        raise TuningError('no trial completed: every trial failed (see the fail_reason of '
+                          'the trials in the storage); widen or move the bounds')
+    compare_start = time.perf_counter()
+    entries = compare(tuning, candidates)
+    compare_time = time.perf_counter() - compare_start
+    when = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
+    header = [f'{when} on {platform.node() or "this machine"} ({os.cpu_count()} cores, load '
+              f'{os.getloadavg()[0]:.1f} at the end): {told} trials run here in '
+              f'{tune_time:.0f} s on {args.workers} worker(s), the held-out comparison in '
+              f'{compare_time:.0f} s.']
+    report, written, figures, comparison, tests = write_outputs(
+        tuning, studies, entries, args.out, args.rules, storage, args.study,
+        rerun_command(args), header)
+    for test in tests:
+        print(f'{test["scenario"]:>14s} {test["first"]:<20s} vs {test["second"]:<18s} '
+              f'{test["median_change_pct"]:+6.1f} % per arm, Wilcoxon p '
+              f'{test["wilcoxon_p"]:.3g}')
+    print(f'{told} trials in {tune_time:.0f} s, comparison in {compare_time:.0f} s; wrote '
+          f'{report}, {len(written)} parameter file(s) and {len(figures)} plots')
+    return 0

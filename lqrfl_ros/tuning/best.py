@@ -1,0 +1,56 @@
+"""
+The tuned controller as files the node suite and the experiments take as they are.
+
+For the LQR designs, ``DIR/<controller>/best.yaml`` is a ROS 2 params file: for LQR the
+``lqr_controller`` weights, for LQR-FL the supervisor's ``rule_base`` pointing to
+``rule_base.yaml`` beside it (the paper's layout on the tuned ranges, and rules). Both
+set ``model`` and ``supervisor`` too, so running the file with another controller is
+refused with a clear message rather than half applied. Joint PD and computed torque have
+no node; their ``controller.yaml`` is an entry for an experiment's ``controllers`` list.
+"""
+
+from pathlib import Path
+
+from lqrfl_ros.core.control.registry import get_controller
+from lqrfl_ros.suite.parameters import params_file_text
+import yaml
+
+
+def _header(name, trial, seed, trials):
+    return (f'# lqrfl tune: the best trial of {name} (seed {seed}, trial {trial.number}, '
+            f'training cost {trial.value:.6g}) of {trials} trials per seed.\n')
+
+
+def write_best(directory, name, trial, seed, trials, item):
+    """
+    Write the files of ``item`` (a Candidate, the best trial's) into ``directory``.
+
+    :returns: the paths written, the one to run first.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    entry = get_controller(name)
+    header = _header(name, trial, seed, trials)
+    if entry.model is None:
+        path = directory / 'controller.yaml'
+        path.write_text(header + '# An entry of an experiment or campaign `controllers:` '
+                                 'list.\n' + yaml.safe_dump(
+                                     [{'controller': name, 'label': f'{name}_tuned',
+                                       **item.options}], sort_keys=False))
+        return [path]
+    path = directory / 'best.yaml'
+    controller = {'model': entry.model, 'supervisor': entry.supervised}
+    parameters = {'lqr_controller': controller}
+    written = [path]
+    if entry.supervised:
+        rules = directory / 'rule_base.yaml'
+        rules.write_text(header + '# A rule base of fuzzy_supervisor (parameter rule_base), '
+                                  'laid out as config/fuzzy.yaml.\n'
+                         + yaml.safe_dump(item.rule_base, sort_keys=False))
+        parameters['fuzzy_supervisor'] = {'rule_base': str(rules.resolve())}
+        written.append(rules)
+    else:
+        controller.update(q_diag=list(item.options['q_diag']), r=item.options['r'])
+    path.write_text(header + f'# Run it: lqrfl run --controller {name} --params-file {path}\n'
+                    + params_file_text(parameters))
+    return written

@@ -1,0 +1,249 @@
+"""
+What ``lqrfl tune`` tunes, on what, for which cost: the tuning file, checked.
+
+A tuning file (``config/tuning/default.yaml``) names a robustness campaign (the arm
+distribution, rates, torque limit), the controllers, seeds and trial budget, the sampler,
+the training and held-out sets (scenarios and disjoint ranges of sample indices), the
+cost weights and the search bounds. :func:`tuning_from_dict` checks every key and value
+and names the one to fix.
+"""
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from lqrfl_ros.analysis.robustness import load_campaign, METRICS
+from lqrfl_ros.core.config_paths import config_path, load_config
+from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
+
+DEFAULT_CONFIG = 'tuning/default.yaml'
+SAMPLERS = ('cmaes', 'tpe')
+# Below 4 CMA-ES keeps one parent and its covariance update divides by zero.
+CMAES_MIN_POPULATION = 4
+COST_METRICS = tuple(key for key, _, _ in METRICS)
+_KEYS = {'description', 'campaign', 'controllers', 'seeds', 'trials', 'batch', 'sampler',
+         'max_duration', 'training', 'held_out', 'cost', 'bounds'}
+_SET_KEYS = {'scenarios', 'first_sample', 'samples'}
+_BOUND_GROUPS = {'lqr': ('q1', 'q2', 'q3', 'q4', 'r'), 'ratio': None,
+                 'inputs': ('e_lo', 'e_hi', 'de_lo', 'de_hi'),
+                 'pd': ('kp1', 'kp2', 'kd1', 'kd2'),
+                 'computed_torque': ('kp1', 'kp2', 'kd1', 'kd2')}
+
+
+class TuningError(ValueError):
+    """A tuning file, option or storage that cannot be used; the message says why."""
+
+
+@dataclass(frozen=True)
+class SampleSet:
+    """Scenarios of a campaign and the arms ``first_sample .. first_sample + samples - 1``."""
+
+    scenarios: tuple
+    first_sample: int
+    samples: int
+
+    @property
+    def indices(self):
+        """Return the sample indices."""
+        return tuple(range(self.first_sample, self.first_sample + self.samples))
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """A checked tuning setup."""
+
+    campaign: object
+    controllers: tuple
+    seeds: tuple
+    trials: int
+    batch: int
+    sampler: str
+    training: SampleSet
+    held_out: SampleSet
+    cost: dict
+    bounds: dict
+    description: str = ''
+    source: str = None
+
+    def select(self, controllers=None, seeds=None, trials=None, scenarios=None, samples=None,
+               batch=None):
+        """Return a copy with other controllers, seeds, budget, training scenarios or arms."""
+        tuning = self
+        if controllers is not None:
+            tuning = replace(tuning, controllers=_controllers(controllers))
+        if seeds is not None:
+            tuning = replace(tuning, seeds=_seeds(seeds))
+        if trials is not None:
+            tuning = replace(tuning, trials=_positive(trials, 'trials'))
+        if batch is not None:
+            tuning = replace(tuning, batch=_positive(batch, 'batch'))
+        if scenarios is not None or samples is not None:
+            training = tuning.training
+            tuning = replace(tuning, training=SampleSet(
+                training.scenarios if scenarios is None else _scenarios(tuning.campaign,
+                                                                        scenarios),
+                training.first_sample,
+                training.samples if samples is None else _positive(samples, 'samples')))
+        _check_disjoint(tuning.training, tuning.held_out)
+        _check_batch(tuning.sampler, tuning.batch)
+        return tuning
+
+
+def _positive(value, key):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise TuningError(f'{key} must be a positive integer, got {value!r}')
+    return value
+
+
+def _seeds(values):
+    if not isinstance(values, (list, tuple)) or not values:
+        raise TuningError(f'seeds must be a non-empty list of integers >= 0, got {values!r}')
+    for seed in values:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise TuningError(f'a seed is an integer >= 0, got {seed!r}')
+    if len(set(values)) != len(values):
+        raise TuningError(f'seeds must be distinct, got {list(values)}')
+    return tuple(values)
+
+
+def _controllers(names):
+    if not isinstance(names, (list, tuple)) or not names:
+        raise TuningError(f'controllers must be a non-empty list of names, got {names!r}')
+    for name in names:
+        try:
+            entry = get_controller(name)
+        except UnknownControllerError as exc:
+            raise TuningError(str(exc)) from exc
+        if entry.weights_of is not None:
+            raise TuningError(f'{name} has no weights of its own to tune (they are the '
+                              f'average of those of {entry.weights_of}); tune '
+                              f'lqr_{entry.model} instead')
+    if len(set(names)) != len(names):
+        raise TuningError(f'controllers must be distinct, got {list(names)}')
+    return tuple(names)
+
+
+def _scenarios(campaign, names):
+    try:
+        return campaign.select(scenarios=list(names)).scenarios
+    except (KeyError, ValueError) as exc:
+        raise TuningError(str(exc)) from exc
+
+
+def _sample_set(campaign, data, key):
+    if not isinstance(data, dict) or set(data) != _SET_KEYS:
+        raise TuningError(f'{key} is a mapping with keys {sorted(_SET_KEYS)}, got {data!r}')
+    first = data['first_sample']
+    if isinstance(first, bool) or not isinstance(first, int) or first < 0:
+        raise TuningError(f'{key}.first_sample must be an integer >= 0, got {first!r}')
+    names = data['scenarios']
+    if not isinstance(names, list) or not names:
+        raise TuningError(f'{key}.scenarios must be a non-empty list, got {names!r}')
+    return SampleSet(_scenarios(campaign, names), first,
+                     _positive(data['samples'], f'{key}.samples'))
+
+
+def _check_disjoint(training, held_out):
+    if set(training.indices) & set(held_out.indices):
+        raise TuningError(f'the training arms {training.first_sample}..'
+                          f'{training.indices[-1]} overlap the held-out arms '
+                          f'{held_out.first_sample}..{held_out.indices[-1]}: choose '
+                          'disjoint first_sample and samples')
+
+
+def _check_batch(sampler, batch):
+    if sampler == 'cmaes' and batch < CMAES_MIN_POPULATION:
+        raise TuningError(f'the CMA-ES sampler needs a population of at least '
+                          f'{CMAES_MIN_POPULATION}: batch {batch} is too small')
+
+
+def _bound(value, key, positive):
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise TuningError(f'bounds.{key} is [low, high], got {value!r}') from exc
+    if not lo < hi or (positive and not lo > 0.0):
+        raise TuningError(f'bounds.{key} needs low < high{" and low > 0" if positive else ""},'
+                          f' got [{lo:g}, {hi:g}]')
+    return lo, hi
+
+
+def _bounds(data):
+    if not isinstance(data, dict) or set(data) != set(_BOUND_GROUPS):
+        raise TuningError(f'bounds is a mapping with keys {sorted(_BOUND_GROUPS)}, got '
+                          f'{sorted(data) if isinstance(data, dict) else data!r}')
+    bounds = {}
+    for group, names in _BOUND_GROUPS.items():
+        if names is None:
+            lo, hi = _bound(data[group], group, positive=True)
+            if not lo > 1.0:
+                raise TuningError(f'bounds.{group} is a ratio hi / lo > 1, got low {lo:g}')
+            bounds[group] = (lo, hi)
+            continue
+        given = data[group]
+        if not isinstance(given, dict) or set(given) != set(names):
+            raise TuningError(f'bounds.{group} has keys {list(names)}, got {given!r}')
+        bounds[group] = {name: _bound(given[name], f'{group}.{name}', group != 'inputs')
+                         for name in names}
+    inputs = bounds['inputs']
+    for var in ('e', 'de'):
+        if not inputs[f'{var}_lo'][1] < inputs[f'{var}_hi'][0]:
+            raise TuningError(f'bounds.inputs: every {var}_lo must lie below every {var}_hi, '
+                              f'got {inputs[f"{var}_lo"]} and {inputs[f"{var}_hi"]}')
+    return bounds
+
+
+def _cost(data):
+    if not isinstance(data, dict) or not data:
+        raise TuningError(f'cost is a non-empty mapping metric -> weight, got {data!r}')
+    unknown = sorted(set(data) - set(COST_METRICS))
+    if unknown:
+        raise TuningError(f'cost: unknown metrics {unknown}; known: {list(COST_METRICS)}')
+    cost = {}
+    for key, weight in data.items():
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight < 0:
+            raise TuningError(f'cost.{key} is a weight >= 0, got {weight!r}')
+        cost[key] = float(weight)
+    if not any(cost.values()):
+        raise TuningError('cost: give at least one metric a positive weight')
+    return cost
+
+
+def _campaign_path(name, base_dir):
+    for path in (Path(base_dir) / name, config_path(name)):
+        if path.is_file():
+            return path
+    raise TuningError(f'campaign file {name!r} not found beside the tuning file or in '
+                      f'{config_path("")}')
+
+
+def tuning_from_dict(data, base_dir='.', source=None):
+    """Return a :class:`Tuning` from a mapping such as a parsed tuning file."""
+    if not isinstance(data, dict):
+        raise TuningError(f'a tuning file is a mapping, got {type(data).__name__}')
+    unknown, missing = sorted(set(data) - _KEYS), sorted(_KEYS - {'description'} - set(data))
+    if unknown or missing:
+        raise TuningError(f'unknown keys {unknown}, missing keys {missing}; the keys are '
+                          f'{sorted(_KEYS)}')
+    campaign = load_campaign(_campaign_path(data['campaign'], base_dir))
+    limit = data['max_duration']
+    if limit is not None:
+        campaign = campaign.select(max_duration=limit)
+    sampler = data['sampler']
+    if sampler not in SAMPLERS:
+        raise TuningError(f'sampler must be one of {list(SAMPLERS)}, got {sampler!r}')
+    training = _sample_set(campaign, data['training'], 'training')
+    held_out = _sample_set(campaign, data['held_out'], 'held_out')
+    _check_disjoint(training, held_out)
+    _check_batch(sampler, _positive(data['batch'], 'batch'))
+    return Tuning(campaign=campaign, controllers=_controllers(data['controllers']),
+                  seeds=_seeds(data['seeds']), trials=_positive(data['trials'], 'trials'),
+                  batch=_positive(data['batch'], 'batch'), sampler=sampler,
+                  training=training, held_out=held_out, cost=_cost(data['cost']),
+                  bounds=_bounds(data['bounds']),
+                  description=str(data.get('description', '')), source=source)
+
+
+def load_tuning(path=None):
+    """Return the :class:`Tuning` of a YAML file (default ``config/tuning/default.yaml``)."""
+    return load_config(path if path is not None else config_path(DEFAULT_CONFIG),
+                       tuning_from_dict, TuningError)

@@ -1,0 +1,248 @@
+"""
+The write-up of a tuning run: ``report.md``, ``results.json``, plots, best parameters.
+
+It reads the studies back from the storage (every trial of every process), so the report
+of a resumed or shared study covers all its trials.
+"""
+
+from collections import Counter
+import json
+import math
+from pathlib import Path
+
+from lqrfl_ros.analysis.json_data import json_ready
+from lqrfl_ros.core.control.registry import describe_controller
+from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES, parse_rule_base
+from lqrfl_ros.tuning.best import write_best
+from lqrfl_ros.tuning.comparison import (adaptation_pairs, median_interval, paired_test,
+                                         scenario_costs)
+from lqrfl_ros.tuning.plots import plot_history, plot_importance, plot_ranges, plot_sets
+from lqrfl_ros.tuning.space import candidate, family, output_range, paper_rule_data
+from lqrfl_ros.tuning.study import (budget_used, INTERRUPTED, open_storage, open_study,
+                                    sampler_name)
+
+# A difference is called one at this two-sided p value of the paired test.
+SIGNIFICANCE = 0.05
+SAMPLER_TEXT = {'cmaes': 'CMA-ES (Optuna CmaEsSampler, population = batch)',
+                'tpe': 'TPE (Optuna TPESampler, multivariate, constant liar)'}
+
+
+def _format(value):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return 'n/a'
+    return f'{value:.4g}'
+
+
+def collect(tuning, storage_url, rules, prefix):
+    """Return ``{controller: {seed: study}}`` from the storage."""
+    storage = open_storage(storage_url)
+    return {name: {seed: open_study(storage, tuning, name, seed, rules, prefix)
+                   for seed in tuning.seeds} for name in tuning.controllers}
+
+
+def best_candidates(studies):
+    """Return ``({controller: {seed: Candidate}}, {controller: {seed: FrozenTrial}})``."""
+    candidates, trials = {}, {}
+    for name, by_seed in studies.items():
+        for seed, study in by_seed.items():
+            complete = [t for t in study.get_trials(deepcopy=False) if t.state.name ==
+                        'COMPLETE']
+            if not complete:
+                continue
+            best = min(complete, key=lambda t: t.value)
+            trials.setdefault(name, {})[seed] = best
+            candidates.setdefault(name, {})[seed] = candidate(name, best.params)
+    return candidates, trials
+
+
+def _study_summary(study):
+    trials = study.get_trials(deepcopy=False)
+    states = Counter(t.state.name for t in trials)
+    reasons = Counter(str(t.user_attrs.get('fail_reason', '')).split(':')[0]
+                      for t in trials if t.state.name == 'FAIL')
+    interrupted = reasons.pop(INTERRUPTED, 0)
+    complete = [t for t in trials if t.state.name == 'COMPLETE']
+    best = min(complete, key=lambda t: t.value) if complete else None
+    return {'trials': budget_used(study), 'complete': states.get('COMPLETE', 0),
+            'failed': sum(reasons.values()), 'interrupted': interrupted,
+            'fail_reasons': dict(reasons), 'best_value': best.value if best else None,
+            'best_trial': best.number if best else None,
+            'best_params': best.params if best else {},
+            'history': [t.value if t.state.name == 'COMPLETE' else None
+                        for t in sorted(trials, key=lambda t: t.number) if t.state.name in (
+                            'COMPLETE', 'FAIL')]}
+
+
+def _importances(by_seed):
+    import optuna
+    totals, count = Counter(), 0
+    for study in by_seed.values():
+        complete = [t for t in study.get_trials(deepcopy=False) if t.state.name == 'COMPLETE']
+        if len(complete) < 4:
+            continue
+        values = optuna.importance.get_param_importances(
+            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
+        totals.update(values)
+        count += 1
+    return {key: value / count for key, value in totals.most_common()} if count else {}
+
+
+def _comparison_table(tuning, entries):
+    labels = list(entries)
+    lines = ['| scenario | ' + ' | '.join(labels) + ' |',
+             '|---|' + '---|' * len(labels)]
+    summary = {}
+    for s, scenario in enumerate(tuning.held_out.scenarios):
+        cells = []
+        for label in labels:
+            values = scenario_costs(entries[label])[:, s]
+            median, low, high = median_interval(values)
+            summary[(scenario.name, label)] = {'median': median, 'low': low, 'high': high,
+                                               'per_seed': values.tolist()}
+            cells.append(_format(median) if entries[label].seeds is None else
+                         f'{_format(median)} [{_format(low)}, {_format(high)}]')
+        trained = ' (trained)' if scenario.name in {
+            item.name for item in tuning.training.scenarios} else ''
+        lines.append(f'| {scenario.name}{trained} | ' + ' | '.join(cells) + ' |')
+    return lines, summary
+
+
+def _pair_table(tuning, entries):
+    lines = ['| scenario | LQR-FL | against | median change per arm | Wilcoxon p | '
+             'verdict |', '|---|---|---|---|---|---|']
+    tests = []
+    for first, second in adaptation_pairs(tuning):
+        if first not in entries or second not in entries:
+            continue
+        for s, scenario in enumerate(tuning.held_out.scenarios):
+            test = paired_test(entries, first, second, s)
+            test.update(scenario=scenario.name, first=first, second=second)
+            tests.append(test)
+            if test['arms'] == 0:
+                verdict = 'no arm ran both'
+            elif test['wilcoxon_p'] >= SIGNIFICANCE:
+                verdict = 'no significant difference'
+            else:
+                verdict = f'{test["better"]} better'
+            lines.append(f'| {scenario.name} | {first} | {second} | '
+                         f'{test["median_change_pct"]:+.1f} % | {test["wilcoxon_p"]:.3g} | '
+                         f'{verdict} |')
+    return lines, tests
+
+
+def _setup_lines(tuning, rules, storage_url, prefix):
+    training, held_out = tuning.training, tuning.held_out
+    cost = ' + '.join(f'{weight:g} x {key}' for key, weight in tuning.cost.items())
+    return [
+        f'- controllers: {", ".join(tuning.controllers)}'
+        + ('; with the input ranges and the 25 rule consequents' if rules else ''),
+        f'- budget: {tuning.trials} trials per study, optimizer seeds '
+        f'{", ".join(str(s) for s in tuning.seeds)}, {tuning.batch} trials asked at once',
+        f'- sampler: {SAMPLER_TEXT[sampler_name(tuning, rules)]}',
+        f'- storage: `{storage_url}`, studies `{prefix + "-" if prefix else ""}'
+        f'CONTROLLER{"-rules" if rules else ""}-seedS`',
+        f"- cost per rollout: {cost}; a trial's cost is the mean over the training "
+        'scenarios of the mean over the arms',
+        f'- training: {", ".join(s.name for s in training.scenarios)} on arms '
+        f'{training.first_sample}..{training.indices[-1]}',
+        f'- held out: {", ".join(s.name for s in held_out.scenarios)} on arms '
+        f'{held_out.first_sample}..{held_out.indices[-1]} (no trial ever ran them)',
+        f'- arms: the campaign `{tuning.campaign.source}` (masses, lengths, inertias, '
+        'payload, measurement noise, torque pulse); scenarios at most '
+        f'{max(s.duration for s in held_out.scenarios):g} s, rates '
+        f'{tuning.campaign.rates.physics:g} / {tuning.campaign.rates.control:g} / '
+        f'{tuning.campaign.rates.supervisor:g} Hz, torque limit {tuning.campaign.tau_max:g} '
+        'N m',
+    ]
+
+
+def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, command,
+                  header_lines=()):
+    """Write report.md, results.json, the plots and the best files; return the report path."""
+    out = Path(out)
+    plots = out / 'plots'
+    plots.mkdir(parents=True, exist_ok=True)
+    summaries = {name: {seed: _study_summary(study) for seed, study in by_seed.items()}
+                 for name, by_seed in studies.items()}
+    lines = ['# lqrfl tune', '', f'`{command}`', ''] + list(header_lines) + [
+        '', '## Setup', ''] + _setup_lines(tuning, rules, storage_url, prefix)
+    lines += ['', '## Training', '', '| controller | seed | trials | failed | interrupted | '
+              'best training cost | best trial |', '|---|---|---|---|---|---|---|']
+    written, failures = [], []
+    for name, by_seed in summaries.items():
+        for seed, summary in by_seed.items():
+            lines.append(f'| {name} | {seed} | {summary["trials"]} | {summary["failed"]} | '
+                         f'{summary["interrupted"]} | {_format(summary["best_value"])} | '
+                         f'{summary["best_trial"]} |')
+        reasons = Counter()
+        for summary in by_seed.values():
+            reasons.update(summary['fail_reasons'])
+        if reasons:
+            failures.append(f'- {name}: ' + ', '.join(
+                f'{reason} {count}' for reason, count in reasons.most_common()))
+        complete = {seed: s for seed, s in by_seed.items() if s['best_value'] is not None}
+        if complete:
+            seed = min(complete, key=lambda k: complete[k]['best_value'])
+            best = complete[seed]
+            trial = studies[name][seed].trials[best['best_trial']]
+            written += write_best(out / name, name, trial, seed, tuning.trials,
+                                  candidate(name, best['best_params']))
+    if failures:
+        lines += ['', 'Failed trials by reason (their full reasons are in the storage, '
+                  'trial attribute `fail_reason`):', ''] + failures
+    lines += ['', '## Held-out comparison', '',
+              'Cost on the held-out arms (mean over the arms, lower is better); for the tuned '
+              'controllers the median over the seeds and its 95 % bootstrap interval.', '']
+    table, comparison = _comparison_table(tuning, entries)
+    lines += table
+    pair_lines, tests = _pair_table(tuning, entries)
+    if tests:
+        lines += ['', '## What the online adaptation adds', '',
+                  "Each LQR-FL against fixed weights, arm by arm (the change is LQR-FL's "
+                  "cost over the other's, minus 1; a tuned controller's cost on an arm is "
+                  f'its median over the seeds). Significant at p < {SIGNIFICANCE:g}.', '']
+        lines += pair_lines
+    errors = [f'- {label}: {error}' for label, entry in entries.items()
+              for error in entry.errors]
+    if errors:
+        lines += ['', 'Held-out runs that failed (their arms count as NaN and are left out '
+                  'of the paired tests):', ''] + errors
+    lines += ['', '## Tuned controllers', '']
+    for name in studies:
+        lines.append(f'- {name}: {describe_controller(name)}; best parameters in '
+                     f'`{name}/`')
+    lines += ['', '## Plots', '']
+    histories = {name: {seed: s['history'] for seed, s in by_seed.items()}
+                 for name, by_seed in summaries.items()}
+    figures = [plot_history(histories, plots / 'history.png')]
+    importances = {name: _importances(by_seed) for name, by_seed in studies.items()}
+    importances = {name: values for name, values in importances.items() if values}
+    if importances:
+        figures.append(plot_importance(importances, plots / 'importance.png'))
+    paper = paper_rule_data()
+    for name, by_seed in summaries.items():
+        if family(name) != 'fuzzy':
+            continue
+        tuned = {seed: {output: output_range(s['best_params'], output)
+                        for output in OUTPUT_NAMES}
+                 for seed, s in by_seed.items() if s['best_value'] is not None}
+        if not tuned:
+            continue
+        figures.append(plot_ranges({output: tuple(paper['outputs'][output]['range'])
+                                    for output in OUTPUT_NAMES}, tuned,
+                                   plots / f'{name}_ranges.png'))
+        bases = {'paper': parse_rule_base(paper)}
+        bases.update({f'seed {seed}': parse_rule_base(candidate(
+            name, by_seed[seed]['best_params']).rule_base) for seed in tuned})
+        figures.append(plot_sets(bases, plots / f'{name}_sets.png'))
+    lines += [f'![{path.stem}](plots/{path.name})' for path in figures]
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines) + '\n')
+    results = {'command': command, 'controllers': list(tuning.controllers),
+               'seeds': list(tuning.seeds), 'trials': tuning.trials, 'rules': rules,
+               'cost': tuning.cost, 'studies': summaries,
+               'held_out': {f'{scenario}|{label}': value
+                            for (scenario, label), value in comparison.items()},
+               'tests': tests, 'best_files': [str(path) for path in written]}
+    (out / 'results.json').write_text(json.dumps(json_ready(results), indent=1))
+    return report, written, figures, comparison, tests

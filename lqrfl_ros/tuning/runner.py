@@ -1,0 +1,71 @@
+"""
+Run every study of a tuning setup on a pool of processes, with progress from the storage.
+
+The studies are split into groups (one controller, some seeds), one group per worker
+process; a group's trials run together in one batched loop. Progress is read from the
+storage itself, so it counts the trials of every process and machine on the study.
+"""
+
+from concurrent.futures import FIRST_COMPLETED, wait
+
+from lqrfl_ros.analysis.workers import process_pool
+from lqrfl_ros.tuning.space import family
+from lqrfl_ros.tuning.study import budget_used, open_storage, open_study, tune_studies
+
+
+def groups(tuning, workers):
+    """
+    Return ``[(controller, seeds)]``: every study once, the slowest groups first.
+
+    With several workers the studies are split into up to two groups per worker, so that
+    a worker done with a quick controller (LQR) takes a share of a slow one (LQR-FL, whose
+    supervisor and gain redesigns roughly double the cost of a rollout).
+    """
+    result = [(name, list(tuning.seeds)) for name in tuning.controllers]
+    target = 1 if workers == 1 else 2 * workers
+    while len(result) < target and any(len(seeds) > 1 for _, seeds in result):
+        k = max(range(len(result)), key=lambda i: len(result[i][1]))
+        name, seeds = result.pop(k)
+        half = len(seeds) // 2
+        result[k:k] = [(name, seeds[:half]), (name, seeds[half:])]
+    result.sort(key=lambda group: (family(group[0]) != 'fuzzy', -len(group[1])))
+    return [(name, tuple(seeds)) for name, seeds in result]
+
+
+def used(tuning, storage_url, rules, prefix):
+    """Return ``{(controller, seed): trials with a result}`` as the storage has them."""
+    storage = open_storage(storage_url)
+    return {(name, seed): budget_used(open_study(storage, tuning, name, seed, rules, prefix))
+            for name in tuning.controllers for seed in tuning.seeds}
+
+
+def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progress=None,
+               poll=1.0):
+    """
+    Bring every study of ``tuning`` to its budget; return the trials told by this call.
+
+    :param progress: called with the number of trials with a result over all studies.
+    """
+    # Opening every study first refuses a changed setup before any work starts.
+    start = used(tuning, storage_url, rules, prefix)
+    if progress is not None:
+        progress(sum(start.values()))
+    plan = groups(tuning, workers)
+    if workers == 1 or len(plan) == 1:
+        told = 0
+        for name, seeds in plan:
+            base = sum(start.values()) + told
+            told += tune_studies(tuning, name, seeds, storage_url, rules, prefix,
+                                 on_round=None if progress is None else (
+                                     lambda count, base=base: progress(base + count)))
+        return told
+    told = 0
+    with process_pool(min(workers, len(plan))) as pool:
+        pending = {pool.submit(tune_studies, tuning, name, seeds, storage_url, rules, prefix)
+                   for name, seeds in plan}
+        while pending:
+            done, pending = wait(pending, timeout=poll, return_when=FIRST_COMPLETED)
+            told += sum(future.result() for future in done)
+            if progress is not None:
+                progress(sum(used(tuning, storage_url, rules, prefix).values()))
+    return told

@@ -1,0 +1,117 @@
+"""
+The search space of each controller family, and a point of it as a controller.
+
+- LQR (``lqr_paper``, ``lqr_exact``): ``q1..q4`` and ``r``, log-uniform.
+- LQR-FL (``lqrfl_*``): the output ranges of Table 3, two numbers each: the geometric
+  middle ``<out>_mid`` of ``[lo, hi]`` (within the LQR bound of the same weight) and the
+  ratio ``<out>_ratio = hi / lo``, both log-uniform; the sets keep the paper's layout
+  (``core/fuzzy/layout.py``). With ``rules`` also the input ranges (``e_lo`` ...,
+  uniform) and the 25 rule consequents (``rule_<e>_<de>_<out>``, one of S, M, B each), as
+  MATLAB's ``tunefis`` tunes the sets and then learns the rules.
+- Joint PD and computed torque: ``kp1, kp2, kd1, kd2``, log-uniform.
+
+A point is a mapping name -> value; :func:`candidate` turns it into the registry options
+(and the rule-base mapping of an LQR-FL) that the batched loop runs.
+"""
+
+from dataclasses import dataclass
+import math
+
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch
+from lqrfl_ros.core.control.registry import get_controller
+from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
+from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES
+import yaml
+
+FAMILIES = ('lqr', 'fuzzy', 'pd', 'computed_torque')
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One tuned parameter: a range (log-uniform or uniform) or a set of choices."""
+
+    name: str
+    low: float = None
+    high: float = None
+    log: bool = True
+    choices: tuple = None
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A controller to run: registry ``name``, its ``options``, an LQR-FL's rule base."""
+
+    name: str
+    options: dict
+    rule_base: dict = None
+
+
+def family(name):
+    """Return the search-space family of registry controller ``name``."""
+    entry = get_controller(name)
+    if entry.supervised:
+        return 'fuzzy'
+    if entry.batch is JointPDBatch:
+        return 'pd'
+    if entry.batch is ComputedTorqueBatch:
+        return 'computed_torque'
+    return 'lqr'
+
+
+def paper_rule_data():
+    """Return the package's rule base (``config/fuzzy.yaml``) as a mapping."""
+    return yaml.safe_load(config_path('fuzzy.yaml').read_text())
+
+
+def search_space(bounds, name, rules=False):
+    """Return the :class:`Dimension` s tuned for controller ``name`` (``Tuning.bounds``)."""
+    kind = family(name)
+    if rules and kind != 'fuzzy':
+        raise ValueError(f'rules are tuned only for LQR-FL, and {name} is {kind}')
+    if kind == 'lqr':
+        return tuple(Dimension(key, *bounds['lqr'][key]) for key in OUTPUT_NAMES)
+    if kind in ('pd', 'computed_torque'):
+        return tuple(Dimension(key, *value) for key, value in bounds[kind].items())
+    space = []
+    for output in OUTPUT_NAMES:
+        space += [Dimension(f'{output}_mid', *bounds['lqr'][output]),
+                  Dimension(f'{output}_ratio', *bounds['ratio'])]
+    if rules:
+        space += [Dimension(key, *value, log=False) for key, value in bounds['inputs'].items()]
+        space += [Dimension(f'rule_{e}_{de}_{output}', choices=OUTPUT_SETS)
+                  for e in INPUT_SETS for de in INPUT_SETS for output in OUTPUT_NAMES]
+    return tuple(space)
+
+
+def output_range(values, output):
+    """Return ``(lo, hi)`` of ``output`` from its middle and ratio in ``values``."""
+    middle, ratio = values[f'{output}_mid'], values[f'{output}_ratio']
+    half = math.sqrt(ratio)
+    return middle / half, middle * half
+
+
+def candidate(name, values, base_rules=None):
+    """
+    Return the :class:`Candidate` of controller ``name`` at point ``values``.
+
+    :param base_rules: the rule-base mapping the tuned ranges and rules replace parts of
+        (default: the paper's).
+    """
+    kind = family(name)
+    if kind == 'lqr':
+        return Candidate(name, {'q_diag': [float(values[k]) for k in OUTPUT_NAMES[:4]],
+                                'r': float(values['r'])})
+    if kind in ('pd', 'computed_torque'):
+        return Candidate(name, {'kp': [float(values['kp1']), float(values['kp2'])],
+                                'kd': [float(values['kd1']), float(values['kd2'])]})
+    inputs = {var: (values[f'{var}_lo'], values[f'{var}_hi']) for var in ('e', 'de')
+              if f'{var}_lo' in values}
+    rules = {(e, de): tuple(values[f'rule_{e}_{de}_{output}'] for output in OUTPUT_NAMES)
+             for e in INPUT_SETS for de in INPUT_SETS if f'rule_{e}_{de}_q1' in values}
+    data = rule_base_data(base_rules if base_rules is not None else paper_rule_data(),
+                          input_ranges=inputs,
+                          output_ranges={output: output_range(values, output)
+                                         for output in OUTPUT_NAMES},
+                          rules=rules)
+    return Candidate(name, {}, data)

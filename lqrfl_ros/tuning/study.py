@@ -1,0 +1,226 @@
+"""
+Optuna studies in a database: one per controller and seed, resumable, shared.
+
+The storage is any Optuna RDB URL (``sqlite:///out/tune/study.db`` by default; a
+PostgreSQL URL lets several machines work on one study). A study is named
+``[PREFIX-]CONTROLLER[-rules]-seedS`` and records the setup it was started with (search
+space, cost, training set, sampler); running the same command again resumes it, and a
+command with another setup is refused rather than mixing the two.
+
+Trials are asked ``batch`` at a time per study, and the asked trials of every study of a
+group run together in one batched closed loop (``evaluation.evaluate``); each is then told
+its cost, or failed with its reason in the ``fail_reason`` attribute. A trial counts
+toward the budget once it has a result. A trial left running by a process that no longer
+exists (killed) is failed as ``interrupted`` on the next run on the same host and does
+not count toward the budget.
+"""
+
+import datetime
+import json
+import os
+import socket
+import warnings
+
+from lqrfl_ros.tuning.config import TuningError
+from lqrfl_ros.tuning.evaluation import evaluate
+from lqrfl_ros.tuning.space import candidate, search_space
+
+INTERRUPTED = 'interrupted'
+# A running trial with no owner this long after it started lost its process (s).
+ORPHAN_AGE = 60.0
+
+
+def _optuna():
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # TPE's constant liar is marked experimental; the choice is stated in the report.
+    warnings.filterwarnings('ignore', category=optuna.exceptions.ExperimentalWarning)
+    return optuna
+
+
+def open_storage(url):
+    """Return the Optuna RDB storage at ``url``; raise TuningError if it cannot be used."""
+    optuna = _optuna()
+    # Several processes write one SQLite file: wait for its lock rather than fail.
+    engine = {'connect_args': {'timeout': 60}} if url.startswith('sqlite') else {}
+    try:
+        return optuna.storages.RDBStorage(url, engine_kwargs=engine)
+    except Exception as exc:  # noqa: B902 - SQLAlchemy and driver errors have no common base
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise TuningError(f'cannot use the storage {url!r}: {first}') from exc
+
+
+def study_name(prefix, name, seed, rules):
+    """Return the study name of controller ``name`` and optimizer ``seed``."""
+    return '-'.join(([prefix] if prefix else []) + [name] + (['rules'] if rules else [])
+                    + [f'seed{seed}'])
+
+
+def fingerprint(tuning, name, rules):
+    """Return the setup a study is bound to, as a JSON-able mapping."""
+    return {'space': [d.name for d in search_space(tuning.bounds, name, rules)],
+            'bounds': json.loads(json.dumps(tuning.bounds)), 'cost': tuning.cost,
+            'sampler': sampler_name(tuning, rules),
+            'training': {'scenarios': [s.name for s in tuning.training.scenarios],
+                         'samples': list(tuning.training.indices),
+                         'durations': [s.duration for s in tuning.training.scenarios]},
+            'campaign': tuning.campaign.source}
+
+
+def sampler_name(tuning, rules):
+    """Return the sampler used: TPE for the categorical rule consequents, else the file's."""
+    return 'tpe' if rules else tuning.sampler
+
+
+def _sampler(tuning, seed, rules):
+    optuna = _optuna()
+    if sampler_name(tuning, rules) == 'cmaes':
+        return optuna.samplers.CmaEsSampler(seed=seed, popsize=tuning.batch,
+                                            warn_independent_sampling=False)
+    return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
+                                      n_startup_trials=max(10, tuning.batch),
+                                      warn_independent_sampling=False)
+
+
+def open_study(storage, tuning, name, seed, rules, prefix=None):
+    """Create or load the study of ``name`` and ``seed``; refuse one of another setup."""
+    optuna = _optuna()
+    label = study_name(prefix, name, seed, rules)
+    study = optuna.create_study(storage=storage, study_name=label, direction='minimize',
+                                sampler=_sampler(tuning, seed, rules), load_if_exists=True)
+    setup = fingerprint(tuning, name, rules)
+    stored = study.user_attrs.get('setup')
+    if stored is None:
+        study.set_user_attr('setup', setup)
+        study.set_user_attr('controller', name)
+        study.set_user_attr('seed', seed)
+    elif stored != setup:
+        changed = sorted(key for key in setup if stored.get(key) != setup[key])
+        raise TuningError(f'study {label!r} in this storage was run with another setup '
+                          f'({", ".join(changed)} differ); give another --study or '
+                          '--storage to start a new one')
+    return study
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _owner():
+    return f'{socket.gethostname()}:{os.getpid()}'
+
+
+def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
+    """
+    Fail the running trials whose process is gone; return how many.
+
+    Those are the trials owned by a process of this host that no longer exists, and the
+    trials that have had no owner for ``orphan_age`` seconds (their process died between
+    asking the trial and recording itself, which a live process does at once).
+    """
+    optuna = _optuna()
+    host, count = socket.gethostname(), 0
+    now = datetime.datetime.now()
+    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        owner = trial.user_attrs.get('owner')
+        if owner is None:
+            if (now - trial.datetime_start).total_seconds() < orphan_age:
+                continue
+            reason = f'{INTERRUPTED}: its process ended before recording itself'
+        else:
+            owner_host, _, pid = owner.rpartition(':')
+            if owner_host != host or _alive(int(pid)):
+                continue
+            reason = f'{INTERRUPTED}: process {pid} ended before the trial did'
+        # A trial of another process has no Trial object here: set through the storage.
+        storage.set_trial_user_attr(trial._trial_id, 'fail_reason', reason)
+        study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
+        count += 1
+    return count
+
+
+def counted(trial):
+    """Return whether a finished trial counts toward the budget (not an interrupted one)."""
+    state = trial.state.name
+    return state == 'COMPLETE' or (state == 'FAIL' and not str(
+        trial.user_attrs.get('fail_reason', '')).startswith(INTERRUPTED))
+
+
+def budget_used(study):
+    """Return the number of trials with a result: complete, or failed for a reason."""
+    return sum(counted(trial) for trial in study.get_trials(deepcopy=False))
+
+
+def _running_elsewhere(study):
+    optuna = _optuna()
+    mine = _owner()
+    return sum(1 for trial in study.get_trials(deepcopy=False,
+                                               states=(optuna.trial.TrialState.RUNNING,))
+               if trial.user_attrs.get('owner') != mine)
+
+
+def suggest(trial, space):
+    """Return a point of ``space`` asked from an Optuna ``trial``."""
+    values = {}
+    for dim in space:
+        if dim.choices is not None:
+            values[dim.name] = trial.suggest_categorical(dim.name, list(dim.choices))
+        else:
+            values[dim.name] = trial.suggest_float(dim.name, dim.low, dim.high, log=dim.log)
+    return values
+
+
+def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_round=None):
+    """
+    Run the studies of controller ``name`` for ``seeds`` until each has its budget.
+
+    Each round asks up to ``tuning.batch`` trials of every unfinished study and evaluates
+    them all in one batched run of the training set; ``on_round`` is then called with the
+    trials told so far. Returns the trials told this call.
+    """
+    optuna = _optuna()
+    storage = open_storage(storage_url)
+    studies = [open_study(storage, tuning, name, seed, rules, prefix) for seed in seeds]
+    for study in studies:
+        fail_interrupted(storage, study)
+    space = search_space(tuning.bounds, name, rules)
+    told = 0
+    while True:
+        asked = []
+        for study in studies:
+            free = tuning.trials - budget_used(study) - _running_elsewhere(study)
+            for _ in range(max(0, min(tuning.batch, free))):
+                trial = study.ask()
+                trial.set_user_attr('owner', _owner())
+                try:
+                    asked.append((study, trial, candidate(name, suggest(trial, space))))
+                except ValueError as exc:
+                    trial.set_user_attr('fail_reason', f'{type(exc).__name__}: {exc}')
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        if not asked:
+            return told
+        results = evaluate(tuning.campaign, [item for _, _, item in asked], tuning.training,
+                           tuning.cost)
+        for (study, trial, _), result in zip(asked, results):
+            if result.error:
+                trial.set_user_attr('fail_reason', result.error)
+                study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            else:
+                trial.set_user_attr('scenario_costs', result.costs.mean(axis=1).tolist())
+                study.tell(trial, result.cost)
+            told += 1
+        if on_round is not None:
+            on_round(told)
+
+
+def best_trial(study):
+    """Return the study's best complete trial, or None if no trial completed."""
+    optuna = _optuna()
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    return min(complete, key=lambda trial: trial.value) if complete else None

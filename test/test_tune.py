@@ -1,0 +1,255 @@
+"""
+``lqrfl tune`` without ROS: the file, the spaces, the cost, the studies, the statistics.
+
+The batched cost is checked against the scalar loop, the studies in a SQLite database
+(resume, sharing, failed and interrupted trials), the statistics against SciPy.
+"""
+
+from dataclasses import replace
+import math
+import re
+import socket
+
+from lqrfl_ros.analysis.robustness import sample_inputs
+from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.control.registry import make_controller
+from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
+from lqrfl_ros.core.sim.metrics import control_energy, itae
+from lqrfl_ros.core.sim.simulation import simulate
+from lqrfl_ros.tuning.comparison import compare, median_interval, paired_test
+from lqrfl_ros.tuning.config import load_tuning, tuning_from_dict, TuningError
+from lqrfl_ros.tuning.evaluation import evaluate, scalar_evaluation
+from lqrfl_ros.tuning.runner import groups, run_tuning
+from lqrfl_ros.tuning.space import Candidate, candidate, output_range, search_space
+from lqrfl_ros.tuning.study import budget_used, fail_interrupted, open_storage, open_study
+import numpy as np
+import pytest
+from scipy import stats
+import yaml
+
+# The batched loop against the scalar one: the same operations up to the order of a few
+# sums, so the costs agree to rounding.
+COST_RTOL = 1e-9
+
+
+def quick_data(**overrides):
+    """Return the default tuning file's mapping, shortened to seconds of work."""
+    data = yaml.safe_load(config_path('tuning/default.yaml').read_text())
+    data.update(max_duration=0.3, trials=8, batch=4, seeds=[0, 1],
+                training={'scenarios': ['table4', 'circle'], 'first_sample': 0, 'samples': 2},
+                held_out={'scenarios': ['quintic', 'payload'], 'first_sample': 50,
+                          'samples': 6})
+    data.update(overrides)
+    return data
+
+
+def quick(**overrides):
+    return tuning_from_dict(quick_data(**overrides), base_dir=config_path('tuning'))
+
+
+def test_default_file_is_valid_and_its_arm_sets_are_disjoint():
+    tuning = load_tuning()
+    assert tuning.controllers == ('lqr_paper', 'lqrfl_paper') and len(tuning.seeds) >= 5
+    assert not set(tuning.training.indices) & set(tuning.held_out.indices)
+    assert tuning.cost == {'itae': 1.0, 'control_energy': 0.01}
+    assert all(s.duration <= 6.0 for s in tuning.held_out.scenarios)
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'controllers': ['lqr_moon']}, 'unknown controller'),
+    ({'controllers': ['lqr_flmean']}, 'tune lqr_paper instead'),
+    ({'seeds': [1, 1]}, 'distinct'),
+    ({'trials': 0}, 'positive integer'),
+    ({'batch': 3}, 'population of at least 4'),
+    ({'sampler': 'grid'}, 'sampler'),
+    ({'cost': {'itae': 1.0, 'speed': 2.0}}, 'unknown metrics'),
+    ({'cost': {'itae': 0.0}}, 'positive weight'),
+    ({'held_out': {'scenarios': ['quintic'], 'first_sample': 1, 'samples': 3}}, 'overlap'),
+    ({'training': {'scenarios': ['mars'], 'first_sample': 0, 'samples': 2}}, 'mars'),
+    ({'campaign': 'robustness/none.yaml'}, 'not found'),
+    ({'speed': 3}, 'unknown keys'),
+])
+def test_bad_tuning_files_name_what_to_fix(change, message):
+    with pytest.raises(TuningError, match=message):
+        quick(**change)
+
+
+@pytest.mark.parametrize('group, key, value, message', [
+    ('lqr', 'r', [1.0, 0.5], 'low < high'),
+    ('lqr', 'q1', [0.0, 1.0], 'low > 0'),
+    ('inputs', 'e_lo', [-1.0, 0.5], 'below every e_hi'),
+    ('pd', 'kp1', 'fast', r'\[low, high\]'),
+])
+def test_bad_bounds_are_refused(group, key, value, message):
+    data = quick_data()
+    data['bounds'][group][key] = value
+    with pytest.raises(TuningError, match=message):
+        tuning_from_dict(data, base_dir=config_path('tuning'))
+    data = quick_data()
+    data['bounds']['ratio'] = [0.5, 4.0]
+    with pytest.raises(TuningError, match='ratio'):
+        tuning_from_dict(data, base_dir=config_path('tuning'))
+
+
+def test_search_spaces_and_their_candidates():
+    """Names per family, the output range from its middle and ratio (closed form)."""
+    bounds = quick().bounds
+    assert [d.name for d in search_space(bounds, 'lqr_exact')] == ['q1', 'q2', 'q3', 'q4', 'r']
+    fuzzy = search_space(bounds, 'lqrfl_paper')
+    assert len(fuzzy) == 10 and all(d.log for d in fuzzy)
+    with_rules = search_space(bounds, 'lqrfl_paper', rules=True)
+    assert len(with_rules) == 10 + 4 + 25 * 5
+    assert len({d.name for d in with_rules}) == len(with_rules)
+    with pytest.raises(ValueError, match='only for LQR-FL'):
+        search_space(bounds, 'lqr_paper', rules=True)
+    lo, hi = output_range({'q1_mid': 10.0, 'q1_ratio': 4.0}, 'q1')
+    assert lo == pytest.approx(5.0, rel=1e-15) and hi == pytest.approx(20.0, rel=1e-15)
+    values = {d.name: (d.choices[0] if d.choices else (d.low * d.high) ** 0.5 if d.log
+                       else (d.low + d.high) / 2.0) for d in with_rules}
+    values['rule_Z_Z_r'] = 'B'
+    item = candidate('lqrfl_paper', values)
+    rule_base = parse_rule_base(item.rule_base)
+    rule = next(r for r in rule_base.rules if (r.e_set, r.de_set) == ('Z', 'Z'))
+    assert rule.then == ('S', 'S', 'S', 'S', 'B')
+    assert rule_base.inputs[0].lo == pytest.approx((-3.0 + -0.1) / 2.0, abs=1e-12)
+    assert candidate('lqr_paper', {'q1': 1.0, 'q2': 2.0, 'q3': 3.0, 'q4': 4.0, 'r': 0.5}) \
+        .options == {'q_diag': [1.0, 2.0, 3.0, 4.0], 'r': 0.5}
+    assert candidate('pd', {'kp1': 1.0, 'kp2': 2.0, 'kd1': 3.0, 'kd2': 4.0}).options == {
+        'kp': [1.0, 2.0], 'kd': [3.0, 4.0]}
+
+
+def test_batched_costs_equal_the_scalar_loop_rollout_by_rollout():
+    """Tuned LQR, tuned LQR-FL ranges, the paper's LQR-FL and PD in one evaluation."""
+    tuning = quick()
+    space = search_space(tuning.bounds, 'lqrfl_paper')
+    fuzzy_values = {d.name: (d.low * d.high) ** 0.5 for d in space}
+    items = [candidate('lqr_paper', {'q1': 30.0, 'q2': 20.0, 'q3': 0.5, 'q4': 0.2, 'r': 0.1}),
+             candidate('lqrfl_paper', fuzzy_values), Candidate('lqrfl_paper', {}),
+             candidate('pd', {'kp1': 40.0, 'kp2': 20.0, 'kd1': 4.0, 'kd2': 2.0})]
+    results = evaluate(tuning.campaign, items, tuning.training, tuning.cost)
+    for item, result in zip(items, results):
+        scalar = scalar_evaluation(tuning.campaign, item, tuning.training, tuning.cost)
+        assert result.error is None and scalar.error is None
+        np.testing.assert_allclose(result.costs, scalar.costs, rtol=COST_RTOL, atol=0.0,
+                                   err_msg=item.name)
+        assert result.cost == pytest.approx(np.mean(result.costs), rel=1e-15)
+    # The scalar reference itself: one rollout's cost from the offline definitions.
+    sample = sample_inputs(tuning.campaign, tuning.training.scenarios[0], 1)
+    reference = tuning.training.scenarios[0].reference(tuning.campaign.model_params)
+    run = simulate(sample.plant, reference, make_controller('pd', ArmParams(), **items[3]
+                                                            .options)[0],
+                   tuning.training.scenarios[0].duration, rates=tuning.campaign.rates,
+                   x0=np.zeros(4), tau_max=10.0, disturbance=sample.disturbance,
+                   noise_std=np.array(sample.noise_std), seed=sample.seed)
+    expected = itae(run.t, run.q_ref - run.q).sum() + 0.01 * control_energy(run.t, run.tau)
+    assert results[3].costs[0, 1] == pytest.approx(expected, rel=COST_RTOL)
+
+
+def test_a_design_the_sampled_loop_refuses_and_a_diverging_run_fail_with_reasons():
+    tuning = quick()
+    # A large velocity weight over a tiny r: a fast pole that 1 kHz sampling cannot hold.
+    refused = candidate('lqr_paper', {'q1': 90.0, 'q2': 4.4, 'q3': 0.26, 'q4': 36.0,
+                                      'r': 0.0019})
+    good = candidate('lqr_paper', {'q1': 30.0, 'q2': 20.0, 'q3': 0.5, 'q4': 0.2, 'r': 0.1})
+    first = evaluate(tuning.campaign, [refused, good], tuning.training, tuning.cost)
+    assert 'does not stabilize the loop sampled at 1000 Hz' in first[0].error
+    assert math.isnan(first[0].cost) and first[1].error is None
+    # With a divergence limit below the 75 deg step, every step run "diverges".
+    strict = replace(tuning.campaign, success=replace(tuning.campaign.success,
+                                                      divergence_deg=10.0))
+    second = evaluate(strict, [good], tuning.training, tuning.cost)
+    assert re.fullmatch(r'diverged: tracking error 7\d deg > 10 deg \(arm 0 of table4\)',
+                        second[0].error), second[0].error
+
+
+def test_studies_resume_share_a_database_and_record_failed_trials(tmp_path):
+    """Budget reached exactly, rerun adds nothing, a second process finds the studies."""
+    tuning = quick(controllers=['lqr_paper'], trials=8, batch=4)
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    counts = []
+    assert run_tuning(tuning, url, progress=counts.append) == 16
+    assert counts[0] == 0 and counts[-1] == 16
+    storage = open_storage(url)
+    for seed in tuning.seeds:
+        study = open_study(storage, tuning, 'lqr_paper', seed, rules=False)
+        assert budget_used(study) == 8
+        for trial in study.trials:
+            assert trial.state.name in ('COMPLETE', 'FAIL')
+            if trial.state.name == 'FAIL':
+                assert trial.user_attrs['fail_reason']
+    assert run_tuning(tuning, url) == 0
+    more = tuning.select(trials=11)
+    assert run_tuning(more, url, workers=2) == 6
+    with pytest.raises(TuningError, match='another setup'):
+        run_tuning(quick(controllers=['lqr_paper'], cost={'itae': 1.0}), url)
+
+
+def test_a_trial_left_running_by_a_dead_process_is_failed_and_asked_again(tmp_path):
+    tuning = quick(controllers=['lqr_paper'], trials=4, batch=4, seeds=[0])
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    storage = open_storage(url)
+    study = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
+    orphan = study.ask()
+    # Above any pid_max: no such process.
+    orphan.set_user_attr('owner', f'{socket.gethostname()}:{2 ** 22 + 1}')
+    unowned = study.ask()
+    assert fail_interrupted(storage, study) == 1
+    assert fail_interrupted(storage, study, orphan_age=0.0) == 1
+    assert run_tuning(tuning, url) == 4
+    study = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
+    reasons = [t.user_attrs.get('fail_reason', '') for t in study.trials]
+    assert reasons[0].startswith('interrupted: process') and budget_used(study) == 4
+    assert reasons[1] == 'interrupted: its process ended before recording itself'
+    assert unowned.number == 1 and len(study.trials) == 6
+
+
+def test_unreachable_or_malformed_storage_is_one_clear_error(tmp_path):
+    with pytest.raises(TuningError, match='cannot use the storage'):
+        open_storage(f'sqlite:///{tmp_path}/missing/dir/study.db')
+    with pytest.raises(TuningError, match='cannot use the storage'):
+        open_storage('nosuchdb://host/x')
+
+
+def test_groups_cover_every_study_once():
+    tuning = quick(controllers=['lqr_paper', 'lqrfl_paper'], seeds=[0, 1, 2, 3, 4])
+    for workers in (1, 2, 3, 8):
+        plan = groups(tuning, workers)
+        covered = sorted((name, seed) for name, seeds in plan for seed in seeds)
+        assert covered == sorted((n, s) for n in tuning.controllers for s in tuning.seeds)
+        assert len(plan) >= min(workers, 10)
+
+
+def test_median_interval_and_paired_test_against_scipy():
+    values = np.array([3.0, 1.0, 4.0, 1.5, 9.0, 2.6])
+    median, low, high = median_interval(values)
+    assert median == 2.8 and low <= median <= high
+    assert low >= values.min() and high <= values.max()
+    assert median_interval([2.0])[0] == 2.0 and math.isnan(median_interval([2.0])[1])
+
+    class Entry:
+        def __init__(self, costs):
+            self.costs = np.asarray(costs)[None, None, :]
+
+    rng = np.random.default_rng(3)
+    a = rng.uniform(1.0, 2.0, 20)
+    b = a * rng.uniform(1.01, 1.3, 20)
+    test = paired_test({'A': Entry(a), 'B': Entry(b)}, 'A', 'B', 0)
+    assert test['wilcoxon_p'] == pytest.approx(stats.wilcoxon(a, b).pvalue, rel=1e-12)
+    assert test['better'] == 'A' and test['arms'] == 20
+    assert test['median_change_pct'] == pytest.approx(np.median(100 * (a / b - 1)), rel=1e-12)
+
+
+def test_held_out_comparison_runs_paper_mean_and_tuned_controllers():
+    tuning = quick()
+    tuned = {'lqr_paper': {0: candidate('lqr_paper', {'q1': 30.0, 'q2': 20.0, 'q3': 0.5,
+                                                      'q4': 0.2, 'r': 0.1})}}
+    entries = compare(tuning, tuned)
+    assert list(entries) == ['lqr_paper', 'lqrfl_paper', 'lqr_flmean', 'lqr_paper tuned']
+    for entry in entries.values():
+        assert entry.costs.shape[1:] == (2, 6) and np.isfinite(entry.costs).all()
+    assert entries['lqr_paper tuned'].seeds == (0,)
+    # On the quintic path the tuned weights, far stronger than the paper's, track better
+    # on every arm (the step's cost in 0.3 s is mostly the energy of the first push).
+    assert (entries['lqr_paper tuned'].costs[0, 0] < entries['lqr_paper'].costs[0, 0]).all()
+    assert not np.array_equal(entries['lqr_flmean'].costs, entries['lqr_paper'].costs)
