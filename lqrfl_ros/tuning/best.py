@@ -44,9 +44,9 @@ def write_best(directory, name, trial, seed, trials, item):
     written = [path]
     if entry.supervised:
         rules = directory / 'rule_base.yaml'
+        text = yaml.safe_dump(item.rule_base, sort_keys=False, default_flow_style=None)
         rules.write_text(header + '# A rule base of fuzzy_supervisor (parameter rule_base), '
-                                  'laid out as config/fuzzy.yaml.\n'
-                         + yaml.safe_dump(item.rule_base, sort_keys=False))
+                                  'laid out as config/fuzzy.yaml.\n' + text)
         parameters['fuzzy_supervisor'] = {'rule_base': str(rules.resolve())}
         written.append(rules)
     else:
