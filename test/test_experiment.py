@@ -6,7 +6,7 @@ import json
 from lqrfl_ros.analysis.experiment import (experiment_from_dict, ExperimentError, GainRecorder,
                                            load_experiment, progress_bar, run_experiment, run_one,
                                            simulate_run)
-from lqrfl_ros.analysis.report import write_report
+from lqrfl_ros.analysis.report import fuzzy_pairs, write_report
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
@@ -188,3 +188,10 @@ def test_command_line(tmp_path, capsys):
     report = (out / 'report.md').read_text()
     assert '--scenarios table4 --controllers pd lqr_paper' in report
     assert main(['experiment', '--config', str(config), '--scenarios', 'moon']) == 2
+
+
+def test_the_summary_pairs_lqrfl_with_plain_lqr_and_with_its_mean_weights():
+    experiment = load_experiment()
+    assert fuzzy_pairs(experiment.controllers) == (
+        ('lqrfl_paper', 'lqr_paper'), ('lqrfl_paper', 'lqr_flmean'),
+        ('lqrfl_exact', 'lqr_exact'), ('lqrfl_exact_ff', 'lqr_exact_ff'))

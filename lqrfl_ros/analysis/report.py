@@ -177,18 +177,25 @@ def _by_scenario(runs):
 
 def fuzzy_pairs(controllers):
     """
-    Return ``(fuzzy label, plain label)`` for the paper's claim, LQR-FL against LQR.
+    Return ``(fuzzy label, fixed label)`` pairs: LQR-FL against LQR, and its mean weights.
 
     A fuzzy-tuned design pairs with the plain LQR of the same model and the same options
-    among ``controllers`` (the experiment's ControllerSpecs).
+    among ``controllers`` (the experiment's ControllerSpecs), the paper's claim, and with
+    the LQR on its own time-average weights (``lqr_flmean``), what the adaptation adds.
     """
-    def key(spec, supervised):
+    def key(spec):
         entry = get_controller(spec.name)
-        return (entry.model, supervised, tuple(sorted(spec.options.items())))
-    plain = {key(spec, False): spec.label for spec in controllers
+        return (entry.model, entry.weights_of, tuple(sorted(spec.options.items())))
+    fixed = {key(spec): spec.label for spec in controllers
              if get_controller(spec.name).model and not get_controller(spec.name).supervised}
-    return tuple((spec.label, plain[key(spec, False)]) for spec in controllers
-                 if get_controller(spec.name).supervised and key(spec, False) in plain)
+    pairs = []
+    for spec in controllers:
+        if get_controller(spec.name).supervised:
+            model, _, options = key(spec)
+            pairs += [(spec.label, fixed[k]) for k in ((model, None, options),
+                                                       (model, spec.name, options))
+                      if k in fixed]
+    return tuple(pairs)
 
 
 def summary(runs, controllers):

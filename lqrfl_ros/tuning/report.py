@@ -168,7 +168,7 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
         '', '## Setup', ''] + _setup_lines(tuning, rules, storage_url, prefix)
     lines += ['', '## Training', '', '| controller | seed | trials | failed | interrupted | '
               'best training cost | best trial |', '|---|---|---|---|---|---|---|']
-    written, failures = [], []
+    written, failures, bests = [], [], []
     for name, by_seed in summaries.items():
         for seed, summary in by_seed.items():
             lines.append(f'| {name} | {seed} | {summary["trials"]} | {summary["failed"]} | '
@@ -187,6 +187,10 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
             trial = studies[name][seed].trials[best['best_trial']]
             written += write_best(out / name, name, trial, seed, tuning.trials,
                                   candidate(name, best['best_params']))
+            bests.append(f'- {name} tuned: seed {seed}, trial {trial.number}, training cost '
+                         f'{_format(trial.value)}: ' + ', '.join(
+                             f'{key} {_format(value)}' for key, value in trial.params.items())
+                         + f'; files in `{name}/`')
     if failures:
         lines += ['', 'Failed trials by reason (their full reasons are in the storage, '
                   'trial attribute `fail_reason`):', ''] + failures
@@ -207,10 +211,10 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     if errors:
         lines += ['', 'Held-out runs that failed (their arms count as NaN and are left out '
                   'of the paired tests):', ''] + errors
-    lines += ['', '## Tuned controllers', '']
-    for name in studies:
-        lines.append(f'- {name}: {describe_controller(name)}; best parameters in '
-                     f'`{name}/`')
+    lines += ['', '## Compared controllers', '']
+    lines += [f'- {label}: {describe_controller(label)}' for label in entries
+              if entries[label].seeds is None]
+    lines += ['', 'The best trial of each tuned controller over the seeds:', ''] + bests
     lines += ['', '## Plots', '']
     histories = {name: {seed: s['history'] for seed, s in by_seed.items()}
                  for name, by_seed in summaries.items()}
