@@ -6,7 +6,7 @@ from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, gain_matrix, JointPD,
                                               second_order_gains)
 from lqrfl_ros.core.control.lqr import LqrController
-from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, make_controller,
+from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, get_controller, make_controller,
                                              UnknownControllerError)
 from lqrfl_ros.core.control.stability import (damping_ratios, gain_stability, is_stable,
                                               least_damping_ratio, updates_stability)
@@ -119,13 +119,17 @@ def test_computed_torque_double_integrator_model():
 
 @pytest.mark.parametrize('name', CONTROLLER_NAMES)
 def test_every_registered_controller_builds_and_computes_a_torque(name):
-    controller, tuner = make_controller(name, PARAMS)
-    assert (tuner is not None) == name.startswith('lqrfl')
+    entry = get_controller(name)
+    # The average-weight LQRs take their weights from a run (see test_experiment.py).
+    weights = {'q_diag': [1.1, 1.0, 0.2, 0.3], 'r': 0.9} if entry.weights_of else {}
+    controller, tuner = make_controller(name, PARAMS, **weights)
+    assert (tuner is not None) == entry.supervised == name.startswith('lqrfl')
     if tuner is not None:
         assert isinstance(tuner, FuzzyTuner)
-    if name.startswith('lqr'):
+    if entry.model is not None:
         assert isinstance(controller, LqrController)
-        assert controller.model == name.split('_')[1]
+        assert controller.model == entry.model
+        assert controller.r == weights.get('r', controller.r)
     tau = controller.torque(0.0, np.zeros(4), np.array([0.1, 0.2]), np.zeros(2), np.zeros(2))
     assert tau.shape == (2,) and np.all(np.isfinite(tau)) and np.any(tau != 0.0)
 
