@@ -253,3 +253,19 @@ def test_held_out_comparison_runs_paper_mean_and_tuned_controllers():
     # on every arm (the step's cost in 0.3 s is mostly the energy of the first push).
     assert (entries['lqr_paper tuned'].costs[0, 0] < entries['lqr_paper'].costs[0, 0]).all()
     assert not np.array_equal(entries['lqr_flmean'].costs, entries['lqr_paper'].costs)
+
+
+def test_rules_mode_tunes_input_ranges_and_consequents_with_tpe(tmp_path):
+    """--rules: a TPE study whose trials each carry a rule base of their own."""
+    tuning = quick(controllers=['lqrfl_paper'], trials=4, batch=4, seeds=[0])
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    assert run_tuning(tuning, url, rules=True) == 4
+    study = open_study(open_storage(url), tuning, 'lqrfl_paper', 0, rules=True)
+    assert study.study_name == 'lqrfl_paper-rules-seed0'
+    assert type(study.sampler).__name__ == 'TPESampler'
+    complete = [t for t in study.trials if t.state.name == 'COMPLETE']
+    assert complete
+    for trial in complete:
+        assert len(trial.params) == 139
+        rule_base = parse_rule_base(candidate('lqrfl_paper', trial.params).rule_base)
+        assert rule_base.inputs[0].lo == pytest.approx(trial.params['e_lo'], rel=1e-12)

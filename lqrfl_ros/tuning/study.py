@@ -78,8 +78,7 @@ def _sampler(tuning, seed, rules):
         return optuna.samplers.CmaEsSampler(seed=seed, popsize=tuning.batch,
                                             warn_independent_sampling=False)
     return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
-                                      n_startup_trials=max(10, tuning.batch),
-                                      warn_independent_sampling=False)
+                                      n_startup_trials=max(10, tuning.batch))
 
 
 def open_study(storage, tuning, name, seed, rules, prefix=None):
