@@ -3,9 +3,10 @@ Tuning throughput: trials per minute of the batched evaluation against the scala
 
 The trials are LQR-FL (paper model) output-range points of the default tuning file,
 drawn log-uniformly with a fixed seed, on its training set (scenarios x sampled arms).
-The batched figure evaluates ``trials`` of them in one call, as a round of ``lqrfl tune``
-does for one study; the scalar figure evaluates the first ``scalar_trials`` of the same
-points one rollout at a time through ``simulate``, in the same process and run.
+The batched figure evaluates ``trials`` of them in one call, as one round of a ``make
+tune`` worker does (two studies of its group, ten trials each; the groups hold two or
+three); the scalar figure evaluates the first ``scalar_trials`` of the same points one
+rollout at a time through ``simulate``, in the same process and run.
 """
 
 from dataclasses import replace
@@ -27,7 +28,7 @@ def _points(tuning, count, seed=0):
                                    for d in space}) for _ in range(count)]
 
 
-def tune_throughput(trials=10, scalar_trials=1, max_duration=None):
+def tune_throughput(trials=20, scalar_trials=1, max_duration=None):
     """
     Return trials per minute batched and scalar, their ratio and their agreement.
 

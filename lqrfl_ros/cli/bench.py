@@ -163,9 +163,9 @@ def run(args):
     print('tuning throughput...', flush=True)
     tune = tune_throughput(max_duration=args.tune_seconds)
     figures['tune_trials_per_min'], details['tune'] = tune['trials_per_min'], tune
-    rows.append(('tune_trials_per_min', f'{tune["trials_per_min"]:.1f} ({tune["trials"]} LQR-FL '
-                 f'trials in one batch, {len(tune["scenarios"])} scenarios x {tune["arms"]} '
-                 f'arms; {tune["speedup_vs_scalar"]:.0f}x, agree to '
+    rows.append(('tune_trials_per_min', f'{tune["trials_per_min"]:.1f} per process '
+                 f'({tune["trials"]} LQR-FL trials in one batch, {len(tune["scenarios"])} '
+                 f'scenarios x {tune["arms"]} arms; {tune["speedup_vs_scalar"]:.0f}x, agree to '
                  f'{tune["max_relative_difference"]:.1e})',
                  f'scalar simulate: {tune["scalar_trials_per_min"]:.2f} trials/min'))
 
