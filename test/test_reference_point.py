@@ -59,7 +59,7 @@ def test_rclpy_bytes_are_read_with_joints_matched_by_name():
     (one_point(['joint1', 'joint2'], [0.0, 0.0], [0.0, 0.0], [math.nan, 0.0]), 'not finite'),
     (one_point(['joint1', 'joint3'], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), 'joint names'),
     (reference_point_cdr(0, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])[:60], 'not a serialized'),
-])
+], ids=['two points', 'no point', 'short acceleration', 'nan', 'wrong joint', 'truncated'])
 def test_bad_reference_points_are_refused(data, reason):
     with pytest.raises(InvalidMessage, match=reason):
         read_serialized_reference_point(data)
