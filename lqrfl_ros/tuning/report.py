@@ -99,7 +99,8 @@ def _comparison_table(tuning, entries):
             median, low, high = median_interval(values)
             summary[(scenario.name, label)] = {'median': median, 'low': low, 'high': high,
                                                'per_seed': values.tolist()}
-            cells.append(_format(median) if entries[label].seeds is None else
+            one = entries[label].seeds is None or len(entries[label].seeds) < 2
+            cells.append(_format(median) if one else
                          f'{_format(median)} [{_format(low)}, {_format(high)}]')
         trained = ' (trained)' if scenario.name in {
             item.name for item in tuning.training.scenarios} else ''
