@@ -196,12 +196,17 @@ def test_a_trial_left_running_by_a_dead_process_is_failed_and_asked_again(tmp_pa
     unowned = study.ask()
     assert fail_interrupted(storage, study) == 1
     assert fail_interrupted(storage, study, orphan_age=0.0) == 1
+    # Enqueued by a process that died before asking it: popped and failed.
+    study.enqueue_trial({}, user_attrs={'owner': f'{socket.gethostname()}:{2 ** 22 + 1}'})
+    assert fail_interrupted(storage, study) == 1
+    assert not [t for t in study.trials if t.state.name in ('WAITING', 'RUNNING')]
     assert run_tuning(tuning, url) == 4
     study = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
     reasons = [t.user_attrs.get('fail_reason', '') for t in study.trials]
     assert reasons[0].startswith('interrupted: process') and budget_used(study) == 4
     assert reasons[1] == 'interrupted: its process ended before recording itself'
-    assert unowned.number == 1 and len(study.trials) == 6
+    assert reasons[2].startswith('interrupted: enqueued by a process')
+    assert unowned.number == 1 and len(study.trials) == 7
 
 
 def test_unreachable_or_malformed_storage_is_one_clear_error(tmp_path):

@@ -115,31 +115,49 @@ def _owner():
     return f'{socket.gethostname()}:{os.getpid()}'
 
 
+def _dead_pid(owner, host):
+    """Return the pid of ``owner`` (``host:pid``) if it is a gone process of ``host``."""
+    owner_host, _, pid = (owner or '').rpartition(':')
+    return pid if owner_host == host and not _alive(int(pid)) else None
+
+
 def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
     """
-    Fail the running trials whose process is gone; return how many.
+    Fail the trials whose process is gone; return how many.
 
-    Those are the trials owned by a process of this host that no longer exists, and the
-    trials that have had no owner for ``orphan_age`` seconds (their process died between
-    asking the trial and recording itself, which a live process does at once).
+    Those are the running trials owned by a process of this host that no longer exists,
+    the trials such a process enqueued but never asked (popped here, then failed), and the
+    running trials that have had no owner for ``orphan_age`` seconds (asked by a process
+    that died before recording itself, which a live process does at once: only possible
+    when two processes pop each other's enqueued trials).
     """
     optuna = _optuna()
+    state = optuna.trial.TrialState
     host, count = socket.gethostname(), 0
     now = datetime.datetime.now()
-    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+    waiting = sum(1 for trial in study.get_trials(deepcopy=False, states=(state.WAITING,))
+                  if _dead_pid(trial.user_attrs.get('owner'), host))
+    for _ in range(waiting):
+        # ask() pops the oldest waiting trial: the dead process's.
+        popped = study.ask()
+        popped.set_user_attr('fail_reason', f'{INTERRUPTED}: enqueued by a process that '
+                                            'ended before asking it')
+        study.tell(popped, state=state.FAIL)
+        count += 1
+    for trial in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
         owner = trial.user_attrs.get('owner')
         if owner is None:
             if (now - trial.datetime_start).total_seconds() < orphan_age:
                 continue
             reason = f'{INTERRUPTED}: its process ended before recording itself'
         else:
-            owner_host, _, pid = owner.rpartition(':')
-            if owner_host != host or _alive(int(pid)):
+            pid = _dead_pid(owner, host)
+            if pid is None:
                 continue
             reason = f'{INTERRUPTED}: process {pid} ended before the trial did'
         # A trial of another process has no Trial object here: set through the storage.
         storage.set_trial_user_attr(trial._trial_id, 'fail_reason', reason)
-        study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
+        study.tell(trial.number, state=state.FAIL)
         count += 1
     return count
 
@@ -195,6 +213,9 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
         for study in studies:
             free = tuning.trials - budget_used(study) - _running_elsewhere(study)
             for _ in range(max(0, min(tuning.batch, free))):
+                # Enqueued with its owner, the trial is never running without one (but
+                # for a trial another process enqueued and this one popped: re-owned).
+                study.enqueue_trial({}, user_attrs={'owner': _owner()})
                 trial = study.ask()
                 trial.set_user_attr('owner', _owner())
                 try:
