@@ -10,6 +10,7 @@ processes where the behaviour is the process's (its log).
 
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -29,6 +30,7 @@ from lqrfl_ros.ros.messages import joint_state, torque_command, weights_message
 from lqrfl_ros.ros.modes import check_sim_time
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.qos import LATCHED_QOS
+from lqrfl_ros.ros.spin import ORPHAN_STOP_TIMEOUT, orphaned, PARENT_PID_ENV
 from lqrfl_ros.suite.bootstrap import SuiteConfig
 from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
 import numpy as np
@@ -296,3 +298,41 @@ def test_exact_model_publishes_each_relinearized_gain(ros):
                                                   np.zeros(2)))
     assert ros.spin_until(lambda: len(gains) >= before + 3)
     assert_allclose(np.reshape(gains.latest.data, (2, 4)), node.gain, rtol=0.0, atol=0.0)
+
+
+# An orphan whose wind-down hangs on a lock, as a node was seen to after its bootstrap's
+# kill -9: the parent-death SIGTERM arms an alarm whose default action ends it.
+HANGING_ORPHAN = """
+import threading
+from lqrfl_ros.ros.spin import install_stop_handlers
+install_stop_handlers()
+print('ready', flush=True)
+lock = threading.Lock()
+lock.acquire()
+lock.acquire()
+"""
+
+
+def test_an_orphan_whose_wind_down_hangs_is_ended_by_its_alarm():
+    # Not this process's parent: the child counts as orphaned.
+    env = {**os.environ, PARENT_PID_ENV: str(2 ** 22 + 1)}
+    child = subprocess.Popen([sys.executable, '-c', HANGING_ORPHAN], env=env,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == 'ready'
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(timeout=ORPHAN_STOP_TIMEOUT + 60) == -signal.SIGALRM
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+        child.stdout.close()
+
+
+def test_orphaned_reads_the_parent_the_bootstrap_named(monkeypatch):
+    monkeypatch.delenv(PARENT_PID_ENV, raising=False)
+    assert not orphaned()
+    monkeypatch.setenv(PARENT_PID_ENV, str(os.getppid()))
+    assert not orphaned()
+    monkeypatch.setenv(PARENT_PID_ENV, str(2 ** 22 + 1))
+    assert orphaned()

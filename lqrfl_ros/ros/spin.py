@@ -30,6 +30,8 @@ from rclpy.utilities import remove_ros_args
 SPIN_TIMEOUT = 0.05
 # Set by a parent process (the bootstrap) that a node must not outlive: its pid.
 PARENT_PID_ENV = 'LQRFL_PARENT_PID'
+# Seconds an orphaned node may take to wind down before SIGALRM ends it.
+ORPHAN_STOP_TIMEOUT = 5
 _PR_SET_PDEATHSIG = 1
 
 
@@ -62,12 +64,29 @@ def make_executor(kind='events'):
     raise ValueError(f"executor must be 'events' or 'single', got {kind!r}")
 
 
+def orphaned():
+    """Return whether the parent named by ``PARENT_PID_ENV`` is gone (this is an orphan)."""
+    parent = os.environ.get(PARENT_PID_ENV, '')
+    return parent.isdigit() and os.getppid() != int(parent)
+
+
 def install_stop_handlers():
-    """Return an Event set by SIGINT or SIGTERM (the process then winds down cleanly)."""
+    """
+    Return an Event set by SIGINT or SIGTERM (the process then winds down cleanly).
+
+    A process whose parent is gone (the parent-death SIGTERM of :func:`die_with_parent`)
+    also gets an alarm: if its wind-down has not ended within :data:`ORPHAN_STOP_TIMEOUT`
+    seconds, the kernel's default SIGALRM action ends it. A wind-down can hang (a node
+    was seen waiting on a lock without a timeout after its bootstrap was killed), and an
+    orphan has nobody left to stop it.
+    """
     stop = threading.Event()
 
     def handler(signum, frame):
         stop.set()
+        if signum == signal.SIGTERM and orphaned():
+            signal.signal(signal.SIGALRM, signal.SIG_DFL)
+            signal.alarm(ORPHAN_STOP_TIMEOUT)
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
