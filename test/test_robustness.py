@@ -58,14 +58,15 @@ def test_same_numbers_on_a_dask_cluster(campaign, in_process):
     """
     Two worker processes of a local Dask cluster run the chunks; the numbers are the same.
 
-    The workers are forked, not spawned: they start with the package already imported, as
-    the workers of a cluster in use have it, instead of spending seconds importing it.
+    The workers fork from a fresh forkserver, as the local worker pools do: a fork of the
+    test process itself, whose threads (pytest-xdist's, the middleware's of earlier ROS
+    tests) may hold a lock at that instant, left a worker hung on its stdout's lock.
     """
     dask = pytest.importorskip('dask')
     distributed = pytest.importorskip('distributed')
     # One scenario: its four chunks are enough to use both workers.
     step = campaign.select(scenarios=['table4'])
-    with dask.config.set({'distributed.worker.multiprocessing-method': 'fork'}), \
+    with dask.config.set({'distributed.worker.multiprocessing-method': 'forkserver'}), \
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                      dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
