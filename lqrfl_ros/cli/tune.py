@@ -102,7 +102,7 @@ def run(args):
         close()
     tune_time = time.perf_counter() - start
     studies = collect(tuning, storage, args.rules, args.study)
-    candidates, _ = best_candidates(studies)
+    candidates = best_candidates(studies)
     if not candidates:
         raise TuningError('no trial completed: every trial failed (see the fail_reason of '
                           'the trials in the storage); widen or move the bounds')

@@ -338,20 +338,17 @@ class LqrControllerNode(LifecycleNode):
         return self._config['feedforward'] or self._config['model'] == 'exact'
 
     def _on_reference(self, data):
-        if self._uses_acceleration():
-            return
-        try:
-            stamp, reference = read_serialized_joint_state(data)
-        except InvalidMessage as exc:
-            self.health.refuse('reference', str(exc))
-            return
-        self._take_reference(stamp, reference)
+        self._read_reference(data, read_serialized_joint_state, with_acceleration=False)
 
     def _on_reference_point(self, data):
-        if not self._uses_acceleration():
+        self._read_reference(data, read_serialized_reference_point, with_acceleration=True)
+
+    def _read_reference(self, data, read, with_acceleration):
+        """Take a reference from its bytes if it is the source in use; refuse a bad one."""
+        if self._uses_acceleration() != with_acceleration:
             return
         try:
-            stamp, reference = read_serialized_reference_point(data)
+            stamp, reference = read(data)
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return

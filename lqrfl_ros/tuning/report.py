@@ -18,8 +18,8 @@ from lqrfl_ros.tuning.comparison import (adaptation_pairs, median_interval, pair
                                          scenario_costs)
 from lqrfl_ros.tuning.plots import plot_history, plot_importance, plot_ranges, plot_sets
 from lqrfl_ros.tuning.space import candidate, family, output_range, paper_rule_data
-from lqrfl_ros.tuning.study import (budget_used, INTERRUPTED, open_storage, open_study,
-                                    sampler_name)
+from lqrfl_ros.tuning.study import (best_trial, budget_used, INTERRUPTED, open_storage,
+                                    open_study, sampler_name)
 
 # A difference is called one at this two-sided p value of the paired test.
 SIGNIFICANCE = 0.05
@@ -41,18 +41,14 @@ def collect(tuning, storage_url, rules, prefix):
 
 
 def best_candidates(studies):
-    """Return ``({controller: {seed: Candidate}}, {controller: {seed: FrozenTrial}})``."""
-    candidates, trials = {}, {}
+    """Return ``{controller: {seed: Candidate}}`` of each study's best complete trial."""
+    candidates = {}
     for name, by_seed in studies.items():
         for seed, study in by_seed.items():
-            complete = [t for t in study.get_trials(deepcopy=False) if t.state.name ==
-                        'COMPLETE']
-            if not complete:
-                continue
-            best = min(complete, key=lambda t: t.value)
-            trials.setdefault(name, {})[seed] = best
-            candidates.setdefault(name, {})[seed] = candidate(name, best.params)
-    return candidates, trials
+            best = best_trial(study)
+            if best is not None:
+                candidates.setdefault(name, {})[seed] = candidate(name, best.params)
+    return candidates
 
 
 def _study_summary(study):
@@ -61,8 +57,7 @@ def _study_summary(study):
     reasons = Counter(str(t.user_attrs.get('fail_reason', '')).split(':')[0]
                       for t in trials if t.state.name == 'FAIL')
     interrupted = reasons.pop(INTERRUPTED, 0)
-    complete = [t for t in trials if t.state.name == 'COMPLETE']
-    best = min(complete, key=lambda t: t.value) if complete else None
+    best = best_trial(study)
     return {'trials': budget_used(study), 'complete': states.get('COMPLETE', 0),
             'failed': sum(reasons.values()), 'interrupted': interrupted,
             'fail_reasons': dict(reasons), 'best_value': best.value if best else None,

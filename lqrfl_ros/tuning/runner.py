@@ -32,11 +32,11 @@ def groups(tuning, workers):
     return [(name, tuple(seeds)) for name, seeds in result]
 
 
-def used(tuning, storage_url, rules, prefix):
-    """Return ``{(controller, seed): trials with a result}`` as the storage has them."""
+def _studies(tuning, storage_url, rules, prefix):
+    """Open every study of ``tuning`` (refusing a changed setup); return them in a list."""
     storage = open_storage(storage_url)
-    return {(name, seed): budget_used(open_study(storage, tuning, name, seed, rules, prefix))
-            for name in tuning.controllers for seed in tuning.seeds}
+    return [open_study(storage, tuning, name, seed, rules, prefix)
+            for name in tuning.controllers for seed in tuning.seeds]
 
 
 def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progress=None,
@@ -47,14 +47,15 @@ def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progres
     :param progress: called with the number of trials with a result over all studies.
     """
     # Opening every study first refuses a changed setup before any work starts.
-    start = used(tuning, storage_url, rules, prefix)
+    studies = _studies(tuning, storage_url, rules, prefix)
+    start = sum(budget_used(study) for study in studies)
     if progress is not None:
-        progress(sum(start.values()))
+        progress(start)
     plan = groups(tuning, workers)
     if workers == 1 or len(plan) == 1:
         told = 0
         for name, seeds in plan:
-            base = sum(start.values()) + told
+            base = start + told
             told += tune_studies(tuning, name, seeds, storage_url, rules, prefix,
                                  on_round=None if progress is None else (
                                      lambda count, base=base: progress(base + count)))
@@ -67,5 +68,5 @@ def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progres
             done, pending = wait(pending, timeout=poll, return_when=FIRST_COMPLETED)
             told += sum(future.result() for future in done)
             if progress is not None:
-                progress(sum(used(tuning, storage_url, rules, prefix).values()))
+                progress(sum(budget_used(study) for study in studies))
     return told
