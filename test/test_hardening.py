@@ -300,8 +300,59 @@ def test_exact_model_publishes_each_relinearized_gain(ros):
     assert_allclose(np.reshape(gains.latest.data, (2, 4)), node.gain, rtol=0.0, atol=0.0)
 
 
-# An orphan whose wind-down hangs on a lock, as a node was seen to after its bootstrap's
-# kill -9: the parent-death SIGTERM arms an alarm whose default action ends it.
+# SIGTERMs arriving inside the stop handler, at each of its first calls: the worst case of
+# the burst a kill -9 of a multi-threaded parent delivers (one parent-death SIGTERM per
+# thread of the parent). A handler that took a lock would wait on itself here for ever.
+NESTED_STOPS = """
+import os, signal, sys
+from lqrfl_ros.ros.spin import install_stop_handlers
+stop = install_stop_handlers()
+handler = signal.getsignal(signal.SIGTERM)
+sent, depth = 0, 0
+
+
+def resend(frame, event, arg):
+    global sent
+    if sent < 20 and event in ('call', 'c_call'):
+        sent += 1
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def outer(signum, frame):
+    global depth
+    depth += 1
+    if depth == 1:
+        sys.setprofile(resend)
+    try:
+        handler(signum, frame)
+    finally:
+        depth -= 1
+        if depth == 0:
+            sys.setprofile(None)
+
+
+signal.signal(signal.SIGTERM, outer)
+os.kill(os.getpid(), signal.SIGTERM)
+print(stop.is_set(), sent, flush=True)
+"""
+
+
+def test_stop_signals_nested_in_the_stop_handler_never_hang_it():
+    child = subprocess.Popen([sys.executable, '-c', NESTED_STOPS], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        out, _ = child.communicate(timeout=60)
+        stopped, sent = out.split()
+        assert child.returncode == 0 and stopped == 'True'
+        assert int(sent) > 1  # the nesting happened
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+
+
+# An orphan whose wind-down hangs (here on a lock it holds itself): the parent-death
+# SIGTERM arms an alarm whose default action ends it.
 HANGING_ORPHAN = """
 import threading
 from lqrfl_ros.ros.spin import install_stop_handlers

@@ -1,10 +1,12 @@
-"""Locate the package's ``config`` directory in a source tree or an installed package."""
+"""Locate the package's ``config`` directory, and read the YAML files found there."""
 
 from pathlib import Path
 
 import yaml
 
 PACKAGE = 'lqrfl_ros'
+# libyaml's parser where PyYAML was built with it: some six times quicker on fuzzy.yaml.
+_FAST_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 def config_dir():
@@ -27,6 +29,21 @@ def config_path(name):
     return config_dir() / name
 
 
+def parse_yaml(text):
+    """
+    Return the document of the YAML string ``text``, as ``yaml.safe_load`` does.
+
+    :raises yaml.YAMLError: if ``text`` is not valid YAML. The error is the pure-Python
+        parser's, whose message quotes the offending line with a caret under the fault;
+        libyaml's names only the line and column.
+    """
+    try:
+        return yaml.load(text, Loader=_FAST_LOADER)
+    except yaml.YAMLError:
+        yaml.safe_load(text)
+        raise
+
+
 def load_config(path, build, error):
     """
     Return ``build(data, base_dir=..., source=...)`` of the YAML file ``path``.
@@ -37,8 +54,7 @@ def load_config(path, build, error):
     """
     path = Path(path)
     try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream)
+        data = parse_yaml(path.read_text())
     except yaml.YAMLError as exc:
         raise error(f'{path}: not valid YAML: {exc}') from exc
     try:

@@ -15,7 +15,6 @@ import os
 from pathlib import Path
 import signal
 import sys
-import threading
 
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, cpu_wakeup_latency,
@@ -70,20 +69,42 @@ def orphaned():
     return parent.isdigit() and os.getppid() != int(parent)
 
 
+class StopFlag:
+    """
+    A stop request that a signal handler may set any number of times, even nested.
+
+    ``threading.Event.set`` takes a lock that is not reentrant. A signal arriving while
+    the handler holds it runs the handler again on the same thread, which then waits on
+    its own lock for ever. Such bursts happen: a parent killed with ``kill -9`` can send the
+    parent-death SIGTERM once for each of its threads that dies after the one that
+    started the child. Setting an attribute takes no lock.
+    """
+
+    def __init__(self):
+        self._requested = False
+
+    def request(self):
+        """Request the stop."""
+        self._requested = True
+
+    def is_set(self):
+        """Return whether a stop was requested."""
+        return self._requested
+
+
 def install_stop_handlers():
     """
-    Return an Event set by SIGINT or SIGTERM (the process then winds down cleanly).
+    Return a :class:`StopFlag` set by SIGINT or SIGTERM (the process then winds down).
 
     A process whose parent is gone (the parent-death SIGTERM of :func:`die_with_parent`)
     also gets an alarm: if its wind-down has not ended within :data:`ORPHAN_STOP_TIMEOUT`
-    seconds, the kernel's default SIGALRM action ends it. A wind-down can hang (a node
-    was seen waiting on a lock without a timeout after its bootstrap was killed), and an
-    orphan has nobody left to stop it.
+    seconds, the kernel's default SIGALRM action ends it, since an orphan has nobody left
+    to stop it.
     """
-    stop = threading.Event()
+    stop = StopFlag()
 
     def handler(signum, frame):
-        stop.set()
+        stop.request()
         if signum == signal.SIGTERM and orphaned():
             signal.signal(signal.SIGALRM, signal.SIG_DFL)
             signal.alarm(ORPHAN_STOP_TIMEOUT)

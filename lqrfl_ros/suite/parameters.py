@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.nodes.registry import NODES
 import numpy as np
@@ -47,8 +47,7 @@ def _nest(flat):
 def read_params_file(path):
     """Return ``{node_name: {param: value}}`` (dotted names) from a ROS 2 params file."""
     try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream) or {}
+        data = parse_yaml(Path(path).read_text()) or {}
     except yaml.YAMLError as exc:
         raise ParamsFileError(f'{path}: not valid YAML: {exc}') from exc
     if not isinstance(data, dict):

@@ -21,7 +21,7 @@ from lqrfl_ros.ros.messages import (InvalidMessage, JOINT_NAMES, read_joint_stat
                                     read_torque_command, read_weights, WEIGHT_LABELS)
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
-from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, spin_until
+from lqrfl_ros.ros.spin import install_stop_handlers, make_executor, spin_until, StopFlag
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -290,9 +290,9 @@ def render(snapshot):
 
 
 def _stop_event():
-    """Return an Event set by SIGINT / SIGTERM and a function restoring the old handlers."""
+    """Return a StopFlag set by SIGINT / SIGTERM and a function restoring the old handlers."""
     if threading.current_thread() is not threading.main_thread():
-        return threading.Event(), lambda: None
+        return StopFlag(), lambda: None
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def restore():

@@ -17,12 +17,11 @@ A point is a mapping name -> value; :func:`candidate` turns it into the registry
 from dataclasses import dataclass
 import math
 
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
 from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES
-import yaml
 
 FAMILIES = ('lqr', 'fuzzy', 'pd', 'computed_torque')
 
@@ -61,7 +60,7 @@ def family(name):
 
 def paper_rule_data():
     """Return the package's rule base (``config/fuzzy.yaml``) as a mapping."""
-    return yaml.safe_load(config_path('fuzzy.yaml').read_text())
+    return parse_yaml(config_path('fuzzy.yaml').read_text())
 
 
 def search_space(bounds, name, rules=False):

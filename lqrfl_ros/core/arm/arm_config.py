@@ -5,8 +5,10 @@ The same file configures the nodes (``config/params.yaml``), so the offline tool
 node suite read one definition of the arm.
 """
 
+from pathlib import Path
+
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, parse_yaml
 import yaml
 
 
@@ -23,8 +25,7 @@ def load_arm_params(path=None):
     """
     path = path or config_path('params.yaml')
     try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream) or {}
+        data = parse_yaml(Path(path).read_text()) or {}
         arm = data.get('/**', {}).get('ros__parameters', {}).get('arm', {})
         return ArmParams.from_dict(arm)
     except OSError as exc:

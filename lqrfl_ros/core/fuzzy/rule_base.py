@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
 import yaml
 
@@ -84,7 +84,7 @@ def load_rule_base(path):
         raise RuleBaseError(f'{path}: cannot read the rule-base file ({exc.strerror})') \
             from exc
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except yaml.YAMLError as exc:
         raise RuleBaseError(f'{path}: invalid YAML: {exc}') from exc
     return parse_rule_base(data, source=str(path))

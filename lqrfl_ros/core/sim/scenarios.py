@@ -6,9 +6,10 @@ results of the two can be compared; ``config/scenarios.yaml`` holds the shipped 
 """
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path
+from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.reference.trajectories import trajectory_from_config
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
@@ -104,8 +105,7 @@ def load_scenarios(path=None):
     """Return ``{name: Scenario}`` from a YAML file (default: ``config/scenarios.yaml``)."""
     path = path or config_path('scenarios.yaml')
     try:
-        with open(path) as stream:
-            data = yaml.safe_load(stream)
+        data = parse_yaml(Path(path).read_text())
     except yaml.YAMLError as exc:
         raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
     if not isinstance(data, dict):
