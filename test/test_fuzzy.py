@@ -45,13 +45,24 @@ def sample_inputs(count=300):
     return list(zip(e, de)) + corners
 
 
+def fast_and_reference(fast, reference, inputs):
+    """Return the fast path's and scikit-fuzzy's ``(n, 5)`` weights over ``inputs``."""
+    e, de = np.transpose(inputs)
+    rows = [np.append(*fast.weights(*point)) for point in inputs]
+    return np.array(rows), np.column_stack(reference.weights_many(e, de))
+
+
 def test_fast_path_matches_skfuzzy(tuner):
-    reference = paper_reference()
-    fast, slow = [], []
-    for e, de in sample_inputs():
-        fast.append(np.append(*tuner.weights(e, de)))
-        slow.append(np.append(*reference.weights(e, de)))
-    assert_allclose(np.array(fast), np.array(slow), atol=1e-6, rtol=0)
+    fast, slow = fast_and_reference(tuner, paper_reference(), sample_inputs())
+    assert_allclose(fast, slow, atol=1e-6, rtol=0)
+
+
+def test_skfuzzy_array_mode_gives_its_scalar_numbers():
+    reference = ReferenceTuner(paper_rule_base())
+    inputs = sample_inputs(8)
+    many = np.column_stack(reference.weights_many(*np.transpose(inputs)))
+    one_by_one = [np.append(*reference.weights(*point)) for point in inputs]
+    assert_allclose(many, one_by_one, atol=1e-12, rtol=0)
 
 
 def test_fast_path_is_exact_for_overlapping_trapezoids(tmp_path):
@@ -65,10 +76,9 @@ def test_fast_path_is_exact_for_overlapping_trapezoids(tmp_path):
     data['outputs']['r']['sets']['X'] = {'shape': 'tri', 'points': [0.8, 0.9, 0.95]}
     data['rules']['Z']['Z'] = 'S S M M / X'
     rule_base = load_rule_base(write_yaml(tmp_path, data))
-    fast, reference = FuzzyTuner(rule_base), ReferenceTuner(rule_base)
-    for e, de in sample_inputs(60):
-        assert_allclose(np.append(*fast.weights(e, de)), np.append(*reference.weights(e, de)),
-                        atol=1e-6, rtol=0)
+    fast, slow = fast_and_reference(FuzzyTuner(rule_base), ReferenceTuner(rule_base),
+                                    sample_inputs(60))
+    assert_allclose(fast, slow, atol=1e-6, rtol=0)
 
 
 def test_weights_types_and_ranges(tuner):
@@ -241,11 +251,11 @@ def test_a_rule_base_of_other_ranges_and_rules_loads_and_matches_skfuzzy(tmp_pat
     assert data['fallback']['q1'] == pytest.approx(21.0, abs=1e-12)
     assert data['rules']['Z']['Z'] == 'B S S B / S' and data['rules']['NB']['PB'] == '-'
     rule_base = load_rule_base(write_yaml(tmp_path, data))
-    fast, reference = FuzzyTuner(rule_base), ReferenceTuner(rule_base)
+    fast = FuzzyTuner(rule_base)
     rng = np.random.default_rng(7)
-    for e, de in zip(rng.uniform(-0.6, 1.1, 60), rng.uniform(-3.5, 1.5, 60)):
-        assert_allclose(np.append(*fast.weights(e, de)), np.append(*reference.weights(e, de)),
-                        atol=1e-6 * 40, rtol=0)
+    inputs = list(zip(rng.uniform(-0.6, 1.1, 60), rng.uniform(-3.5, 1.5, 60)))
+    assert_allclose(*fast_and_reference(fast, ReferenceTuner(rule_base), inputs),
+                    atol=1e-6 * 40, rtol=0)
     q_diag, r = fast.weights(0.25, -1.0)
     assert 2.0 <= q_diag[0] <= 40.0 and 0.01 <= r <= 0.3
 

@@ -29,7 +29,8 @@ class ReferenceTuner:
         rules = [ctrl.Rule(e[rule.e_set] & de[rule.de_set],
                            [output[name] for output, name in zip(outputs, rule.then)])
                  for rule in rule_base.rules]
-        self.simulation = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+        self.system = ctrl.ControlSystem(rules)
+        self.simulation = ctrl.ControlSystemSimulation(self.system)
 
     def weights(self, e, de):
         """Return ``(q_diag, r)`` like :meth:`FuzzyTuner.weights`, inputs clipped alike."""
@@ -39,6 +40,25 @@ class ReferenceTuner:
         self.simulation.compute()
         values = [self.simulation.output[name] for name in OUTPUT_NAMES]
         return np.array(values[:4]), float(values[4])
+
+    def weights_many(self, e, de):
+        """
+        Return ``(q_diags, rs)``, shapes ``(n, 4)`` and ``(n,)``, for input arrays of ``n``.
+
+        One run of scikit-fuzzy's array mode: point by point the numbers of
+        :meth:`weights`, several times quicker than ``n`` calls of it.
+        """
+        inputs = [np.asarray(value, dtype=float) for value in (e, de)]
+        if inputs[0].ndim != 1 or inputs[0].shape != inputs[1].shape:
+            raise ValueError('e and de must be 1-D arrays of one length, got shapes '
+                             f'{inputs[0].shape} and {inputs[1].shape}')
+        # A simulation of its own: one that has run on arrays refuses scalars afterwards.
+        simulation = ctrl.ControlSystemSimulation(self.system)
+        for var, value in zip(self.rule_base.inputs, inputs):
+            simulation.input[var.name] = np.clip(value, var.lo, var.hi)
+        simulation.compute()
+        values = np.column_stack([simulation.output[name] for name in OUTPUT_NAMES])
+        return values[:, :4], values[:, 4]
 
 
 def _variable(kind, var, samples):
