@@ -9,7 +9,7 @@ import pytest
 
 
 def test_offline_fast_and_reference_loops_agree():
-    offline = offline_speed(reference_horizon=0.02)
+    offline = offline_speed(reference_horizon=0.02, repeats=1)
     # solve_ivp at rtol 1e-9 against RK4 at 1 ms, same supervisor and gains to ~1e-8.
     assert offline['agreement_rad'] < 1e-6
     assert len(offline['result'].t) == 10001
@@ -21,6 +21,7 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     path = tmp_path / 'bench.json'
     # Small batches, short runs and a small campaign: the keys, not the figures.
     assert main(['bench', '--skip-ros', '--json', str(path), '--reference-seconds', '0.02',
+                 '--offline-repeats', '1', '--skfuzzy-calls', '10',
                  '--batch-sizes', '20', '40',
                  '--batch-seconds', '0.2', '--rss-samples', '30', '--rss-seconds', '0.1',
                  '--tune-seconds', '0.1']) == 0

@@ -16,14 +16,19 @@ def _inputs(count, seed):
 
 
 def fuzzy_speedup(fast_calls=5000, reference_calls=60, seed=1):
-    """Return fast-path and scikit-fuzzy medians (s/call), their ratio and max deviation."""
+    """
+    Return fast-path and scikit-fuzzy medians (s/call), their ratio and max deviation.
+
+    ``reference_calls`` scikit-fuzzy calls are timed, one input each; the deviation is the
+    largest over those inputs.
+    """
     fast, reference = paper_tuner(), paper_reference()
     fast_median = median_seconds(fast.weights, _inputs(fast_calls, seed))
     reference_inputs = _inputs(reference_calls, seed + 1)
     reference_median = median_seconds(reference.weights, reference_inputs)
-    deviation = max(
-        max(np.abs(np.append(*fast.weights(e, de)) - np.append(*reference.weights(e, de))))
-        for e, de in reference_inputs[:20])
+    fast_weights = [np.append(*fast.weights(e, de)) for e, de in reference_inputs]
+    reference_weights = np.column_stack(reference.weights_many(*np.transpose(reference_inputs)))
+    deviation = np.abs(np.array(fast_weights) - reference_weights).max()
     return {'fast_us': fast_median * 1e6, 'skfuzzy_ms': reference_median * 1e3,
             'speedup': reference_median / fast_median, 'max_abs_difference': float(deviation)}
 

@@ -56,9 +56,13 @@ def reference_run(duration):
     return wall, final
 
 
-def offline_speed(reference_horizon=0.3):
-    """Return the realtime factor, the per-step speed-up and the two runs' agreement."""
-    wall, result = fast_run()
+def offline_speed(reference_horizon=0.3, repeats=5):
+    """
+    Return the realtime factor, the per-step speed-up and the two runs' agreement.
+
+    The fast loop's wall time is the best of ``repeats`` runs.
+    """
+    wall, result = fast_run(repeats)
     reference_wall, reference_final = reference_run(reference_horizon)
     steps = int(round(reference_horizon * RATES.control))
     per_step_fast = wall / (len(result.t))

@@ -40,6 +40,12 @@ def register(subparsers):
     parser.add_argument('--reference-seconds', type=positive_seconds, default=0.3, metavar='S',
                         help='plant seconds of the straightforward reference loop the '
                              'offline loop is compared with per step (default: %(default)s)')
+    parser.add_argument('--offline-repeats', type=positive_int, default=5, metavar='N',
+                        help='runs of the 10 s offline loop; the quickest is reported '
+                             '(default: %(default)s)')
+    parser.add_argument('--skfuzzy-calls', type=positive_int, default=60, metavar='N',
+                        help='scikit-fuzzy calls timed for the fuzzy speed-up, about 0.1 s '
+                             'each (default: %(default)s)')
     parser.add_argument('--batch-sizes', type=positive_int, nargs='+', default=None,
                         metavar='N',
                         help='rollouts per batch tried for the batched throughput (default: '
@@ -114,14 +120,14 @@ def run(args):
     rows, figures, details = [], {}, {}
 
     print('fuzzy inference...', flush=True)
-    fuzzy = fuzzy_speedup()
+    fuzzy = fuzzy_speedup(reference_calls=args.skfuzzy_calls)
     figures['fuzzy_speedup'], details['fuzzy'] = fuzzy['speedup'], fuzzy
     rows.append(('fuzzy_speedup', f'{fuzzy["speedup"]:.0f}x ({fuzzy["fast_us"]:.1f} us/call, '
                  f'max |diff| {fuzzy["max_abs_difference"]:.1e})',
                  f'scikit-fuzzy ControlSystemSimulation {fuzzy["skfuzzy_ms"]:.1f} ms/call'))
 
     print('offline loop and reference loop...', flush=True)
-    offline = offline_speed(args.reference_seconds)
+    offline = offline_speed(args.reference_seconds, args.offline_repeats)
     result = offline.pop('result')
     figures['offline_realtime_factor'] = offline['realtime_factor']
     figures['offline_speedup_vs_reference'] = offline['speedup_vs_reference']
