@@ -1,8 +1,10 @@
 """The ``lqrfl`` command line as a whole: one rule for every output path."""
 
 import argparse
+import subprocess
+import sys
 
-from lqrfl_ros.cli.main import build_parser, main
+from lqrfl_ros.cli.main import build_parser, COMMANDS, main
 from lqrfl_ros.cli.options import output_dir, output_file
 import pytest
 
@@ -10,11 +12,30 @@ import pytest
 OUTPUTS = {'json', 'plots', 'record', 'out', 'output'}
 
 
-def subcommands():
-    """Return ``{name: parser}`` of every subcommand."""
-    action = next(a for a in build_parser()._actions
+def subcommands(argv=None):
+    """Return ``{name: parser}`` of the subcommands ``build_parser(argv)`` registers."""
+    action = next(a for a in build_parser(argv)._actions
                   if isinstance(a, argparse._SubParsersAction))
     return dict(action.choices)
+
+
+def test_a_named_command_registers_itself_alone_and_help_lists_every_one():
+    assert list(subcommands()) == list(COMMANDS)
+    assert list(subcommands(['--help'])) == list(COMMANDS)
+    assert list(subcommands(['rnu'])) == list(COMMANDS)  # a typo: argparse lists them all
+    for name in COMMANDS:
+        assert list(subcommands([name, '--help'])) == [name]
+
+
+def test_lqrfl_run_imports_neither_plotting_nor_tuning():
+    # In a fresh interpreter: this one has imported everything already.
+    probe = ('import sys; from lqrfl_ros.cli.main import build_parser; '
+             "build_parser(['run']); heavy = ('matplotlib', 'optuna', 'scipy.stats'); "
+             'print(sorted(m for m in heavy if m in sys.modules))')
+    found = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                           timeout=120)
+    assert found.returncode == 0, found.stderr
+    assert found.stdout.strip() == '[]'
 
 
 @pytest.mark.parametrize('name', sorted(subcommands()))

@@ -1,33 +1,51 @@
-"""The ``lqrfl`` command line: one entry point, one subcommand per job."""
+"""
+The ``lqrfl`` command line: one entry point, one subcommand per job.
+
+Only the chosen subcommand's module is imported. Each pulls in its own stack (rclpy and
+the nodes, matplotlib, Optuna, scipy.stats), and a command should not wait for the
+others' (start-up times: doc/performance.md).
+"""
 
 import argparse
+from importlib import import_module
 import sys
 
-from lqrfl_ros.cli import (bench, demo, experiment, monitor, params, recover, reproduce,
-                           robustness, run, tune)
 from lqrfl_ros.cli.options import make_output_directories
-from lqrfl_ros.tools.probe import SuiteError
+from lqrfl_ros.suite.errors import SuiteError
 
-COMMANDS = (reproduce, run, demo, monitor, experiment, robustness, tune, bench, recover,
-            params)
+# Subcommand name -> the module under lqrfl_ros.cli that registers and runs it.
+COMMANDS = ('reproduce', 'run', 'demo', 'monitor', 'experiment', 'robustness', 'tune', 'bench',
+            'recover', 'params')
 
 
-def build_parser():
-    """Return the argument parser with every subcommand registered."""
+def command_module(name):
+    """Return the module of subcommand ``name``."""
+    return import_module(f'lqrfl_ros.cli.{name}')
+
+
+def build_parser(argv=None):
+    """
+    Return the argument parser.
+
+    When ``argv`` names a subcommand first, only that one is registered; otherwise (help,
+    a typo, nothing) every one is, so that argparse can list them all.
+    """
     parser = argparse.ArgumentParser(
         prog='lqrfl',
         description='Fuzzy-tuned LQR (LQR-FL) control of a 2-DOF planar arm: reproduce the '
                     'paper offline, run the ROS 2 node suite, benchmark, experiment, '
                     'test robustness, tune.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
-    for command in COMMANDS:
-        command.register(subparsers)
+    chosen = [argv[0]] if argv and argv[0] in COMMANDS else COMMANDS
+    for name in chosen:
+        command_module(name).register(subparsers)
     return parser
 
 
 def main(argv=None):
     """Parse ``argv`` and run the chosen subcommand; user errors exit 2 with one line."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         make_output_directories(args)
         return args.run(args) or 0

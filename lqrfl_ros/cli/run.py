@@ -2,8 +2,6 @@
 
 import json
 
-from lqrfl_ros.analysis.animation import write_arm_gif
-from lqrfl_ros.analysis.plots import plot_all
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
 from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
                                    rates_from)
@@ -107,6 +105,9 @@ def report(scenario, results, args):
         args.json.write_text(json.dumps(metrics, indent=2) + '\n')
         print(f'wrote {args.json}')
     if args.plots:
+        # matplotlib only when plots are asked for: it is much of a start-up otherwise.
+        from lqrfl_ros.analysis.animation import write_arm_gif
+        from lqrfl_ros.analysis.plots import plot_all
         for path in plot_all(results, args.plots):
             print(f'wrote {path}')
         print(f'wrote {write_arm_gif(results, args.plots / "arm.gif")}')

@@ -5,7 +5,7 @@ from pathlib import Path
 import yaml
 
 PACKAGE = 'lqrfl_ros'
-# libyaml's parser where PyYAML was built with it: some six times quicker on fuzzy.yaml.
+# libyaml's parser where PyYAML was built with it (doc/performance.md: start-up).
 _FAST_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 

@@ -18,10 +18,11 @@ from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_
 from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_nodes, spin_until,
                                 startup_heap_frozen)
 from lqrfl_ros.ros.transport import prefer_udp
+from lqrfl_ros.suite.errors import SuiteError
 from lqrfl_ros.suite.namespaces import check_namespace, namespace_arguments, PlantConflict
 from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.processes import NodeProcesses
-from lqrfl_ros.tools.probe import Probe, SuiteError
+from lqrfl_ros.tools.probe import Probe
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions

@@ -15,15 +15,12 @@ from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
 from lqrfl_ros.ros.messages import InvalidMessage, joint_vectors, read_weights
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
+from lqrfl_ros.suite.errors import SuiteError
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-
-class SuiteError(RuntimeError):
-    """A suite run that could not complete (a node process failed, too few messages)."""
 
 
 class Probe(Node):
