@@ -18,8 +18,9 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 demo: venv
 	$(BIN)/lqrfl demo --out out/demo
 
+# Three workers on two cores: the ROS tests wait on the wall clock much of the time.
 test: venv
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder test
+	$(BIN)/python -m pytest -q -n 3 --dist loadfile --no-loadscope-reorder test
 
 bench: venv
 	$(BIN)/lqrfl bench --json out/bench.json

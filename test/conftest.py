@@ -28,8 +28,8 @@ def pytest_collection_modifyitems(config, items):
     """
     Put the files with the most ``slow`` tests first, each file's tests in their order.
 
-    On two workers (``make test`` hands out one file at a time, in this order) the longest
-    file then starts at once instead of after the quick ones.
+    ``make test`` hands the workers one file at a time, in this order: the longest file
+    then starts at once instead of after the quick ones.
     """
     slow = Counter(item.path for item in items if item.get_closest_marker('slow'))
     items.sort(key=lambda item: -slow[item.path])

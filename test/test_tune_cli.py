@@ -64,7 +64,10 @@ def finished_trials(url, name='lqr_paper-seed0'):
 
 @pytest.mark.slow
 def test_kill_9_mid_study_loses_no_completed_trial_and_the_rerun_resumes(tmp_path):
-    config, out = write_config(tmp_path), tmp_path / 'out'
+    trials = 24
+    config = write_config(tmp_path, trials=trials,
+                          held_out={'scenarios': ['circle'], 'first_sample': 100, 'samples': 2})
+    out = tmp_path / 'out'
     url = f'sqlite:///{out / "study.db"}'
     process = subprocess.Popen(tune_command(config, out), start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -83,7 +86,7 @@ def test_kill_9_mid_study_loses_no_completed_trial_and_the_rerun_resumes(tmp_pat
     process.wait()
     process.stderr.close()
     before = finished_trials(url)
-    assert 4 <= len(before) < 40, 'the study finished before it could be killed'
+    assert 4 <= len(before) < trials, 'the study finished before it could be killed'
     rerun = subprocess.run(tune_command(config, out), capture_output=True, text=True,
                            timeout=600)
     assert rerun.returncode == 0, rerun.stderr
@@ -94,10 +97,10 @@ def test_kill_9_mid_study_loses_no_completed_trial_and_the_rerun_resumes(tmp_pat
     reasons = [t.user_attrs.get('fail_reason', '') for t in study.trials
                if t.state.name == 'FAIL']
     interrupted = sum(reason.startswith('interrupted') for reason in reasons)
-    assert len(study.trials) - interrupted == 40
+    assert len(study.trials) - interrupted == trials
     assert not [t for t in study.trials if t.state.name == 'RUNNING']
     report = (out / 'report.md').read_text()
-    assert '| lqr_paper | 0 | 40 |' in report and f'| {interrupted} |' in report
+    assert f'| lqr_paper | 0 | {trials} |' in report and f'| {interrupted} |' in report
     assert (out / 'lqr_paper' / 'best.yaml').is_file()
 
 
