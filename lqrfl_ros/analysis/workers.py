@@ -3,14 +3,22 @@ Worker processes for the offline jobs: experiments, campaigns, their plots, the 
 
 The pool forks its workers from a fresh server process (``forkserver``), never from the
 caller: a process that runs the ROS middleware has its threads, and a fork of it can
-inherit a lock some thread held and hang.
+inherit a lock some thread held and hang. The server imports the simulation stack once
+(:data:`PRELOAD`), so each worker starts with numpy, scipy and the core loaded instead of
+importing them again.
 """
 
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 
+# What every pool job needs; a job's own extras (matplotlib, Optuna) load in its workers.
+PRELOAD = ('lqrfl_ros.core.control.registry', 'lqrfl_ros.core.sim.batch',
+           'lqrfl_ros.core.sim.simulation')
+
 
 def process_pool(workers):
     """Return a ProcessPoolExecutor of ``workers`` processes forked from a fresh server."""
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context('forkserver'))
+    context = multiprocessing.get_context('forkserver')
+    # Read when this process starts its server, at its first pool.
+    context.set_forkserver_preload(list(PRELOAD))
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context)
