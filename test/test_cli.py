@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 from lqrfl_ros.cli.main import build_parser, COMMANDS, main
-from lqrfl_ros.cli.options import output_dir, output_file
+from lqrfl_ros.cli.options import output_dir, output_directories, output_file
 import pytest
 
 # Options and positionals that name something a command writes.
@@ -59,3 +59,37 @@ def test_an_output_directory_that_cannot_be_made_is_one_line(tmp_path, capsys):
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 1 and lines[0].startswith('lqrfl reproduce: error: cannot create '
                                                    'the directory'), lines
+
+
+def test_a_rejected_command_line_leaves_no_directory_behind(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    # The default --out (out/experiment) and a nested --json parent: both are made, then
+    # the command rejects its arguments.
+    assert main(['experiment', '--scenarios', 'moon']) == 2
+    assert main(['reproduce', '--control-rate', '7', '--json', 'a/b/table4.json']) == 2
+    errors = capsys.readouterr().err.splitlines()
+    assert len(errors) == 2 and all(line.startswith('lqrfl ') for line in errors), errors
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_command_keeps_what_it_wrote_and_removes_only_empty_directories(tmp_path):
+    (tmp_path / 'kept').mkdir()
+    args = argparse.Namespace(plots=output_dir(tmp_path / 'kept' / 'plots'),
+                              json=output_file(tmp_path / 'new' / 'sub' / 'run.json'),
+                              out=output_dir(tmp_path / 'written'))
+    with pytest.raises(KeyboardInterrupt):
+        with output_directories(args):
+            assert (tmp_path / 'kept' / 'plots').is_dir()
+            assert (tmp_path / 'new' / 'sub').is_dir()
+            (tmp_path / 'written' / 'partial.csv').write_text('1\n')
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['kept', 'written']
+    assert list((tmp_path / 'kept').iterdir()) == []  # existed before: not removed
+    assert (tmp_path / 'written' / 'partial.csv').read_text() == '1\n'
+
+
+def test_a_command_that_succeeds_keeps_its_directories(tmp_path):
+    args = argparse.Namespace(out=output_dir(tmp_path / 'empty' / 'dir'))
+    with output_directories(args):
+        pass
+    assert (tmp_path / 'empty' / 'dir').is_dir()

@@ -10,7 +10,7 @@ import argparse
 from importlib import import_module
 import sys
 
-from lqrfl_ros.cli.options import make_output_directories
+from lqrfl_ros.cli.options import output_directories
 from lqrfl_ros.suite.errors import SuiteError
 
 # Subcommand name -> the module under lqrfl_ros.cli that registers and runs it.
@@ -47,8 +47,8 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
     try:
-        make_output_directories(args)
-        return args.run(args) or 0
+        with output_directories(args):
+            return args.run(args) or 0
     except (ValueError, TypeError, OSError, SuiteError) as exc:
         print(f'lqrfl {args.command}: error: {exc}', file=sys.stderr)
         return 2

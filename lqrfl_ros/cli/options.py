@@ -3,10 +3,13 @@ Command-line options shared by the subcommands.
 
 Output paths follow one rule in every command: the directories an output path needs are
 created if missing, before the command runs (the parent of an ``output_file``, an
-``output_dir`` itself); a directory that cannot be made is one error line and exit 2.
+``output_dir`` itself); a directory that cannot be made is one error line and exit 2. A
+command that fails removes the directories it created and left empty, so a rejected command
+line leaves nothing behind.
 """
 
 import argparse
+from contextlib import contextmanager
 import math
 from pathlib import Path
 
@@ -57,19 +60,46 @@ def output_dir(text):
     return OutputDir(text)
 
 
-def make_output_directories(args):
+@contextmanager
+def output_directories(args):
     """
     Create the directories every output path of ``args`` (a parsed Namespace) needs.
 
+    If the block raises, the directories created here that are still empty are removed
+    (innermost first) and the exception propagates.
+
     :raises OutputPathError: naming the directory that could not be made, and why.
     """
-    for value in vars(args).values():
-        if isinstance(value, (OutputFile, OutputDir)):
+    created = []
+    try:
+        for value in vars(args).values():
+            if isinstance(value, (OutputFile, OutputDir)):
+                _make_directory(value.directory(), value, created)
+        yield
+    except BaseException:
+        for directory in reversed(created):
             try:
-                value.directory().mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise OutputPathError(f'cannot create the directory {value.directory()} for '
-                                      f'{value}: {exc.strerror}') from None
+                directory.rmdir()
+            except OSError:  # holds files the command wrote, or is gone: keep it
+                pass
+        raise
+
+
+def _make_directory(directory, value, created):
+    """Make ``directory`` and its missing parents, outermost first; append each to ``created``."""
+    missing = [d for d in (directory, *directory.parents) if not d.is_dir()]
+    for path in reversed(missing):
+        try:
+            path.mkdir()
+        except FileExistsError:
+            if not path.is_dir():
+                raise OutputPathError(f'cannot create the directory {directory} for {value}: '
+                                      f'{path} is a file') from None
+        except OSError as exc:
+            raise OutputPathError(f'cannot create the directory {directory} for {value}: '
+                                  f'{exc.strerror}') from None
+        else:
+            created.append(path)
 
 
 class OutputPathError(ValueError):
