@@ -18,7 +18,7 @@ from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
 from lqrfl_ros.core.sim.metrics import control_energy, itae
 from lqrfl_ros.core.sim.simulation import simulate
 from lqrfl_ros.tuning.comparison import compare, median_interval, paired_test
-from lqrfl_ros.tuning.config import load_tuning, tuning_from_dict, TuningError
+from lqrfl_ros.tuning.config import load_tuning, sampler_name, tuning_from_dict, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate, scalar_evaluation
 from lqrfl_ros.tuning.runner import groups, run_tuning
 from lqrfl_ros.tuning.space import Candidate, candidate, output_range, search_space
@@ -73,6 +73,16 @@ def test_default_file_is_valid_and_its_arm_sets_are_disjoint():
 def test_bad_tuning_files_name_what_to_fix(change, message):
     with pytest.raises(TuningError, match=message):
         quick(**change)
+
+
+def test_the_population_check_follows_the_sampler_the_run_uses():
+    tuning = quick(sampler='cmaes', controllers=['lqrfl_paper'])
+    with pytest.raises(TuningError, match='population of at least 4'):
+        tuning.select(batch=2)
+    # The rule consequents are categorical and tuned with TPE, which has no population.
+    rules = tuning.select(batch=2, rules=True)
+    assert rules.batch == 2 and sampler_name(rules, rules=True) == 'tpe'
+    assert sampler_name(rules, rules=False) == 'cmaes'
 
 
 @pytest.mark.parametrize('group, key, value, message', [

@@ -83,7 +83,8 @@ def _progress(total, quiet):
 def run(args):
     """Tune, compare on the held-out set, write the outputs."""
     tuning = load_tuning(args.config).select(args.controller, args.seed, args.trials,
-                                             args.scenarios, args.samples, args.batch)
+                                             args.scenarios, args.samples, args.batch,
+                                             args.rules)
     if args.rules and not any(family(name) == 'fuzzy' for name in tuning.controllers):
         raise TuningError('--rules tunes LQR-FL rule bases: give an lqrfl_* controller')
     if args.rules and any(family(name) != 'fuzzy' for name in tuning.controllers):

@@ -65,8 +65,13 @@ class Tuning:
     source: str = None
 
     def select(self, controllers=None, seeds=None, trials=None, scenarios=None, samples=None,
-               batch=None):
-        """Return a copy with other controllers, seeds, budget, training scenarios or arms."""
+               batch=None, rules=False):
+        """
+        Return a copy with other controllers, seeds, budget, training scenarios or arms.
+
+        ``rules`` says whether the rule bases are tuned; it decides the sampler whose
+        population ``batch`` is checked against (:func:`sampler_name`).
+        """
         tuning = self
         if controllers is not None:
             tuning = replace(tuning, controllers=_controllers(controllers))
@@ -84,8 +89,13 @@ class Tuning:
                 training.first_sample,
                 training.samples if samples is None else _positive(samples, 'samples')))
         _check_disjoint(tuning.training, tuning.held_out)
-        _check_batch(tuning.sampler, tuning.batch)
+        _check_batch(sampler_name(tuning, rules), tuning.batch)
         return tuning
+
+
+def sampler_name(tuning, rules):
+    """Return the sampler used: TPE for the categorical rule consequents, else the file's."""
+    return 'tpe' if rules else tuning.sampler
 
 
 def _positive(value, key):

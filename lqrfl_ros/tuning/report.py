@@ -16,10 +16,11 @@ from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES, parse_rule_base
 from lqrfl_ros.tuning.best import write_best
 from lqrfl_ros.tuning.comparison import (adaptation_pairs, median_interval, paired_test,
                                          scenario_costs)
+from lqrfl_ros.tuning.config import sampler_name
 from lqrfl_ros.tuning.plots import plot_history, plot_importance, plot_ranges, plot_sets
 from lqrfl_ros.tuning.space import candidate, family, output_range, paper_rule_data
 from lqrfl_ros.tuning.study import (best_trial, budget_used, INTERRUPTED, open_storage,
-                                    open_study, sampler_name)
+                                    open_study)
 
 # A difference is called one at this two-sided p value of the paired test.
 SIGNIFICANCE = 0.05

@@ -21,7 +21,7 @@ import os
 import socket
 import warnings
 
-from lqrfl_ros.tuning.config import TuningError
+from lqrfl_ros.tuning.config import sampler_name, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate
 from lqrfl_ros.tuning.space import candidate, search_space
 
@@ -65,11 +65,6 @@ def fingerprint(tuning, name, rules):
                          'samples': list(tuning.training.indices),
                          'durations': [s.duration for s in tuning.training.scenarios]},
             'campaign': tuning.campaign.source}
-
-
-def sampler_name(tuning, rules):
-    """Return the sampler used: TPE for the categorical rule consequents, else the file's."""
-    return 'tpe' if rules else tuning.sampler
 
 
 def _sampler(tuning, seed, rules):
