@@ -15,7 +15,7 @@ from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.arm_visualizer import _styles
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import suite_parameters
-from lqrfl_ros.tools.foxglove_layout import LAYOUT_PATH, layout_text
+from lqrfl_ros.tools.foxglove_layout import LAYOUT_PATH, layout_text, main as layout_main
 from lqrfl_ros.tools.recorder import SUITE_TOPICS
 import pytest
 import yaml
@@ -47,6 +47,25 @@ def test_the_foxglove_layout_file_is_current_and_names_suite_topics():
     for topic in ('/arm_markers', '/joint_states', '/desired_joint_states', '/lqr_weights',
                   '/lqr_gain', '/diagnostics', '/target_point', '/joint_torque_cmd'):
         assert f'"{topic}' in text and topic in served
+
+
+def test_a_namespaced_layout_names_the_namespaced_topics(tmp_path, capsys):
+    out = tmp_path / 'arm_a.json'
+    assert layout_main(['--namespace', 'arm_a', '--out', str(out)]) == 0
+    assert out.read_text() == layout_text('/arm_a')
+    root, namespaced = layout_text(), out.read_text()
+    # Every suite topic but the absolute /diagnostics moves into the namespace, and
+    # nothing else changes.
+    assert namespaced.count('"/arm_a/') == root.count('"/') - root.count('"/diagnostics"')
+    assert namespaced.replace('/arm_a/', '/') == root
+    assert '"/arm_a/target_point"' in namespaced and '"/diagnostics"' in namespaced
+    for argv in (['--namespace', '9lives', '--out', str(out)], ['--namespace', 'arm_a'],
+                 ['--namespace', 'arm_a', '--write']):
+        with pytest.raises(SystemExit) as stop:
+            layout_main(argv)
+        assert stop.value.code == 2
+    errors = capsys.readouterr().err
+    assert 'is not a ROS namespace' in errors and '--namespace goes with --out' in errors
 
 
 def test_the_rviz_config_shows_the_markers_in_base_link():

@@ -5,7 +5,8 @@ A 3D panel of ``/arm_markers`` looking down on the arm plane of ``base_link``, w
 publish tool sends a clicked point to ``/target_point``; plots of the joint angles against
 the reference, the torques, the LQR weights and the gain's first row; the diagnostics.
 The file is generated from :func:`suite_layout` (``python -m lqrfl_ros.tools.foxglove_layout
---write``), and a test checks that it is current.
+--write``), and a test checks that it is current. ``--namespace NS --out FILE`` writes the
+layout of a suite run with ``lqrfl run --namespace NS``.
 """
 
 import argparse
@@ -14,6 +15,8 @@ from pathlib import Path
 import sys
 
 import foxglove.layouts as fl
+from lqrfl_ros.ros import topics
+from lqrfl_ros.suite.namespaces import check_namespace
 
 LAYOUT_PATH = Path(__file__).resolve().parents[2] / 'config' / 'foxglove_layout.json'
 FRAME = 'base_link'
@@ -27,29 +30,40 @@ def _plot(title, series, y_label):
         show_legend=True, y_axis_label=y_label))
 
 
-def suite_layout():
-    """Return the suite's layout."""
+def _in(namespace, name):
+    """Return the absolute name of the suite topic ``name`` in ``namespace`` ('' = root)."""
+    return name if name.startswith('/') else f'{namespace}/{name}'
+
+
+def suite_layout(namespace=''):
+    """Return the layout of a suite in ``namespace`` (absolute, '' for the root)."""
+    def topic(name):
+        return _in(namespace, name)
+
+    def indexed(name, field, labels):
+        return [(f'{topic(name)}.{field}[{k}]', label) for k, label in enumerate(labels)]
+
     scene = fl.ThreeDeePanel(title='arm', config=fl.ThreeDeeConfig(
         follow_tf=FRAME,
         camera_state=fl.ThreeDeeCameraState(perspective=False, distance=1.5, phi=0.0,
                                             theta_offset=0.0, target_offset=(0.0, 0.2, 0.0)),
-        topics={'/arm_markers': fl.BaseRendererRosMarkerTopicSettings(visible=True)},
+        topics={topic(topics.ARM_MARKERS): fl.BaseRendererRosMarkerTopicSettings(visible=True)},
         layers={'grid': fl.BaseRendererGridLayerSettings(frame_id=FRAME, size=1.0,
                                                          divisions=10)},
-        publish=fl.ThreeDeePublishSettings(type='point', point_topic='/target_point')))
-    joints = _plot('joint angles', [
-        ('/joint_states.position[0]', 'q1'), ('/desired_joint_states.position[0]', 'q1 ref'),
-        ('/joint_states.position[1]', 'q2'), ('/desired_joint_states.position[1]', 'q2 ref')],
-        'rad')
-    torques = _plot('torques', [('/joint_torque_cmd.data[0]', 'tau1'),
-                                ('/joint_torque_cmd.data[1]', 'tau2')], 'N m')
-    weights = _plot('LQR weights', [(f'/lqr_weights.data[{k}]', label) for k, label in
-                                    enumerate(('q1', 'q2', 'q3', 'q4', 'r'))], '')
-    gain = _plot('gain, joint 1 row', [(f'/lqr_gain.data[{k}]', label) for k, label in
-                                       enumerate(('K11', 'K12', 'K13', 'K14'))], '')
+        publish=fl.ThreeDeePublishSettings(type='point', point_topic=topic(topics.TARGET_POINT))))
+    states = indexed(topics.JOINT_STATES, 'position', ('q1', 'q2'))
+    references = indexed(topics.DESIRED_JOINT_STATES, 'position', ('q1 ref', 'q2 ref'))
+    joints = _plot('joint angles', [states[0], references[0], states[1], references[1]], 'rad')
+    torques = _plot('torques', indexed(topics.JOINT_TORQUE_CMD, 'data', ('tau1', 'tau2')),
+                    'N m')
+    weights = _plot('LQR weights', indexed(topics.LQR_WEIGHTS, 'data',
+                                           ('q1', 'q2', 'q3', 'q4', 'r')), '')
+    gain = _plot('gain, joint 1 row', indexed(topics.LQR_GAIN, 'data',
+                                              ('K11', 'K12', 'K13', 'K14')), '')
     diagnostics = fl.DiagnosticsSummaryPanel(
         title='diagnostics',
-        config=fl.DiagnosticsSummaryConfig(topic_to_render='/diagnostics', sort_by_level=True))
+        config=fl.DiagnosticsSummaryConfig(topic_to_render=topic(topics.DIAGNOSTICS),
+                                           sort_by_level=True))
 
     def column(*panels):
         return fl.SplitContainer(direction='column', items=[
@@ -60,18 +74,32 @@ def suite_layout():
         fl.SplitItem(proportion=1, content=column(weights, gain))]))
 
 
-def layout_text():
+def layout_text(namespace=''):
     """Return the layout as the file holds it: indented JSON and a final newline."""
-    return json.dumps(json.loads(suite_layout().to_json()), indent=2) + '\n'
+    return json.dumps(json.loads(suite_layout(namespace).to_json()), indent=2) + '\n'
 
 
 def main(argv=None):
-    """Write (``--write``) or check (``--check``, exit 1 if stale) the layout file."""
+    """Write (``--write``, ``--out``) or check (``--check``, exit 1 if stale) a layout file."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     action = parser.add_mutually_exclusive_group(required=True)
-    action.add_argument('--write', action='store_true', help='write the layout file')
+    action.add_argument('--write', action='store_true', help='write the shipped layout file')
     action.add_argument('--check', action='store_true', help='exit 1 if the file is stale')
+    action.add_argument('--out', type=Path, metavar='FILE',
+                        help='write the layout of --namespace to FILE')
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='with --out: the namespace of the suite (lqrfl run --namespace)')
     args = parser.parse_args(argv)
+    if args.namespace and args.out is None:
+        parser.error('--namespace goes with --out: the shipped file is the root namespace')
+    if args.out is not None:
+        try:
+            text = layout_text(check_namespace(args.namespace))
+            args.out.write_text(text)
+        except (ValueError, OSError) as exc:
+            parser.error(str(exc))
+        print(f'wrote {args.out}')
+        return 0
     if args.write:
         LAYOUT_PATH.write_text(layout_text())
         print(f'wrote {LAYOUT_PATH}')
