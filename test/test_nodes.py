@@ -624,6 +624,42 @@ def test_node_main_exits_1_with_one_error_line(module, ros_args):
     assert 'Traceback' not in result.stderr, result.stderr
 
 
+# A process whose rclpy.init receives ``signal`` from the process itself, a stop that
+# arrives while the middleware starts, then runs ``entry``: a node, or the whole suite.
+STOPPED_IN_INIT = """
+import os, signal, sys
+import rclpy
+start = rclpy.init
+def init(*args, **kwargs):
+    os.kill(os.getpid(), signal.{signal})
+    return start(*args, **kwargs)
+rclpy.init = init
+{entry}
+"""
+NODE_ENTRY = """
+from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.ros.spin import node_main
+sys.exit(node_main(PlantSim, ['plant_sim', '--ros-args']))
+"""
+# Realtime and without --duration: only the stop can end it.
+SUITE_ENTRY = """
+from lqrfl_ros.cli.main import main
+sys.exit(main(['run', '--mode', 'realtime', '--no-viz']))
+"""
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('entry, name', [(NODE_ENTRY, 'SIGINT'), (NODE_ENTRY, 'SIGTERM'),
+                                         (SUITE_ENTRY, 'SIGINT')],
+                         ids=['node-SIGINT', 'node-SIGTERM', 'lqrfl_run-SIGINT'])
+def test_a_stop_during_start_up_exits_0_without_a_traceback(entry, name):
+    program = STOPPED_IN_INIT.format(signal=name, entry=entry)
+    result = subprocess.run([sys.executable, '-c', program], cwd=REPO, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+
+
 @pytest.mark.ros
 def test_controller_process_sigterm_sends_zero_torque(ros):
     gains = ros.inbox(Float64MultiArray, topics.LQR_GAIN, LATCHED_QOS)

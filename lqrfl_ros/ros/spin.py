@@ -183,8 +183,15 @@ def node_arguments(argv):
 
 
 def node_main(node_class, argv=None):
-    """Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line."""
+    """
+    Run one node until SIGINT/SIGTERM; a bad start-up config exits 1 with one line.
+
+    The stop handlers come first: a stop that arrives while the node starts (rclpy.init,
+    building the node) lets the start-up finish, then winds it down and exits 0, as a stop
+    while it spins does.
+    """
     argv = argv if argv is not None else sys.argv
+    stop = install_stop_handlers()
     if os.environ.get(PARENT_PID_ENV, '').isdigit():
         die_with_parent(int(os.environ[PARENT_PID_ENV]))
     try:
@@ -202,17 +209,16 @@ def node_main(node_class, argv=None):
     with cpu_wakeup_latency(options.cpu_latency_us) as problem:
         if problem:
             print(f'warning: {problem}', file=sys.stderr)
-        return _spin_node(node_class, argv)
+        return _spin_node(node_class, argv, stop)
 
 
-def _spin_node(node_class, argv):
-    """Build ``node_class`` and spin it until a stop; return the exit status."""
+def _spin_node(node_class, argv, stop):
+    """Build ``node_class`` and spin it until ``stop`` is set; return the exit status."""
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
-    stop = install_stop_handlers()
     nodes = []
     try:
         nodes.append(node_class())

@@ -116,12 +116,13 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
 
 def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
                foxglove_port=None):
+    # First, so that a stop while the middleware starts winds the run down like any other.
+    stop = install_stop_handlers()
     parameters = suite_parameters(config, record)
     params_file = MemoryParamsFile(parameters, config.namespace)
     ros_args = ['--ros-args', '--params-file', params_file.path,
                 *namespace_arguments(config.namespace)]
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    stop = install_stop_handlers()
     nodes, processes = [], NodeProcesses()
     try:
         probe = Probe(duration, _initial_weights(parameters), record=record, cli_args=ros_args)
