@@ -35,6 +35,15 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -slow[item.path])
 
 
+@pytest.fixture(autouse=True)
+def no_participant_outlives_its_test():
+    """Fail a test that leaves a DDS participant in this process (see ros_harness)."""
+    yield
+    from ros_harness import participants
+    left = participants()
+    assert not left, f'DDS participants left alive by this test: {left}'
+
+
 @pytest.fixture
 def ros():
     """Yield a ros_harness.RosHarness: a fresh rclpy context, executor and probe node."""

@@ -8,6 +8,7 @@ messages. Waits poll a predicate with a generous timeout and never assert on tim
 tests pass on a loaded machine.
 """
 
+import os
 import time
 
 from lqrfl_ros.ros.modes import ns_to_stamp
@@ -28,6 +29,24 @@ def spin_until(executor, predicate, timeout=TIMEOUT):
             return bool(predicate())
         executor.spin_once(timeout_sec=SPIN_STEP)
     return True
+
+
+def participants():
+    """
+    Return this process's Fast DDS participants, by their event threads ('dds.ev.N').
+
+    A participant outlives its test only if something of it was left to the garbage
+    collector; a collection during a later test then deletes it while that test's
+    participant talks to it in the same process, where Fast DDS can deadlock.
+    """
+    names = []
+    for task in os.listdir('/proc/self/task'):
+        try:
+            with open(f'/proc/self/task/{task}/comm') as comm:
+                names.append(comm.read().strip())
+        except OSError:  # the thread ended meanwhile
+            pass
+    return sorted(name for name in names if name.startswith('dds.ev.'))
 
 
 def stamp(seconds):

@@ -5,6 +5,7 @@ The test's client calls ``/lqr_controller/change_state`` and ``get_state`` as
 ``ros2 lifecycle set`` and ``ros2 lifecycle get`` do, in realtime and in lockstep.
 """
 
+import gc
 from pathlib import Path
 
 from lifecycle_msgs.msg import Transition
@@ -20,7 +21,7 @@ from lqrfl_ros.suite.bootstrap import SuiteConfig
 from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import stamp, TIMEOUT
+from ros_harness import participants, RosHarness, stamp, TIMEOUT
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -161,3 +162,19 @@ def test_lockstep_holds_the_plant_while_the_controller_is_inactive(ros, tmp_path
     assert plant.sim_time == held
     assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
     assert ros.spin_until(lambda: plant.sim_time > held + 0.5)
+
+
+def test_a_destroyed_controller_takes_its_dds_participant_with_it():
+    # With the garbage collector off, nothing but destroy_node can end the participant: a
+    # state machine left alive keeps it until a collection, at a moment nobody chose.
+    before = participants()
+    gc.disable()
+    try:
+        harness = RosHarness()
+        harness.add(LqrControllerNode())
+        harness.spin_for(0.2)
+        assert len(participants()) == len(before) + 1
+        harness.close()
+        assert participants() == before
+    finally:
+        gc.enable()

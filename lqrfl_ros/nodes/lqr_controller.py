@@ -28,7 +28,7 @@ from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state,
                                read_serialized_reference_point, read_serialized_weights,
                                torque_command_cdr)
 from lqrfl_ros.ros.diagnostics import ERROR, Health, LEVELS, OK, WARN
-from lqrfl_ros.ros.lifecycle import guard_change_state
+from lqrfl_ros.ros.lifecycle import destroy_state_machine, guard_change_state
 from lqrfl_ros.ros.messages import InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import (apply_checked, current_values, declare, ParameterSpec,
@@ -270,6 +270,11 @@ class LqrControllerNode(LifecycleNode):
         self._release()
         self._show_state('finalized')
         return TransitionCallbackReturn.SUCCESS
+
+    def destroy_node(self):
+        """Destroy the node with its lifecycle state machine (see ``ros.lifecycle``)."""
+        super().destroy_node()
+        destroy_state_machine(self)
 
     def _sync_health(self):
         """Mirror the safety state's report and counters into the diagnostics."""
