@@ -417,7 +417,10 @@ def test_controller_on_shutdown_commands_zero_torque(ros):
     assert np.any(data(rig.torques.latest) != 0.0)
     count = len(rig.torques)
     rig.node.on_shutdown()
-    assert ros.spin_until(lambda: len(rig.torques) > count)
+    # Answers to states the rig sent before may still be on their way: the zero torque
+    # comes after them, and nothing comes after it.
+    assert ros.spin_until(lambda: [0.0, 0.0] in [list(m.data) for m in rig.torques[count:]])
+    ros.spin_for(0.2)
     assert list(rig.torques.latest.data) == [0.0, 0.0]
 
 
