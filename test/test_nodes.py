@@ -30,6 +30,7 @@ from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from ros_harness import stamp, TIMEOUT
@@ -229,6 +230,14 @@ class ControllerRig:
         # The state may overtake the reference: send it until a command comes back.
         assert ros.publish_until(self.states, lambda: self.state(X),
                                  lambda: len(self.torques) > 0, period=0.1)
+        # States sent before the first answer came back may be answered still. Once the
+        # controller has taken the last one and its answers are acknowledged, they are in
+        # the probe's queue, and a short spin takes them: no answer is left on its way.
+        last = int(round(self.t * 1e9))
+        assert ros.spin_until(lambda: self.node._state is not None
+                              and self.node._state[0] == last)
+        assert self.node._torque_pub.wait_for_all_acked(Duration(seconds=TIMEOUT))
+        ros.spin_for(0.1)
 
     def state(self, x, names=JOINT_NAMES, t=None):
         """Return the next state message (stamps increase unless ``t`` is given)."""
