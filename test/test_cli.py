@@ -88,8 +88,18 @@ def test_a_failed_command_keeps_what_it_wrote_and_removes_only_empty_directories
     assert (tmp_path / 'written' / 'partial.csv').read_text() == '1\n'
 
 
-def test_a_command_that_succeeds_keeps_its_directories(tmp_path):
-    args = argparse.Namespace(out=output_dir(tmp_path / 'empty' / 'dir'))
+def test_a_command_that_succeeds_keeps_only_the_directories_it_wrote_into(tmp_path):
+    args = argparse.Namespace(out=output_dir(tmp_path / 'written' / 'dir'),
+                              plots=output_dir(tmp_path / 'empty' / 'dir'))
     with output_directories(args):
-        pass
-    assert (tmp_path / 'empty' / 'dir').is_dir()
+        (tmp_path / 'written' / 'dir' / 'report.md').write_text('done\n')
+    assert (tmp_path / 'written' / 'dir' / 'report.md').is_file()
+    assert not (tmp_path / 'empty').exists()
+
+
+def test_a_replay_writes_nothing_and_leaves_no_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(['robustness', '--samples', '1', '--scenarios', 'table4', '--controllers',
+                 'pd', '--max-duration', '0.2', '--replay', '0']) == 0
+    assert 'agree' in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []

@@ -3,9 +3,10 @@ Command-line options shared by the subcommands.
 
 Output paths follow one rule in every command: the directories an output path needs are
 created if missing, before the command runs (the parent of an ``output_file``, an
-``output_dir`` itself); a directory that cannot be made is one error line and exit 2. A
-command that fails removes the directories it created and left empty, so a rejected command
-line leaves nothing behind.
+``output_dir`` itself); a directory that cannot be made is one error line and exit 2. When
+the command ends, however it ends, the directories it created and left empty are removed:
+a rejected command line, or one that writes nothing (``lqrfl robustness --replay``), leaves
+nothing behind.
 """
 
 import argparse
@@ -65,8 +66,8 @@ def output_directories(args):
     """
     Create the directories every output path of ``args`` (a parsed Namespace) needs.
 
-    If the block raises, the directories created here that are still empty are removed
-    (innermost first) and the exception propagates.
+    When the block ends, by return or by an exception, the directories created here that
+    are still empty are removed (innermost first).
 
     :raises OutputPathError: naming the directory that could not be made, and why.
     """
@@ -76,13 +77,12 @@ def output_directories(args):
             if isinstance(value, (OutputFile, OutputDir)):
                 _make_directory(value.directory(), value, created)
         yield
-    except BaseException:
+    finally:
         for directory in reversed(created):
             try:
                 directory.rmdir()
-            except OSError:  # holds files the command wrote, or is gone: keep it
+            except OSError:  # holds what the command wrote, or is gone: keep it
                 pass
-        raise
 
 
 def _make_directory(directory, value, created):
