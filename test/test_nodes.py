@@ -233,7 +233,7 @@ class ControllerRig:
         # States sent before the first answer came back may be answered still. Once the
         # controller has taken the last one and its answers are acknowledged, they are in
         # the probe's queue, and a short spin takes them: no answer is left on its way.
-        last = int(round(self.t * 1e9))
+        last = stamp_ns(stamp(self.t))
         assert ros.spin_until(lambda: self.node._state is not None
                               and self.node._state[0] == last)
         assert self.node._torque_pub.wait_for_all_acked(Duration(seconds=TIMEOUT))

@@ -30,15 +30,11 @@ def _plot(title, series, y_label):
         show_legend=True, y_axis_label=y_label))
 
 
-def _in(namespace, name):
-    """Return the absolute name of the suite topic ``name`` in ``namespace`` ('' = root)."""
-    return name if name.startswith('/') else f'{namespace}/{name}'
-
-
 def suite_layout(namespace=''):
     """Return the layout of a suite in ``namespace`` (absolute, '' for the root)."""
     def topic(name):
-        return _in(namespace, name)
+        # Relative suite topics move into the namespace; absolute ones stay.
+        return name if name.startswith('/') else f'{namespace}/{name}'
 
     def indexed(name, field, labels):
         return [(f'{topic(name)}.{field}[{k}]', label) for k, label in enumerate(labels)]
@@ -92,17 +88,13 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.namespace and args.out is None:
         parser.error('--namespace goes with --out: the shipped file is the root namespace')
-    if args.out is not None:
+    if args.write or args.out is not None:
+        path = args.out or LAYOUT_PATH
         try:
-            text = layout_text(check_namespace(args.namespace))
-            args.out.write_text(text)
+            path.write_text(layout_text(check_namespace(args.namespace)))
         except (ValueError, OSError) as exc:
             parser.error(str(exc))
-        print(f'wrote {args.out}')
-        return 0
-    if args.write:
-        LAYOUT_PATH.write_text(layout_text())
-        print(f'wrote {LAYOUT_PATH}')
+        print(f'wrote {path}')
         return 0
     if LAYOUT_PATH.read_text() != layout_text():
         print(f'{LAYOUT_PATH} is stale: run python -m lqrfl_ros.tools.foxglove_layout --write',
