@@ -1,0 +1,142 @@
+"""
+Comparisons by condition: strata of a sampled parameter, and paired tests within them.
+
+A campaign's arms differ in many parameters at once; a statistic pooled over all of them
+can hide a controller that wins on some conditions and loses on others. :func:`stratify`
+cuts the arms by one sampled parameter: by value when it takes few distinct values (a
+``choice`` distribution), else by quantile bins whose edges are returned. Within a
+stratum, :func:`paired_difference` compares two controllers arm by arm (the same arms
+under both), and :func:`holm` corrects the p values of a family of such tests.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+#: Quantile bins of a continuous parameter unless asked otherwise.
+DEFAULT_BINS = 4
+# Resamples of the bootstrap interval, and its generator's seed (the numbers repeat).
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
+
+
+class StrataError(ValueError):
+    """A stratification that cannot be made; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class Stratum:
+    """
+    The arms of one condition.
+
+    ``value`` is the parameter's value for a stratum by value (``edges`` None), ``edges``
+    the ``[lo, hi]`` of a quantile bin (``value`` None; the results' ``bin``); ``index``
+    the arms in it. ``param`` None is the whole campaign.
+    """
+
+    param: object
+    value: object
+    edges: object
+    index: np.ndarray
+
+    def label(self):
+        """Return the stratum as a report's row names it."""
+        if self.param is None:
+            return 'all'
+        if self.edges is None:
+            return f'{self.param} = {self.value:g}'
+        return f'{self.param} in [{self.edges[0]:.4g}, {self.edges[1]:.4g}]'
+
+
+def whole(count):
+    """Return the stratum of all ``count`` arms."""
+    return Stratum(None, None, None, np.arange(int(count)))
+
+
+def stratify(param, values, bins=DEFAULT_BINS, discrete=None):
+    """
+    Return the strata of ``values``, the parameter ``param`` of every arm, in order.
+
+    :param bins: quantile bins of a continuous parameter (>= 2).
+    :param discrete: True to cut by value, False by bins; None cuts by value when there are
+        at most ``bins`` distinct values.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 1 or len(values) == 0:
+        raise StrataError(f'stratify {param!r}: need a 1-D array of at least one value, '
+                          f'got shape {values.shape}')
+    if not np.isfinite(values).all():
+        raise StrataError(f'stratify {param!r}: the values must be finite')
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 2:
+        raise StrataError(f'stratify {param!r}: bins must be an integer >= 2, got {bins!r}')
+    distinct = np.unique(values)
+    if discrete is None:
+        discrete = len(distinct) <= bins
+    if discrete:
+        return [Stratum(param, float(value), None, np.flatnonzero(values == value))
+                for value in distinct]
+    edges = np.quantile(values, np.linspace(0.0, 1.0, bins + 1))
+    # Each arm goes to the last bin whose lower edge it reaches; the top edge closes the
+    # last bin. Repeated edges (many equal values) leave some bins empty: they are dropped.
+    which = np.clip(np.searchsorted(edges, values, side='right') - 1, 0, bins - 1)
+    strata = []
+    for k in range(bins):
+        index = np.flatnonzero(which == k)
+        if len(index):
+            strata.append(Stratum(param, None, [float(edges[k]), float(edges[k + 1])],
+                                  index))
+    return strata
+
+
+def paired_difference(a, b, level=0.95):
+    """
+    Compare ``a`` against ``b``, one value of each per arm, on the arms where both are finite.
+
+    :returns: ``{'n', 'median_rel_diff_pct', 'ci95', 'p_wilcoxon'}``: the median over the
+        arms of ``100 (a - b) / b``, its percentile bootstrap interval, and the two-sided
+        Wilcoxon signed-rank p value of ``a - b`` (1 when every difference is zero; NaN
+        with no arm).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise StrataError(f'paired_difference needs two 1-D arrays of one length, got '
+                          f'shapes {a.shape} and {b.shape}')
+    keep = np.isfinite(a) & np.isfinite(b) & (b != 0.0)
+    a, b = a[keep], b[keep]
+    n = int(len(a))
+    if n == 0:
+        return {'n': 0, 'median_rel_diff_pct': float('nan'),
+                'ci95': [float('nan'), float('nan')], 'p_wilcoxon': float('nan')}
+    relative = 100.0 * (a - b) / b
+    median = float(np.median(relative))
+    if n < 2 or np.ptp(relative) == 0.0:
+        low = high = median if n >= 2 else float('nan')
+    else:
+        interval = stats.bootstrap((relative,), np.median, confidence_level=level,
+                                   n_resamples=BOOTSTRAP_RESAMPLES, method='percentile',
+                                   rng=np.random.default_rng(BOOTSTRAP_SEED))
+        low = float(interval.confidence_interval.low)
+        high = float(interval.confidence_interval.high)
+    p = 1.0 if not np.any(a - b) else float(stats.wilcoxon(a, b).pvalue)
+    return {'n': n, 'median_rel_diff_pct': median, 'ci95': [low, high], 'p_wilcoxon': p}
+
+
+def holm(p_values):
+    """
+    Return the Holm-Bonferroni adjusted ``p_values`` (NaN stays NaN and is not counted).
+
+    The ``k``-th smallest of ``m`` p values becomes ``max_{j <= k} min(1, (m - j + 1) p_j)``.
+    """
+    p = np.asarray(p_values, dtype=float)
+    if p.ndim != 1:
+        raise StrataError(f'holm needs a 1-D array of p values, got shape {p.shape}')
+    adjusted = np.full(p.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    m = len(finite)
+    if m == 0:
+        return adjusted
+    order = finite[np.argsort(p[finite], kind='stable')]
+    scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    adjusted[order] = np.maximum.accumulate(scaled)
+    return adjusted
