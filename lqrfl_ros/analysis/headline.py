@@ -1,0 +1,347 @@
+"""
+The headline results: what the README and doc/ show, distilled from the commands' outputs.
+
+Each headline has a source (the JSON a command writes: ``lqrfl reproduce --json``,
+``lqrfl robustness``, ``lqrfl tune``), a ``summary`` that keeps only what the headline
+shows, and a ``render`` that writes the summary as Markdown. ``lqrfl results`` writes both
+into ``doc/results/NAME.json`` and ``NAME.md`` and puts each Markdown block into the README
+between ``<!-- results: NAME -->`` and ``<!-- /results -->``; a test renders every
+committed summary again and compares it with the committed block and with the README, so
+no number in them is typed by hand.
+
+Claims name their conditions: a paired comparison is shown per scenario and per stratum
+(``analysis/strata.py``), with the verdict at the Holm-corrected level :data:`ALPHA`.
+"""
+
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+import re
+import textwrap
+
+#: The family-wise significance level of the verdicts.
+ALPHA = 0.05
+#: Where the summaries and their Markdown live, under the source tree.
+RESULTS_DIR = 'doc/results'
+BEGIN = '<!-- results: {name} -->'
+END = '<!-- /results -->'
+_BLOCK = re.compile(r'<!-- results: (?P<name>[a-z0-9_]+) -->\n(?P<body>.*?)<!-- /results -->',
+                    re.DOTALL)
+
+
+class HeadlineError(ValueError):
+    """A results file that lacks what a headline needs; the message says which."""
+
+
+def _number(value, digits=3):
+    """Return ``value`` with ``digits`` significant digits; 'n/a' for None or NaN."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return 'n/a'
+    return f'{value:.{digits}g}'
+
+
+def _fixed(value, decimals=2):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return 'n/a'
+    return f'{value:.{decimals}f}'
+
+
+def _paragraph(text):
+    """Return ``text`` wrapped as the Markdown pages are."""
+    return textwrap.fill(text, 90, break_on_hyphens=False)
+
+
+def _need(data, key, source):
+    if not isinstance(data, dict) or key not in data:
+        raise HeadlineError(f'{source}: no {key!r}; write it with a current lqrfl command')
+    return data[key]
+
+
+def _verdict(pair, a, b):
+    """Return which of ``a`` and ``b`` is better on ``pair`` at :data:`ALPHA`, or a tie."""
+    p, diff = pair.get('p_holm'), pair.get('median_rel_diff_pct')
+    if p is None or diff is None or not math.isfinite(p) or p >= ALPHA:
+        return 'no difference'
+    return f'{a} better' if diff < 0 else f'{b} better'
+
+
+def _condition(pair):
+    """Return the stratum of ``pair`` as a table row names it."""
+    if pair.get('param') is None:
+        return 'all arms'
+    if pair.get('bin') is None:
+        return f'{pair["param"]} = {pair["value"]:g}'
+    lo, hi = pair['bin']
+    return f'{pair["param"]} {lo:.3g}-{hi:.3g}'
+
+
+# ---------------------------------------------------------------------------- Table 4
+
+
+def table4_summary(data, source='reproduce --json'):
+    """Return the Table 4 summary of ``lqrfl reproduce --json`` output."""
+    from lqrfl_ros.analysis.reproduction import LABELS, METRIC_KEYS
+    return {label: {joint: {key: _need(_need(_need(data, label, source), joint, source),
+                                       key, source) for key in METRIC_KEYS}
+                    for joint in ('joint1', 'joint2')} for label in LABELS}
+
+
+def table4_render(summary):
+    """Return the Table 4 block: measured beside the paper, and the verdict in words."""
+    from lqrfl_ros.analysis.reproduction import comparison_table, LABELS, PAPER_TABLE4
+    lqr, lqrfl = (summary[label] for label in LABELS)
+    faster = all(_lt(lqrfl[j]['ts'], lqr[j]['ts']) for j in ('joint1', 'joint2'))
+    smaller = all(_lt(lqrfl[j]['overshoot_pct'], lqr[j]['overshoot_pct'])
+                  for j in ('joint1', 'joint2'))
+    rises = all(_lt(lqrfl[j]['tr'], lqr[j]['tr']) for j in ('joint1', 'joint2'))
+    ratios = [paper[key] / lqr[joint][key]
+              for joint, paper in PAPER_TABLE4[LABELS[0]].items()
+              for key in ('td', 'tr', 'tp', 'ts') if lqr[joint][key]]
+    words = _paragraph(
+        f'On the nominal arm, {LABELS[1]} '
+        f'{"settles" if faster else "does not settle"} faster than {LABELS[0]} on both '
+        f'joints, with {"less" if smaller else "not less"} overshoot on both, and '
+        f'{"rises" if rises else "does not rise"} faster. The paper\'s {LABELS[0]} times '
+        f'(td, tr, tp, ts) are {min(ratios):.1f} to {max(ratios):.1f} times the measured '
+        'ones.')
+    return comparison_table(summary) + '\n\n' + words + '\n'
+
+
+def _lt(a, b):
+    return a is not None and b is not None and a < b
+
+
+# ------------------------------------------------------------------------- robustness
+
+
+def robustness_summary(data, source='robustness results.json'):
+    """Return the robustness summary: per scenario and controller, and the paired strata."""
+    campaign = _need(data, 'campaign', source)
+    rows = [{'scenario': r['scenario'], 'controller': r['controller'],
+             'itae_median': r['metrics']['itae']['median'],
+             'itae_p95': r['metrics']['itae']['p95'], 'success_pct': r['success_pct']}
+            for r in _need(data, 'results', source)]
+    pairs = [{key: pair[key] for key in ('a', 'b', 'scenario', 'param', 'value', 'bin', 'n',
+                                         'median_rel_diff_pct', 'ci95', 'p_holm')}
+             for pair in data.get('pairs', []) if pair['metric'] == 'itae']
+    return {'samples': campaign['samples'], 'seed': campaign['seed'],
+            'scenarios': campaign['scenarios'],
+            'controllers': [c['label'] for c in campaign['controllers']],
+            'rows': rows, 'pairs': pairs}
+
+
+def robustness_render(summary):
+    """Return the robustness block: ITAE per controller and scenario, then the pairs."""
+    scenarios = summary['scenarios']
+    cells = {(r['scenario'], r['controller']): r for r in summary['rows']}
+    lines = [f'{summary["samples"]} sampled arms (seed {summary["seed"]}); ITAE (rad s^2) '
+             'median / p95 over the arms, and the share of arms that succeed:', '',
+             '| controller | ' + ' | '.join(scenarios) + ' | success ' + ' / '.join(scenarios)
+             + ' |', '|---|' + '---|' * (len(scenarios) + 1)]
+    for label in summary['controllers']:
+        row = [cells.get((s, label)) for s in scenarios]
+        lines.append(f'| `{label}` | ' + ' | '.join(
+            f'{_number(r["itae_median"])} / {_number(r["itae_p95"])}' if r else 'n/a'
+            for r in row) + ' | ' + ' / '.join(
+            _number(r['success_pct']) if r else 'n/a' for r in row) + ' % |')
+    lines += pair_tables(summary['pairs'], scenarios, 'ITAE')
+    return '\n'.join(lines) + '\n'
+
+
+def pair_tables(pairs, scenarios, metric):
+    """
+    Return one table per compared pair: a row per condition, a column per scenario.
+
+    A cell is the median over the arms of ``(A - B) / B`` in %, its 95 % bootstrap
+    interval, and the verdict at the Holm-corrected level :data:`ALPHA`; a closing line
+    counts the verdicts.
+    """
+    lines = []
+    by_pair = {}
+    for pair in pairs:
+        by_pair.setdefault((pair['a'], pair['b']), []).append(pair)
+    for (a, b), items in by_pair.items():
+        conditions, cells, counts = [], {}, {}
+        for pair in items:
+            condition = _condition(pair)
+            if condition not in conditions:
+                conditions.append(condition)
+            verdict = _verdict(pair, a, b)
+            counts[verdict] = counts.get(verdict, 0) + 1
+            lo, hi = pair['ci95']
+            cells[(condition, pair['scenario'])] = (
+                f'{_signed(pair["median_rel_diff_pct"])} [{_signed(lo)}, {_signed(hi)}] '
+                f'n={pair["n"]}, {verdict}')
+        present = [s for s in scenarios if any(p['scenario'] == s for p in items)]
+        lines += ['', f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % [95 % '
+                  f'interval], Holm-corrected verdict at p < {ALPHA:g}:', '',
+                  '| condition | ' + ' | '.join(present) + ' |',
+                  '|---|' + '---|' * len(present)]
+        for condition in conditions:
+            lines.append(f'| {condition} | ' + ' | '.join(
+                cells.get((condition, s), 'n/a') for s in present) + ' |')
+        total = sum(counts.values())
+        lines += ['', f'Of {total} comparisons (conditions x scenarios): ' + ', '.join(
+            f'{counts[key]} {key}' for key in sorted(counts)) + '.']
+    return lines
+
+
+def _signed(value):
+    if value is None or not math.isfinite(value):
+        return 'n/a'
+    return f'{value:+.1f}'
+
+
+# ----------------------------------------------------------------------------- tuning
+
+
+def tuning_summary(data, source='tune results.json'):
+    """Return the tuning summary: the held-out costs, and the paired tests per stratum."""
+    held_out = _need(data, 'held_out', source)
+    scenarios, labels = [], []
+    for key in held_out:
+        scenario, label = key.split('|', 1)
+        if scenario not in scenarios:
+            scenarios.append(scenario)
+        if label not in labels:
+            labels.append(label)
+    pairs = [{key: pair[key] for key in ('a', 'b', 'scenario', 'param', 'value', 'bin', 'n',
+                                         'median_rel_diff_pct', 'ci95', 'p_holm')}
+             for pair in data.get('pairs', []) if pair.get('metric', 'cost') == 'cost']
+    return {'trials': _need(data, 'trials', source), 'seeds': _need(data, 'seeds', source),
+            'cost': _need(data, 'cost', source), 'scenarios': scenarios, 'labels': labels,
+            'cost_median': {key: value['median'] for key, value in held_out.items()},
+            'pairs': pairs}
+
+
+def tuning_render(summary):
+    """Return the tuning block: held-out cost per controller, then the pairs by condition."""
+    cost = ' + '.join(f'{weight:g} x {key}' for key, weight in summary['cost'].items())
+    labels, scenarios = summary['labels'], summary['scenarios']
+    lines = [f'{summary["trials"]} trials per seed, seeds '
+             f'{", ".join(str(s) for s in summary["seeds"])}; cost {cost}, mean over the '
+             'held-out arms (tuned: median over the seeds):', '',
+             '| scenario | ' + ' | '.join(f'`{label}`' for label in labels) + ' |',
+             '|---|' + '---|' * len(labels)]
+    for scenario in scenarios:
+        lines.append(f'| {scenario} | ' + ' | '.join(
+            _number(summary['cost_median'].get(f'{scenario}|{label}')) for label in labels)
+            + ' |')
+    lines += pair_tables(summary['pairs'], scenarios, 'cost')
+    return '\n'.join(lines) + '\n'
+
+
+# ----------------------------------------------------------------------------- Pareto
+
+
+def pareto_summary(data, source='pareto results.json'):
+    """Return the Pareto summary: per scenario and stratum, each point's verdict."""
+    rows = []
+    for item in _need(data, 'pareto', source):
+        for point in item['points']:
+            rows.append({'scenario': item['scenario'], 'param': item['param'],
+                         'value': item['value'], 'bin': item['bin'],
+                         'label': point['label'], 'verdict': point['verdict'],
+                         'itae': point['itae'], 'control_energy': point['control_energy'],
+                         'hv_front_only': point['hv_front_only'],
+                         'hv_point_only': point['hv_point_only'],
+                         'front_size': len(item['front'])})
+    return {'rows': rows}
+
+
+def pareto_render(summary):
+    """Return the Pareto block: each point against the fixed-weight front, by condition."""
+    lines = ['Each point against the front of fixed-weight LQR designs on the held-out arms '
+             '(ITAE, control energy); the hypervolume only the front covers, and only the '
+             'point covers:', '',
+             '| scenario | condition | point | ITAE | energy | verdict | front only | '
+             'point only |', '|---|---|---|---|---|---|---|---|']
+    counts = {}
+    for row in summary['rows']:
+        counts[row['verdict']] = counts.get(row['verdict'], 0) + 1
+        lines.append(f'| {row["scenario"]} | {_condition(row)} | `{row["label"]}` | '
+                     f'{_number(row["itae"])} | {_number(row["control_energy"])} | '
+                     f'{row["verdict"]} | {_number(row["hv_front_only"])} | '
+                     f'{_number(row["hv_point_only"])} |')
+    lines += ['', f'Of {len(summary["rows"])} points: ' + ', '.join(
+        f'{counts[key]} {key}' for key in sorted(counts)) + '.']
+    return '\n'.join(lines) + '\n'
+
+
+@dataclass(frozen=True)
+class Headline:
+    """One headline: what it is made from, and how."""
+
+    name: str
+    source: str
+    summary: object
+    render: object
+
+
+#: Every headline, by the name of its block and its files in doc/results/.
+HEADLINES = {h.name: h for h in (
+    Headline('table4', 'lqrfl reproduce --json FILE', table4_summary, table4_render),
+    Headline('robustness', 'lqrfl robustness (results.json)', robustness_summary,
+             robustness_render),
+    Headline('tuning', 'lqrfl tune (results.json)', tuning_summary, tuning_render),
+    Headline('pareto', 'lqrfl tune --objectives (results.json)', pareto_summary,
+             pareto_render),
+)}
+
+
+def blocks(text):
+    """Return ``{name: body}`` of the results blocks in ``text``."""
+    return {match['name']: match['body'] for match in _BLOCK.finditer(text)}
+
+
+def splice(text, name, body):
+    """Return ``text`` with the body of block ``name`` replaced by ``body``."""
+    begin = BEGIN.format(name=name)
+    if begin not in text:
+        raise HeadlineError(f'no {begin} in the file: add the block where it belongs')
+    return _BLOCK.sub(lambda m: (m.group(0) if m['name'] != name else
+                                 f'{begin}\n{body}{END}'), text)
+
+
+def summary_path(root, name):
+    """Return the committed summary of headline ``name`` under the source tree ``root``."""
+    return Path(root) / RESULTS_DIR / f'{name}.json'
+
+
+def write_summary(root, name, data):
+    """Distill ``data`` (the output of the headline's command) into its summary file."""
+    headline = HEADLINES[name]
+    path = summary_path(root, name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(headline.summary(data, headline.source), indent=1) + '\n')
+    return path
+
+
+def generated_files(root):
+    """
+    Return ``{path: text}``: what every generated file under ``root`` must hold.
+
+    That is each summary's Markdown (``doc/results/NAME.md``) and every README.md or
+    doc/*.md that has a results block, with its blocks rendered from the summaries.
+    """
+    root = Path(root)
+    bodies = {}
+    for path in sorted((root / RESULTS_DIR).glob('*.json')):
+        if path.stem not in HEADLINES:
+            raise HeadlineError(f'{path}: no headline of that name; one of '
+                                f'{", ".join(HEADLINES)}')
+        bodies[path.stem] = HEADLINES[path.stem].render(json.loads(path.read_text()))
+    files = {root / RESULTS_DIR / f'{name}.md': body for name, body in bodies.items()}
+    for page in [root / 'README.md'] + sorted((root / 'doc').glob('*.md')):
+        if not page.is_file():
+            continue
+        text = new = page.read_text()
+        for name in blocks(text):
+            if name not in bodies:
+                raise HeadlineError(f'{page}: block {name!r} has no {RESULTS_DIR}/{name}'
+                                    '.json: run lqrfl results with its source')
+            new = splice(new, name, bodies[name])
+        if new != text or blocks(text):
+            files[page] = new
+    return files
