@@ -4,7 +4,8 @@ The headline results: what the README and doc/ show, distilled from the commands
 Each headline has a source (the JSON a command writes: ``lqrfl reproduce --json``,
 ``lqrfl robustness``, ``lqrfl tune``), a ``summary`` that keeps only what the headline
 shows, and a ``render`` that writes the summary as Markdown. ``lqrfl results`` writes both
-into ``doc/results/NAME.json`` and ``NAME.md`` and puts each Markdown block into the README
+into ``doc/results/`` (the summary as JSON, its rendering as Markdown beside it, both named
+after the headline) and puts each Markdown block into the README
 between ``<!-- results: NAME -->`` and ``<!-- /results -->``; a test renders every
 committed summary again and compares it with the committed block and with the README, so
 no number in them is typed by hand.
@@ -322,7 +323,7 @@ def generated_files(root):
     """
     Return ``{path: text}``: what every generated file under ``root`` must hold.
 
-    That is each summary's Markdown (``doc/results/NAME.md``) and every README.md or
+    That is each summary's Markdown (beside its JSON in ``doc/results/``) and every README.md or
     doc/*.md that has a results block, with its blocks rendered from the summaries.
     """
     root = Path(root)

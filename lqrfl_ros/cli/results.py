@@ -12,8 +12,8 @@ def register(subparsers):
     parser = subparsers.add_parser(
         'results', help='regenerate the results in README.md and doc/ from command outputs',
         description='Distill the JSON written by lqrfl reproduce --json, lqrfl robustness '
-                    'and lqrfl tune into doc/results/NAME.json (what the headline shows), '
-                    'render each as doc/results/NAME.md and put it into README.md and '
+                    'and lqrfl tune into doc/results/ (a JSON summary of what the headline '
+                    'shows), render each as Markdown beside it and put it into README.md and '
                     'doc/*.md between <!-- results: NAME --> and <!-- /results -->. '
                     'Without a source, re-render from the committed summaries. --check '
                     'lists the files that differ from what the summaries give.')
