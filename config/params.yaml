@@ -68,6 +68,11 @@ plant_sim:
     noise_std: [0.0, 0.0, 0.0, 0.0]
     # seed of the measurement noise; range [0, 2147483647]; read-only
     noise_seed: 0
+    # names of the arm's two joints, shoulder first, as in the JointStates and the
+    #   trajectories; other joints of a JointState (a gripper) are left out, and torque
+    #   commands are in this order (ros2_control's forward_command_controller joints);
+    #   read-only
+    joint_names: [joint1, joint2]
 
 ik_trajectory:
   ros__parameters:
@@ -126,23 +131,41 @@ ik_trajectory:
     points: [0.2, 0.4, 0.4, 0.2]
     # IK branch, one of ('up', 'down') (q2 >= 0 is up)
     elbow: up
+    # names of the arm's two joints, shoulder first, as in the JointStates and the
+    #   trajectories; other joints of a JointState (a gripper) are left out, and torque
+    #   commands are in this order (ros2_control's forward_command_controller joints);
+    #   read-only
+    joint_names: [joint1, joint2]
 
 lqr_controller:
   ros__parameters:
     # 'realtime' or 'lockstep' (answer a state only once the reference with its stamp has
     #   arrived); read-only
     mode: realtime
-    # linear model for the design, one of ('paper', 'exact')
+    # the registry controller this node runs, one of ['lqr_paper', 'lqrfl_paper', 'lqr_exact',
+    #   'lqrfl_exact', 'pd', 'computed_torque', 'lqr_flmean', 'lqr_flmean_exact']
+    #   (doc/usage.md); '' = the LQR design of model and supervisor; read-only
+    controller: ''
+    # controller '': linear model for the LQR design, one of ('paper', 'exact')
     model: paper
-    # diagonal of Q = diag(q1..q4), each >= 0; range each in [0, 1e+06]
+    # controller '': take the weights from the fuzzy supervisor on lqr_weights (LQR-FL); false:
+    #   q_diag and r only (plain LQR); read-only
+    supervisor: true
+    # LQR designs: diagonal of Q = diag(q1..q4), each >= 0; the weights in force until the
+    #   supervisor sends others; range each in [0, 1e+06]
     q_diag: [1.0, 1.0, 0.0, 0.0]
-    # R = r I (> 0); range [1e-09, 1e+06]
+    # LQR designs: R = r I (> 0); range [1e-09, 1e+06]
     r: 1.0
-    # add M(q_ref) ddq_ref + V dq_ref; the reference then comes with ddq_ref on
+    # LQR designs: add M(q_ref) ddq_ref + V dq_ref; the reference then comes with ddq_ref on
     #   desired_trajectory_point
     feedforward: false
-    # re-linearization period of the 'exact' model (s); range [0.0001, 1000]
+    # LQR on the 'exact' model: re-linearization period (s); range [0.0001, 1000]
     relinearize_period: 0.01
+    # pd, computed_torque: natural frequency (rad/s) of the critically damped error response
+    #   the gains are designed for; range [0.001, 10000]
+    wn: 9.42477796076938
+    # pd, computed_torque: damping ratio of that response; range [0.001, 100]
+    zeta: 1.0
     # zero torque after this long without a valid state (s, steady clock); range [0.001, 60]
     state_timeout: 0.1
     # report the supervisor lost after this long without weights (s, steady clock); the last
@@ -159,15 +182,17 @@ lqr_controller:
     # rate (Hz) of the joint states answered, the sampling rate a new gain must stabilize the
     #   design model at (zero-order hold); range [1, 10000]; read-only
     control_rate: 1000.0
-    # take the weights from the fuzzy supervisor on lqr_weights (LQR-FL); false: q_diag and r
-    #   only (plain LQR); read-only
-    supervisor: true
     # configure and activate at start-up (false: start unconfigured and wait for the lifecycle
     #   services); read-only
     autostart: true
     # lockstep only: at multiples of this period (s) wait for the supervisor's weights before
     #   answering; 0 = do not wait; range [0, 1000]; read-only
     lockstep_weights_period: 0.0
+    # names of the arm's two joints, shoulder first, as in the JointStates and the
+    #   trajectories; other joints of a JointState (a gripper) are left out, and torque
+    #   commands are in this order (ros2_control's forward_command_controller joints);
+    #   read-only
+    joint_names: [joint1, joint2]
 
 fuzzy_supervisor:
   ros__parameters:
@@ -181,6 +206,11 @@ fuzzy_supervisor:
     tick_phase: 0.0054
     # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
     rule_base: ''
+    # names of the arm's two joints, shoulder first, as in the JointStates and the
+    #   trajectories; other joints of a JointState (a gripper) are left out, and torque
+    #   commands are in this order (ros2_control's forward_command_controller joints);
+    #   read-only
+    joint_names: [joint1, joint2]
 
 arm_visualizer:
   ros__parameters:
@@ -193,3 +223,8 @@ arm_visualizer:
     # width of the drawn links (m); joints, trail and targets are drawn in proportion; range
     #   [0.0001, 1]
     link_width: 0.015
+    # names of the arm's two joints, shoulder first, as in the JointStates and the
+    #   trajectories; other joints of a JointState (a gripper) are left out, and torque
+    #   commands are in this order (ros2_control's forward_command_controller joints);
+    #   read-only
+    joint_names: [joint1, joint2]

@@ -220,13 +220,14 @@ class ControllerRig:
         values = {'state_timeout': 60.0, 'resume_ramp': 0.0}
         values.update(params)
         self.ros = ros
+        self.names = tuple(values.get('joint_names', JOINT_NAMES))
         self.node = ros.add(LqrControllerNode(parameter_overrides=overrides(**values)))
         self.states = ros.publisher(JointState, topics.JOINT_STATES)
         self.references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
         self.torques = ros.inbox(Float64MultiArray, topics.JOINT_TORQUE_CMD)
         self.t = 1.0
         assert ros.wait_matched(self.states, self.references, self.torques.subscription)
-        self.references.publish(state_msg(0.0, Q_REF, DQ_REF))
+        self.references.publish(state_msg(0.0, Q_REF, DQ_REF, self.names))
         # The state may overtake the reference: send it until a command comes back.
         assert ros.publish_until(self.states, lambda: self.state(X),
                                  lambda: len(self.torques) > 0, period=0.1)
@@ -239,11 +240,11 @@ class ControllerRig:
         assert self.node._torque_pub.wait_for_all_acked(Duration(seconds=TIMEOUT))
         ros.spin_for(0.1)
 
-    def state(self, x, names=JOINT_NAMES, t=None):
+    def state(self, x, names=None, t=None):
         """Return the next state message (stamps increase unless ``t`` is given)."""
         self.t += 0.01
         x = np.asarray(x, dtype=float)
-        return state_msg(self.t if t is None else t, x[:2], x[2:], names)
+        return state_msg(self.t if t is None else t, x[:2], x[2:], names or self.names)
 
     def answer(self, msg):
         """Send ``msg`` and return the torque that answers it."""
@@ -344,7 +345,9 @@ def test_controller_refuses_bad_joint_states(ros):
         state_msg(rig.t + 0.004, [0.1], [0.0], ['joint1']),              # joint2 missing
         state_msg(rig.t + 0.005, [0.1, 0.2], [0.0, 0.0], ['joint1', 'joint1']),
         state_msg(rig.t + 0.006, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0],
-                  ['joint1', 'joint2', 'joint3']),
+                  ['joint1', 'joint2', 'joint2']),
+        state_msg(rig.t + 0.0065, [0.1, 0.2, 0.3], [0.0, math.nan, 0.0],
+                  ['joint1', 'joint2', 'gripper']),                  # a named one not finite
         state_msg(t_last - 0.5, X[:2], X[2:]),                           # stamp backward
         # The controller reads the bytes: a cut-off message, one in another encapsulation.
         serialize_message(state_msg(rig.t + 0.007, X[:2], X[2:]))[:40],
@@ -380,6 +383,26 @@ def test_controller_reorders_joint_names(ros):
     assert_allclose(rig.answer(rig.state(x)), expected_torque(x), atol=1e-9)
     assert 'refused_joint_state' not in rig.node.health.counters
     assert 'refused_reference' not in rig.node.health.counters
+
+
+@pytest.mark.ros
+def test_controller_takes_its_joint_names_from_a_state_of_more_joints(ros):
+    # As joint_state_broadcaster sends them: every joint of the robot in its own order,
+    # here a gripper whose velocity is not known.
+    rig = ControllerRig(ros, joint_names=['shoulder', 'elbow'])
+    x = np.array([0.3, -0.4, 0.2, -0.1])
+    rig.t += 0.01
+    msg = state_msg(rig.t, [0.02, x[1], x[0]], [math.nan, x[3], x[2]],
+                    ['gripper', 'elbow', 'shoulder'])
+    assert_allclose(rig.answer(msg), expected_torque(x), atol=1e-9)
+    # The command is in joint_names' order, and says so in its layout.
+    layout = rig.torques.latest.layout.dim
+    assert [(d.label, d.size) for d in layout] == [('shoulder,elbow', 2)]
+    counters = rig.node.health.counters
+    assert 'refused_joint_state' not in counters
+    # A state that lacks a named joint is refused.
+    rig.states.publish(rig.state(x, names=['joint1', 'joint2']))
+    assert ros.spin_until(lambda: counters.get('refused_joint_state') == 1), counters
 
 
 @pytest.mark.ros

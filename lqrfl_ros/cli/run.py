@@ -5,7 +5,7 @@ import json
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
 from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
                                    rates_from)
-from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
+from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
@@ -48,13 +48,17 @@ def register(subparsers):
     """Add the ``run`` subcommand."""
     parser = subparsers.add_parser(
         'run', help='run the ROS 2 node suite',
-        description='Start plant_sim, ik_trajectory, lqr_controller and (for the lqrfl_* '
-                    'controllers) fuzzy_supervisor, wired by topics. Without --duration it '
+        description='Start plant_sim, ik_trajectory, lqr_controller (hosting the controller '
+                    'named) and (for the lqrfl_* controllers) fuzzy_supervisor, wired by '
+                    'topics. Without --duration it '
                     'runs until Ctrl-C so you can watch it (lqrfl monitor, ros2 topic echo).')
-    parser.add_argument('--controller', choices=SUITE_CONTROLLERS, default='lqrfl_paper',
+    parser.add_argument('--controller', choices=CONTROLLER_NAMES, default='lqrfl_paper',
                         help='lqr_*: fixed weights, no supervisor; lqrfl_*: fuzzy-tuned; '
                              '*_paper: designed on Eq. 22-23, *_exact: on Eq. 9 linearized '
-                             'along the reference (default: %(default)s)')
+                             'along the reference; lqr_flmean*: LQR on the weights that '
+                             'lqr_controller q_diag and r give in --params-file; pd, '
+                             'computed_torque: the baselines, gains from lqr_controller wn '
+                             'and zeta (default: %(default)s)')
     add_suite_arguments(parser)
     parser.add_argument('--duration', type=positive_seconds, metavar='S',
                         help='stop after S seconds of plant time and print the metrics')

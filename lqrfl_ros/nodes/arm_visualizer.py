@@ -2,7 +2,8 @@
 arm_visualizer: the arm drawn as visualization_msgs/MarkerArray for RViz and Foxglove.
 
 Publishes ``arm_markers`` at ``rate`` in ``frame_id`` (the arm plane is its x-y plane):
-the two links and three joints from forward kinematics of the latest ``joint_states``, the
+the two links and three joints from forward kinematics of the latest ``joint_states``
+(the joints of ``joint_names``), the
 reference as a translucent ghost from ``desired_joint_states``, the hand's trail over the
 last ``trail_duration`` seconds of state stamps, the latest ``target_point`` and the end of
 the reference in force (``trajectory_goal`` from ik_trajectory), and the outer edge of the
@@ -20,11 +21,11 @@ from collections import deque
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.drawing import link_points, reach
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
 from lqrfl_ros.ros.cdr import read_serialized_joint_state
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
 from lqrfl_ros.ros.markers import marker_array_cdr, MarkerStyle
-from lqrfl_ros.ros.messages import InvalidMessage
+from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.spin import node_main
@@ -51,6 +52,7 @@ SPECS = [
                   'stamps); 0 = no trail', lo=0.0, hi=600.0),
     ParameterSpec('link_width', 0.015, 'width of the drawn links (m); joints, trail and '
                   'targets are drawn in proportion', lo=1e-4, hi=1.0),
+    joint_names_spec(),
 ] + arm_parameter_specs()
 
 
@@ -106,7 +108,8 @@ class ArmVisualizer(Node):
         params = arm_params_from(values)
         if not values['frame_id']:
             raise ValueError("frame_id must name a frame, got ''")
-        self._config, self._params = dict(values), params
+        joint_names = check_joint_names(values['joint_names'])
+        self._config, self._params, self._joint_names = dict(values), params, joint_names
         self._styles = _styles(values['link_width'])
         angles = np.linspace(0.0, 2.0 * np.pi, CIRCLE_SEGMENTS + 1)
         self._workspace = _flat(reach(params) * np.column_stack([np.sin(angles),
@@ -129,7 +132,7 @@ class ArmVisualizer(Node):
         if data is None:
             return None
         try:
-            stamp, (q, _) = read_serialized_joint_state(data)
+            stamp, (q, _) = read_serialized_joint_state(data, self._joint_names)
         except InvalidMessage as exc:
             self.health.refuse(kind, str(exc))
             return None

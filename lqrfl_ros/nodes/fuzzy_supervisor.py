@@ -5,14 +5,15 @@ Subscribes ``joint_states`` and ``desired_joint_states``; at ``rate`` evaluates 
 on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
 (Float64MultiArray ``[q1, q2, q3, q4, r]``, transient-local so a late controller gets the
 latest). In lockstep it evaluates on the states whose stamps fall on its period, and
-reads only those.
+reads only those. The joints are those of ``joint_names``.
 """
 
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.arm_parameters import joint_names_spec
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK, WARN
-from lqrfl_ros.ros.messages import InvalidMessage
+from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -32,6 +33,7 @@ SPECS = [
                   lo=0.0, hi=100.0, read_only=True),
     ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
                   '(the paper)'),
+    joint_names_spec(),
 ]
 
 
@@ -65,7 +67,8 @@ class FuzzySupervisor(Node):
         check_phase(values['tick_phase'], 1.0 / values['rate'])
         path = values['rule_base']
         tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
-        self._config, self._tuner = dict(values), tuner
+        joint_names = check_joint_names(values['joint_names'])
+        self._config, self._tuner, self._joint_names = dict(values), tuner, joint_names
 
     def _read(self, data, kind):
         if self._lockstep:
@@ -73,7 +76,7 @@ class FuzzySupervisor(Node):
             if stamp is None or stamp % self._period_ns:
                 return None
         try:
-            return read_serialized_joint_state(data)
+            return read_serialized_joint_state(data, self._joint_names)
         except InvalidMessage as exc:
             self.health.refuse(kind, str(exc))
             return None

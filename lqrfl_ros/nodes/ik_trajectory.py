@@ -5,8 +5,9 @@ Publishes the reference at ``publish_rate`` (realtime) or, in lockstep, once per
 with the stamp of that step's joint state, twice: ``desired_joint_states`` (JointState:
 position and velocity) and ``desired_trajectory_point`` (a JointTrajectory of one point:
 positions, velocities and accelerations, ``time_from_start`` zero), both with the same
-stamp. ``trajectory_goal`` (PointStamped, latched) is where the reference in force ends
-(x and y NaN while a periodic trajectory, which has no end, is in force).
+stamp, naming the joints ``joint_names``. ``trajectory_goal`` (PointStamped, latched) is
+where the reference in force ends (x and y NaN while a periodic trajectory, which has no
+end, is in force).
 
 Three inputs replace the reference while it runs (doc/trajectories.md):
 
@@ -30,10 +31,10 @@ from lqrfl_ros.core.reference.joint_trajectory import (
 from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
                                                    trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
 from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr, reference_point_cdr
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import JOINT_NAMES
+from lqrfl_ros.ros.messages import check_joint_names
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, stamp_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -93,7 +94,7 @@ SPECS = [
                   'refused whole beyond them', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('joint_max_deg', [180.0, 180.0], 'upper joint limits [q1, q2] (deg), as '
                   'joint_min_deg', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
-] + TRAJECTORY_SPECS + arm_parameter_specs()
+] + TRAJECTORY_SPECS + [joint_names_spec()] + arm_parameter_specs()
 
 
 def trajectory_spec(values):
@@ -140,8 +141,10 @@ class IkTrajectory(Node):
         limits = JointLimits(np.radians(values['joint_min_deg']),
                              np.radians(values['joint_max_deg']))
         params = arm_params_from(values)
+        joint_names = check_joint_names(values['joint_names'])
         trajectory = trajectory_from_config(trajectory_spec(values), params)
         self._config, self._params, self._limits = dict(values), params, limits
+        self._joint_names = joint_names
         # The configured trajectory starts at the first sample (the start of the run).
         self._configured, self._timeline = trajectory, None
         self._publish_goal(trajectory)
@@ -190,7 +193,7 @@ class IkTrajectory(Node):
         now_ns = self._now_ns()
         start_ns = start_time_ns(stamp_ns(msg.header.stamp), now_ns)
         self._schedule('joint_trajectory', start_ns, now_ns, lambda start: build_joint_trajectory(
-            list(msg.joint_names), points, start, self._limits, JOINT_NAMES))
+            list(msg.joint_names), points, start, self._limits, self._joint_names))
 
     def _on_cartesian_path(self, msg):
         xy = [(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses]
@@ -223,8 +226,9 @@ class IkTrajectory(Node):
         q_ref, dq_ref, ddq_ref = self._timeline_at(stamp_ns).sample(stamp_ns)
         q_ref, dq_ref = q_ref.tolist(), dq_ref.tolist()
         # The controller reads the point when its law uses the acceleration: first out.
-        self._point_pub.publish(reference_point_cdr(stamp_ns, q_ref, dq_ref, ddq_ref.tolist()))
-        self._pub.publish(joint_state_cdr(stamp_ns, q_ref, dq_ref))
+        self._point_pub.publish(reference_point_cdr(stamp_ns, q_ref, dq_ref, ddq_ref.tolist(),
+                                                    self._joint_names))
+        self._pub.publish(joint_state_cdr(stamp_ns, q_ref, dq_ref, (), self._joint_names))
 
     def _tick(self):
         self._publish(self._now_ns())

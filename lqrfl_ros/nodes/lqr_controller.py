@@ -1,14 +1,17 @@
 """
-lqr_controller: ``tau = -K (x - x_ref)`` for every new joint state.
+lqr_controller: the torque of a registry controller for every new joint state.
 
-Subscribes ``joint_states``, ``desired_joint_states`` (or, when the law uses the reference
-acceleration, ``desired_trajectory_point``: feedforward or the exact model) and (with
-``supervisor``) ``lqr_weights``; publishes ``joint_torque_cmd`` (one command per state)
-and ``lqr_gain`` (2x4, on every redesign: new weights, a re-linearization). Weights are
-checked when they arrive and redesign ``K`` on the weights tick (realtime) or at once
-(lockstep); the ``q_diag`` / ``r`` parameters are the weights in force until then, and the
-only ones without a supervisor (plain LQR). A new gain must stabilize the design model
-sampled at ``control_rate``.
+The controller is ``controller``, any name of ``core/control/registry.py`` (its options are
+parameters, ``ros/controller_parameters.py``); ``''`` is the LQR design of ``model`` and
+``supervisor``, ``tau = -K (x - x_ref)``. Subscribes ``joint_states``,
+``desired_joint_states`` (or, when the law uses the reference acceleration,
+``desired_trajectory_point``: feedforward, the exact model, computed torque) and (for a
+supervised controller) ``lqr_weights``; publishes ``joint_torque_cmd`` (one command per
+state, in ``joint_names``' order) and ``lqr_gain`` (2x4, on every redesign: new weights, a
+re-linearization). Weights are checked when they arrive and redesign ``K`` on the weights
+tick (realtime) or at once (lockstep); the ``q_diag`` / ``r`` parameters are the weights in
+force until then, and the only ones without a supervisor (plain LQR). A new gain must
+stabilize the design model sampled at ``control_rate``.
 
 Safety: a refused message changes nothing; stale states, the ramp back in and a lost
 supervisor are decided by ``core/control/safety.py`` (realtime mode; in lockstep the loop
@@ -18,18 +21,19 @@ waits for every node by design).
 import math
 import time
 
-from lqrfl_ros.core.arm.linear_models import check_model_name, MODELS
-from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
+from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.control.riccati import LqrDesignError
 from lqrfl_ros.core.control.safety import ControllerSafety, SafetyLimits
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
 from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state,
                                read_serialized_reference_point, read_serialized_weights,
                                torque_command_cdr)
+from lqrfl_ros.ros.controller_parameters import (controller_options, controller_parameter_specs,
+                                                 hosted_controller)
 from lqrfl_ros.ros.diagnostics import ERROR, Health, LEVELS, OK, WARN
 from lqrfl_ros.ros.lifecycle import destroy_state_machine, guard_change_state
-from lqrfl_ros.ros.messages import InvalidMessage
+from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode
 from lqrfl_ros.ros.parameters import (apply_checked, current_values, declare, ParameterSpec,
                                       refused_at_start)
@@ -46,7 +50,6 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 WATCHDOG_PERIOD = 0.01
-ZERO_TORQUE = torque_command_cdr([0.0, 0.0])
 SHUTDOWN_ACK_TIMEOUT = 0.5
 MAX_HOLD = 0.1
 ZERO_ACCELERATION = np.zeros(2)
@@ -54,14 +57,7 @@ ZERO_ACCELERATION = np.zeros(2)
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' or 'lockstep' (answer a state only once the "
                   'reference with its stamp has arrived)', read_only=True),
-    ParameterSpec('model', 'paper', f'linear model for the design, one of {MODELS}'),
-    ParameterSpec('q_diag', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), each >= 0',
-                  lo=0.0, hi=1e6),
-    ParameterSpec('r', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
-    ParameterSpec('feedforward', False, 'add M(q_ref) ddq_ref + V dq_ref; the reference then '
-                  'comes with ddq_ref on desired_trajectory_point'),
-    ParameterSpec('relinearize_period', 0.01, "re-linearization period of the 'exact' model (s)",
-                  lo=1e-4, hi=1e3),
+    *controller_parameter_specs(),
     ParameterSpec('state_timeout', 0.1, 'zero torque after this long without a valid state '
                   '(s, steady clock)', lo=1e-3, hi=60.0),
     ParameterSpec('weights_timeout', 1.0, 'report the supervisor lost after this long without '
@@ -78,13 +74,12 @@ SPECS = [
     ParameterSpec('control_rate', 1000.0, 'rate (Hz) of the joint states answered, the '
                   'sampling rate a new gain must stabilize the design model at (zero-order '
                   'hold)', lo=1.0, hi=10000.0, read_only=True),
-    ParameterSpec('supervisor', True, 'take the weights from the fuzzy supervisor on '
-                  'lqr_weights (LQR-FL); false: q_diag and r only (plain LQR)', read_only=True),
     ParameterSpec('autostart', True, 'configure and activate at start-up (false: start '
                   'unconfigured and wait for the lifecycle services)', read_only=True),
     ParameterSpec('lockstep_weights_period', 0.0, 'lockstep only: at multiples of this period '
                   "(s) wait for the supervisor's weights before answering; 0 = do not wait",
                   lo=0.0, hi=1e3, read_only=True),
+    joint_names_spec(),
 ] + arm_parameter_specs()
 
 
@@ -103,13 +98,14 @@ def hold_reference(stamp, reference, now):
 
 class LqrControllerNode(LifecycleNode):
     """
-    The LQR controller, a managed (lifecycle) node; its safety decisions are a ControllerSafety's.
+    The controller, a managed (lifecycle) node; its safety decisions are a ControllerSafety's.
 
-    ``configure`` checks the parameters and designs K (invalid ones fail it with the reason);
-    ``activate`` starts answering states; ``deactivate`` sends one zero-torque command and
-    stops answering; ``cleanup`` and ``shutdown`` release the subscriptions, timers and the
-    torque publisher. With ``autostart`` the node configures and activates itself at
-    start-up, and a configure that fails there is a start-up error.
+    ``configure`` checks the parameters and builds the controller, designing K (invalid
+    ones fail it with the reason); ``activate`` starts answering states; ``deactivate``
+    sends one zero-torque command and stops answering; ``cleanup`` and ``shutdown`` release
+    the subscriptions, timers and the torque publisher. With ``autostart`` the node
+    configures and activates itself at start-up, and a configure that fails there is a
+    start-up error.
     """
 
     def __init__(self, **kwargs):
@@ -138,16 +134,17 @@ class LqrControllerNode(LifecycleNode):
         """Check ``values``; once configured, also put them in force (a new design)."""
         check_mode(values['mode'])
         check_phase(values['weights_phase'], 1.0 / values['weights_rate'])
-        controller = LqrController(
-            model=check_model_name(values['model']), params=arm_params_from(values),
-            q_diag=values['q_diag'], r=values['r'], feedforward=values['feedforward'],
-            relinearize_period=values['relinearize_period'],
-            sample_period=1.0 / values['control_rate'])
+        entry = hosted_controller(values)
+        controller = make_controller(entry.name, arm_params_from(values),
+                                     **controller_options(entry, values))[0]
+        joint_names = check_joint_names(values['joint_names'])
         limits = SafetyLimits(values['state_timeout'], values['weights_timeout'],
                               values['resume_ramp'])
         if not self._configured:
             return
         self._config, self._controller = dict(values), controller
+        self._entry, self._joint_names = entry, joint_names
+        self.health.values['controller'] = entry.name
         self._safety.limits = limits
         self._show_weights()
         self._publish_gain()
@@ -168,6 +165,7 @@ class LqrControllerNode(LifecycleNode):
         self._weights_received = 0
         self._answered_stamp = None
         self._pending_weights = None
+        self._zero_torque = torque_command_cdr([0.0, 0.0], self._joint_names)
         self._torque_pub = self.create_lifecycle_publisher(
             Float64MultiArray, topics.JOINT_TORQUE_CMD, STREAM_QOS)
         # The time mode picks the callbacks, once: lockstep answers a state when its
@@ -193,7 +191,7 @@ class LqrControllerNode(LifecycleNode):
                                      self._on_reference, STREAM_QOS, raw=True),
             self.create_subscription(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
                                      self._on_reference_point, STREAM_QOS, raw=True)]
-        if self._config['supervisor']:
+        if self._entry.supervised:
             subscriptions.append(self.create_subscription(
                 Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights, LATCHED_QOS, raw=True))
         self._entities = subscriptions + timers
@@ -243,7 +241,7 @@ class LqrControllerNode(LifecycleNode):
     def on_deactivate(self, state):
         """Send one zero-torque command and stop answering."""
         self._active = False
-        self._torque_pub.publish(ZERO_TORQUE)
+        self._torque_pub.publish(self._zero_torque)
         self._show_state('inactive')
         return super().on_deactivate(state)
 
@@ -265,7 +263,7 @@ class LqrControllerNode(LifecycleNode):
                 self.trigger_shutdown()
             return TransitionCallbackReturn.SUCCESS
         if self._active:
-            self._torque_pub.publish(ZERO_TORQUE)
+            self._torque_pub.publish(self._zero_torque)
             self._torque_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
         self._release()
         self._show_state('finalized')
@@ -334,13 +332,15 @@ class LqrControllerNode(LifecycleNode):
         return True
 
     def _show_weights(self):
-        """Put the weights in force into the diagnostics, with six significant digits."""
+        """Put the weights in force (if it has any) into the diagnostics, to six digits."""
+        if not self._controller.tunable:
+            return
         self.health.values['q_diag'] = [float(f'{v:.6g}') for v in self._controller.q_diag]
         self.health.values['r'] = float(f'{self._controller.r:.6g}')
 
     def _uses_acceleration(self):
         # One source at a time, so a lockstep answer never depends on which came first.
-        return self._config['feedforward'] or self._config['model'] == 'exact'
+        return self._controller.uses_acceleration
 
     def _on_reference(self, data):
         self._read_reference(data, read_serialized_joint_state, with_acceleration=False)
@@ -353,7 +353,7 @@ class LqrControllerNode(LifecycleNode):
         if self._uses_acceleration() != with_acceleration:
             return
         try:
-            stamp, reference = read(data)
+            stamp, reference = read(data, self._joint_names)
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
@@ -370,7 +370,7 @@ class LqrControllerNode(LifecycleNode):
         if not self._active:
             return
         try:
-            stamp, (q, dq) = read_serialized_joint_state(data)
+            stamp, (q, dq) = read_serialized_joint_state(data, self._joint_names)
         except InvalidMessage as exc:
             self.health.refuse('joint_state', str(exc))
             return
@@ -417,7 +417,7 @@ class LqrControllerNode(LifecycleNode):
         if not all(map(math.isfinite, tau.tolist())):
             problem, tau = f'non-finite torque {tau.tolist()}: sending zero', np.zeros(2)
         tau = tau * self._safety.ramp(time.monotonic_ns())
-        self._torque_pub.publish(torque_command_cdr(tau.tolist()))
+        self._torque_pub.publish(torque_command_cdr(tau.tolist(), self._joint_names))
         self.commands_sent += 1
         if self._controller.gain is not self._published_gain:
             self._publish_gain()  # the exact model was re-linearized
@@ -429,9 +429,11 @@ class LqrControllerNode(LifecycleNode):
     def _watchdog(self):
         if not self._active:
             return
-        weights = f'q_diag={self._controller.q_diag.tolist()}, r={self._controller.r}'
+        # Only a supervised (so tunable) controller gets weights, and can lose them.
+        weights = (f'q_diag={self._controller.q_diag.tolist()}, r={self._controller.r}'
+                   if self._entry.supervised else '')
         if self._safety.check(time.monotonic_ns(), weights):
-            self._torque_pub.publish(ZERO_TORQUE)
+            self._torque_pub.publish(self._zero_torque)
         self._sync_health()
 
 

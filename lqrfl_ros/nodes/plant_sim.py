@@ -1,10 +1,11 @@
 """
 plant_sim: the nonlinear arm (Eq. 9) integrated with RK4, publishing its joint states.
 
-Subscribes ``joint_torque_cmd`` (Float64MultiArray, two torques, N m) and holds the latest
-valid command (zero-order hold; zero after ``command_timeout`` without one). Publishes
-``joint_states`` (JointState; effort = the command after the torque limit, without the
-scenario's disturbance pulse) at ``publish_rate``.
+Subscribes ``joint_torque_cmd`` (Float64MultiArray, two torques, N m, in ``joint_names``'
+order) and holds the latest valid command (zero-order hold; zero after ``command_timeout``
+without one). Publishes ``joint_states`` (JointState of ``joint_names``; effort = the
+command after the torque limit, without the scenario's disturbance pulse) at
+``publish_rate``.
 
 In ``lockstep`` mode the plant is the clock: it publishes ``/clock`` and advances one
 publish period only when the controller has answered the previous state.
@@ -20,11 +21,11 @@ from lqrfl_ros.core.arm.dynamics import clip_torque, make_stepper, torque_limit
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
+from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
 from lqrfl_ros.ros.cdr import joint_state_cdr, read_serialized_torque_command
 from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
 from lqrfl_ros.ros.loop_timing import LoopTiming
-from lqrfl_ros.ros.messages import InvalidMessage
+from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import STREAM_QOS
@@ -84,6 +85,7 @@ SPECS = [
                   '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=1.0),
     ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1,
                   read_only=True),
+    joint_names_spec(),
 ] + arm_parameter_specs()
 
 
@@ -138,6 +140,7 @@ class PlantSim(Node):
         if np.any(config['noise_std'] < 0.0):
             raise ValueError('noise_std must be >= 0')
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
+        config['joint_names'] = check_joint_names(config['joint_names'])
         check_phase(config['tick_phase'], 1.0 / rates.control)
         clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
         # Everything above validates; from here on the new configuration is committed.
@@ -264,7 +267,7 @@ class PlantSim(Node):
         else:
             stamp = self.get_clock().now().nanoseconds
         self._state_pub.publish(joint_state_cdr(stamp, measured[:2], measured[2:],
-                                                self._tau.tolist()))
+                                                self._tau.tolist(), self._config['joint_names']))
         self.timing.state_sent(time.monotonic_ns())
 
     def _health_values(self):

@@ -1,8 +1,9 @@
-"""The arm's physical parameters as ROS parameters (Table 2 defaults), shared by nodes."""
+"""The arm as ROS parameters, shared by nodes: its physical parameters (Table 2), its joints."""
 
 from dataclasses import fields
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.ros.messages import JOINT_NAMES
 from lqrfl_ros.ros.parameters import ParameterSpec
 
 _UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',
@@ -29,3 +30,12 @@ def arm_parameter_specs():
 def arm_params_from(values):
     """Return ArmParams from a ``{'arm.m1': ..., ...}`` parameter dict (raises ValueError)."""
     return ArmParams(**{field.name: values[f'arm.{field.name}'] for field in fields(ArmParams)})
+
+
+def joint_names_spec():
+    """Return the ParameterSpec of ``joint_names``, the arm's joints as the messages name them."""
+    return ParameterSpec(
+        'joint_names', list(JOINT_NAMES), "names of the arm's two joints, shoulder first, as "
+        'in the JointStates and the trajectories; other joints of a JointState (a gripper) '
+        "are left out, and torque commands are in this order (ros2_control's "
+        'forward_command_controller joints)', read_only=True)

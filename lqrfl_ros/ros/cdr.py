@@ -20,7 +20,7 @@ import functools
 import struct
 
 from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
-                                    reference_vectors, TORQUE_LAYOUT, torque_values,
+                                    reference_vectors, torque_layout, torque_values,
                                     WEIGHTS_LAYOUT, weights_values)
 from lqrfl_ros.ros.modes import stamp_ns
 import numpy as np
@@ -166,21 +166,24 @@ def parse_joint_trajectory(data):
     return _parse(data, JointTrajectory, _joint_trajectory_xcdr1, _joint_trajectory_fields)
 
 
-def read_serialized_reference_point(data):
+def read_serialized_reference_point(data, joint_names=JOINT_NAMES):
     """
     Return ``(stamp_ns, (q, dq, ddq))`` of a serialized one-point JointTrajectory.
+
+    The values are ordered as ``joint_names`` (see
+    :func:`~lqrfl_ros.ros.messages.joint_indices`).
 
     That is how ``desired_trajectory_point`` carries the reference with its acceleration
     (see :func:`reference_point_cdr`).
 
     :raises InvalidMessage: unless it holds exactly one point with positions, velocities and
-        accelerations of both joints, matched by name, all finite.
+        accelerations of every joint it names, the named joints among them and finite.
     """
     stamp, names, points = parse_joint_trajectory(data)
     if len(points) != 1:
         raise InvalidMessage(f'a reference point message holds one point, got {len(points)}')
     positions, velocities, accelerations, _, _ = points[0]
-    return stamp, reference_vectors(names, positions, velocities, accelerations)
+    return stamp, reference_vectors(names, positions, velocities, accelerations, joint_names)
 
 
 def _float_array_xcdr1(reader):
@@ -201,15 +204,15 @@ def parse_float_array(data):
     return _parse(data, Float64MultiArray, _float_array_xcdr1, lambda msg: msg.data)
 
 
-def read_serialized_joint_state(data):
+def read_serialized_joint_state(data, joint_names=JOINT_NAMES):
     """
-    Return ``(stamp_ns, (q, dq))`` of a serialized JointState, ordered ``joint1, joint2``.
+    Return ``(stamp_ns, (q, dq))`` of a serialized JointState, ordered as ``joint_names``.
 
     :raises InvalidMessage: as :func:`~lqrfl_ros.ros.messages.read_joint_state` does, or for
         bytes that are not a JointState.
     """
     stamp, names, position, velocity, _ = parse_joint_state(data)
-    return stamp, joint_vectors(names, position, velocity)
+    return stamp, joint_vectors(names, position, velocity, joint_names)
 
 
 def read_serialized_torque_command(data):
@@ -268,12 +271,32 @@ def _sequences_struct(start, counts):
     return struct.Struct(''.join(codes))
 
 
-def _joint_state_middle():
-    """Return what follows a JointState's stamp up to its arrays (frame_id '', the names)."""
-    writer = _Writer(12).string('').u32(len(JOINT_NAMES))
-    for name in JOINT_NAMES:
-        writer.string(name)
-    return writer.written(), writer.size
+class _NamedHead:
+    """
+    The fixed bytes of a JointState and a one-point JointTrajectory naming ``joint_names``.
+
+    ``state_pack(encapsulation, sec, nanosec, state_middle)`` writes a JointState up to its
+    arrays, which start at byte ``state_arrays``: the middle is frame_id '' and the names.
+    ``point_pack`` and ``point_middle`` do the same for a JointTrajectory up to its one
+    point, whose arrays start at ``point_arrays``.
+    """
+
+    def __init__(self, joint_names):
+        writer = _Writer(12).string('').u32(len(joint_names))
+        for name in joint_names:
+            writer.string(name)
+        self.state_middle, self.state_arrays = writer.written(), writer.size
+        self.state_pack = struct.Struct(f'<4siI{len(self.state_middle)}s').pack
+        # A one-point JointTrajectory has a JointState's header and names, then the count.
+        count = _Writer(self.state_arrays).u32(1)
+        self.point_middle, self.point_arrays = self.state_middle + count.written(), count.size
+        self.point_pack = struct.Struct(f'<4siI{len(self.point_middle)}s').pack
+
+
+@functools.lru_cache(maxsize=16)
+def _named_head(joint_names):
+    """Return the :class:`_NamedHead` of ``joint_names`` (a tuple), written once."""
+    return _NamedHead(joint_names)
 
 
 class _FloatArrayWriter:
@@ -293,52 +316,57 @@ class _FloatArrayWriter:
 
 
 # The parts that never change, written once.
-_JOINT_STATE_MIDDLE, _JOINT_STATE_ARRAYS = _joint_state_middle()
-_JOINT_STATE_HEAD = struct.Struct(f'<4siI{len(_JOINT_STATE_MIDDLE)}s')
-# A one-point JointTrajectory has a JointState's header and names, then the point count.
-_POINT_COUNT = _Writer(_JOINT_STATE_ARRAYS).u32(1)
-_POINT_HEAD = _JOINT_STATE_MIDDLE + _POINT_COUNT.written()
 _POINT_TIME_FROM_START = bytes(8)
-_TORQUE = _FloatArrayWriter(TORQUE_LAYOUT)
 _WEIGHTS = _FloatArrayWriter(WEIGHTS_LAYOUT)
 _GAIN = _FloatArrayWriter(GAIN_LAYOUT)
 
 
-def joint_state_cdr(stamp_ns, position, velocity, effort=()):
+def joint_state_cdr(stamp_ns, position, velocity, effort=(), joint_names=JOINT_NAMES):
     """
     Return the bytes of ``messages.joint_state`` for a stamp given in integer nanoseconds.
 
-    ``position``, ``velocity`` and ``effort`` are sequences of floats (lists are fastest).
+    ``position``, ``velocity`` and ``effort`` are sequences of floats (lists are fastest);
+    ``joint_names`` a tuple.
     """
     sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    arrays = _sequences_struct(_JOINT_STATE_ARRAYS, (len(position), len(velocity), len(effort)))
-    return (_JOINT_STATE_HEAD.pack(_LITTLE_ENDIAN_XCDR1, sec, nanosec, _JOINT_STATE_MIDDLE)
+    head = _named_head(joint_names)
+    arrays = _sequences_struct(head.state_arrays, (len(position), len(velocity), len(effort)))
+    return (head.state_pack(_LITTLE_ENDIAN_XCDR1, sec, nanosec, head.state_middle)
             + arrays.pack(len(position), *position, len(velocity), *velocity, len(effort),
                           *effort))
 
 
-def reference_point_cdr(stamp_ns, position, velocity, acceleration):
+def reference_point_cdr(stamp_ns, position, velocity, acceleration, joint_names=JOINT_NAMES):
     """
     Return the bytes of a JointTrajectory of one point: the reference at ``stamp_ns``.
 
-    ``joint_names`` are ``joint1, joint2``; the point has the positions, velocities and
+    ``joint_names`` (a tuple) name the joints; the point has the positions, velocities and
     accelerations, no effort and ``time_from_start`` zero: it is the reference at the
     header stamp (what ``desired_trajectory_point`` carries).
     """
     sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    arrays = _sequences_struct(_POINT_COUNT.size, (len(position), len(velocity),
+    head = _named_head(joint_names)
+    arrays = _sequences_struct(head.point_arrays, (len(position), len(velocity),
                                                    len(acceleration), 0))
     # The effort sequence is empty, so the Duration after it is 4-aligned already.
-    return (struct.pack(f'<4siI{len(_POINT_HEAD)}s', _LITTLE_ENDIAN_XCDR1, sec, nanosec,
-                        _POINT_HEAD)
+    return (head.point_pack(_LITTLE_ENDIAN_XCDR1, sec, nanosec, head.point_middle)
             + arrays.pack(len(position), *position, len(velocity), *velocity,
                           len(acceleration), *acceleration, 0)
             + _POINT_TIME_FROM_START)
 
 
-def torque_command_cdr(tau):
-    """Return the bytes of ``messages.torque_command(tau)``, ``tau`` a sequence of floats."""
-    return _TORQUE(tau)
+@functools.lru_cache(maxsize=16)
+def _torque_writer(joint_names):
+    return _FloatArrayWriter(torque_layout(joint_names))
+
+
+def torque_command_cdr(tau, joint_names=JOINT_NAMES):
+    """
+    Return the bytes of ``messages.torque_command(tau, joint_names)``.
+
+    ``tau`` is a sequence of floats in ``joint_names``' order, ``joint_names`` a tuple.
+    """
+    return _torque_writer(joint_names)(tau)
 
 
 def weights_cdr(q_diag, r):

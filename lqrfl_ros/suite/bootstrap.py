@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import os
 import sys
 
-from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
+from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.realtime import check_priority, cpu_wakeup_latency, realtime_priority
@@ -33,8 +33,8 @@ class SuiteConfig:
     """What ``lqrfl run`` starts."""
 
     scenario: object
-    # A registry name of :data:`SUITE_CONTROLLERS`: the design, its model, and whether the
-    # fuzzy supervisor runs.
+    # A registry name (core/control/registry.py): the controller node runs it, and the fuzzy
+    # supervisor node runs if it is a supervised one.
     controller: str = 'lqrfl_paper'
     mode: str = 'lockstep'
     rates: Rates = Rates()
@@ -57,15 +57,15 @@ class SuiteConfig:
     # The namespace of every node and topic of the suite ('' for the root namespace), so
     # that several suites share a DDS domain.
     namespace: str = ''
+    # ROS remapping rules for every node of the suite and the listeners, ``from:=to`` or
+    # ``node:from:=to`` for one node (a robot's topics, doc/usage.md#a-ros2_control-robot).
+    remaps: tuple = ()
 
     def __post_init__(self):
         self.namespace = check_namespace(self.namespace)
 
     def node_names(self):
         """Return the nodes this configuration runs (no supervisor for a fixed-weight LQR)."""
-        if self.controller not in SUITE_CONTROLLERS:
-            raise ValueError(f'the node suite runs one of {list(SUITE_CONTROLLERS)}, got '
-                             f'{self.controller!r}')
         supervised = get_controller(self.controller).supervised
         left_out = set() if supervised else {'fuzzy_supervisor'}
         if not self.visualizer:
@@ -121,11 +121,13 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
     parameters = suite_parameters(config, record)
     params_file = MemoryParamsFile(parameters, config.namespace)
     ros_args = ['--ros-args', '--params-file', params_file.path,
-                *namespace_arguments(config.namespace)]
+                *namespace_arguments(config.namespace),
+                *(argument for rule in config.remaps for argument in ('-r', rule))]
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     nodes, processes = [], NodeProcesses()
     try:
-        probe = Probe(duration, _initial_weights(parameters), record=record, cli_args=ros_args)
+        probe = Probe(duration, _initial_weights(parameters), record=record, cli_args=ros_args,
+                      joint_names=tuple(parameters['plant_sim']['joint_names']))
         nodes.append(probe)
         recorder = None
         if recorder_path:

@@ -128,6 +128,8 @@ def _coerce(default, value):
         return value
     if isinstance(default, float):
         return float(value)
+    if isinstance(default, list) and all(isinstance(v, str) for v in default):
+        return list(value)
     if isinstance(default, list):
         return [float(v) for v in np.ravel(np.asarray(value, dtype=float))]
     return value
@@ -149,23 +151,37 @@ def _scenario_parameters(config, record):
                       'disturbance_start': scenario.disturbance.start,
                       'disturbance_duration': scenario.disturbance.duration})
     entry = get_controller(config.controller)
-    controller = {'model': entry.model, 'supervisor': entry.supervised,
-                  'control_rate': rates.control, 'autostart': not config.inactive}
+    controller = {'controller': entry.name, 'control_rate': rates.control,
+                  'autostart': not config.inactive}
     if config.mode == 'lockstep' and entry.supervised:
         controller['lockstep_weights_period'] = 1.0 / rates.supervisor
     return {'plant_sim': plant, 'ik_trajectory': ik, 'lqr_controller': controller,
             'fuzzy_supervisor': {'rate': rates.supervisor}}
 
 
-def _check_controller_choice(user, chosen, config):
-    """Refuse a user file that sets what the controller's name already decides."""
-    clash = {key: value for key, value in user.get('lqr_controller', {}).items()
-             if key in ('model', 'supervisor') and value != chosen[key]}
+def _check_controller_choice(user, config):
+    """
+    Refuse a user file that sets what the controller's name already decides.
+
+    A controller of the time-average weights of another (``lqr_flmean``) runs on the
+    weights of the file, which must give them.
+    """
+    entry = get_controller(config.controller)
+    values = user.get('lqr_controller', {})
+    chosen = {'controller': entry.name, 'model': entry.model, 'supervisor': entry.supervised}
+    clash = {key: value for key, value in values.items()
+             if key in chosen and value != chosen[key]}
     if clash:
         raise ParamsFileError(f'{config.params_file}: lqr_controller {clash} contradicts the '
-                              f'controller {config.controller!r} (model {chosen["model"]!r}, '
-                              f'supervisor {chosen["supervisor"]}); choose the controller '
+                              f'controller {config.controller!r} (model {entry.model!r}, '
+                              f'supervisor {entry.supervised}); choose the controller '
                               'by its name instead')
+    missing = [key for key in ('q_diag', 'r') if entry.weights_of and key not in values]
+    if missing:
+        raise ParamsFileError(f'{config.params_file or "no params file"}: controller '
+                              f'{config.controller!r} runs on the time-average weights of '
+                              f'{entry.weights_of}: give lqr_controller {missing} in a params '
+                              'file (core/sim/mean_weights.py finds them for a scenario)')
 
 
 def suite_parameters(config, record=False):
@@ -177,11 +193,10 @@ def suite_parameters(config, record=False):
     every node gets explicit values.
     """
     layers = [read_params_file(config_path('params.yaml')), _scenario_parameters(config, record)]
-    if config.params_file:
-        user = read_params_file(config.params_file)
-        check_known_names(user, config.params_file)
-        _check_controller_choice(user, layers[1]['lqr_controller'], config)
-        layers.append(user)
+    user = read_params_file(config.params_file) if config.params_file else {}
+    check_known_names(user, config.params_file)
+    _check_controller_choice(user, config)
+    layers.append(user)
     result = {}
     for name in config.node_names():
         merged = {}

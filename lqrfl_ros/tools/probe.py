@@ -12,7 +12,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.sim.simulation import SimResult
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
-from lqrfl_ros.ros.messages import InvalidMessage, joint_vectors, read_weights
+from lqrfl_ros.ros.messages import (InvalidMessage, joint_indices, JOINT_NAMES, joint_vectors,
+                                    read_weights)
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
 from lqrfl_ros.suite.errors import SuiteError
@@ -29,11 +30,14 @@ class Probe(Node):
 
     With ``record=False`` it only listens to ``/diagnostics`` (the plant reports its
     simulated time there once a second) and ``/clock`` (lockstep, 100 Hz): what a
-    benchmark needs without adding a subscriber to every 1 kHz stream.
+    benchmark needs without adding a subscriber to every 1 kHz stream. ``joint_names`` are
+    the arm's joints in the JointStates (the suite's ``joint_names``).
     """
 
-    def __init__(self, duration=None, initial_weights=None, record=True, **kwargs):
+    def __init__(self, duration=None, initial_weights=None, record=True,
+                 joint_names=JOINT_NAMES, **kwargs):
         super().__init__('lqrfl_probe', **kwargs)
+        self.joint_names = tuple(joint_names)
         # The plant of this probe's namespace: /diagnostics is shared by every suite.
         self._plant = f'{self.get_namespace().rstrip("/")}/plant_sim'
         self.duration, self.record = duration, record
@@ -123,9 +127,9 @@ class Probe(Node):
         """
         states = [(stamp, decoded, weights) for (stamp, data), weights
                   in zip(self._states, self._weights_log)
-                  if (decoded := _decode(data)) is not None]
+                  if (decoded := _decode(data, self.joint_names)) is not None]
         references = [(stamp, decoded) for stamp, data in self._references
-                      if (decoded := _decode(data)) is not None]
+                      if (decoded := _decode(data, self.joint_names)) is not None]
         if len(states) < 2 or not references:
             raise SuiteError('too few messages were recorded to build a result: did every node '
                              'start? (see the log above)')
@@ -151,15 +155,16 @@ class Probe(Node):
         return timing
 
 
-def _decode(data):
+def _decode(data, joint_names):
     """
-    Return ``([q, dq], effort)`` of a serialized JointState, or None if it is invalid.
+    Return ``([q, dq], effort)`` of ``joint_names`` of a serialized JointState, or None.
 
     The probe only listens: an invalid message is left out, not refused.
     """
     try:
         _, names, position, velocity, effort = parse_joint_state(data)
-        x = np.concatenate(joint_vectors(names, position, velocity))
+        x = np.concatenate(joint_vectors(names, position, velocity, joint_names))
     except InvalidMessage:
         return None
-    return x, np.array(effort if len(effort) == 2 else (np.nan, np.nan))
+    return x, np.array([effort[i] for i in joint_indices(names, joint_names)]
+                       if len(effort) == len(names) else (np.nan, np.nan))

@@ -94,6 +94,8 @@ class ComputedTorque(Controller):
     ``Kp = wn^2 I``, ``Kd = 2 zeta wn I`` of :data:`DEFAULT_WN`, :data:`DEFAULT_ZETA`.
     """
 
+    uses_acceleration = True
+
     def __init__(self, params, kp=None, kd=None):
         """Build the controller on the model ``params``; unset gains take the defaults."""
         default_kp, default_kd = second_order_gains()

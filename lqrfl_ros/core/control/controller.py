@@ -7,6 +7,10 @@ its state-feedback gain ``gain`` (2x4, the feedback on the error ``x_ref - x``) 
 linear model ``(a, b)`` it was designed on, so its closed loop can be checked like an
 LQR's (``core/control/stability.py``); ``a`` and ``b`` are None where no model applies.
 
+A controller that uses the reference acceleration ``ddq_ref`` says so
+(``uses_acceleration``), so that a loop which has the acceleration only at a cost (the node
+suite: a second reference topic) feeds it to those alone; the others get zeros.
+
 A *tunable* controller has LQR weights ``q_diag`` (4 values) and ``r`` that the fuzzy
 supervisor may replace online through :meth:`Controller.set_weights`.
 """
@@ -23,6 +27,8 @@ class Controller(abc.ABC):
 
     #: True for the controllers whose LQR weights the supervisor may retune.
     tunable = False
+    #: True for the controllers whose torque depends on ``ddq_ref``.
+    uses_acceleration = False
     gain = None
     a = None
     b = None

@@ -59,6 +59,11 @@ class LqrController(Controller):
         if sampled is not None:
             check_sampled_stability(*sampled, gain, self.sample_period)
 
+    @property
+    def uses_acceleration(self):
+        """Return True if ``ddq_ref`` enters the torque: feedforward, or the exact model."""
+        return self.feedforward or self.model == 'exact'
+
     def set_weights(self, q_diag, r):
         """Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``; raises LqrDesignError."""
         q_diag, r = check_weights(q_diag, r)

@@ -31,7 +31,7 @@ class UnknownControllerError(ValueError):
     """A controller name or option the registry does not know."""
 
 
-_LQR_OPTIONS = ('feedforward', 'q_diag', 'r')
+_LQR_OPTIONS = ('feedforward', 'q_diag', 'r', 'sample_period')
 _EXACT_OPTIONS = _LQR_OPTIONS + ('relinearize_period',)
 _BASELINE_OPTIONS = ('kp', 'kd', 'wn', 'zeta')
 # The paper's names of the two designs it compares.
@@ -145,9 +145,6 @@ REGISTRY.update({entry.name: entry for entry in (
     _mean_entry(REGISTRY['lqrfl_exact'], 'lqr_flmean_exact', 'LQR on Eq. 9 linearized along '
                 'the reference, fixed weights: the time average of those of lqrfl_exact'))})
 CONTROLLER_NAMES = tuple(REGISTRY)
-# The controllers the node suite runs: the LQR designs whose weights are parameters (the
-# nodes hold no baseline; an lqr_flmean run is an LQR with the weights in a params file).
-SUITE_CONTROLLERS = tuple(entry.name for entry in _ENTRIES if entry.model is not None)
 
 
 def get_controller(name):
@@ -176,9 +173,10 @@ def make_controller(name, params, **options):
     """
     Return ``(controller, tuner_or_None)`` for the registered controller ``name``.
 
-    Options: ``feedforward``, ``q_diag``, ``r`` for every LQR, ``relinearize_period`` for
-    the ``exact`` ones (see LqrController); ``kp``, ``kd`` (explicit gains) or ``wn``,
-    ``zeta`` (the design rule) for ``pd`` and ``computed_torque``.
+    Options: ``feedforward``, ``q_diag``, ``r``, ``sample_period`` for every LQR,
+    ``relinearize_period`` for the ``exact`` ones (see LqrController); ``kp``, ``kd``
+    (explicit gains) or ``wn``, ``zeta`` (the design rule) for ``pd`` and
+    ``computed_torque``.
 
     :raises UnknownControllerError: for an unknown name or option, listing the known ones.
     """
