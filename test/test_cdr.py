@@ -6,19 +6,23 @@ import re
 import struct
 
 from builtin_interfaces.msg import Time
+from lqrfl_ros.ros import messages
 from lqrfl_ros.ros.cdr import (gain_cdr, header_stamp_ns, joint_state_cdr, parse_float_array,
                                parse_joint_state, read_serialized_joint_state,
-                               read_serialized_torque_command, read_serialized_weights,
-                               torque_command_cdr, weights_cdr)
-from lqrfl_ros.ros.messages import (array_layout, float_array, gain_message, InvalidMessage,
-                                    joint_state, read_joint_state, read_torque_command,
-                                    read_weights, torque_command, weights_message)
+                               read_serialized_reference_point, read_serialized_torque_command,
+                               read_serialized_weights, reference_point_cdr, torque_command_cdr,
+                               weights_cdr)
+from lqrfl_ros.ros.messages import (array_layout, check_joint_names, float_array, gain_message,
+                                    InvalidMessage, joint_state, read_joint_state,
+                                    read_torque_command, read_weights, torque_command,
+                                    weights_message)
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from trajectory_msgs.msg import JointTrajectory
 
 NAMES = ['joint1', 'joint2', 'j', 'elbow_joint', 'gelenk_\u00fc', '', 'abc']
 
@@ -143,6 +147,58 @@ def test_read_checks_as_the_decoded_message_does():
     assert_array_equal(read_serialized_joint_state(serialize_message(reordered))[1],
                        [[2.0, 1.0], [4.0, 3.0]])
     assert checked > 100
+
+
+def test_the_named_joints_are_read_among_more_in_any_order():
+    # A robot's joint_state_broadcaster sends every joint: the arm's two are taken by name.
+    rng = random.Random(3)
+    arm = ('shoulder', 'elbow')
+    for _ in range(200):
+        names = rng.sample(['shoulder', 'elbow', 'gripper', 'wrist', 'finger'], rng.randint(2, 5))
+        position = [rng.uniform(-3.0, 3.0) for _ in names]
+        velocity = [rng.uniform(-3.0, 3.0) for _ in names]
+        for other in set(names) - set(arm):
+            velocity[names.index(other)] = math.nan  # not the arm's: not checked
+        msg = joint_state(Time(sec=1, nanosec=2), position, velocity, joint_names=names)
+        data = serialize_message(msg)
+        if not set(arm) <= set(names):
+            with pytest.raises(InvalidMessage, match='lack'):
+                read_serialized_joint_state(data, arm)
+            continue
+        order = [names.index(name) for name in arm]
+        stamp, (q, dq) = read_serialized_joint_state(data, arm)
+        assert stamp == 1_000_000_002
+        assert_array_equal(q, [position[i] for i in order])
+        assert_array_equal(dq, [velocity[i] for i in order])
+        assert_array_equal(read_joint_state(msg, arm)[0], q)
+
+
+def test_a_repeated_name_list_is_looked_up_once():
+    data = joint_state_cdr(5, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0],
+                           joint_names=('gripper', 'elbow_x', 'shoulder_x'))
+    arm = ('shoulder_x', 'elbow_x')
+    assert_array_equal(read_serialized_joint_state(data, arm)[1][0], [0.3, 0.2])
+    misses = messages._joint_indices.cache_info().misses
+    for _ in range(50):
+        read_serialized_joint_state(data, arm)
+    assert messages._joint_indices.cache_info().misses == misses
+
+
+def test_writers_name_the_joint_names():
+    names = ('shoulder', 'elbow')
+    msg = deserialize_message(joint_state_cdr(7, [1.0, 2.0], [3.0, 4.0], (), names), JointState)
+    assert list(msg.name) == list(names)
+    point = reference_point_cdr(7, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0], names)
+    assert list(deserialize_message(point, JointTrajectory).joint_names) == list(names)
+    assert_array_equal(read_serialized_reference_point(point, names)[1][2], [5.0, 6.0])
+    with pytest.raises(InvalidMessage, match='lack'):
+        read_serialized_reference_point(point)  # joint1, joint2 are not there
+    command = deserialize_message(torque_command_cdr([1.5, -2.0], names), Float64MultiArray)
+    assert command == torque_command([1.5, -2.0], names)
+    assert command.layout.dim[0].label == 'shoulder,elbow'
+    for bad in (['a'], ['a', 'a'], ['a', ''], ['a', 'b', 'c']):
+        with pytest.raises(ValueError, match='joint_names'):
+            check_joint_names(bad)
 
 
 def test_header_stamp_of_cdr():

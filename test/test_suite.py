@@ -12,25 +12,31 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+import threading
 
 from lqrfl_ros.analysis.reproduction import table4_metrics
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.control.registry import make_controller
+from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller, make_controller
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
-from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
-from lqrfl_ros.suite.parameters import suite_parameters
+from lqrfl_ros.suite.bootstrap import localhost_only, run_suite, SuiteConfig
+from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+import yaml
 
 RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _offline(scenario, controller):
-    control, tuner = make_controller(controller, ArmParams())
+# The weights an lqr_flmean run is given (core/sim/mean_weights.py would find them).
+MEAN_WEIGHTS = {'q_diag': [2.0, 1.5, 0.125, 0.0625], 'r': 0.5}
+
+
+def _offline(scenario, controller, **options):
+    control, tuner = make_controller(controller, ArmParams(), **options)
     # The plant node's default torque limit is 10 N m; the offline run uses the same.
     return simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0)
 
@@ -69,6 +75,123 @@ def test_other_scenarios_lockstep_equal_offline(scenario_name, controller):
     config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
                          rates=RATES)
     _compare(run_suite(config, duration=2.0).result(), _offline(scenario, controller))
+
+
+def _params_file(tmp_path, sections):
+    path = Path(tmp_path) / 'params.yaml'
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': values}
+                                    for node, values in sections.items()}))
+    return str(path)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('controller', CONTROLLER_NAMES)
+def test_every_registry_controller_through_the_nodes_equals_offline(controller, tmp_path):
+    # The circle's reference accelerates, so the laws that use ddq_ref get it from the
+    # trajectory point topic; an lqr_flmean is given its weights in a params file.
+    scenario, entry = get_scenario('circle'), get_controller(controller)
+    options = MEAN_WEIGHTS if entry.weights_of else {}
+    config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep', rates=RATES,
+                         visualizer=False, params_file=_params_file(
+                             tmp_path, {'lqr_controller': options}) if options else None)
+    assert ('fuzzy_supervisor' in config.node_names()) == entry.supervised
+    _compare(run_suite(config, duration=1.0).result(), _offline(scenario, controller, **options))
+
+
+def test_lqr_flmean_needs_its_weights_in_a_params_file(tmp_path):
+    config = SuiteConfig(scenario=get_scenario('table4'), controller='lqr_flmean')
+    with pytest.raises(ParamsFileError, match=r"weights of lqrfl_paper.*\['q_diag', 'r'\]"):
+        suite_parameters(config)
+    config.params_file = _params_file(tmp_path, {'lqr_controller': {'r': 0.5}})
+    with pytest.raises(ParamsFileError, match=r"\['q_diag'\]"):
+        suite_parameters(config)
+    config.params_file = _params_file(tmp_path, {'lqr_controller': {'model': 'exact',
+                                                                    **MEAN_WEIGHTS}})
+    with pytest.raises(ParamsFileError, match='contradicts'):
+        suite_parameters(config)
+    config.params_file = _params_file(tmp_path, {'lqr_controller': MEAN_WEIGHTS})
+    values = suite_parameters(config)['lqr_controller']
+    assert (values['controller'], values['q_diag'], values['r']) == (
+        'lqr_flmean', MEAN_WEIGHTS['q_diag'], MEAN_WEIGHTS['r'])
+
+
+class BroadcasterStandIn:
+    """
+    A ros2_control robot's joint_state_broadcaster, in an rclpy context of its own.
+
+    It republishes the plant's states on ``/joint_states`` as a robot's broadcaster does:
+    every joint, a gripper among them (its velocity unknown), in an order of its own. It
+    takes the plant's states only once ``listeners`` subscribe its own, so that the
+    lockstep plant, which waits for its one subscriber (this), starts when all are there.
+    """
+
+    def __init__(self, source, listeners):
+        from lqrfl_ros.ros.cdr import joint_state_cdr, parse_joint_state
+        from lqrfl_ros.ros.qos import STREAM_QOS
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+
+        def forward(data):
+            stamp, names, position, velocity, effort = parse_joint_state(data)
+            self.forwarded += 1
+            self.pub.publish(joint_state_cdr(
+                stamp, [0.04, position[1], position[0]], [float('nan'), velocity[1], velocity[0]],
+                [0.0, effort[1], effort[0]], ('gripper_joint', names[1], names[0])))
+
+        def start():
+            if self.pub.get_subscription_count() >= listeners and not self.started:
+                self.started = True
+                self.node.create_subscription(JointState, source, forward, STREAM_QOS, raw=True)
+
+        localhost_only()  # the transport the suite's nodes use
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context)
+        self.node = rclpy.create_node('joint_state_broadcaster', context=self.context)
+        self.pub = self.node.create_publisher(JointState, '/joint_states', STREAM_QOS)
+        self.started, self.forwarded = False, 0
+        self.node.create_timer(0.05, start)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        """Stop spinning and destroy the node and its context."""
+        self._stop.set()
+        self._thread.join(timeout=30.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+@pytest.mark.ros
+def test_suite_drives_a_remapped_robot_that_publishes_more_joints(tmp_path):
+    # ros2_control's topics: the robot's joint_state_broadcaster on /joint_states (here a
+    # stand-in fed by the plant, with a gripper joint), an effort forward_command_controller
+    # named effort_controller on /effort_controller/commands; the arm's joints have names of
+    # their own. The run is the offline loop's, bit for bit.
+    scenario = get_scenario('circle')
+    joints = ['shoulder_joint', 'elbow_joint']
+    config = SuiteConfig(
+        scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES,
+        visualizer=False, remaps=('plant_sim:joint_states:=robot/joint_states',
+                                  'joint_torque_cmd:=effort_controller/commands'),
+        params_file=_params_file(tmp_path, {'/**': {'joint_names': joints},
+                                            'plant_sim': {'lockstep_wait_subscribers': 1}}))
+    # Every node but the plant listens to /joint_states, and so does the probe.
+    broadcaster = BroadcasterStandIn('/robot/joint_states', len(config.node_names()))
+    try:
+        ros = run_suite(config, duration=1.0).result()
+    finally:
+        broadcaster.close()
+    assert broadcaster.forwarded > 1000
+    _compare(ros, _offline(scenario, 'lqrfl_paper'))
 
 
 @pytest.mark.ros

@@ -410,7 +410,9 @@ class LqrControllerNode(LifecycleNode):
         ddq_ref = reference[2] if len(reference) > 2 else ZERO_ACCELERATION
         problem = None
         try:
-            tau = self._controller.torque(stamp * 1e-9, x, q_ref, dq_ref, ddq_ref)
+            # stamp / 1e9 is the float nearest the instant, as the offline loop's k / rate
+            # is: the exact model re-linearizes at the same steps.
+            tau = self._controller.torque(stamp / 1e9, x, q_ref, dq_ref, ddq_ref)
         except LqrDesignError as exc:
             # Re-linearization failed: the previous gain stays; hold zero torque this step.
             problem, tau = f'gain redesign failed: {exc}', np.zeros(2)
