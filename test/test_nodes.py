@@ -14,6 +14,7 @@ import sys
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.dynamics import ArmParams, mass_matrix
 from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
+from lqrfl_ros.core.control.baselines import JointPD
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
 from lqrfl_ros.core.reference.trajectories import JointQuintic
@@ -386,6 +387,17 @@ def test_controller_reorders_joint_names(ros):
 
 
 @pytest.mark.ros
+def test_controller_hosts_a_baseline_that_takes_no_weights(ros):
+    rig = ControllerRig(ros, controller='pd', zeta=0.7)
+    pd = JointPD.from_bandwidth(ArmParams(), zeta=0.7)
+    x = np.array([0.7, 0.1, -0.2, 0.4])
+    assert_allclose(rig.answer(rig.state(x)), expected_torque(x, pd.gain), atol=1e-9)
+    assert_allclose(rig.node.gain, pd.gain, atol=0.0)
+    assert rig.node.get_subscriptions_info_by_topic(topics.LQR_WEIGHTS) == []
+    assert rig.node.health.values['controller'] == 'pd'
+
+
+@pytest.mark.ros
 def test_controller_takes_its_joint_names_from_a_state_of_more_joints(ros):
     # As joint_state_broadcaster sends them: every joint of the robot in its own order,
     # here a gripper whose velocity is not known.
@@ -614,6 +626,9 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (LqrControllerNode, {'q_diag': [1.0, 1.0]}),
     (LqrControllerNode, {'r': 0.0}),
     (LqrControllerNode, {'weights_rate': 100.0, 'weights_phase': 0.01}),
+    (LqrControllerNode, {'controller': 'pd', 'model': 'exact'}),
+    (LqrControllerNode, {'controller': 'no_such_controller'}),
+    (LqrControllerNode, {'joint_names': ['joint1', 'joint1']}),
     (FuzzySupervisor, {'mode': 'fast'}),
     (FuzzySupervisor, {'rate': -1.0}),
     (FuzzySupervisor, {'rate': 200.0, 'tick_phase': 0.0054}),
