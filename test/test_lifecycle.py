@@ -57,9 +57,12 @@ def send_state(publisher, t, q=(0.1, 0.2)):
     publisher.publish(joint_state(stamp(t), list(q), [0.0, 0.0]))
 
 
-def test_controller_goes_through_its_lifecycle_by_the_standard_services(ros):
+# The lifecycle is the node's whatever controller it hosts: the LQR design and a baseline.
+@pytest.mark.parametrize('controller', ['', 'pd'])
+def test_controller_goes_through_its_lifecycle_by_the_standard_services(ros, controller):
     node = ros.add(LqrControllerNode(parameter_overrides=[
-        Parameter('autostart', value=False), Parameter('state_timeout', value=60.0)]))
+        Parameter('autostart', value=False), Parameter('state_timeout', value=60.0),
+        Parameter('controller', value=controller)]))
     lifecycle = Lifecycle(ros)
     states = ros.publisher(JointState, topics.JOINT_STATES)
     references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)

@@ -239,13 +239,14 @@ def test_bad_params_file_is_one_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.ros
-def test_run_command_writes_the_reproduce_json_layout(tmp_path):
+@pytest.mark.parametrize('controller, label', [('lqr_paper', 'LQR'), ('computed_torque', 'CT')])
+def test_run_command_writes_the_reproduce_json_layout(tmp_path, controller, label):
     out = tmp_path / 'run.json'
-    assert main(['run', '--controller', 'lqr_paper', '--duration', '1', '--control-rate', '200',
+    assert main(['run', '--controller', controller, '--duration', '1', '--control-rate', '200',
                  '--supervisor-rate', '20', '--json', str(out)]) == 0
     data = json.loads(out.read_text())
-    assert set(data) == {'LQR'} and set(data['LQR']) == {'joint1', 'joint2'}
-    assert set(data['LQR']['joint1']) == {'td', 'tr', 'tp', 'ts', 'overshoot_pct',
+    assert set(data) == {label} and set(data[label]) == {'joint1', 'joint2'}
+    assert set(data[label]['joint1']) == {'td', 'tr', 'tp', 'ts', 'overshoot_pct',
                                           'final_deg'}
 
 
