@@ -17,7 +17,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.messages import (InvalidMessage, JOINT_NAMES, read_joint_state,
+from lqrfl_ros.ros.messages import (InvalidMessage, joint_indices, JOINT_NAMES, read_joint_state,
                                     read_torque_command, read_weights, WEIGHT_LABELS)
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
@@ -156,7 +156,7 @@ class MonitorNode(Node):
         q, dq = read_joint_state(msg)
         effort = None
         if len(msg.effort) == len(msg.name):
-            effort = [float(msg.effort[list(msg.name).index(n)]) for n in JOINT_NAMES]
+            effort = [float(msg.effort[i]) for i in joint_indices(msg.name)]
         latest = self._latest
         latest.position, latest.velocity = q.tolist(), dq.tolist()
         latest.applied_torque = effort
