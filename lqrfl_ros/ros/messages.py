@@ -145,7 +145,6 @@ def torque_layout(joint_names=JOINT_NAMES):
     return array_layout([(','.join(joint_names), len(joint_names))])
 
 
-TORQUE_LAYOUT = torque_layout()
 WEIGHTS_LAYOUT = array_layout([(','.join(WEIGHT_LABELS), 5)])
 GAIN_LAYOUT = array_layout([('joint', 2), ('state:q1,q2,dq1,dq2', 4)])
 
