@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path, parse_yaml
+from lqrfl_ros.core.config_paths import config_path, read_yaml_file, YamlFileError
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.nodes.registry import NODES
 import numpy as np
@@ -47,9 +47,9 @@ def _nest(flat):
 def read_params_file(path):
     """Return ``{node_name: {param: value}}`` (dotted names) from a ROS 2 params file."""
     try:
-        data = parse_yaml(Path(path).read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ParamsFileError(f'{path}: not valid YAML: {exc}') from exc
+        data = read_yaml_file(path) or {}
+    except YamlFileError as exc:
+        raise ParamsFileError(str(exc)) from exc
     if not isinstance(data, dict):
         raise ParamsFileError(f'{path}: expected node names at the top level')
     params = {}

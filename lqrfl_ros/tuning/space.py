@@ -17,7 +17,7 @@ A point is a mapping name -> value; :func:`candidate` turns it into the registry
 from dataclasses import dataclass
 import math
 
-from lqrfl_ros.core.config_paths import config_path, parse_yaml
+from lqrfl_ros.core.config_paths import config_path, read_yaml_file
 from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
@@ -60,7 +60,7 @@ def family(name):
 
 def paper_rule_data():
     """Return the package's rule base (``config/fuzzy.yaml``) as a mapping."""
-    return parse_yaml(config_path('fuzzy.yaml').read_text())
+    return read_yaml_file(config_path('fuzzy.yaml'))
 
 
 def search_space(bounds, name, rules=False):

@@ -5,11 +5,8 @@ The same file configures the nodes (``config/params.yaml``), so the offline tool
 node suite read one definition of the arm.
 """
 
-from pathlib import Path
-
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path, parse_yaml
-import yaml
+from lqrfl_ros.core.config_paths import config_path, read_yaml_file, YamlFileError
 
 
 class ArmConfigError(ValueError):
@@ -25,13 +22,11 @@ def load_arm_params(path=None):
     """
     path = path or config_path('params.yaml')
     try:
-        data = parse_yaml(Path(path).read_text()) or {}
+        data = read_yaml_file(path) or {}
         arm = data.get('/**', {}).get('ros__parameters', {}).get('arm', {})
         return ArmParams.from_dict(arm)
-    except OSError as exc:
-        raise ArmConfigError(f'{path}: cannot read: {exc}') from exc
-    except yaml.YAMLError as exc:
-        raise ArmConfigError(f'{path}: not valid YAML: {exc}') from exc
+    except YamlFileError as exc:
+        raise ArmConfigError(str(exc)) from exc
     except (AttributeError, TypeError, ValueError) as exc:
         raise ArmConfigError(f'{path}: bad arm section under /** ros__parameters: {exc}') \
             from exc

@@ -6,14 +6,12 @@ results of the two can be compared; ``config/scenarios.yaml`` holds the shipped 
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.config_paths import config_path, parse_yaml
+from lqrfl_ros.core.config_paths import config_path, read_yaml_file, YamlFileError
 from lqrfl_ros.core.reference.trajectories import trajectory_from_config
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
-import yaml
 
 _KEYS = {'description', 'duration', 'trajectory', 'initial_state', 'disturbance', 'noise_std',
          'payload_factor'}
@@ -105,9 +103,9 @@ def load_scenarios(path=None):
     """Return ``{name: Scenario}`` from a YAML file (default: ``config/scenarios.yaml``)."""
     path = path or config_path('scenarios.yaml')
     try:
-        data = parse_yaml(Path(path).read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+        data = read_yaml_file(path)
+    except YamlFileError as exc:
+        raise ScenarioError(str(exc)) from exc
     if not isinstance(data, dict):
         raise ScenarioError(f'{path}: expected a mapping of scenario names')
     return {name: scenario_from_dict(name, spec) for name, spec in data.items()}
