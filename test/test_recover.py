@@ -80,14 +80,14 @@ def message_tuples(messages):
     return [(m.log_time, m.publish_time, m.sequence, m.data) for m in messages]
 
 
-def unfinished_file(path, clock, seconds):
+def unfinished_file(path, clock, seconds, compression='zstd'):
     """
     Write one message per 0.25 s of ``clock`` for ``seconds``, on two channels; do not finish.
 
     The message at each whole second is the last of a chunk: 5 messages in the first chunk,
     4 in each next one; the messages after the last whole second stay unwritten.
     """
-    mcap = McapFile(path, now=clock)
+    mcap = McapFile(path, compression=compression, now=clock)
     schema = mcap.register_schema('test/msg/Bytes', 'ros2msg', b'uint8[] data\n')
     channels = [mcap.register_channel(topic, 'cdr', schema) for topic in ('/a', '/b')]
     for k in range(int(seconds * 4)):
@@ -195,6 +195,67 @@ def test_lqrfl_recover_prints_what_it_recovered(tmp_path, capsys):
     assert lines[0] == f'recovered 9 messages from {crashed} into {tmp_path / "out.mcap"}'
     assert lines[1:3] == ['  /a: 5', '  /b: 4']
     assert lines[3].startswith('the input was truncated: its last ')
+
+
+def _zero_inside_chunk(path, out, which, count=10):
+    """Write ``path`` into ``out`` with ``count`` bytes zeroed at the end of chunk ``which``."""
+    records = stream_records(path)
+    ends = [end for record, end in records if isinstance(record, Chunk)]
+    data = bytearray(path.read_bytes())
+    # The last bytes of a chunk record are its (compressed) data.
+    data[ends[which] - count - 5:ends[which] - 5] = bytes(count)
+    out.write_bytes(data)
+    starts = [max(end for _, end in records if end < chunk_end) for chunk_end in ends]
+    return starts[which]
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'none'])
+def test_a_corrupt_chunk_is_not_copied_and_what_it_held_is_reported(tmp_path, compression):
+    # Uncompressed, the zeroed bytes are garbage only the CRC finds; compressed, the chunk
+    # may also fail to decompress.
+    crashed = tmp_path / 'crashed.mcap'
+    unfinished_file(crashed, FakeClock(), seconds=4, compression=compression)
+    whole = recover(crashed, tmp_path / 'whole.mcap')
+    assert whole.intact and whole.messages == {'/a': 7, '/b': 6}
+    intact = indexed_messages(tmp_path / 'whole.mcap')[1]
+
+    corrupt = tmp_path / 'corrupt.mcap'
+    offset = _zero_inside_chunk(crashed, corrupt, which=1)
+    recovery = recover(corrupt, tmp_path / 'out.mcap')
+    assert not recovery.intact and not recovery.truncated
+    assert [chunk.offset for chunk in recovery.corrupt_chunks] == [offset]
+    reason = recovery.corrupt_chunks[0].reason
+    assert 'CRC' in reason if compression == 'none' else reason
+    # Chunks of 5, 4 and 4 messages, alternating /a and /b: the second is dropped whole.
+    assert recovery.messages == {'/a': 5, '/b': 4}
+    assert recovery.lost == {'/a': 2, '/b': 2}
+    summary, copied = indexed_messages(tmp_path / 'out.mcap')
+    assert summary.statistics.message_count == 9
+    assert copied == intact[:5] + intact[9:]
+
+
+def test_messages_on_channels_only_a_corrupt_chunk_defined_are_counted_lost(tmp_path):
+    crashed = tmp_path / 'crashed.mcap'
+    unfinished_file(crashed, FakeClock(), seconds=3)
+    corrupt = tmp_path / 'corrupt.mcap'
+    _zero_inside_chunk(crashed, corrupt, which=0)
+    recovery = recover(corrupt, tmp_path / 'out.mcap')
+    assert len(recovery.corrupt_chunks) == 1 and recovery.messages == {}
+    # The channels were defined in the first chunk only: they are named by their ids.
+    assert recovery.lost == {'channel 1': 5, 'channel 2': 4}
+
+
+def test_lqrfl_recover_names_corrupt_chunks_and_exits_1(tmp_path, capsys):
+    crashed = tmp_path / 'crashed.mcap'
+    unfinished_file(crashed, FakeClock(), seconds=4)
+    corrupt = tmp_path / 'corrupt.mcap'
+    offset = _zero_inside_chunk(crashed, corrupt, which=1, count=100)
+    assert main(['recover', str(corrupt), str(tmp_path / 'out.mcap')]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith('recovered 9 messages')
+    at = lines.index('the input is corrupt: 1 chunk(s) failed their check and were not copied')
+    assert lines[at + 1].startswith(f'  the chunk at byte {offset}: ')
+    assert lines[at + 2:] == ['4 messages were lost:', '  /a: 2', '  /b: 2']
 
 
 @pytest.mark.parametrize('case', ['missing', 'empty', 'not_mcap', 'same_file', 'same_by_link',

@@ -6,18 +6,22 @@ per ``sync_period`` seconds: a writer killed mid-recording leaves every complete
 its last period, and a file without the summary and footer that finishing would write.
 :func:`recover` reads such a file sequentially up to its last complete record and writes a
 finished copy (summary, chunk and message indexes, footer), which every MCAP reader opens.
+It checks every chunk against its ``uncompressed_crc`` and copies intact chunks only: a
+corrupt one is reported with the messages its message indexes say it held.
 """
 
+from collections import Counter
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
 import struct
 import time
 
-from mcap.exceptions import EndOfFile, InvalidMagic, RecordLengthLimitExceeded
-from mcap.records import Channel, Footer, Header, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
+from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, Schema
+from mcap.stream_reader import breakup_chunk, CRCValidationError, StreamReader
 from mcap.writer import CompressionType, MCAP0_MAGIC, Writer
+import zstandard
 
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
@@ -120,19 +124,38 @@ class McapFile:
 
 
 @dataclass
+class CorruptChunk:
+    """A chunk :func:`recover` dropped: where it starts, why, and what it held per channel."""
+
+    offset: int
+    reason: str
+    # Messages per channel id, from the message indexes that follow the chunk.
+    messages: Counter = field(default_factory=Counter)
+
+
+@dataclass
 class Recovery:
-    """What :func:`recover` copied: messages per topic, and how the input ended."""
+    """What :func:`recover` copied and dropped: messages per topic, and how the input ended."""
 
     messages: dict = field(default_factory=dict)
     # The input had its footer: it was finished, and nothing was missing.
     finished: bool = False
     # Bytes after the input's last complete record, dropped (a record cut by the crash).
     dropped_bytes: int = 0
+    corrupt_chunks: list = field(default_factory=list)
+    # Messages not copied, per topic: those of corrupt chunks, and those on a channel whose
+    # definition was in one (a channel defined nowhere else is named by its id).
+    lost: Counter = field(default_factory=Counter)
 
     @property
     def truncated(self):
         """Return True when the input ended inside a record."""
         return self.dropped_bytes > 0
+
+    @property
+    def intact(self):
+        """Return True when every chunk read was intact (nothing dropped but a cut record)."""
+        return not self.corrupt_chunks and not self.lost
 
 
 def _records(stream, size):
@@ -140,11 +163,11 @@ def _records(stream, size):
     Yield ``(record, end)`` for each complete record of an MCAP stream, ``end`` its offset.
 
     ``stream`` is past the magic. Stops without error where the data ends, whether or not
-    a footer was reached: a record cut by the end of the file is not yielded. The records of
-    a chunk are yielded after the whole chunk was read, each with the chunk's end.
+    a footer was reached: a record cut by the end of the file is not yielded. Chunks are
+    yielded whole (see :func:`_chunk_records`).
     """
     # No record is longer than the file: a longer length is the bytes of a cut record.
-    reader = StreamReader(stream, skip_magic=True, record_size_limit=size)
+    reader = StreamReader(stream, skip_magic=True, emit_chunks=True, record_size_limit=size)
     try:
         for record in reader.records:
             yield record, stream.tell()
@@ -152,33 +175,94 @@ def _records(stream, size):
         return
 
 
-def _new_id(ids, old_id, what, path):
-    if old_id not in ids:
-        raise RecoverError(f'{path}: a record refers to {what} {old_id} before the file '
-                           f'defines it, so it is not an MCAP file recover can read')
-    return ids[old_id]
+def _chunk_records(chunk):
+    """
+    Return the records of ``chunk``, checked against its ``uncompressed_crc``.
+
+    :raises ValueError: saying why the chunk is corrupt (a CRC that does not match, data
+        that does not decompress, or records that do not parse).
+    """
+    try:
+        return breakup_chunk(chunk, validate_crc=True)
+    except CRCValidationError as exc:
+        raise ValueError(f'CRC {exc.actual:#010x} where the chunk says '
+                         f'{exc.expected:#010x}') from exc
+    except (zstandard.ZstdError, McapError, struct.error, ValueError, RuntimeError) as exc:
+        # lz4 raises RuntimeError for data that does not decompress.
+        raise ValueError(f'it does not decompress and parse ({exc})') from exc
+
+
+class _Copy:
+    """Schemas, channels and messages copied into ``output``, with new ids."""
+
+    def __init__(self, output, path, recovery):
+        self.output, self.path, self.recovery = output, path, recovery
+        self.schemas, self.channels, self.topics = {0: 0}, {}, {}
+
+    def _new_id(self, ids, old_id, what):
+        if old_id not in ids:
+            raise RecoverError(f'{self.path}: a record refers to {what} {old_id} before the '
+                               'file defines it, so it is not an MCAP file recover can read')
+        return ids[old_id]
+
+    def record(self, record):
+        """Copy one schema, channel or message; a footer marks the input finished."""
+        recovery = self.recovery
+        if isinstance(record, Schema) and record.id not in self.schemas:
+            self.schemas[record.id] = self.output.register_schema(
+                record.name, record.encoding, record.data)
+        elif isinstance(record, Channel) and record.id not in self.channels:
+            if record.schema_id not in self.schemas and recovery.corrupt_chunks:
+                return  # its schema was in a corrupt chunk: its messages are lost
+            self.channels[record.id] = self.output.register_channel(
+                record.topic, record.message_encoding,
+                self._new_id(self.schemas, record.schema_id, 'schema'), record.metadata)
+            self.topics[record.id] = record.topic
+            recovery.messages.setdefault(record.topic, 0)
+        elif isinstance(record, Message):
+            if record.channel_id not in self.channels and recovery.corrupt_chunks:
+                recovery.lost[self.topic(record.channel_id)] += 1
+                return
+            self.output.add_message(self._new_id(self.channels, record.channel_id, 'channel'),
+                                    record.log_time, record.data, record.publish_time,
+                                    record.sequence)
+            recovery.messages[self.topics[record.channel_id]] += 1
+        elif isinstance(record, Footer):
+            recovery.finished = True
+
+    def topic(self, channel_id):
+        """Return the topic of ``channel_id``, or its id where no intact record defines it."""
+        return self.topics.get(channel_id, f'channel {channel_id}')
 
 
 def _copy(records, output, path, recovery, end):
-    """Copy schemas, channels and messages into ``output``; return the last record's end."""
-    schemas, channels, topics = {0: 0}, {}, {}
-    for record, end in records:
-        if isinstance(record, Schema) and record.id not in schemas:
-            schemas[record.id] = output.register_schema(record.name, record.encoding,
-                                                        record.data)
-        elif isinstance(record, Channel) and record.id not in channels:
-            channels[record.id] = output.register_channel(
-                record.topic, record.message_encoding,
-                _new_id(schemas, record.schema_id, 'schema', path), record.metadata)
-            topics[record.id] = record.topic
-            recovery.messages.setdefault(record.topic, 0)
-        elif isinstance(record, Message):
-            output.add_message(_new_id(channels, record.channel_id, 'channel', path),
-                               record.log_time, record.data, record.publish_time,
-                               record.sequence)
-            recovery.messages[topics[record.channel_id]] += 1
-        elif isinstance(record, Footer):
-            recovery.finished = True
+    """
+    Copy the intact records into ``output``, noting corrupt chunks; return the last end.
+
+    ``end`` is where the records start. The message indexes that follow a corrupt chunk
+    count its messages per channel; those of intact chunks are rebuilt by the writer.
+    """
+    copy, corrupt = _Copy(output, path, recovery), None
+    for record, record_end in records:
+        start, end = end, record_end
+        if isinstance(record, MessageIndex):
+            if corrupt is not None:
+                corrupt.messages[record.channel_id] += len(record.records)
+            continue
+        corrupt = None
+        inner = [record]
+        if isinstance(record, Chunk):
+            try:
+                inner = _chunk_records(record)
+            except ValueError as exc:
+                corrupt = CorruptChunk(start, str(exc))
+                recovery.corrupt_chunks.append(corrupt)
+                continue
+        for item in inner:
+            copy.record(item)
+    for chunk in recovery.corrupt_chunks:
+        for channel_id, count in chunk.messages.items():
+            recovery.lost[copy.topic(channel_id)] += count
     return end
 
 
@@ -190,7 +274,10 @@ def recover(in_path, out_path):
     possibly a last record cut short. It is read sequentially up to its last complete
     record; ``out_path`` gets the same schemas, channels and messages (with their times and
     sequence numbers, in file order), in zstd chunks, with the summary, indexes and footer.
-    Records of other kinds (attachments, metadata) are not copied. ``out_path``'s directory
+    A chunk whose data does not match its ``uncompressed_crc`` (or does not decompress) is
+    not copied, in part or whole: it is listed in ``Recovery.corrupt_chunks``, and the
+    messages it held, by its message indexes, in ``Recovery.lost``, with those on channels
+    it alone defined. Records of other kinds (attachments, metadata) are not copied. ``out_path``'s directory
     must exist; ``out_path`` is overwritten, and must not be ``in_path``. Return a
     :class:`Recovery`.
     """
