@@ -154,7 +154,7 @@ class Recovery:
 
     @property
     def intact(self):
-        """Return True when every chunk read was intact (nothing dropped but a cut record)."""
+        """Return True when every chunk read was intact: nothing dropped but a cut record."""
         return not self.corrupt_chunks and not self.lost
 
 
@@ -277,9 +277,9 @@ def recover(in_path, out_path):
     A chunk whose data does not match its ``uncompressed_crc`` (or does not decompress) is
     not copied, in part or whole: it is listed in ``Recovery.corrupt_chunks``, and the
     messages it held, by its message indexes, in ``Recovery.lost``, with those on channels
-    it alone defined. Records of other kinds (attachments, metadata) are not copied. ``out_path``'s directory
-    must exist; ``out_path`` is overwritten, and must not be ``in_path``. Return a
-    :class:`Recovery`.
+    it alone defined. Records of other kinds (attachments, metadata) are not copied.
+    ``out_path``'s directory must exist; ``out_path`` is overwritten, and must not be
+    ``in_path``. Return a :class:`Recovery`.
     """
     in_path, out_path = Path(in_path), Path(out_path)
     with open(in_path, 'rb') as stream:
