@@ -13,9 +13,9 @@ import textwrap
 
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs
+from lqrfl_ros.suite.parameters import WILDCARD
 import yaml
 
-WILDCARD = '/**'
 COMMENT_WIDTH = 95
 # The parameters every node that declares them shares, written once under /**.
 SHARED = tuple(spec.name for spec in arm_parameter_specs())

@@ -25,8 +25,8 @@ from foxglove.websocket import Capability, ServerListener
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.qos import STREAM_QOS
-from lqrfl_ros.tools.recorder import (IK_CARTESIAN_PATH, IK_JOINT_TRAJECTORY, message_definition,
-                                      qos_for, SUITE_TOPICS, type_name)
+from lqrfl_ros.tools.recorder import (IK_CARTESIAN_PATH, IK_JOINT_TRAJECTORY, message_class,
+                                      message_definition, qos_for, SUITE_TOPICS, type_name)
 from nav_msgs.msg import Path as PathMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -50,14 +50,6 @@ class ClientMessageError(ValueError):
     """A client message that cannot be published; the text says why."""
 
 
-def _nested_class(slot):
-    """Return the message class of a NamespacedType field, or None for a basic type."""
-    if not isinstance(slot, definition.NamespacedType):
-        return None
-    module = __import__('.'.join(slot.namespaces), fromlist=[slot.name])
-    return getattr(module, slot.name)
-
-
 _STRINGS = (definition.AbstractString, definition.AbstractWString)
 
 
@@ -68,7 +60,7 @@ def _field_value(slot, value):
     rclpy's message setters check nothing unless asked to (ROS_PYTHON_CHECK_FIELDS), and a
     wrong type would be serialized as garbage, so every value is checked here.
     """
-    nested = _nested_class(slot)
+    nested = message_class(slot)
     if nested is not None:
         return message_from_dict(nested, value)
     if isinstance(slot, definition.AbstractNestedType):

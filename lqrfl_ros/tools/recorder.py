@@ -98,9 +98,12 @@ def type_name(msg_type):
     return f'{package}/{interface}/{msg_type.__name__}'
 
 
-def _class_of(namespaced):
-    module = importlib.import_module('.'.join(namespaced.namespaces))
-    return getattr(module, namespaced.name)
+def message_class(slot):
+    """Return the message class of a field of type ``slot``, or None for a basic type."""
+    if not isinstance(slot, definition.NamespacedType):
+        return None
+    module = importlib.import_module('.'.join(slot.namespaces))
+    return getattr(module, slot.name)
 
 
 def _short_name(namespaced):
@@ -184,7 +187,7 @@ def _dependencies(msg_type):
             if isinstance(slot, definition.NamespacedType):
                 name = _short_name(slot)
                 if name not in found:
-                    found[name] = _class_of(slot)
+                    found[name] = message_class(slot)
                     visit(found[name])
     visit(msg_type)
     return found
