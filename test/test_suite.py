@@ -6,12 +6,14 @@ per node; either way the run is rebuilt from the topics by a probe node and comp
 ``simulate_scenario`` at the same rates.
 """
 
+import gc
 import json
 import os
 from pathlib import Path
 import shutil
 import subprocess
 import sys
+import tracemalloc
 
 from lqrfl_ros.analysis.reproduction import table4_metrics
 from lqrfl_ros.cli.main import main
@@ -209,3 +211,61 @@ def test_probe_keeps_a_burst_it_was_too_busy_to_take(ros):
     assert ros.spin_until(lambda: probe.elapsed() >= last - 1e-9), probe.elapsed()
     ros.spin_for(0.2)  # the reference, published after the states
     assert_allclose(probe.result().q[:, 0], 0.001 * np.arange(count), atol=1e-15)
+
+
+# Plant seconds at which a run without an end is measured, and the growth allowed between
+# them in memory blocks of Python objects (sys.getallocatedblocks, which costs nothing, where
+# tracemalloc would slow the loop tenfold): the old probe kept three objects per state,
+# 18 000 over these 6 s at 1 kHz. The first seconds fill the visualizer's bounded trail.
+FLAT_MEMORY_MARKS = (3.0, 9.0)
+FLAT_MEMORY_GROWTH = 3000
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_run_without_an_end_holds_flat_memory():
+    # What `lqrfl run` without --duration starts: the probe has no result to build, so it
+    # must keep nothing per state. Measured in plant time, so the load does not matter.
+    config = SuiteConfig(scenario=get_scenario('table4'), mode='lockstep', rates=RATES)
+    blocks = {}
+
+    def measure(probe):
+        for mark in FLAT_MEMORY_MARKS:
+            if mark not in blocks and probe.elapsed() >= mark:
+                gc.collect()
+                blocks[mark] = sys.getallocatedblocks()
+        return len(blocks) == len(FLAT_MEMORY_MARKS)
+
+    run_suite(config, on_spin=measure)
+    growth = blocks[FLAT_MEMORY_MARKS[1]] - blocks[FLAT_MEMORY_MARKS[0]]
+    print(f'memory blocks gained over {FLAT_MEMORY_MARKS[1] - FLAT_MEMORY_MARKS[0]:g} s of '
+          f'plant time at 1 kHz: {growth}')
+    assert growth < FLAT_MEMORY_GROWTH, growth
+
+
+@pytest.mark.ros
+def test_the_probe_keeps_only_its_plants_status_whatever_names_arrive(ros):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from lqrfl_ros.tools.probe import Probe
+    probe = Probe(record=False)
+    ros.add(probe)
+
+    def status(name, sim_time):
+        return DiagnosticStatus(name=name, values=[KeyValue(key='sim_time', value=sim_time),
+                                                   KeyValue(key='loop_states', value='7')])
+
+    count = 20_000
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(count):
+            # A flood of unique names, as any publisher on /diagnostics may send.
+            probe._on_diagnostics(DiagnosticArray(status=[status(f'/flood_{k}', '1e9')]))
+        gc.collect()
+        growth = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    # The old probe kept every name: some 300 bytes each, 6 MB here.
+    assert growth < 100e3, growth
+    probe._on_diagnostics(DiagnosticArray(status=[status('/plant_sim', '3.5')]))
+    assert probe.elapsed() == 3.5 and probe.plant_loop_timing()['states'] == 7

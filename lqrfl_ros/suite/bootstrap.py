@@ -93,7 +93,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
     :param foxglove_port: serve the topics to the Foxglove app on this port of 127.0.0.1.
     :param on_spin: called with the probe after each executor step (live views).
     :param record: keep every state and reference for ``probe.result()``; False listens to
-        ``/diagnostics`` only (benchmarks).
+        ``/diagnostics`` only (benchmarks). A run without a ``duration`` has no result to
+        build and records nothing: it may last for hours, and its memory stays flat.
     :param check_conflicts: stop with a SuiteError if another plant_sim runs in the
         namespace (:class:`PlantConflict`); the run then lasts at least
         :data:`~lqrfl_ros.suite.namespaces.CONFLICT_WINDOW` seconds, the time discovery
@@ -118,6 +119,7 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
                foxglove_port=None):
     # First, so that a stop while the middleware starts winds the run down like any other.
     stop = install_stop_handlers()
+    record = record and duration is not None
     parameters = suite_parameters(config, record)
     params_file = MemoryParamsFile(parameters, config.namespace)
     ros_args = ['--ros-args', '--params-file', params_file.path,

@@ -4,6 +4,10 @@ A listening node that turns the suite's topics back into a :class:`SimResult`.
 It subscribes exactly what a user would echo (states, reference, weights, diagnostics), so
 the metrics of a ROS run are computed from the messages, not from inside the nodes. Loop
 timing comes from the plant's own diagnostics, measured where the answer is needed.
+
+A recording probe keeps every state and reference of its run until the run is whole (the
+end-of-run metrics and plots need them all); one that only listens keeps the last status of
+its plant and nothing else, so its memory stays flat however long it runs.
 """
 
 import time
@@ -41,7 +45,9 @@ class Probe(Node):
         # Weights in force before any arrive on the topic (the controller's parameters).
         self._weights = initial_weights or (np.full(4, np.nan), np.nan)
         self._weights_log = []
-        self.diagnostics = {}
+        # The key/values of the last status of this namespace's plant: /diagnostics carries
+        # every node's, and any publisher's, so no other name is kept.
+        self._plant_status = {}
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
         self._clock_ns = 0
@@ -83,16 +89,19 @@ class Probe(Node):
         self._elapsed = max(self._elapsed, self._clock_ns * 1e-9)
 
     def _on_reference(self, data):
+        if self.done():
+            return
         stamp = header_stamp_ns(data)
         if stamp is not None:
             self._references.append((stamp, data))
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
-            self.diagnostics[status.name] = {pair.key: pair.value for pair in status.values}
+            if status.name == self._plant:
+                self._plant_status = {pair.key: pair.value for pair in status.values}
         if not self.record:
             # The plant reports its simulated time once a second.
-            reported = self.diagnostics.get(self._plant, {}).get('sim_time')
+            reported = self._plant_status.get('sim_time')
             if reported is not None:
                 self._elapsed = max(self._elapsed, float(reported))
 
@@ -143,7 +152,7 @@ class Probe(Node):
 
     def plant_loop_timing(self):
         """Return the plant's last reported loop timing (served %, latency p50 / p99 ms)."""
-        values = self.diagnostics.get(self._plant, {})
+        values = self._plant_status
         timing = {key: (None if values.get(f'loop_{key}', 'n/a') == 'n/a'
                         else float(values[f'loop_{key}']))
                   for key in ('served_pct', 'latency_p50_ms', 'latency_p99_ms')}
