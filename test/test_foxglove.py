@@ -3,7 +3,8 @@ The Foxglove bridge, through a WebSocket client speaking foxglove.websocket.v1.
 
 The client runs in a thread of its own while the test spins the executor: it connects,
 reads the advertised channels, subscribes to the markers and decodes one, then publishes a
-target point the way the Foxglove app does (a client channel, CDR or JSON).
+target point the way the Foxglove app does (a client channel, CDR or JSON). Web pages of
+foreign origins are refused, and clients publish only where the bridge allows it.
 """
 
 import json
@@ -12,6 +13,7 @@ import struct
 import threading
 
 from geometry_msgs.msg import PointStamped
+from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import inverse_kinematics
 from lqrfl_ros.nodes.arm_visualizer import ArmVisualizer
@@ -28,6 +30,7 @@ from ros_harness import TIMEOUT
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
+from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 CLIENT_CHANNEL = 7
@@ -85,14 +88,14 @@ def test_foxglove_client_sees_the_arm_and_retargets_it(ros, encoding):
     ik = ros.add(IkTrajectory(parameter_overrides=[Parameter('publish_rate', value=20.0),
                                                    Parameter('retarget_duration', value=0.2)]))
     ros.add(ArmVisualizer(parameter_overrides=[Parameter('rate', value=20.0)]))
-    bridge = ros.add(FoxgloveBridge(port=0))
+    bridge = ros.add(FoxgloveBridge(port=0, publish=True))
     goals = ros.inbox(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
     target = PointStamped()
     target.point.x, target.point.y = 0.3, 0.3
     references = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     results, done = queue.Queue(), threading.Event()
     seen = {}
-    thread = threading.Thread(target=client, args=(bridge.server.port, results, target,
+    thread = threading.Thread(target=client, args=(bridge.port, results, target,
                                                    encoding, done), daemon=True)
     thread.start()
 
@@ -152,3 +155,79 @@ def test_json_client_messages_fill_nested_fields_and_refuse_unknown_ones():
         message_from_dict(PointStamped, {'point': {'y': True}})
     with pytest.raises(ClientMessageError, match='expected an integer'):
         message_from_dict(PointStamped, {'header': {'stamp': {'sec': 1.5}}})
+
+
+def _handshake(port, origin=None):
+    """Return the ``op`` of the server's first message, or the HTTP status that refused us."""
+    try:
+        with connect(f'ws://127.0.0.1:{port}', subprotocols=list(SUBPROTOCOLS), origin=origin,
+                     open_timeout=TIMEOUT) as socket:
+            return json.loads(socket.recv(timeout=TIMEOUT))
+    except InvalidStatus as exc:
+        return exc.response.status_code
+
+
+def _in_thread(ros, function, *args):
+    """Return ``function(*args)``, run on a thread while the test spins the executor."""
+    results = queue.Queue()
+    thread = threading.Thread(target=lambda: results.put(function(*args)), daemon=True)
+    thread.start()
+    assert ros.spin_until(lambda: not results.empty(), timeout=3 * TIMEOUT)
+    thread.join(timeout=TIMEOUT)
+    return results.get()
+
+
+@pytest.mark.ros
+def test_web_pages_of_foreign_origins_are_refused(ros):
+    bridge = ros.add(FoxgloveBridge(port=0, allowed_origins=('http://localhost:3000',)))
+    # What a page on any web site would send; and what a page could try to slip through.
+    for origin in ('http://evil.example.com', 'https://app.foxglove.dev.evil.example.com',
+                   'null', 'http://127.0.0.1:8765'):
+        assert _in_thread(ros, _handshake, bridge.port, origin) == 403, origin
+    assert bridge.refused_connections == 4
+    # The Foxglove app, an origin allowed by the option, and a native client (no origin).
+    for origin in ('https://app.foxglove.dev', 'http://localhost:3000', None):
+        message = _in_thread(ros, _handshake, bridge.port, origin)
+        assert isinstance(message, dict) and message['op'] == 'serverInfo', (origin, message)
+    assert bridge.refused_connections == 4
+
+
+def _publish_target(port, target):
+    with connect(f'ws://127.0.0.1:{port}', subprotocols=list(SUBPROTOCOLS),
+                 open_timeout=TIMEOUT) as socket:
+        info = json.loads(socket.recv(timeout=TIMEOUT))
+        socket.send(json.dumps({'op': 'advertise', 'channels': [{
+            'id': CLIENT_CHANNEL, 'topic': '/target_point', 'encoding': 'cdr',
+            'schemaName': 'geometry_msgs/msg/PointStamped'}]}))
+        socket.send(struct.pack('<BI', 0x01, CLIENT_CHANNEL) + serialize_message(target))
+        # A round trip after the message: the server has handled it once this answers.
+        socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [{'id': 1, 'channelId': 1}]}))
+        socket.recv(timeout=TIMEOUT)
+        return info
+
+
+@pytest.mark.ros
+def test_clients_publish_only_when_the_bridge_allows_it(ros):
+    bridge = ros.add(FoxgloveBridge(port=0))
+    targets = ros.inbox(PointStamped, topics.TARGET_POINT)
+    target = PointStamped()
+    target.point.x, target.point.y = 0.3, 0.3
+    info = _in_thread(ros, _publish_target, bridge.port, target)
+    assert 'clientPublish' not in info['capabilities']
+    ros.spin_for(0.5)
+    assert bridge.published == 0 and not targets
+
+
+@pytest.mark.parametrize('argv, reason', [
+    (['--foxglove-allow-origin', 'evil.example.com'], 'an origin is scheme://host[:port]'),
+    (['--foxglove-allow-origin', 'http://a.example/path'], 'an origin is scheme://host[:port]'),
+    (['--foxglove-publish'], 'need --foxglove'),
+])
+def test_foxglove_options_are_checked_before_the_suite_starts(capsys, argv, reason):
+    try:
+        status = main(['run', '--duration', '1', *argv])
+    except SystemExit as exc:  # argparse's exit for a value its type refuses
+        status = exc.code
+    assert status == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert reason in lines[-1] and lines[-1].startswith('lqrfl run: '), lines

@@ -1,5 +1,6 @@
 """``lqrfl run``: start the node suite (the bootstrap) and report what it did."""
 
+import argparse
 import json
 
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
@@ -11,6 +12,7 @@ from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.tools.foxglove_bridge import DEFAULT_PORT
+from lqrfl_ros.tools.origin_gate import FOXGLOVE_APP_ORIGINS, normal_origin, OriginError
 
 
 def add_suite_arguments(parser):
@@ -72,8 +74,34 @@ def register(subparsers):
                         help='leave out arm_visualizer (the arm as markers on /arm_markers)')
     parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, metavar='PORT',
                         help='serve the live suite to the Foxglove app on ws://127.0.0.1:PORT '
-                             '(default port %(const)s)')
+                             '(default port %(const)s); web pages of other origins than the '
+                             f'app\'s ({", ".join(FOXGLOVE_APP_ORIGINS)}) are refused')
+    parser.add_argument('--foxglove-allow-origin', type=origin, action='append', default=[],
+                        metavar='ORIGIN',
+                        help='with --foxglove: let web pages of ORIGIN (scheme://host[:port]) '
+                             'connect too (repeatable)')
+    parser.add_argument('--foxglove-publish', action='store_true',
+                        help='with --foxglove: let clients publish on /target_point and '
+                             "ik_trajectory's inputs, which moves the arm (off by default)")
     parser.set_defaults(run=run)
+
+
+def origin(text):
+    """Return the origin ``text`` normalized; argparse's type for --foxglove-allow-origin."""
+    try:
+        return normal_origin(text)
+    except OriginError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def foxglove_options(args):
+    """Return the FoxgloveBridge keyword arguments of the --foxglove options, or None."""
+    if args.foxglove is None:
+        if args.foxglove_allow_origin or args.foxglove_publish:
+            raise ValueError('--foxglove-allow-origin and --foxglove-publish need --foxglove')
+        return None
+    return {'port': args.foxglove, 'publish': args.foxglove_publish,
+            'allowed_origins': tuple(args.foxglove_allow_origin)}
 
 
 def suite_config(args, controller):
@@ -122,7 +150,7 @@ def run(args):
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
     probe = run_suite(config, duration=args.duration, recorder_path=args.record,
-                      check_conflicts=True, foxglove_port=args.foxglove)
+                      check_conflicts=True, foxglove=foxglove_options(args))
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

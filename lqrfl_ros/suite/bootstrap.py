@@ -85,12 +85,14 @@ def _initial_weights(parameters):
 
 
 def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True,
-              check_conflicts=False, foxglove_port=None):
+              check_conflicts=False, foxglove=None):
     """
     Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
 
     :param recorder_path: write every topic into this MCAP file.
-    :param foxglove_port: serve the topics to the Foxglove app on this port of 127.0.0.1.
+    :param foxglove: serve the topics to the Foxglove app on 127.0.0.1: the keyword
+        arguments of :class:`~lqrfl_ros.tools.foxglove_bridge.FoxgloveBridge` (``port``,
+        ``publish``, ``allowed_origins``), or None for no server.
     :param on_spin: called with the probe after each executor step (live views).
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks). A run without a ``duration`` has no result to
@@ -112,11 +114,11 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
             if problem:
                 print(f'warning: {problem}', file=sys.stderr)
         return _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
-                          foxglove_port)
+                          foxglove)
 
 
 def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
-               foxglove_port=None):
+               foxglove=None):
     # First, so that a stop while the middleware starts winds the run down like any other.
     stop = install_stop_handlers()
     record = record and duration is not None
@@ -134,9 +136,9 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
             from lqrfl_ros.tools.recorder import McapRecorder
             recorder = McapRecorder(recorder_path, cli_args=ros_args)
             nodes.append(recorder)
-        if foxglove_port is not None:
+        if foxglove is not None:
             from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
-            nodes.append(FoxgloveBridge(foxglove_port, cli_args=ros_args))
+            nodes.append(FoxgloveBridge(**foxglove, cli_args=ros_args))
         if not config.processes:
             nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
         executor = make_executor()

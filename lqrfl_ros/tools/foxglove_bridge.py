@@ -7,13 +7,19 @@ serialized and logs the CDR bytes unchanged on a Foxglove channel per topic, eac
 decodes a ROS 2 bag: the arm as a 3D scene from ``arm_markers``, plots of the joints, the
 weights and the gain, and the diagnostics. Nothing is converted on the way.
 
-Clients may publish (the ``clientPublish`` capability) on ``target_point`` and on
-ik_trajectory's ``joint_trajectory`` and ``cartesian_path`` inputs, in ``cdr`` or
-``json``: a point clicked in the 3D panel (its publish tool set to ``/target_point``)
-retargets the arm. The server's callbacks run on the SDK's own thread; they only queue the
-data, and the executor's thread publishes it on ROS at its next poll (every 20 ms). A
-client message on another topic, in another encoding, or that does not decode is dropped
-with a warning.
+Clients connect through an :class:`~lqrfl_ros.tools.origin_gate.OriginGate` on the
+bridge's port: a browser page of an origin other than the Foxglove app's (and those allowed
+with ``allowed_origins``) is refused before it reaches the server, which listens on a free
+loopback port of its own; native clients, which send no origin, connect.
+
+With ``publish=True`` (``lqrfl run --foxglove-publish``), and only then, clients may
+publish (the ``clientPublish`` capability, as foxglove_bridge's ``client_publish``) on
+``target_point`` and on ik_trajectory's ``joint_trajectory`` and ``cartesian_path`` inputs,
+in ``cdr`` or ``json``: a point clicked in the 3D panel (its publish tool set to
+``/target_point``) retargets the arm. The server's callbacks run on the SDK's own thread;
+they only queue the data, and the executor's thread publishes it on ROS at its next poll
+(every 20 ms). A client message on another topic, in another encoding, or that does not
+decode is dropped with a warning.
 """
 
 import json
@@ -24,7 +30,9 @@ import foxglove
 from foxglove.websocket import Capability, ServerListener
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.log_limit import LogLimiter, with_held
 from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.tools.origin_gate import FOXGLOVE_APP_ORIGINS, OriginGate
 from lqrfl_ros.tools.recorder import (IK_CARTESIAN_PATH, IK_JOINT_TRAJECTORY, message_class,
                                       message_definition, qos_for, SUITE_TOPICS, type_name)
 from nav_msgs.msg import Path as PathMsg
@@ -44,6 +52,8 @@ CLIENT_TOPICS = {
 CLIENT_ENCODINGS = ('cdr', 'json')
 # How often client messages are handed to ROS (s).
 CLIENT_POLL_PERIOD = 0.02
+# The longest refused origin quoted in the log (characters).
+ORIGIN_LOG_LENGTH = 100
 
 
 class ClientMessageError(ValueError):
@@ -123,12 +133,15 @@ class FoxgloveBridge(Node):
     """
     The suite's topics on a Foxglove WebSocket server (node ``lqrfl_foxglove``).
 
-    ``port`` 0 picks a free one (read it from ``server.port``). Call :meth:`close` (or
-    ``on_shutdown``) to stop the server.
+    ``port`` 0 picks a free one (read it from :attr:`port`). Web pages may connect from the
+    Foxglove app's origins and ``allowed_origins``; clients may publish only with
+    ``publish``. Call :meth:`close` (or ``on_shutdown``) to stop the server.
     """
 
-    def __init__(self, port=DEFAULT_PORT, host='127.0.0.1', topics_to_serve=None, **kwargs):
+    def __init__(self, port=DEFAULT_PORT, host='127.0.0.1', topics_to_serve=None,
+                 publish=False, allowed_origins=(), **kwargs):
         super().__init__('lqrfl_foxglove', **kwargs)
+        self.server = self.gate = None
         served = dict(SUITE_TOPICS if topics_to_serve is None else topics_to_serve)
         self._foxglove_context = foxglove.Context()
         self.channels = {}
@@ -142,10 +155,11 @@ class FoxgloveBridge(Node):
             self.create_subscription(msg_type, name, self._forwarder(channel), qos_for(topic),
                                      raw=True)
         # By resolved name: a client advertises the names the server's channels have.
+        self.publish = publish
         self._client_publishers = {
             self.resolve_topic_name(topic): (self.create_publisher(msg_type, topic, STREAM_QOS),
                                              msg_type)
-            for topic, msg_type in CLIENT_TOPICS.items()}
+            for topic, msg_type in CLIENT_TOPICS.items()} if publish else {}
         self._client_channels = {}
         self._incoming = queue.SimpleQueue()
         # A steady-clock poll: the EventsExecutor takes no guard conditions.
@@ -153,12 +167,34 @@ class FoxgloveBridge(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.published = 0
         self.dropped = 0
+        self.refused_connections = 0
+        self._refusal_log = LogLimiter()
         self.server = foxglove.start_server(
-            name='lqrfl_ros', host=host, port=port, capabilities=[Capability.ClientPublish],
+            name='lqrfl_ros', host='127.0.0.1', port=0,
+            capabilities=[Capability.ClientPublish] if publish else [],
             supported_encodings=list(CLIENT_ENCODINGS), server_listener=_Listener(self),
             context=self._foxglove_context)
-        self.get_logger().info(f'Foxglove WebSocket server on ws://{host}:{self.server.port} '
-                               f'({len(self.channels)} topics)')
+        try:
+            self.gate = OriginGate(self.server.port, host, port,
+                                   (*FOXGLOVE_APP_ORIGINS, *allowed_origins), self._on_refused)
+        except BaseException:
+            self.close()
+            raise
+        self.port = self.gate.port
+        self.get_logger().info(
+            f'Foxglove WebSocket server on ws://{host}:{self.port} ({len(self.channels)} '
+            f'topics; web pages of {sorted(self.gate.allowed)} may connect; clients '
+            + ('may publish' if publish else 'may not publish: --foxglove-publish') + ')')
+
+    def _on_refused(self, origins):
+        """Count and log a refused connection (on the gate's thread, rate-limited)."""
+        self.refused_connections += 1
+        held = self._refusal_log.admit('refused_origin', 'refused')
+        if held is not None:
+            quoted = [origin[:ORIGIN_LOG_LENGTH] for origin in origins]
+            self.get_logger().warning(with_held(
+                f'refused a WebSocket connection from the web origin(s) {quoted}: allow one '
+                'with --foxglove-allow-origin', held, self._refusal_log.period))
 
     @staticmethod
     def _forwarder(channel):
@@ -173,6 +209,11 @@ class FoxgloveBridge(Node):
     # server's thread, so they only record and queue.
     def on_client_advertise(self, client, channel):
         """Accept a client channel on a topic of :data:`CLIENT_TOPICS`, in a known encoding."""
+        if not self.publish:
+            self.get_logger().warning(
+                f'client {client.id} advertised {channel.topic!r}, but clients may not '
+                'publish (lqrfl run --foxglove-publish allows it): its messages are dropped')
+            return
         if (channel.topic not in self._client_publishers
                 or channel.encoding not in CLIENT_ENCODINGS):
             self.get_logger().warning(
@@ -188,6 +229,9 @@ class FoxgloveBridge(Node):
 
     def on_message_data(self, client, client_channel_id, data):
         """Queue a client message for the executor's thread."""
+        if not self.publish:
+            self.dropped += 1  # no channel was accepted, and none is logged per message
+            return
         self._incoming.put((self._client_channels.get((client.id, client_channel_id)),
                             bytes(data)))
 
@@ -215,7 +259,10 @@ class FoxgloveBridge(Node):
             self.published += 1
 
     def close(self):
-        """Stop the server (idempotent)."""
+        """Stop the gate and the server (idempotent)."""
+        if self.gate is not None:
+            self.gate.close()
+            self.gate = None
         if self.server is not None:
             self.server.stop()
             self.server = None
@@ -226,6 +273,6 @@ class FoxgloveBridge(Node):
 
     def destroy_node(self):
         """Stop the server, then destroy the node."""
-        if hasattr(self, 'server'):
+        if hasattr(self, 'gate'):
             self.close()
         return super().destroy_node()
