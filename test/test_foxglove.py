@@ -9,6 +9,7 @@ foreign origins are refused, and clients publish only where the bridge allows it
 
 import json
 import queue
+import socket as sockets
 import struct
 import threading
 
@@ -22,6 +23,8 @@ from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.qos import LATCHED_QOS
 from lqrfl_ros.tools.foxglove_bridge import (ClientMessageError, FoxgloveBridge,
                                              message_from_dict)
+from lqrfl_ros.tools.origin_gate import (handshake_origins, MAX_HEAD_BYTES, normal_origin,
+                                         origin_allowed, OriginError, OriginGate)
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -231,3 +234,39 @@ def test_foxglove_options_are_checked_before_the_suite_starts(capsys, argv, reas
     assert status == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert reason in lines[-1] and lines[-1].startswith('lqrfl run: '), lines
+
+
+def test_origins_are_compared_as_browsers_send_them():
+    allowed = {normal_origin('https://App.Foxglove.dev/'), normal_origin('file://')}
+    head = (b'GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\norigin:  https://app.foxglove.dev\r\n'
+            b'Upgrade: websocket\r\n\r\n')
+    assert handshake_origins(head) == ['https://app.foxglove.dev']
+    assert origin_allowed(handshake_origins(head), allowed)
+    assert origin_allowed([], allowed)  # a native client
+    assert origin_allowed(['file://'], allowed)
+    for origins in (['https://app.foxglove.dev', 'https://app.foxglove.dev'], ['null'],
+                    ['https://app.foxglove.dev:444'], ['http://app.foxglove.dev'], ['']):
+        assert not origin_allowed(origins, allowed), origins
+    for bad in ('app.foxglove.dev', 'https://', 'https://a.example/x', 3):
+        with pytest.raises(OriginError, match='an origin is'):
+            normal_origin(bad)
+
+
+def test_the_gate_closes_a_connection_whose_head_is_too_long():
+    refused = []
+    with sockets.create_server(('127.0.0.1', 0)) as backend:
+        gate = OriginGate(backend.getsockname()[1], '127.0.0.1', 0, (), refused.append)
+        try:
+            with sockets.create_connection(('127.0.0.1', gate.port), timeout=TIMEOUT) as client:
+                client.sendall(b'GET / HTTP/1.1\r\nX: ' + b'x' * (2 * MAX_HEAD_BYTES))
+                try:
+                    answer = client.recv(1)
+                except ConnectionResetError:  # closed with the rest of the head unread
+                    answer = b''
+                assert answer == b''  # closed, nothing passed on or answered
+            backend.settimeout(0.0)
+            with pytest.raises(BlockingIOError):
+                backend.accept()
+        finally:
+            gate.close()
+    assert refused == []
