@@ -141,10 +141,13 @@ def read_text_file(path, max_bytes=MAX_YAML_BYTES):
     except OSError as exc:
         raise YamlFileError(f'{path}: cannot read: {exc.strerror}') from exc
     try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            raise YamlFileError(f'{path}: not a regular file ({_file_kind(mode)}): give the '
-                                'path of a YAML file')
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise YamlFileError(f'{path}: not a regular file ({_file_kind(info.st_mode)}): '
+                                'give the path of a YAML file')
+        if info.st_size > max_bytes:
+            raise _too_large(path, max_bytes)
+        # Read to the bound whatever the size says: a file may grow, and /proc's say 0.
         chunks, size = [], 0
         while size <= max_bytes and (chunk := os.read(fd, max_bytes + 1 - size)):
             chunks.append(chunk)
@@ -153,12 +156,16 @@ def read_text_file(path, max_bytes=MAX_YAML_BYTES):
         os.close(fd)
     data = b''.join(chunks)
     if len(data) > max_bytes:
-        raise YamlFileError(f'{path}: larger than {max_bytes} bytes, the most a YAML file '
-                            'read here may have')
+        raise _too_large(path, max_bytes)
     try:
         return data.decode('utf-8')
     except UnicodeDecodeError as exc:
         raise YamlFileError(f'{path}: not UTF-8 text: {exc}') from exc
+
+
+def _too_large(path, max_bytes):
+    return YamlFileError(f'{path}: larger than {max_bytes} bytes, the most a YAML file read '
+                         'here may have')
 
 
 def _file_kind(mode):
