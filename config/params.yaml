@@ -24,6 +24,28 @@
       iz1: 0.013
       # inertia about the centre of mass of link 2 (kg m^2), paper Table 2; range [1e-07, 100]
       iz2: 0.016
+      # gravity along -y of the arm's plane (m/s^2; 0: the paper's horizontal arm, 9.81: a
+      #   vertical one); range [0, 20]
+      gravity: 0.0
+      # viscous friction of joint 1 (N m s/rad); range [0, 10]
+      b1: 0.0
+      # viscous friction of joint 2 (N m s/rad); range [0, 10]
+      b2: 0.0
+      # Coulomb friction of joint 1 (N m), smooth law fc tanh(dq / fc_speed); range [0, 10]
+      fc1: 0.0
+      # Coulomb friction of joint 2 (N m), smooth law fc tanh(dq / fc_speed); range [0, 10]
+      fc2: 0.0
+      # joint rate (rad/s) at which the smooth Coulomb law reaches 76 % of fc; its slope at
+      #   rest is fc / fc_speed; range [0.0001, 10]
+      fc_speed: 0.01
+      # rotor inertia of motor 1 before its gear (kg m^2); range [0, 1]
+      ir1: 0.0
+      # rotor inertia of motor 2 before its gear (kg m^2); range [0, 1]
+      ir2: 0.0
+      # gear ratio of motor 1: the armature ir gear^2 on joint 1; range [0.001, 1000]
+      gear1: 1.0
+      # gear ratio of motor 2: the armature ir gear^2 on joint 2; range [0.001, 1000]
+      gear2: 1.0
 
 plant_sim:
   ros__parameters:

@@ -1,9 +1,10 @@
 """Physics of the arm model: inertia properties, passivity, energy under RK4."""
 
 from lqrfl_ros.core.arm.arm_config import ArmConfigError, load_arm_params
-from lqrfl_ros.core.arm.dynamics import (ArmParams, coriolis_matrix, forward_dynamics,
-                                         inverse_dynamics, kinetic_energy, mass_matrix,
-                                         mass_matrix_dq2, rk4_step, saturate)
+from lqrfl_ros.core.arm.dynamics import (ArmParams, BUILT_FIELDS, coriolis_matrix,
+                                         forward_dynamics, inverse_dynamics, kinetic_energy,
+                                         LINK_FIELDS, mass_matrix, mass_matrix_dq2, rk4_step,
+                                         saturate)
 from lqrfl_ros.core.validation import NonFiniteError, ShapeError
 import numpy as np
 from numpy.testing import assert_allclose
@@ -16,8 +17,13 @@ STATES = [np.concatenate([RNG.uniform(-np.pi, np.pi, 2), RNG.uniform(-3, 3, 2)])
 
 
 def test_table2_defaults():
-    assert PARAMS.as_dict() == {'m1': 0.53, 'm2': 0.33, 'l1': 0.26, 'l2': 0.38, 'r1': 0.13,
-                                'r2': 0.19, 'iz1': 0.013, 'iz2': 0.016}
+    values = PARAMS.as_dict()
+    assert {key: values[key] for key in LINK_FIELDS} == {
+        'm1': 0.53, 'm2': 0.33, 'l1': 0.26, 'l2': 0.38, 'r1': 0.13, 'r2': 0.19, 'iz1': 0.013,
+        'iz2': 0.016}
+    # The arm as it is built defaults to the paper's: no gravity, friction or armature.
+    assert PARAMS.is_paper_arm()
+    assert {key: values[key] for key in BUILT_FIELDS} == dict.fromkeys(BUILT_FIELDS, 0.0)
 
 
 @pytest.mark.parametrize('x', STATES)

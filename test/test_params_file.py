@@ -43,8 +43,10 @@ def same_type(a, b):
 def test_file_has_a_section_per_node_and_a_shared_arm():
     sections = load_file()
     assert set(sections) == {'/**', *NODES}
-    assert sorted(sections['/**']) == sorted(f'arm.{name}' for name in
-                                             ('m1', 'm2', 'l1', 'l2', 'r1', 'r2', 'iz1', 'iz2'))
+    assert sorted(sections['/**']) == sorted(
+        f'arm.{name}' for name in ('m1', 'm2', 'l1', 'l2', 'r1', 'r2', 'iz1', 'iz2', 'gravity',
+                                   'b1', 'b2', 'fc1', 'fc2', 'fc_speed', 'ir1', 'ir2', 'gear1',
+                                   'gear2'))
 
 
 def test_shared_section_is_declared_by_a_node():

@@ -15,7 +15,7 @@ from lqrfl_ros.suite.errors import SuiteError
 
 # Subcommand name -> the module under lqrfl_ros.cli that registers and runs it.
 COMMANDS = ('reproduce', 'run', 'demo', 'monitor', 'experiment', 'robustness', 'tune', 'bench',
-            'recover', 'params', 'results')
+            'recover', 'params', 'results', 'model')
 
 
 def command_module(name):

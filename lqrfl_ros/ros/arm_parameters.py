@@ -5,12 +5,28 @@ from dataclasses import fields
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.ros.parameters import ParameterSpec
 
-_UNITS = {'m1': 'kg', 'm2': 'kg', 'l1': 'm', 'l2': 'm', 'r1': 'm', 'r2': 'm',
-          'iz1': 'kg m^2', 'iz2': 'kg m^2'}
-# What an arm of this kind can have: positive, and at most (kg, m, m, kg m^2).
-_RANGES = {'m': (1e-3, 100.0), 'l': (1e-3, 10.0), 'r': (1e-4, 10.0), 'iz': (1e-7, 100.0)}
-_MEANING = {'m': 'mass of link', 'l': 'length of link', 'r': 'joint-to-centre-of-mass distance '
-            'of link', 'iz': 'inertia about the centre of mass of link'}
+# Per parameter stem: what an arm of this kind can have (lo, hi), and its description.
+_STEMS = {
+    'm': ((1e-3, 100.0), 'mass of link {i} (kg), paper Table 2'),
+    'l': ((1e-3, 10.0), 'length of link {i} (m), paper Table 2'),
+    'r': ((1e-4, 10.0), 'joint-to-centre-of-mass distance of link {i} (m), paper Table 2'),
+    'iz': ((1e-7, 100.0), 'inertia about the centre of mass of link {i} (kg m^2), paper '
+           'Table 2'),
+    'gravity': ((0.0, 20.0), "gravity along -y of the arm's plane (m/s^2; 0: the paper's "
+                'horizontal arm, 9.81: a vertical one)'),
+    'b': ((0.0, 10.0), 'viscous friction of joint {i} (N m s/rad)'),
+    'fc': ((0.0, 10.0), 'Coulomb friction of joint {i} (N m), smooth law '
+           'fc tanh(dq / fc_speed)'),
+    'fc_speed': ((1e-4, 10.0), 'joint rate (rad/s) at which the smooth Coulomb law reaches '
+                 '76 % of fc; its slope at rest is fc / fc_speed'),
+    'ir': ((0.0, 1.0), 'rotor inertia of motor {i} before its gear (kg m^2)'),
+    'gear': ((1e-3, 1000.0), 'gear ratio of motor {i}: the armature ir gear^2 on joint {i}'),
+}
+
+
+def _stem(name):
+    """Return ``(stem, link)`` of an ArmParams field: ``fc1`` -> ``('fc', '1')``."""
+    return (name[:-1], name[-1]) if name[-1] in '12' else (name, '')
 
 
 def arm_parameter_specs():
@@ -18,11 +34,10 @@ def arm_parameter_specs():
     defaults = ArmParams()
     specs = []
     for field in fields(ArmParams):
-        stem, link = field.name.rstrip('12'), field.name[-1]
-        specs.append(ParameterSpec(
-            f'arm.{field.name}', getattr(defaults, field.name),
-            f'{_MEANING[stem]} {link} ({_UNITS[field.name]}), paper Table 2',
-            lo=_RANGES[stem][0], hi=_RANGES[stem][1]))
+        stem, link = _stem(field.name)
+        (lo, hi), description = _STEMS[stem]
+        specs.append(ParameterSpec(f'arm.{field.name}', getattr(defaults, field.name),
+                                   description.format(i=link), lo=lo, hi=hi))
     return specs
 
 

@@ -1,8 +1,22 @@
 """
-Nonlinear dynamics of the 2-DOF planar arm (paper Eq. 9), no gravity.
+Nonlinear dynamics of the 2-DOF planar arm: paper Eq. 9, and the arm as it is built.
 
-Notation: joint angles ``q = [q1, q2]`` (rad), rates ``dq``, torques ``tau`` (N m), state
-``x = [q1, q2, dq1, dq2]``. The model is ``M(q) ddq + V(q, dq) dq = tau``.
+Notation: joint angles ``q = [q1, q2]`` (rad, ``q1`` from the x axis of the arm's plane,
+``q2`` relative to link 1), rates ``dq``, torques ``tau`` (N m), state
+``x = [q1, q2, dq1, dq2]``. The model is
+
+    (M(q) + diag(a1, a2)) ddq + V(q, dq) dq + g(q) + f(dq) = tau
+
+with the paper's Eq. 9 when the extra terms are zero (the defaults):
+
+* ``a_i = ir_i gear_i^2``, the motor's rotor inertia seen through its gear (armature);
+* ``g(q)``, gravity along -y of the arm's plane (``gravity`` 0 is the paper's horizontal
+  arm): ``g1 = (m1 r1 + m2 l1) g0 cos q1 + m2 r2 g0 cos(q1 + q2)``,
+  ``g2 = m2 r2 g0 cos(q1 + q2)``;
+* ``f_i = b_i dq_i + fc_i tanh(dq_i / fc_speed)``: viscous friction and a smooth Coulomb
+  law. ``tanh`` reaches 76 % of ``fc_i`` at ``dq_i = fc_speed``; its slope at rest,
+  ``fc_i / fc_speed``, is a damping that explicit RK4 integrates stably while
+  ``dt (b_i + fc_i / fc_speed) / M_ii <= 2`` (:func:`friction_step_bound`).
 
 The Coriolis matrix uses the energy-consistent sign ``V21 = +h dq1``
 (doc/paper_reading.md): the paper's ``-h dq1`` would make ``dM/dt - 2V`` non-skew and the
@@ -23,6 +37,15 @@ from lqrfl_ros.core.arm.integration import rk4
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
 import numpy as np
 
+#: The links' parameters (paper Table 2): each > 0.
+LINK_FIELDS = ('m1', 'm2', 'l1', 'l2', 'r1', 'r2', 'iz1', 'iz2')
+#: The terms of the arm as it is built, each >= 0 (0: absent, the paper's arm).
+BUILT_FIELDS = ('gravity', 'b1', 'b2', 'fc1', 'fc2', 'ir1', 'ir2')
+#: Each > 0: the gear ratios, and the rate that scales the smooth Coulomb law.
+SCALE_FIELDS = ('gear1', 'gear2', 'fc_speed')
+# RK4's stability limit on the real axis is 2.785; the bound keeps a margin below it.
+RK4_DAMPING_LIMIT = 2.0
+
 
 @dataclass(frozen=True)
 class ArmParams:
@@ -30,7 +53,10 @@ class ArmParams:
     Physical parameters of the arm; defaults are the paper's Table 2.
 
     ``r1``, ``r2`` are the distances from each joint to its link's centre of mass and
-    ``iz1``, ``iz2`` the link inertias about their centres of mass.
+    ``iz1``, ``iz2`` the link inertias about their centres of mass. The terms of the arm
+    as it is built (module docstring) default to none: ``gravity`` (m/s^2 along -y),
+    viscous ``b1, b2`` (N m s/rad), Coulomb ``fc1, fc2`` (N m) with ``fc_speed`` (rad/s),
+    rotor inertias ``ir1, ir2`` (kg m^2) behind gears ``gear1, gear2``.
     """
 
     m1: float = 0.53
@@ -41,11 +67,36 @@ class ArmParams:
     r2: float = 0.19
     iz1: float = 0.013
     iz2: float = 0.016
+    gravity: float = 0.0
+    b1: float = 0.0
+    b2: float = 0.0
+    fc1: float = 0.0
+    fc2: float = 0.0
+    fc_speed: float = 0.01
+    ir1: float = 0.0
+    ir2: float = 0.0
+    gear1: float = 1.0
+    gear2: float = 1.0
 
     def __post_init__(self):
         for field in fields(self):
-            object.__setattr__(self, field.name, as_positive(getattr(self, field.name),
-                                                             f'ArmParams.{field.name}'))
+            name = f'ArmParams.{field.name}'
+            value = getattr(self, field.name)
+            if field.name in BUILT_FIELDS:
+                value = as_scalar(value, name)
+                if value < 0.0:
+                    raise ValueError(f'{name} must be >= 0 (0: none), got {value}')
+            else:
+                value = as_positive(value, name)
+            object.__setattr__(self, field.name, value)
+
+    def armature(self):
+        """Return ``(a1, a2)``: each rotor inertia through its gear, ``ir gear^2``."""
+        return self.ir1 * self.gear1 ** 2, self.ir2 * self.gear2 ** 2
+
+    def is_paper_arm(self):
+        """Return whether the arm has none of the built terms (the paper's Eq. 9)."""
+        return not any(getattr(self, name) for name in BUILT_FIELDS)
 
     @classmethod
     def from_dict(cls, values):
@@ -90,20 +141,101 @@ class ArmParams:
 
 def inertia_constants(params):
     """
-    Return the constants ``(alpha, beta, delta)`` of the inertia matrix.
+    Return the constants ``(alpha, beta, delta, epsilon)`` of the inertia matrix.
 
-    ``M = [[alpha + 2 beta c2, delta + beta c2], [delta + beta c2, delta]]`` with
-    ``alpha = m1 r1^2 + m2 (l1^2 + r2^2) + Iz1 + Iz2``, ``beta = m2 l1 r2``,
-    ``delta = m2 r2^2 + Iz2``; ``V dq = beta sin(q2) [-2 dq1 dq2 - dq2^2, dq1^2]``.
+    ``M = [[alpha + 2 beta c2, delta + beta c2], [delta + beta c2, epsilon]]`` with
+    ``alpha = m1 r1^2 + m2 (l1^2 + r2^2) + Iz1 + Iz2 + a1``, ``beta = m2 l1 r2``,
+    ``delta = m2 r2^2 + Iz2`` and ``epsilon = delta + a2`` (``a`` the armatures, 0 on the
+    paper's arm); ``V dq = beta sin(q2) [-2 dq1 dq2 - dq2^2, dq1^2]``.
     """
+    a1, a2 = params.armature()
     alpha = (params.m1 * params.r1 ** 2 + params.m2 * (params.l1 ** 2 + params.r2 ** 2)
-             + params.iz1 + params.iz2)
-    return alpha, params.m2 * params.l1 * params.r2, params.m2 * params.r2 ** 2 + params.iz2
+             + params.iz1 + params.iz2 + a1)
+    delta = params.m2 * params.r2 ** 2 + params.iz2
+    return alpha, params.m2 * params.l1 * params.r2, delta, delta + a2
 
 
 def batch_inertia_constants(params):
-    """Return ``(alpha, beta, delta)`` of a sequence of ArmParams, each an array (one per arm)."""
+    """Return :func:`inertia_constants` of a sequence of ArmParams, each an array (one per arm)."""
     return tuple(np.array(values) for values in zip(*map(inertia_constants, params)))
+
+
+def passive_constants(params):
+    """
+    Return the constants of ``g(q) + f(dq)``, or None for an arm with neither.
+
+    ``(g1, g2, b1, b2, fc1, fc2, fc_speed)`` with ``g1 = (m1 r1 + m2 l1) g0`` and
+    ``g2 = m2 r2 g0`` the gravity torques' amplitudes.
+    """
+    if not any(getattr(params, name) for name in ('gravity', 'b1', 'b2', 'fc1', 'fc2')):
+        return None
+    g0 = params.gravity
+    return ((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0,
+            params.b1, params.b2, params.fc1, params.fc2, params.fc_speed)
+
+
+def batch_passive_constants(params):
+    """Return :func:`passive_constants` of many arms as arrays, None if no arm has any."""
+    if all(passive_constants(p) is None for p in params):
+        return None
+    rows = [passive_constants(p) or (0.0,) * 6 + (p.fc_speed,) for p in params]
+    return tuple(np.array(values) for values in zip(*rows))
+
+
+def _passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
+    """Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``."""
+    g1, g2, b1, b2, fc1, fc2, speed = constants
+    c12 = g2 * cos(q1 + q2)
+    return (g1 * cos(q1) + c12 + b1 * dq1 + fc1 * tanh(dq1 / speed),
+            c12 + b2 * dq2 + fc2 * tanh(dq2 / speed))
+
+
+def gravity_torques(params, q):
+    """Return ``g(q)``, the torques that hold the arm still against gravity."""
+    q = as_array(q, (2,), 'q')
+    g0 = params.gravity
+    c12 = params.m2 * params.r2 * g0 * math.cos(q[0] + q[1])
+    return np.array([(params.m1 * params.r1 + params.m2 * params.l1) * g0 * math.cos(q[0])
+                     + c12, c12])
+
+
+def friction_torques(params, dq):
+    """Return ``f(dq)``: viscous and smooth Coulomb friction of each joint."""
+    dq = as_array(dq, (2,), 'dq')
+    return np.array([b * v + fc * math.tanh(v / params.fc_speed) for b, fc, v in
+                     ((params.b1, params.fc1, dq[0]), (params.b2, params.fc2, dq[1]))])
+
+
+def friction_step_bound(params):
+    """
+    Return the largest RK4 step (s) that integrates the friction's damping stably.
+
+    Near rest the friction damps like ``D = diag(b_i + fc_i / fc_speed)`` (the smooth
+    Coulomb law's slope at zero), and the fastest mode decays at the largest eigenvalue of
+    ``M(q)^-1 D``; RK4 is stable while ``dt`` times it is at most
+    :data:`RK4_DAMPING_LIMIT`. The eigenvalue is taken at its largest over ``q2`` (a
+    one-degree grid; ``M`` does not depend on ``q1``). ``inf`` without friction.
+    """
+    damping = np.diag([params.b1 + params.fc1 / params.fc_speed,
+                       params.b2 + params.fc2 / params.fc_speed])
+    if not damping.any():
+        return math.inf
+    rate = max(float(np.max(np.linalg.eigvals(np.linalg.solve(
+        mass_matrix(params, [0.0, q2]), damping)).real)) for q2 in np.radians(np.arange(181)))
+    return RK4_DAMPING_LIMIT / rate
+
+
+def check_physics_step(params, dt):
+    """Return ``dt`` (s) if RK4 integrates the arm's friction stably at it, else raise."""
+    dt = as_positive(dt, 'dt')
+    bound = friction_step_bound(params)
+    if dt > bound:
+        raise ValueError(
+            f'the friction (b + fc / fc_speed = {params.b1 + params.fc1 / params.fc_speed:.4g}'
+            f', {params.b2 + params.fc2 / params.fc_speed:.4g} N m s/rad) is too stiff for '
+            f'RK4 at a physics step of {dt:g} s: raise the physics rate above '
+            f'{1.0 / bound:.4g} Hz, or raise fc_speed or lower the friction')
+    return dt
 
 
 def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.sin):
@@ -113,28 +245,33 @@ def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.s
     Floats with ``math.cos``/``math.sin`` for one arm, arrays with ``np.cos``/``np.sin``
     for a batch; the operations are the same.
     """
-    alpha, beta, delta = constants
+    alpha, beta, delta, epsilon = constants
     # beta c once: 2 (beta c) is exactly (2 beta) c, doubling does not round.
     bc, h = beta * cos(q2), beta * sin(q2)
     m11, m12 = alpha + 2.0 * bc, delta + bc
     rhs1 = tau1 + h * (2.0 * dq1 * dq2 + dq2 * dq2)
     rhs2 = tau2 - h * dq1 * dq1
-    det = m11 * delta - m12 * m12
-    return (delta * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
+    det = m11 * epsilon - m12 * m12
+    return (epsilon * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
 
 
 def _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
-    """Return ``tau = M ddq + V dq`` in closed form; floats or arrays as :func:`_accelerations`."""
-    alpha, beta, delta = constants
+    """
+    Return ``tau = M ddq + V dq`` in closed form; floats or arrays as :func:`_accelerations`.
+
+    The rigid-body and armature torques only: gravity and friction are
+    :func:`gravity_torques` and :func:`friction_torques`.
+    """
+    alpha, beta, delta, epsilon = constants
     bc, h = beta * cos(q2), beta * sin(q2)
     m11, m12 = alpha + 2.0 * bc, delta + bc
     return (m11 * ddq1 + m12 * ddq2 - h * (dq2 * dq1 + (dq1 + dq2) * dq2),
-            m12 * ddq1 + delta * ddq2 + h * dq1 * dq1)
+            m12 * ddq1 + epsilon * ddq2 + h * dq1 * dq1)
 
 
 def batch_inverse_dynamics(constants, q2, dq1, dq2, ddq1, ddq2):
     """
-    Return ``(tau1, tau2)`` of ``M ddq + V dq`` for a batch of arms.
+    Return ``(tau1, tau2)`` of ``M ddq + V dq`` for a batch of arms (no gravity, friction).
 
     ``constants`` from :func:`batch_inertia_constants`; the other arguments hold one value
     per arm (arrays that broadcast together).
@@ -143,12 +280,12 @@ def batch_inverse_dynamics(constants, q2, dq1, dq2, ddq1, ddq2):
 
 
 def mass_matrix(params, q):
-    """Return the 2x2 inertia matrix ``M(q)`` of Eq. 9."""
+    """Return the 2x2 inertia matrix ``M(q)`` of Eq. 9, armature included."""
     q = as_array(q, (2,), 'q')
-    alpha, beta, delta = inertia_constants(params)
+    alpha, beta, delta, epsilon = inertia_constants(params)
     c = math.cos(q[1])
     m12 = delta + beta * c
-    return np.array([[alpha + 2.0 * beta * c, m12], [m12, delta]])
+    return np.array([[alpha + 2.0 * beta * c, m12], [m12, epsilon]])
 
 
 def mass_matrix_dq2(params, q):
@@ -171,10 +308,13 @@ def coriolis_matrix(params, q, dq):
 
 
 def forward_dynamics(params, q, dq, tau):
-    """Return joint accelerations ``ddq = M(q)^-1 (tau - V(q, dq) dq)``."""
+    """Return joint accelerations ``ddq = M(q)^-1 (tau - V(q, dq) dq - g(q) - f(dq))``."""
     q = as_array(q, (2,), 'q')
     dq = as_array(dq, (2,), 'dq')
     tau = as_array(tau, (2,), 'tau')
+    passive = passive_constants(params)
+    if passive is not None:
+        tau = tau - _passive_torques(passive, q[0], q[1], dq[0], dq[1])
     return np.array(_accelerations(inertia_constants(params), q[1], dq[0], dq[1], tau[0],
                                    tau[1]))
 
@@ -195,9 +335,17 @@ def state_derivative(params, x, tau):
 
 
 def kinetic_energy(params, x):
-    """Return the kinetic energy ``dq^T M(q) dq / 2`` (J); the only energy without gravity."""
+    """Return the kinetic energy ``dq^T M(q) dq / 2`` (J), rotors included."""
     x = as_array(x, (4,), 'x')
     return 0.5 * x[2:] @ mass_matrix(params, x[:2]) @ x[2:]
+
+
+def potential_energy(params, q):
+    """Return the potential energy (J) in gravity, zero with the arm along the x axis."""
+    q = as_array(q, (2,), 'q')
+    g0 = params.gravity
+    return g0 * ((params.m1 * params.r1 + params.m2 * params.l1) * math.sin(q[0])
+                 + params.m2 * params.r2 * math.sin(q[0] + q[1]))
 
 
 def torque_limit(tau_max):
@@ -229,8 +377,12 @@ def make_stepper(params, dt):
     The fast path for simulation loops: ``params`` and ``dt`` are checked once here, and
     ``step`` takes and returns plain sequences of floats without re-checking them, so the
     caller must pass finite values (``rk4_step`` is the checked version).
+
+    :raises ValueError: if the arm's friction is too stiff for RK4 at ``dt``
+        (:func:`friction_step_bound`).
     """
-    return _stepper(inertia_constants(params), as_positive(dt, 'dt'), math.cos, math.sin)
+    dt = check_physics_step(params, dt)
+    return _stepper(inertia_constants(params), passive_constants(params), dt, math)
 
 
 def make_batch_stepper(params, dt):
@@ -242,17 +394,33 @@ def make_batch_stepper(params, dt):
     returns the 4 components of the next state as a list of arrays. The arithmetic is
     :func:`make_stepper`'s, arm by arm; as there, inputs are not re-checked.
     """
-    return _stepper(batch_inertia_constants(params), as_positive(dt, 'dt'), np.cos, np.sin)
+    for arm in params:
+        dt = check_physics_step(arm, dt)
+    return _stepper(batch_inertia_constants(params), batch_passive_constants(params),
+                    as_positive(dt, 'dt'), np)
 
 
-def _stepper(constants, dt, cos, sin):
-    """Return the RK4 step of ``dt`` under constant torque for ``constants``."""
+def _stepper(constants, passive, dt, lib):
+    """
+    Return the RK4 step of ``dt`` under constant torque for ``constants``.
+
+    ``passive`` (gravity and friction, evaluated at every stage) None leaves them out: the
+    paper's arm runs the operations of Eq. 9 alone. ``lib`` is ``math`` for floats, ``np``
+    for arrays.
+    """
+    cos, sin, tanh = lib.cos, lib.sin, lib.tanh
+
     def step(x, tau):
         tau1, tau2 = tau
 
         def derivative(state):
+            t1, t2 = tau1, tau2
+            if passive is not None:
+                p1, p2 = _passive_torques(passive, state[0], state[1], state[2], state[3],
+                                          cos, tanh)
+                t1, t2 = tau1 - p1, tau2 - p2
             return (state[2], state[3], *_accelerations(constants, state[1], state[2],
-                                                        state[3], tau1, tau2, cos, sin))
+                                                        state[3], t1, t2, cos, sin))
         return rk4(derivative, x, dt)
     return step
 

@@ -1,0 +1,125 @@
+"""
+The physics engines that step the arm: the project's own RK4 and MuJoCo's.
+
+Both give ``step(x, tau) -> x_next`` for one physics period ``dt`` under a torque held
+over it, on the state ``x = [q1, q2, dq1, dq2]`` as plain floats:
+
+* ``builtin``: :func:`~lqrfl_ros.core.arm.dynamics.make_stepper`, classical RK4 on the
+  closed forms of ``dynamics.py``;
+* ``mujoco``: ``mj_step`` with MuJoCo's RK4 on an MJCF model (by default the one
+  :func:`~lqrfl_ros.core.arm.model_files.mjcf` writes from the same parameters). MuJoCo
+  computes the rigid body, gravity, the joints' damping and armature; the smooth Coulomb
+  law is the project's and is applied as a generalized force (``qfrc_applied``) evaluated
+  at the start of each step and held over it, where the builtin engine evaluates it at
+  every RK4 stage. Both engines implement the same model; they agree to rounding without
+  Coulomb friction, and within the error of that zero-order hold with it
+  (``test_engines.py`` states the bound).
+
+A model file of one's own must have hinge joints ``joint1``, ``joint2`` (one degree of
+freedom each, nothing else) and a motor on each; its masses and inertias are then the
+file's, not the parameters' (the parameters still give the Coulomb friction).
+"""
+
+import math
+
+from lqrfl_ros.core.arm.dynamics import ArmParams, make_stepper
+from lqrfl_ros.core.arm.model_files import JOINTS, mjcf, ModelFileError
+from lqrfl_ros.core.validation import as_positive
+
+#: The engine names, in the order the parameters list them.
+ENGINES = ('builtin', 'mujoco')
+# Refused before MuJoCo parses it: no arm's model file is this large (bytes).
+MAX_MODEL_FILE_BYTES = 1 << 20
+
+
+class EngineError(ValueError):
+    """An engine or model file that cannot step the arm; the message says what to fix."""
+
+
+def check_engine(name):
+    """Return ``name`` if it is an engine of :data:`ENGINES`, else raise EngineError."""
+    if name not in ENGINES:
+        raise EngineError(f'engine must be one of {ENGINES}, got {name!r}')
+    return name
+
+
+def load_mujoco_model(text):
+    """
+    Return the MuJoCo model of MJCF ``text``, checked to be a two-joint arm with two motors.
+
+    :returns: ``(model, actuators)``: the MjModel, and the actuator index of each joint.
+    :raises ModelFileError: the text does not parse, or the joints or motors are not there.
+    """
+    import mujoco
+    if len(text.encode()) > MAX_MODEL_FILE_BYTES:
+        raise ModelFileError(f'the model file has over {MAX_MODEL_FILE_BYTES} bytes: an arm '
+                             'model is a few kilobytes')
+    try:
+        model = mujoco.MjModel.from_xml_string(text)
+    except ValueError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else 'parse error'
+        raise ModelFileError(f'the model file does not load in MuJoCo: {first}') from None
+    if model.nq != 2 or model.nv != 2:
+        raise ModelFileError(f'the model must have exactly two hinge joints {JOINTS} and '
+                             f'nothing else that moves; it has {model.nq} position and '
+                             f'{model.nv} velocity coordinates')
+    for index, joint in enumerate(JOINTS):
+        found = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+        if found != index or model.jnt_type[index] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ModelFileError(f'the model needs hinge joint {joint!r} as joint {index} '
+                                 '(joint1 first): rename or reorder its joints')
+    actuators = []
+    for joint in range(2):
+        on_joint = [a for a in range(model.nu)
+                    if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                    and model.actuator_trnid[a, 0] == joint]
+        if not on_joint:
+            raise ModelFileError(f'the model needs a motor on {JOINTS[joint]!r} (an '
+                                 '<actuator><motor joint="..."/>)')
+        actuators.append(on_joint[0])
+    return model, tuple(actuators)
+
+
+def make_mujoco_stepper(params, dt, model_text=None):
+    """
+    Return ``step(x, tau) -> x_next`` stepping MuJoCo at ``dt`` with its RK4 integrator.
+
+    :param model_text: an MJCF text (None: :func:`mjcf` of ``params``); its timestep and
+        integrator are set to ``dt`` and RK4.
+    """
+    import mujoco
+    dt = as_positive(dt, 'dt')
+    model, actuators = load_mujoco_model(model_text if model_text is not None
+                                         else mjcf(params, dt))
+    model.opt.timestep = dt
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    gears = [float(model.actuator_gear[a, 0]) for a in actuators]
+    if any(gear == 0.0 for gear in gears):
+        raise ModelFileError('a motor of the model has gear 0: it cannot move its joint')
+    data = mujoco.MjData(model)
+    coulomb = [(params.fc1, params.fc_speed), (params.fc2, params.fc_speed)]
+    has_coulomb = params.fc1 > 0.0 or params.fc2 > 0.0
+
+    def step(x, tau):
+        data.qpos[0], data.qpos[1], data.qvel[0], data.qvel[1] = x
+        data.ctrl[actuators[0]] = tau[0] / gears[0]
+        data.ctrl[actuators[1]] = tau[1] / gears[1]
+        if has_coulomb:
+            for i, (fc, speed) in enumerate(coulomb):
+                data.qfrc_applied[i] = -fc * math.tanh(x[2 + i] / speed)
+        mujoco.mj_step(model, data)
+        return [float(data.qpos[0]), float(data.qpos[1]), float(data.qvel[0]),
+                float(data.qvel[1])]
+    return step
+
+
+def make_engine_stepper(engine, params, dt, model_text=None):
+    """Return the ``step(x, tau)`` of engine ``engine`` (:data:`ENGINES`) for ``params``."""
+    if not isinstance(params, ArmParams):
+        raise TypeError(f'params must be ArmParams, got {type(params).__name__}')
+    if check_engine(engine) == 'builtin':
+        if model_text is not None:
+            raise EngineError('a model file needs engine mujoco; the builtin engine takes '
+                              'the arm parameters')
+        return make_stepper(params, dt)
+    return make_mujoco_stepper(params, dt, model_text)
