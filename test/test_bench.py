@@ -28,8 +28,11 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     figures = json.loads(path.read_text())
     for key in ('fuzzy_speedup', 'gain_update_ms_median', 'offline_realtime_factor',
                 'offline_speedup_vs_reference', 'batch_rollout_steps_per_s',
-                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min'):
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min',
+                'batch_built_rollout_steps_per_s', 'batch_vs_mujoco'):
         assert figures[key] > 0.0, key
+    assert figures['details']['mujoco']['count'] == figures['details']['batch']['best_count']
+    assert figures['details']['batch_built']['arm']['gravity'] == 9.81
     # The batched and the scalar evaluation of the same trials agree to rounding.
     assert figures['details']['tune']['max_relative_difference'] < 1e-9
     assert figures['details']['batch']['best_count'] in (20, 40)
@@ -39,7 +42,8 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
     assert 'cores' in figures['machine']
     table = capsys.readouterr().out
     for key in ('fuzzy_speedup', 'offline_realtime_factor', 'batch_rollout_steps_per_s',
-                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min'):
+                'batch_speedup_vs_scalar', 'robustness_peak_rss_mb', 'tune_trials_per_min',
+                'batch_vs_mujoco'):
         assert f'| {key} |' in table and TARGETS[key] in table
 
 

@@ -28,20 +28,27 @@ RATES = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
 CONTROLLER = 'lqrfl_paper'
 # Batch sizes tried for the best throughput (larger batches spread numpy's per-call cost).
 COUNTS = (1000, 2000, 4000, 8000)
+# The parameters varied around the model: masses and link inertias.
+VARIED = ('m1', 'm2', 'iz1', 'iz2')
 
 
-def _arms(count, seed=0):
-    """Return ``count`` arms with masses and inertias +/- 10 % of the model's."""
+def _arms(count, seed=0, nominal=None):
+    """Return ``count`` arms with masses and link inertias +/- 10 % of ``nominal``'s."""
     rng = np.random.default_rng(seed)
-    nominal = ArmParams().as_dict()
-    return [ArmParams(**{key: value * (rng.uniform(0.9, 1.1) if key[0] in 'mi' else 1.0)
+    nominal = (nominal or ArmParams()).as_dict()
+    return [ArmParams(**{key: value * (rng.uniform(0.9, 1.1) if key in VARIED else 1.0)
                          for key, value in nominal.items()}) for _ in range(count)]
 
 
-def batch_run(count, duration, seed=0):
-    """Return ``(wall seconds, rollout-steps)`` of one batch of ``count`` rollouts."""
-    controller, tuner = make_batch_controller(CONTROLLER, [ArmParams()] * count)
-    arms = _arms(count, seed)
+def batch_run(count, duration, seed=0, arm=None):
+    """
+    Return ``(wall seconds, rollout-steps)`` of one batch of ``count`` rollouts.
+
+    :param arm: the built terms of the arm (``{'gravity': 9.81, ...}``); None: the paper's.
+    """
+    model = ArmParams(**(arm or {}))
+    controller, tuner = make_batch_controller(CONTROLLER, [model] * count)
+    arms = _arms(count, seed, model)
     result, wall = wall_seconds(lambda: simulate_batch(
         arms, step_reference(), controller, duration, rates=RATES, tuner=tuner,
         x0=np.zeros(4), tau_max=10.0))
@@ -63,21 +70,23 @@ def scalar_run(duration, repeats=3):
     return best
 
 
-def _parallel(pool, workers, count, duration):
+def _parallel(pool, workers, count, duration, arm=None):
     """Run one batch per worker at once; return rollout-steps per wall second."""
     start = time.perf_counter()
-    futures = [pool.submit(batch_run, count, duration, seed) for seed in range(workers)]
+    futures = [pool.submit(batch_run, count, duration, seed, arm) for seed in range(workers)]
     steps = sum(future.result()[1] for future in futures)
     return steps / (time.perf_counter() - start)
 
 
-def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, workers=None):
+def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, workers=None,
+                     arm=None):
     """
     Return the batched throughput at the best N on ``workers`` processes and its speed-up.
 
     Each N of ``counts`` runs ``search_duration`` seconds (at most ``duration``) once per
     worker, all at once; the best then runs the whole ``duration``. The scalar loop runs
-    the same ``duration`` in this process, alone.
+    the same ``duration`` in this process, alone. ``arm``: the built terms of the arm, as
+    :func:`batch_run` takes them.
     """
     workers = workers or os.cpu_count()
     search_duration = min(search_duration, duration)
@@ -85,13 +94,14 @@ def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, work
     with process_pool(workers) as pool:
         # Start the workers and their imports before anything is timed.
         list(pool.map(batch_run, [2] * workers, [0.01] * workers))
-        search = {count: _parallel(pool, workers, count, search_duration) for count in counts}
+        search = {count: _parallel(pool, workers, count, search_duration, arm)
+                  for count in counts}
         best = max(search, key=search.get)
-        rate = _parallel(pool, workers, best, duration)
+        rate = _parallel(pool, workers, best, duration, arm)
     return {'rollout_steps_per_s': rate, 'best_count': best, 'workers': workers,
             'duration_s': duration, 'search_steps_per_s': search,
             'scalar_us_per_step': scalar * 1e6, 'speedup_vs_scalar': rate * scalar,
-            'controller': CONTROLLER, 'supervisor_hz': RATES.supervisor}
+            'controller': CONTROLLER, 'supervisor_hz': RATES.supervisor, 'arm': arm}
 
 
 def robustness_peak_rss(samples=10000, scenario='table4', controller=CONTROLLER,

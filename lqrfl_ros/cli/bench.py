@@ -18,6 +18,8 @@ TARGETS = {
     'lockstep_wall_s': '<= 3 s',
     'batch_rollout_steps_per_s': '>= 1,000,000',
     'batch_speedup_vs_scalar': '>= 50x',
+    'batch_built_rollout_steps_per_s': '>= 2,000,000',
+    'batch_vs_mujoco': '>= 5x',
     'robustness_peak_rss_mb': '<= 1024 MB',
     'tune_trials_per_min': '>= 10x the scalar loop',
 }
@@ -110,6 +112,7 @@ def run(args):
     """Measure everything, print the table, write the JSON."""
     from lqrfl_ros.bench.batch import batch_throughput, robustness_peak_rss
     from lqrfl_ros.bench.fuzzy_gain import fuzzy_speedup, gain_update
+    from lqrfl_ros.bench.mujoco_rollout import batch_vs_mujoco, BUILT_TERMS
     from lqrfl_ros.bench.offline import offline_speed
     from lqrfl_ros.bench.tune import tune_throughput
     from lqrfl_ros.suite.bootstrap import localhost_only
@@ -160,6 +163,21 @@ def run(args):
                  f'scalar simulate: {1e6 / batch["scalar_us_per_step"]:,.0f} steps/s'))
     rows.append(('batch_speedup_vs_scalar', f'{batch["speedup_vs_scalar"]:.0f}x',
                  f'scalar simulate {batch["scalar_us_per_step"]:.1f} us/step, one process'))
+    print('batched loop on the built arm, and MuJoCo...', flush=True)
+    built = batch_throughput(counts=(batch['best_count'],), duration=batch['duration_s'],
+                             arm=BUILT_TERMS)
+    figures['batch_built_rollout_steps_per_s'] = built['rollout_steps_per_s']
+    details['batch_built'] = built
+    rows.append(('batch_built_rollout_steps_per_s', f'{built["rollout_steps_per_s"]:,.0f} '
+                 f'({built["workers"]} processes x {built["best_count"]} rollouts, vertical '
+                 'arm with friction and armature)',
+                 f'paper arm: {batch["rollout_steps_per_s"]:,.0f}'))
+    mujoco = batch_vs_mujoco(batch['best_count'], min(1.0, batch['duration_s']))
+    figures['batch_vs_mujoco'], details['mujoco'] = mujoco['batch_vs_mujoco'], mujoco
+    rows.append(('batch_vs_mujoco', f'{mujoco["batch_vs_mujoco"]:.1f}x (batched closed loop '
+                 f'{mujoco["batch_built_steps_per_s"]:,.0f} steps/s, one process)',
+                 f'MuJoCo rollout, open loop, one thread: '
+                 f'{mujoco["mujoco_rollout_steps_per_s"]:,.0f} steps/s'))
     print('robustness campaign memory...', flush=True)
     rss = robustness_peak_rss(args.rss_samples, max_duration=args.rss_seconds)
     figures['robustness_peak_rss_mb'], details['robustness_rss'] = rss['peak_rss_mb'], rss
