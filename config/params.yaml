@@ -55,6 +55,12 @@ plant_sim:
     # RK4 integration rate (Hz); an integer multiple of publish_rate; range [1, 100000];
     #   read-only
     physics_rate: 1000.0
+    # physics engine: 'builtin' (RK4 on the model's closed forms) or 'mujoco' (mj_step with
+    #   MuJoCo's RK4; doc/arm_model.md); read-only
+    engine: builtin
+    # engine 'mujoco': an MJCF of the arm (hinge joints joint1, joint2 and a motor on each); ''
+    #   builds it from the arm parameters; read-only
+    model_file: ''
     # joint state rate (Hz) = control rate; range [1, 10000]; read-only
     publish_rate: 1000.0
     # realtime: offset (s) of the state ticks from whole multiples of the publish period on the

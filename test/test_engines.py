@@ -139,3 +139,33 @@ def test_lqrfl_model_writes_the_arm_of_a_params_file(tmp_path, capsys):
     params.write_text('/**:\n  ros__parameters:\n    arm:\n      b1: -1.0\n')
     assert main(['model', '--params-file', str(params), '--urdf', str(out_urdf)]) == 2
     assert 'ArmParams.b1 must be >= 0' in capsys.readouterr().err
+
+
+@pytest.mark.ros
+def test_the_suite_on_mujoco_follows_the_offline_loop_on_a_vertical_arm(tmp_path):
+    from lqrfl_ros.core.control.registry import make_controller
+    from lqrfl_ros.core.sim.scenarios import get_scenario
+    from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
+    from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+    rates = Rates(physics=1000.0, control=1000.0, supervisor=100.0)
+    user = tmp_path / 'vertical.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    arm: {gravity: 9.81, b1: 0.05, b2: 0.03, '
+                    'ir1: 2.0e-5, ir2: 1.0e-5, gear1: 50.0, gear2: 30.0}\n'
+                    'plant_sim:\n  ros__parameters:\n    engine: mujoco\n')
+    scenario = get_scenario('table4')
+    config = SuiteConfig(scenario=scenario, controller='lqr_exact', mode='lockstep',
+                         rates=rates, params_file=str(user))
+    ros = run_suite(config, duration=1.0).result()
+    control, tuner = make_controller('lqr_exact', BUILT)
+    offline = simulate_scenario(scenario, control, tuner, model_params=BUILT, rates=rates,
+                                tau_max=10.0)
+    n = len(ros.t)
+    assert n > 100
+    # Two engines under one controller: the states differ by rounding (1e-9 rad at most),
+    # and the torques computed from them by the gain times that.
+    assert np.max(np.abs(ros.x - offline.x[:n])) <= 1e-9
+    assert np.max(np.abs(ros.tau[:-1] - offline.tau[:n - 1])) <= 1e-7
+    # The arm is not the paper's horizontal one: there it moves otherwise.
+    control, tuner = make_controller('lqr_exact', PAPER)
+    flat = simulate_scenario(scenario, control, tuner, rates=rates, tau_max=10.0)
+    assert np.max(np.abs(flat.x[:n] - offline.x[:n])) > 1e-2

@@ -624,6 +624,12 @@ def run_module(module, *ros_args, timeout=60.0):
 @pytest.mark.parametrize('module, ros_args', [
     ('lqrfl_ros.nodes.plant_sim', ['-p', 'arm.m1:=-1.0']),
     ('lqrfl_ros.nodes.plant_sim', ['-p', 'publish_rate:=300.0']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'arm.b1:=-0.1']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'arm.fc1:=5.0', '-p', 'arm.fc_speed:=0.0001']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'engine:=bullet']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'engine:=mujoco', '-p', 'model_file:=/dev/zero']),
+    ('lqrfl_ros.nodes.plant_sim', ['-p', 'engine:=mujoco', '-p',
+                                   'model_file:=config/params.yaml']),
     ('lqrfl_ros.nodes.lqr_controller', ['-p', 'mode:=fast']),
     ('lqrfl_ros.nodes.ik_trajectory', ['-p', 'elbow:=sideways']),
     ('lqrfl_ros.nodes.fuzzy_supervisor', ['-p', 'rule_base:=/nonexistent/rules.yaml']),

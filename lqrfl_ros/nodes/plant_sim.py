@@ -1,5 +1,8 @@
 """
-plant_sim: the nonlinear arm (Eq. 9) integrated with RK4, publishing its joint states.
+plant_sim: the nonlinear arm integrated at the physics rate, publishing its joint states.
+
+The arm is the model of doc/arm_model.md (Eq. 9, with gravity, friction and armature when
+its parameters say so), stepped by the ``builtin`` RK4 or by MuJoCo (``engine``).
 
 Subscribes ``joint_torque_cmd`` (Float64MultiArray, two torques, N m) and holds the latest
 valid command (zero-order hold; zero after ``command_timeout`` without one). Publishes
@@ -16,7 +19,8 @@ under zero torque until the next command; the simulated time goes on.
 import math
 import time
 
-from lqrfl_ros.core.arm.dynamics import clip_torque, make_stepper, torque_limit
+from lqrfl_ros.core.arm.dynamics import clip_torque, torque_limit
+from lqrfl_ros.core.arm.engines import check_engine, make_engine_stepper, read_model_file
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -50,6 +54,12 @@ SPECS = [
                   'publishes /clock and steps when the controller answers)', read_only=True),
     ParameterSpec('physics_rate', 1000.0, 'RK4 integration rate (Hz); an integer multiple of '
                   'publish_rate', lo=1.0, hi=100000.0, read_only=True),
+    ParameterSpec('engine', 'builtin', "physics engine: 'builtin' (RK4 on the model's closed "
+                  "forms) or 'mujoco' (mj_step with MuJoCo's RK4; doc/arm_model.md)",
+                  read_only=True),
+    ParameterSpec('model_file', '', "engine 'mujoco': an MJCF of the arm (hinge joints joint1, "
+                  "joint2 and a motor on each); '' builds it from the arm parameters",
+                  read_only=True),
     ParameterSpec('publish_rate', 1000.0, 'joint state rate (Hz) = control rate',
                   lo=1.0, hi=10000.0, read_only=True),
     ParameterSpec('tick_phase', PLANT_PHASE, 'realtime: offset (s) of the state ticks from whole '
@@ -94,6 +104,7 @@ class PlantSim(Node):
         super().__init__('plant_sim', **kwargs)
         self.health = Health(self, HEALTH_PHASES['plant_sim'])
         self._x = None
+        self._step = self._engine = None
         # The torque of a step that went non-finite (ERROR), and how long the command had
         # been silent when it timed out (WARN); None when not so.
         self._diverged = None
@@ -140,10 +151,15 @@ class PlantSim(Node):
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
         check_phase(config['tick_phase'], 1.0 / rates.control)
         clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
+        model_text = read_model_file(config['model_file']) if config['model_file'] else None
+        engine = (check_engine(config['engine']), params, rates.physics, model_text)
+        # A MuJoCo model compiles in milliseconds: only a change of the arm rebuilds it.
+        step = self._step if engine == self._engine else make_engine_stepper(
+            engine[0], params, 1.0 / rates.physics, model_text)
         # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
-        self._step = make_stepper(params, 1.0 / rates.physics)
+        self._step, self._engine = step, engine
         self._clock_every = clock_every
         if self._x is None:
             self._x = x0.copy()

@@ -21,6 +21,8 @@ file's, not the parameters' (the parameters still give the Coulomb friction).
 """
 
 import math
+import os
+import stat
 
 from lqrfl_ros.core.arm.dynamics import ArmParams, make_stepper
 from lqrfl_ros.core.arm.model_files import JOINTS, mjcf, ModelFileError
@@ -41,6 +43,33 @@ def check_engine(name):
     if name not in ENGINES:
         raise EngineError(f'engine must be one of {ENGINES}, got {name!r}')
     return name
+
+
+def read_model_file(path):
+    """
+    Return the text of the model file ``path``, a regular file of bounded size.
+
+    A FIFO or a device is refused before it is opened (it could block or never end), and a
+    file over :data:`MAX_MODEL_FILE_BYTES` before it is read.
+
+    :raises ModelFileError: naming the file and what is wrong with it.
+    """
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise ModelFileError(f'model file {path}: cannot read it: {exc.strerror}') from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ModelFileError(f'model file {path}: not a regular file; give an MJCF file')
+    if info.st_size > MAX_MODEL_FILE_BYTES:
+        raise ModelFileError(f'model file {path}: {info.st_size} bytes, over '
+                             f'{MAX_MODEL_FILE_BYTES}: an arm model is a few kilobytes')
+    try:
+        with open(path, 'rb') as stream:
+            return stream.read(MAX_MODEL_FILE_BYTES + 1).decode('utf-8')
+    except OSError as exc:
+        raise ModelFileError(f'model file {path}: cannot read it: {exc.strerror}') from None
+    except UnicodeDecodeError:
+        raise ModelFileError(f'model file {path}: not UTF-8 text; give an MJCF file') from None
 
 
 def load_mujoco_model(text):
