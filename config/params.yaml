@@ -94,8 +94,18 @@ plant_sim:
     # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s); range each in [0,
     #   1]
     noise_std: [0.0, 0.0, 0.0, 0.0]
-    # seed of the measurement noise; range [0, 2147483647]; read-only
+    # seed of the measurement noise and the torque noise; range [0, 2147483647]; read-only
     noise_seed: 0
+    # time constant (s) of the first-order torque response after the limit; 0: ideal actuator;
+    #   range [0, 10]
+    torque_lag: 0.0
+    # std of Gaussian noise on each applied torque (N m), drawn every physics step; range [0,
+    #   100]
+    torque_noise: 0.0
+    # measurement delay of angles and rates (physics steps); range [0, 10000]
+    delay_steps: 0
+    # encoder counts per revolution the angles are quantized to; 0: none; range [0, 2147483647]
+    encoder_counts: 0
 
 ik_trajectory:
   ros__parameters:

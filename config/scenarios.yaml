@@ -6,6 +6,10 @@
 #   disturbance: {torque: [N m, N m], start: s, duration: s}
 #   noise_std: [q1, q2, dq1, dq2] std of the measurement noise (rad, rad/s)
 #   payload_factor: m2 of the real arm = payload_factor * m2 of the model
+#   arm: terms of the arm both the model and the plant have (doc/arm_model.md: gravity,
+#     b1, b2, fc1, fc2, fc_speed, ir1, ir2, gear1, gear2)
+#   drive: the plant's actuator and sensors (torque_lag s, torque_noise N m, delay_steps
+#     physics steps, encoder_counts per revolution)
 table4:
   description: paper Table 4, step from rest to 75 / 45 deg
   duration: 10.0
@@ -41,3 +45,20 @@ boundary:
   description: Cartesian line to a target 5 mm inside the outer workspace boundary
   duration: 6.0
   trajectory: {type: line, p_start: [0.3, 0.3], p_goal: [0.0, 0.635], duration: 3.0}
+vertical:
+  description: Table 4 step on the arm standing up (gravity along -y)
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+  arm: {gravity: 9.81}
+real_motors:
+  description: >-
+    Table 4 step on a vertical arm with the friction and geared motors identified on
+    double_pendulum's design C.0 (dfki-ric-underactuated-lab: b 0.011 / 0.0044 N m s,
+    Coulomb 0.093 / 0.077 N m, rotor 6.3e-5 kg m^2 behind 6:1 gears), a 2 ms torque lag and
+    a 2 ms measurement delay (a CAN servo's current loop and bus round trip) and a
+    4096-count encoder
+  duration: 10.0
+  trajectory: {type: step, q_target_deg: [75.0, 45.0]}
+  arm: {gravity: 9.81, b1: 0.011, b2: 0.0044, fc1: 0.093, fc2: 0.077, fc_speed: 0.01,
+        ir1: 6.3e-5, ir2: 6.3e-5, gear1: 6.0, gear2: 6.0}
+  drive: {torque_lag: 0.002, delay_steps: 2, encoder_counts: 4096}

@@ -169,3 +169,17 @@ def test_a_negative_built_term_is_refused_with_its_name(name):
 def test_gears_and_the_coulomb_speed_must_be_positive(name):
     with pytest.raises(ValueError, match=f'ArmParams.{name} must be > 0'):
         ArmParams(**{name: 0.0})
+
+
+@pytest.mark.parametrize('scenario_name', ['vertical', 'real_motors'])
+def test_the_paper_designs_cannot_hold_the_vertical_arm(scenario_name):
+    # No gravity term and no integral action: gravity pulls the arm far off the step's
+    # target (doc/arm_model.md, "Scenarios"), where the horizontal arm reaches it.
+    from lqrfl_ros.core.control.registry import make_controller
+    from lqrfl_ros.core.sim.scenarios import get_scenario
+    from lqrfl_ros.core.sim.simulation import simulate_scenario
+    scenario = get_scenario(scenario_name)
+    for name in ('lqr_paper', 'lqrfl_paper'):
+        control, tuner = make_controller(name, scenario.arm_params(ArmParams()))
+        result = simulate_scenario(scenario, control, tuner, tau_max=10.0)
+        assert np.degrees(abs(result.q[-1, 0] - np.radians(75.0))) > 30.0

@@ -23,10 +23,15 @@ LABELS = list(CONTROLLER_NAMES) + ['lqr_paper_ff', 'lqrfl_exact_ff']
 QUICK_RATES = {'physics': 200.0, 'control': 200.0, 'supervisor': 50.0}
 
 
+# The scenarios of the paper's arm: no arm terms of their own, an ideal drive.
+PAPER_ARM_SCENARIOS = [name for name, scenario in load_scenarios().items()
+                       if not scenario.arm and scenario.drive.is_ideal()]
+
+
 def quick(**overrides):
-    """Return an experiment mapping: every scenario and controller, 1.5 s each."""
+    """Return an experiment mapping: every paper-arm scenario and controller, 1.5 s each."""
     data = {'controllers': CONTROLLERS, 'rates': QUICK_RATES, 'max_duration': 1.5,
-            'seed': 3}
+            'seed': 3, 'scenarios': PAPER_ARM_SCENARIOS}
     data.update(overrides)
     return data
 
@@ -43,7 +48,7 @@ def batch(tmp_path_factory):
 
 def test_every_scenario_runs_with_every_controller(batch):
     experiment, runs, _ = batch
-    scenarios = list(load_scenarios())
+    scenarios = PAPER_ARM_SCENARIOS
     assert len(scenarios) == 8
     assert [(run.scenario, run.controller) for run in runs] == [
         (scenario, label) for scenario in scenarios for label in LABELS]
@@ -61,7 +66,7 @@ def test_report_files_hold_every_controller_and_scenario(batch):
     report = (out / 'report.md').read_text()
     for label in LABELS:
         assert f'| {label} |' in report
-    for scenario in load_scenarios():
+    for scenario in PAPER_ARM_SCENARIOS:
         assert f'### {scenario}' in report
         for kind in ('tracking', 'errors', 'torques', 'weights'):
             assert (out / 'plots' / f'{scenario}_{kind}.png').stat().st_size > 0
@@ -82,7 +87,7 @@ def test_lqr_flmean_runs_on_the_time_average_of_the_supervised_runs_weights(batc
     """Its weights are constant and equal the mean of the weights in the lqrfl run's trace."""
     _, runs, _ = batch
     by_key = {(run.scenario, run.controller): run for run in runs}
-    for scenario in load_scenarios():
+    for scenario in PAPER_ARM_SCENARIOS:
         for mean, twin in (('lqr_flmean', 'lqrfl_paper'), ('lqr_flmean_exact', 'lqrfl_exact')):
             fixed, supervised = by_key[(scenario, mean)].trace, by_key[(scenario, twin)].trace
             assert len(supervised.r) == len(fixed.r)
@@ -140,7 +145,7 @@ def test_gain_recorder_keeps_the_design_model_of_each_gain():
 
 def test_default_experiment_file():
     experiment = load_experiment()
-    assert [s.name for s in experiment.scenarios] == list(load_scenarios())
+    assert [s.name for s in experiment.scenarios] == PAPER_ARM_SCENARIOS
     labels = [spec.label for spec in experiment.controllers]
     assert {'lqr_paper', 'lqrfl_paper', 'lqr_flmean', 'lqr_exact', 'lqrfl_exact', 'pd',
             'computed_torque'} <= set(labels)
@@ -195,3 +200,16 @@ def test_the_summary_pairs_lqrfl_with_plain_lqr_and_with_its_mean_weights():
     assert fuzzy_pairs(experiment.controllers) == (
         ('lqrfl_paper', 'lqr_paper'), ('lqrfl_paper', 'lqr_flmean'),
         ('lqrfl_exact', 'lqr_exact'), ('lqrfl_exact_ff', 'lqr_exact_ff'))
+
+
+def test_the_arms_as_built_run_offline_with_every_controller():
+    # The vertical arm and the real-motors arm at 1 kHz (the Coulomb law of real_motors is
+    # too stiff for RK4 at the quick rates), half a second each.
+    experiment = experiment_from_dict(
+        {'controllers': CONTROLLERS, 'scenarios': ['vertical', 'real_motors'],
+         'max_duration': 0.5, 'seed': 3}, source='built arms')
+    runs = run_experiment(experiment, jobs=2, progress=None)
+    assert len(runs) == 2 * len(LABELS)
+    for run in runs:
+        assert run.error is None, (run.scenario, run.controller, run.error)
+        assert np.isfinite(run.metrics['rms_error_deg_overall'])

@@ -72,6 +72,22 @@ def test_other_scenarios_lockstep_equal_offline(scenario_name, controller):
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize('scenario_name, controller', [('vertical', 'lqr_exact'),
+                                                       ('real_motors', 'lqrfl_paper')])
+def test_an_arm_as_built_lockstep_equals_offline(scenario_name, controller):
+    # Gravity, friction and armature in every node's arm; the torque lag, the delay and the
+    # encoder in the plant's drive: the suite and the offline loop run the same numbers.
+    scenario = get_scenario(scenario_name)
+    config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
+                         rates=RATES)
+    control, tuner = make_controller(controller, scenario.arm_params(ArmParams()))
+    offline = simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0)
+    # The probe reads the delayed, quantized measurement; the offline log the true state.
+    _compare(run_suite(config, duration=2.0).result(), offline,
+             measured_equal=scenario.drive.is_ideal())
+
+
+@pytest.mark.ros
 def test_measurement_noise_draws_the_offline_sequence():
     # The probe sees the noisy measurement, the offline log the true state: the torques,
     # computed from the same noisy measurements, must agree exactly.

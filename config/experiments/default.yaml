@@ -1,4 +1,5 @@
-# The default `lqrfl experiment`: every scenario of config/scenarios.yaml with every
+# The default `lqrfl experiment`: every scenario of the paper's arm in config/scenarios.yaml
+# (the arms as built, vertical and real_motors, run with --scenarios) with every
 # controller, offline on the nonlinear arm (Eq. 9). Keys:
 #   scenarios: names in scenarios_file (default: config/scenarios.yaml)
 #   controllers: registry names (lqrfl_ros/core/control/registry.py), or mappings

@@ -271,7 +271,8 @@ def run_options(experiment, scenario, spec):
 
 def simulate_run(experiment, scenario, spec, options):
     """Simulate one run with ``options``; return ``(SimResult, GainRecorder, controller)``."""
-    controller, tuner = make_controller(spec.name, experiment.model_params, **options)
+    controller, tuner = make_controller(spec.name, scenario.arm_params(experiment.model_params),
+                                        **options)
     recorder = GainRecorder(controller)
     result = simulate_scenario(scenario, recorder, tuner=tuner,
                                model_params=experiment.model_params, rates=experiment.rates,
@@ -303,7 +304,8 @@ def run_metrics(experiment, scenario, spec):
     at_limit = np.any(np.abs(result.tau) >= limit * (1.0 - 1e-12), axis=1)
     metrics['saturation_pct'] = 100.0 * float(np.mean(at_limit))
     metrics['stability'] = _stability(recorder, controller,
-                                      scenario.plant_params(experiment.model_params))
+                                      scenario.plant_params(scenario.arm_params(
+                                          experiment.model_params)))
     return metrics, result
 
 

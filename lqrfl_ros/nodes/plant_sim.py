@@ -19,6 +19,7 @@ under zero torque until the next command; the simulated time goes on.
 import math
 import time
 
+from lqrfl_ros.core.arm.drive import DriveParams, make_drive, MAX_DELAY_STEPS
 from lqrfl_ros.core.arm.dynamics import clip_torque, torque_limit
 from lqrfl_ros.core.arm.engines import check_engine, make_engine_stepper, read_model_file
 from lqrfl_ros.core.sim.simulation import Rates
@@ -92,9 +93,19 @@ SPECS = [
                   lo=0.0, hi=1e9),
     ParameterSpec('noise_std', [0.0, 0.0, 0.0, 0.0], 'std of Gaussian noise on the published '
                   '[q1, q2, dq1, dq2] (rad, rad/s)', lo=0.0, hi=1.0),
-    ParameterSpec('noise_seed', 0, 'seed of the measurement noise', lo=0, hi=2 ** 31 - 1,
-                  read_only=True),
+    ParameterSpec('noise_seed', 0, 'seed of the measurement noise and the torque noise',
+                  lo=0, hi=2 ** 31 - 1, read_only=True),
+    ParameterSpec('torque_lag', 0.0, 'time constant (s) of the first-order torque response '
+                  'after the limit; 0: ideal actuator', lo=0.0, hi=10.0),
+    ParameterSpec('torque_noise', 0.0, 'std of Gaussian noise on each applied torque (N m), '
+                  'drawn every physics step', lo=0.0, hi=MAX_TORQUE),
+    ParameterSpec('delay_steps', 0, 'measurement delay of angles and rates (physics steps)',
+                  lo=0, hi=MAX_DELAY_STEPS),
+    ParameterSpec('encoder_counts', 0, 'encoder counts per revolution the angles are '
+                  'quantized to; 0: none', lo=0, hi=2 ** 31 - 1),
 ] + arm_parameter_specs()
+# The drive's parameters, in DriveParams' terms (core/arm/drive.py).
+DRIVE_KEYS = ('torque_lag', 'torque_noise', 'delay_steps', 'encoder_counts')
 
 
 class PlantSim(Node):
@@ -105,6 +116,7 @@ class PlantSim(Node):
         self.health = Health(self, HEALTH_PHASES['plant_sim'])
         self._x = None
         self._step = self._engine = None
+        self._drive_params = self._drive = None
         # The torque of a step that went non-finite (ERROR), and how long the command had
         # been silent when it timed out (WARN); None when not so.
         self._diverged = None
@@ -156,6 +168,7 @@ class PlantSim(Node):
         # A MuJoCo model compiles in milliseconds: only a change of the arm rebuilds it.
         step = self._step if engine == self._engine else make_engine_stepper(
             engine[0], params, 1.0 / rates.physics, model_text)
+        drive = DriveParams(**{key: config[key] for key in DRIVE_KEYS})
         # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
@@ -163,6 +176,9 @@ class PlantSim(Node):
         self._clock_every = clock_every
         if self._x is None:
             self._x = x0.copy()
+        if drive != self._drive_params:
+            self._drive_params = drive
+            self._new_drive()
 
     @property
     def sim_time(self):
@@ -180,8 +196,15 @@ class PlantSim(Node):
             return c['disturbance_torque']
         return np.zeros(2)
 
+    def _new_drive(self):
+        """Start the drive afresh from the current state: zero torque, no history."""
+        self._drive = make_drive(self._drive_params, 1.0 / self._rates.physics, self._x,
+                                 self._config['noise_seed'])
+        self._measured = None
+
     def _on_reset(self, request, response):
         self._x = as_array(self._config['initial_state'], (4,), 'initial_state').copy()
+        self._new_drive()
         self._tau = np.zeros(2)
         self._measured = None
         self._diverged = None
@@ -208,10 +231,17 @@ class PlantSim(Node):
             self._publish()
 
     def _advance(self):
-        applied = (self._tau + self._disturbance(self.sim_time)).tolist()
+        external = self._disturbance(self.sim_time)
+        applied = (self._tau + external).tolist()
         state = self._x.tolist()
-        for _ in range(self._substeps):
-            state = self._step(state, applied)
+        if self._drive is None:
+            for _ in range(self._substeps):
+                state = self._step(state, applied)
+        else:
+            # The disturbance is a torque from outside: it does not go through the drive.
+            for _ in range(self._substeps):
+                state = self._step(state, (self._drive.applied(self._tau) + external).tolist())
+                self._drive.record(state)
         self._steps += 1
         if all(map(math.isfinite, state)) and max(abs(state[2]), abs(state[3])) <= MAX_SPEED:
             self._x = np.array(state)
@@ -222,6 +252,9 @@ class PlantSim(Node):
         # The state never goes non-finite: the step is dropped and the last state held
         # until the inputs (torque, parameters) give a step within bounds again. From a held
         # state under zero torque the arm keeps its kinetic energy, so sane inputs recover.
+        if self._drive is not None:
+            # The drive's history holds the dropped step: it starts again from the held state.
+            self._new_drive()
         if not self._diverged:
             self.health.count('nonfinite_state_events')
             self._diverged = applied
@@ -264,7 +297,8 @@ class PlantSim(Node):
         # so a seeded run draws the same sequence as the offline simulation.
         if self._measured is None or self._measured[0] != self._steps:
             std = self._config['noise_std']
-            x = self._x + std * self._rng.standard_normal(4) if std.any() else self._x
+            read = self._x if self._drive is None else self._drive.measured(self._x)
+            x = read + std * self._rng.standard_normal(4) if std.any() else read
             self._measured = (self._steps, x)
         return self._measured[1]
 

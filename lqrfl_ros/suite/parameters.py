@@ -136,12 +136,12 @@ def _coerce(default, value):
 def _scenario_parameters(config, record):
     """Return per-node parameters that put the scenario and rates into effect."""
     scenario, rates = config.scenario, config.rates
-    reference = scenario.reference(ArmParams())
+    reference = scenario.reference(scenario.arm_params(ArmParams()))
     trajectory = dict(scenario.trajectory)
     ik = {'trajectory': trajectory.pop('type'), **trajectory}
     plant = {'physics_rate': rates.physics, 'publish_rate': rates.control,
              'initial_state': scenario.initial_state_for(reference).tolist(),
-             'noise_std': list(scenario.noise_std),
+             'noise_std': list(scenario.noise_std), **vars(scenario.drive),
              # Every other node subscribes the states, and so does a recording probe.
              'lockstep_wait_subscribers': len(config.node_names()) - 1 + int(record)}
     if scenario.disturbance is not None:
@@ -153,8 +153,10 @@ def _scenario_parameters(config, record):
                   'control_rate': rates.control, 'autostart': not config.inactive}
     if config.mode == 'lockstep' and entry.supervised:
         controller['lockstep_weights_period'] = 1.0 / rates.supervisor
-    return {'plant_sim': plant, 'ik_trajectory': ik, 'lqr_controller': controller,
-            'fuzzy_supervisor': {'rate': rates.supervisor}}
+    # The scenario's arm (a vertical one, say) is every node's arm.
+    shared = {f'arm.{key}': value for key, value in scenario.arm}
+    return {WILDCARD: shared, 'plant_sim': plant, 'ik_trajectory': ik,
+            'lqr_controller': controller, 'fuzzy_supervisor': {'rate': rates.supervisor}}
 
 
 def _check_controller_choice(user, chosen, config):

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import functools
 import sys
 
+from lqrfl_ros.core.arm.drive import DriveParams, make_drive
 from lqrfl_ros.core.arm.dynamics import clip_torque, make_batch_stepper, torque_limit
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.metrics import OnlineMetrics
@@ -130,6 +131,19 @@ class _Noise:
         draw = self.block[self.position]
         self.position += 1
         return self.std * draw
+
+
+def _drive(drive, count, dt, duration, x, seeds):
+    """Return the Drive of N rollouts (one DriveParams for all, or N), or None if ideal."""
+    if drive is None:
+        return None
+    drives = [drive] * count if isinstance(drive, DriveParams) else list(drive)
+    if len(drives) != count:
+        raise ShapeError(f'give one drive or one per rollout: {len(drives)} for {count}')
+    for one in drives:
+        one.check_run(dt, duration)
+    seeds = [seeds] * count if np.ndim(seeds) == 0 else list(seeds)
+    return make_drive(drives, dt, x, seeds)
 
 
 class _Pulses:
@@ -248,7 +262,7 @@ def _columns(values, rows):
 
 def simulate_batch(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
                    x0=None, tau_max=None, disturbance=None, noise_std=0.0, seeds=0,
-                   trace=(), trace_every=1):
+                   trace=(), trace_every=1, drive=None):
     """
     Run N closed loops for ``duration`` seconds and return a :class:`BatchResult`.
 
@@ -265,6 +279,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     :param disturbance: None, one ``scenarios.Disturbance`` or a sequence of N (or None).
     :param noise_std: measurement noise std, scalar, (4,) or (N, 4).
     :param seeds: the noise seed, one for all or a sequence of N.
+    :param drive: None (ideal), one ``drive.DriveParams`` or a sequence of N.
     :param trace: indices of the rollouts whose time series are returned.
     :param trace_every: keep every this many control steps of those series.
     """
@@ -279,6 +294,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     references = _References(reference, count)
     x = _initial_states(x0, references, count)
     noise = _Noise(noise_std, seeds, count)
+    drive = _drive(drive, count, 1.0 / rates.physics, duration, x, seeds)
     pulses = _Pulses(disturbance, count)
     limit = torque_limit(tau_max)
     limit_t = None if limit is None else limit[:, None]
@@ -292,7 +308,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     with threadpool_limits(1, user_api='blas'), np.errstate(all='ignore'):
         for k, t in enumerate(times.tolist()):
             q_ref, dq_ref, ddq_ref = references.sample(t)
-            x_meas = x + noise() if noise.on else x
+            x_read = x if drive is None else drive.measured(x)
+            x_meas = x_read + noise() if noise.on else x_read
             if not np.isfinite(x_meas).all():
                 finite = np.isfinite(x_meas).all(axis=0)
                 for row in np.flatnonzero(alive & ~finite):
@@ -312,10 +329,16 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
                 tau = clip_torque(tau, limit_t)
             metrics.add(t, x[:2], q_ref, tau)
             traces.add(k, t, x, q_ref, dq_ref, tau, controller)
-            applied = tau + pulses(t) if pulses.on else tau
             state = x
-            for _ in range(per_control):
-                state = step(state, applied)
+            if drive is None:
+                applied = tau + pulses(t) if pulses.on else tau
+                for _ in range(per_control):
+                    state = step(state, applied)
+            else:
+                external = pulses(t) if pulses.on else 0.0
+                for _ in range(per_control):
+                    state = step(state, drive.applied(tau) + external)
+                    drive.record(state)
             x = np.array(state)
     result = metrics.result()
     failed = ~alive

@@ -6,6 +6,7 @@ spaced, so the mean over the control samples of a run is the time average of the
 the controller used.
 """
 
+from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import get_controller, make_controller
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 import numpy as np
@@ -26,13 +27,15 @@ def scenario_mean_weights(name, scenario, model_params=None, rates=Rates(), tau_
     Return the weights ``lqr_flmean``-style controller ``name`` uses in ``scenario``.
 
     The supervised twin (``ControllerEntry.weights_of``) runs the scenario on the model
-    arm with the same rates, torque limit, noise seed and ``options`` (feedforward, ...).
+    arm (with the scenario's own arm terms, ``Scenario.arm_params``) with the same rates,
+    torque limit, noise seed and ``options`` (feedforward, ...).
     """
     twin = get_controller(name).weights_of
     if twin is None:
         raise ValueError(f'controller {name!r} takes no mean weights (it has no supervised '
                          'twin)')
-    controller, tuner = make_controller(twin, model_params, **options)
+    design = scenario.arm_params(model_params if model_params is not None else ArmParams())
+    controller, tuner = make_controller(twin, design, **options)
     return mean_weights(simulate_scenario(scenario, controller, tuner=tuner,
                                           model_params=model_params, rates=rates,
                                           tau_max=tau_max, seed=seed))

@@ -8,6 +8,7 @@ results of the two can be compared; ``config/scenarios.yaml`` holds the shipped 
 from dataclasses import dataclass
 from pathlib import Path
 
+from lqrfl_ros.core.arm.drive import DriveParams
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.reference.trajectories import trajectory_from_config
@@ -16,7 +17,7 @@ import numpy as np
 import yaml
 
 _KEYS = {'description', 'duration', 'trajectory', 'initial_state', 'disturbance', 'noise_std',
-         'payload_factor'}
+         'payload_factor', 'arm', 'drive'}
 
 
 class ScenarioError(ValueError):
@@ -55,6 +56,12 @@ class Scenario:
     disturbance: Disturbance = None
     noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
     payload_factor: float = 1.0
+    arm: tuple = ()
+    drive: DriveParams = DriveParams()
+
+    def arm_params(self, base):
+        """Return the arm the scenario runs on: ``base`` with the scenario's ``arm`` terms."""
+        return ArmParams(**{**base.as_dict(), **dict(self.arm)}) if self.arm else base
 
     def reference(self, params):
         """Return the reference trajectory for an arm with ``params``."""
@@ -68,8 +75,19 @@ class Scenario:
         return np.concatenate([reference.sample(-1.0)[0], np.zeros(2)])
 
     def plant_params(self, model_params):
-        """Return the simulated arm: the model's, with the scenario's payload on link 2."""
+        """
+        Return the simulated arm: the model's, with the scenario's payload on link 2.
+
+        ``model_params`` is the arm the controller knows, the scenario's ``arm`` terms
+        included (:meth:`arm_params`).
+        """
         return model_params.with_payload(self.payload_factor)
+
+
+def _mapping(value, key):
+    if not isinstance(value, dict):
+        raise TypeError(f'{key} must be a mapping, got {type(value).__name__}')
+    return value
 
 
 def scenario_from_dict(name, spec):
@@ -94,7 +112,10 @@ def scenario_from_dict(name, spec):
                 start=float(disturbance.get('start', 0.0)),
                 duration=float(disturbance.get('duration', 0.0))),
             noise_std=tuple(as_array(spec.get('noise_std', (0, 0, 0, 0)), (4,), 'noise_std')),
-            payload_factor=as_positive(spec.get('payload_factor', 1.0), 'payload_factor'))
+            payload_factor=as_positive(spec.get('payload_factor', 1.0), 'payload_factor'),
+            arm=tuple(_mapping(spec.get('arm', {}), 'arm').items()),
+            drive=DriveParams.from_dict(_mapping(spec.get('drive', {}), 'drive')))
+        scenario.arm_params(ArmParams())
         scenario.reference(ArmParams())
     except (TypeError, ValueError, AttributeError) as exc:
         raise ScenarioError(f'scenario {name!r}: {exc}') from exc

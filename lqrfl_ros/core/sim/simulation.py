@@ -8,6 +8,7 @@ updates). The ROS node suite runs the same pieces, one per node.
 
 from dataclasses import dataclass
 
+from lqrfl_ros.core.arm.drive import make_drive
 from lqrfl_ros.core.arm.dynamics import ArmParams, clip_torque, make_stepper, torque_limit
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
@@ -78,7 +79,7 @@ class SimResult:
 
 
 def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
-             x0=None, tau_max=None, disturbance=None, noise_std=0.0, seed=0):
+             x0=None, tau_max=None, disturbance=None, noise_std=0.0, seed=0, drive=None):
     """
     Run the closed loop for ``duration`` seconds and return a :class:`SimResult`.
 
@@ -91,7 +92,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     :param tau_max: torque limit per joint (N m), or None.
     :param disturbance: callable ``t -> tau_d`` added to the applied torque, or None.
     :param noise_std: standard deviation of Gaussian noise on the measured state.
-    :param seed: seed of the measurement noise.
+    :param seed: seed of the measurement noise (and of the drive's torque noise).
+    :param drive: the actuator and sensors (``drive.DriveParams``), or None: ideal.
     """
     per_control, per_supervisor, t_log = rates.clocks(duration)
     step = make_stepper(plant_params, 1.0 / rates.physics)
@@ -103,6 +105,9 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     noisy = bool(noise_std.any())
     limit = torque_limit(tau_max)
     rng = np.random.default_rng(seed)
+    if drive is not None:
+        drive.check_run(1.0 / rates.physics, duration)
+        drive = make_drive(drive, 1.0 / rates.physics, x, seed)
 
     x_log, x_ref_log = np.empty((n_steps, 4)), np.empty((n_steps, 4))
     tau_log, q_log, r_log = np.empty((n_steps, 2)), np.empty((n_steps, 4)), np.empty(n_steps)
@@ -112,7 +117,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     # Python floats: numpy scalars make every arithmetic step below slower.
     for k, t in enumerate(t_log.tolist()):
         q_ref, dq_ref, ddq_ref = reference.sample(t)
-        x_meas = x + noise_std * rng.standard_normal(4) if noisy else x
+        x_read = x if drive is None else drive.measured(x)
+        x_meas = x_read + noise_std * rng.standard_normal(4) if noisy else x_read
         if tuner is not None and k % per_supervisor == 0:
             controller.set_weights(*tuner.weights_for_state(x_meas, q_ref, dq_ref))
         tau = controller.torque(t, x_meas, q_ref, dq_ref, ddq_ref)
@@ -123,10 +129,17 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
         x_ref_log[k, :2], x_ref_log[k, 2:] = q_ref, dq_ref
         if logs_weights:
             q_log[k], r_log[k] = controller.q_diag, controller.r
-        applied = (tau if disturbance is None else tau + disturbance(t)).tolist()
         state = x.tolist()
-        for _ in range(per_control):
-            state = step(state, applied)
+        if drive is None:
+            applied = (tau if disturbance is None else tau + disturbance(t)).tolist()
+            for _ in range(per_control):
+                state = step(state, applied)
+        else:
+            # The disturbance is a torque from outside: it does not go through the drive.
+            external = 0.0 if disturbance is None else disturbance(t)
+            for _ in range(per_control):
+                state = step(state, (drive.applied(tau) + external).tolist())
+                drive.record(state)
         x = np.array(state)
     return SimResult(t_log, x_log, x_ref_log, tau_log, q_log, r_log)
 
@@ -136,13 +149,16 @@ def simulate_scenario(scenario, controller, tuner=None, model_params=None, rates
     """
     Run ``controller`` (designed on ``model_params``) through a :class:`Scenario`.
 
-    The simulated arm is the scenario's (for example with a payload); the reference is
-    planned on the model the controller knows.
+    ``model_params`` is the arm the controller was designed for, before the scenario's own
+    ``arm`` terms (a vertical arm's gravity, say: ``Scenario.arm_params``), which the
+    caller's design should include. The simulated arm is the scenario's (for example with a
+    payload), driven through its drive; the reference is planned on the model.
     """
-    model_params = model_params if model_params is not None else ArmParams()
+    model_params = scenario.arm_params(model_params if model_params is not None
+                                       else ArmParams())
     reference = scenario.reference(model_params)
     return simulate(scenario.plant_params(model_params), reference, controller,
                     scenario.duration, rates=rates, tuner=tuner,
                     x0=scenario.initial_state_for(reference), tau_max=tau_max,
                     disturbance=scenario.disturbance, noise_std=np.array(scenario.noise_std),
-                    seed=seed)
+                    seed=seed, drive=scenario.drive)
