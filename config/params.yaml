@@ -24,6 +24,28 @@
       iz1: 0.013
       # inertia about the centre of mass of link 2 (kg m^2), paper Table 2; range [1e-07, 100]
       iz2: 0.016
+      # gravity along -y of the arm's plane (m/s^2; 0: the paper's horizontal arm, 9.81: a
+      #   vertical one); range [0, 20]
+      gravity: 0.0
+      # viscous friction of joint 1 (N m s/rad); range [0, 10]
+      b1: 0.0
+      # viscous friction of joint 2 (N m s/rad); range [0, 10]
+      b2: 0.0
+      # Coulomb friction of joint 1 (N m), smooth law fc tanh(dq / fc_speed); range [0, 10]
+      fc1: 0.0
+      # Coulomb friction of joint 2 (N m), smooth law fc tanh(dq / fc_speed); range [0, 10]
+      fc2: 0.0
+      # joint rate (rad/s) at which the smooth Coulomb law reaches 76 % of fc; its slope at
+      #   rest is fc / fc_speed; range [0.0001, 10]
+      fc_speed: 0.01
+      # rotor inertia of motor 1 before its gear (kg m^2); range [0, 1]
+      ir1: 0.0
+      # rotor inertia of motor 2 before its gear (kg m^2); range [0, 1]
+      ir2: 0.0
+      # gear ratio of motor 1: the armature ir gear^2 on joint 1; range [0.001, 1000]
+      gear1: 1.0
+      # gear ratio of motor 2: the armature ir gear^2 on joint 2; range [0.001, 1000]
+      gear2: 1.0
 
 plant_sim:
   ros__parameters:
@@ -33,6 +55,12 @@ plant_sim:
     # RK4 integration rate (Hz); an integer multiple of publish_rate; range [1, 100000];
     #   read-only
     physics_rate: 1000.0
+    # physics engine: 'builtin' (RK4 on the model's closed forms) or 'mujoco' (mj_step with
+    #   MuJoCo's RK4; doc/arm_model.md); read-only
+    engine: builtin
+    # engine 'mujoco': an MJCF of the arm (hinge joints joint1, joint2 and a motor on each); ''
+    #   builds it from the arm parameters; read-only
+    model_file: ''
     # joint state rate (Hz) = control rate; range [1, 10000]; read-only
     publish_rate: 1000.0
     # realtime: offset (s) of the state ticks from whole multiples of the publish period on the
@@ -66,8 +94,18 @@ plant_sim:
     # std of Gaussian noise on the published [q1, q2, dq1, dq2] (rad, rad/s); range each in [0,
     #   1]
     noise_std: [0.0, 0.0, 0.0, 0.0]
-    # seed of the measurement noise; range [0, 2147483647]; read-only
+    # seed of the measurement noise and the torque noise; range [0, 2147483647]; read-only
     noise_seed: 0
+    # time constant (s) of the first-order torque response after the limit; 0: ideal actuator;
+    #   range [0, 10]
+    torque_lag: 0.0
+    # std of Gaussian noise on each applied torque (N m), drawn every physics step; range [0,
+    #   100]
+    torque_noise: 0.0
+    # measurement delay of angles and rates (physics steps); range [0, 10000]
+    delay_steps: 0
+    # encoder counts per revolution the angles are quantized to; 0: none; range [0, 2147483647]
+    encoder_counts: 0
     # names of the arm's two joints, shoulder first, as in the JointStates and the
     #   trajectories; other joints of a JointState (a gripper) are left out, and torque
     #   commands are in this order (ros2_control's forward_command_controller joints);
