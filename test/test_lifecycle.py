@@ -7,6 +7,8 @@ The test's client calls ``/lqr_controller/change_state`` and ``get_state`` as
 
 import gc
 from pathlib import Path
+import random
+import time
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -20,6 +22,7 @@ from lqrfl_ros.ros.qos import LATCHED_QOS
 from lqrfl_ros.suite.bootstrap import SuiteConfig
 from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
 import pytest
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from ros_harness import participants, RosHarness, stamp, TIMEOUT
 from sensor_msgs.msg import JointState
@@ -127,6 +130,41 @@ def test_invalid_parameters_fail_configure_with_the_reason(ros):
     assert node.set_parameters([Parameter('model', value='exact')])[0].successful
     assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
     assert lifecycle.state() == 'inactive'
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_transitions_in_quick_succession_leave_the_node_alive(ros, mode):
+    # configure then cleanup back to back, and whole cycles, 0-30 ms apart. Half of the
+    # pauses do not spin, so the timers that configure made expire meanwhile and their
+    # calls are queued when cleanup destroys them; the others spin through them.
+    node = ros.add(LqrControllerNode(parameter_overrides=[
+        Parameter('autostart', value=False), Parameter('mode', value=mode),
+        Parameter('use_sim_time', value=mode == 'lockstep')]))
+    lifecycle = Lifecycle(ros)
+    success = TransitionCallbackReturn.SUCCESS
+    pauses = random.Random(26)
+
+    def pause():
+        seconds = pauses.uniform(0.0, 0.03)
+        if pauses.random() < 0.5:
+            time.sleep(seconds)
+        else:
+            ros.spin_for(seconds)
+    for cycle in range(40):
+        assert node.trigger_configure() == success
+        pause()
+        if cycle % 2:
+            assert node.trigger_activate() == success
+            pause()
+            assert node.trigger_deactivate() == success
+            pause()
+        assert node.trigger_cleanup() == success
+        pause()
+    ros.spin_for(0.5)  # every call queued before the last cleanup has come by now
+    assert lifecycle.state() == 'unconfigured'
+    assert lifecycle.change(Transition.TRANSITION_CONFIGURE)
+    assert lifecycle.change(Transition.TRANSITION_ACTIVATE)
+    assert node.health.values['lifecycle_state'] == 'active'
 
 
 def test_autostart_is_active_at_once(ros):

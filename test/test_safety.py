@@ -24,8 +24,8 @@ def test_starts_waiting_and_the_first_good_command_is_ok():
 
 def test_a_stamp_going_back_is_refused_an_equal_one_is_not():
     safety = controlling(ControllerSafety(LIMITS), now=5 * MS)
-    assert safety.state_refusal(5 * MS) is None
-    assert safety.state_refusal(4 * MS) == 'stamp went backward (4000000 < 5000000 ns)'
+    assert safety.state_refusal(5 * MS, 6 * MS) is None
+    assert safety.state_refusal(4 * MS, 6 * MS) == 'stamp went backward (4000000 < 5000000 ns)'
 
 
 def test_stale_state_zeroes_once_and_counts_once():
@@ -43,9 +43,41 @@ def test_after_stale_stamps_are_ordered_afresh():
     # A state stamped in the future would lock out every real state; stale ends that.
     safety = controlling(ControllerSafety(LIMITS), now=0)
     safety.state_received(10 ** 12, 1 * MS)
-    assert safety.state_refusal(2 * MS) is not None
+    assert safety.state_refusal(2 * MS, 2 * MS) is not None
     assert safety.check(200 * MS)
-    assert safety.state_refusal(2 * MS) is None
+    assert safety.state_refusal(2 * MS, 200 * MS) is None
+
+
+def test_in_realtime_refusals_alone_never_end_the_lock_out():
+    # There the stale state does (above), with its zero torque and ramp-in.
+    safety = controlling(ControllerSafety(LIMITS), now=0)
+    safety.state_received(10 ** 12, 1 * MS)
+    assert all(safety.state_refusal(t * MS, t * MS) is not None for t in range(2, 500, 50))
+
+
+def test_in_lockstep_states_stamped_in_the_future_lock_real_ones_out_for_state_timeout():
+    # Lockstep has no stale state: the plant re-sends its unanswered state every 0.2 s,
+    # each refused until refusals have lasted state_timeout (0.1 s) from the first.
+    safety = controlling(ControllerSafety(LIMITS, lockstep=True), now=0)
+    future = 2 ** 31 * 10 ** 9 - 3  # near the largest stamp a header holds
+    for k in range(3):
+        assert safety.state_refusal(future + k, (1 + k) * MS) is None
+        safety.state_received(future + k, (1 + k) * MS)
+    future += 2
+    real = 1 * MS
+    assert safety.state_refusal(real, 10 * MS) is not None
+    assert safety.state_refusal(real, 110 * MS) is not None  # exactly state_timeout: not yet
+    assert safety.state_refusal(real, 210 * MS) is None
+    safety.state_received(real, 210 * MS)
+    assert safety.counters == {'stamps_reordered': 1}
+    assert safety.level == WARN and safety.message == (
+        f'states stamped before {future} ns refused for 0.200 s: stamps ordered afresh from '
+        '1000000 ns')
+    safety.command_sent()
+    assert (safety.level, safety.message) == (OK, 'controlling')
+    # Ordered afresh: the next stamp going back is refused again, for state_timeout.
+    assert safety.state_refusal(real - 1, 220 * MS) is not None
+    assert safety.state_refusal(real + 1, 230 * MS) is None
 
 
 def test_resume_ramps_the_torque_in_linearly_then_reports_ok():

@@ -155,7 +155,7 @@ class LqrControllerNode(LifecycleNode):
     def _configure(self):
         """Design from the parameters in force and create what the node runs with."""
         self._configured = True
-        self._safety = ControllerSafety()
+        self._safety = ControllerSafety(lockstep=self.get_parameter('mode').value == 'lockstep')
         try:
             apply_checked(SPECS, self._apply, current_values(self, SPECS))
         except (TypeError, ValueError):
@@ -180,11 +180,11 @@ class LqrControllerNode(LifecycleNode):
         else:
             self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
             self._answer = self._answer_realtime
-            phased = PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
-                                 self._config['weights_phase'])
-            # Steady clock: the safety timeouts hold whatever the node clock does.
-            timers = [phased.timer, phased.starter, self.create_timer(
-                WATCHDOG_PERIOD, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))]
+            timers = [PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
+                                  self._config['weights_phase']),
+                      # Steady clock: the safety timeouts hold whatever the node clock does.
+                      self.create_timer(WATCHDOG_PERIOD, self._watchdog,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))]
         # Messages in and out serialized: see ros/cdr.py for what building them costs.
         subscriptions = [
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state,
@@ -202,7 +202,9 @@ class LqrControllerNode(LifecycleNode):
     def _release(self):
         """Destroy what ``configure`` created; the parameters stay."""
         for entity in self._entities:
-            if isinstance(entity, Timer):
+            if isinstance(entity, PhasedTimer):
+                entity.destroy()
+            elif isinstance(entity, Timer):
                 self.destroy_timer(entity)
             else:
                 self.destroy_subscription(entity)
@@ -231,7 +233,7 @@ class LqrControllerNode(LifecycleNode):
 
     def on_activate(self, state):
         """Answer joint states from now on, with a fresh safety state."""
-        self._safety = ControllerSafety(self._safety.limits)
+        self._safety = ControllerSafety(self._safety.limits, self._safety.lockstep)
         self._state, self._reference, self._references = None, None, {}
         self._answered_stamp = None
         result = super().on_activate(state)
@@ -374,11 +376,12 @@ class LqrControllerNode(LifecycleNode):
         except InvalidMessage as exc:
             self.health.refuse('joint_state', str(exc))
             return
-        refusal = self._safety.state_refusal(stamp)
+        now = time.monotonic_ns()
+        refusal = self._safety.state_refusal(stamp, now)
         if refusal is not None:
             self.health.refuse('joint_state', refusal)
             return
-        self._safety.state_received(stamp, time.monotonic_ns())
+        self._safety.state_received(stamp, now)
         self._state = (stamp, np.concatenate([q, dq]))
         self._answer()
 
@@ -388,7 +391,9 @@ class LqrControllerNode(LifecycleNode):
             self._command(stamp, x, hold_reference(*self._reference, stamp))
 
     def _answer_lockstep(self):
-        if self._state is None or self._state[0] == self._answered_stamp:
+        # Inactive or cleaned up: a reference or weights delivered after the transition
+        # (queued before it) get no answer either.
+        if not self._active or self._state is None or self._state[0] == self._answered_stamp:
             return
         stamp, x = self._state
         reference = self._references.get(stamp)

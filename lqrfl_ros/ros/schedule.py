@@ -61,17 +61,31 @@ class PhasedTimer:
     still cannot hold it), starts the periodic timer and cancels itself. From then on the
     periodic timer keeps the phase: rcl schedules each call from the previous due time.
     ``phase_error_ns`` is how late the periodic timer started (None until it has).
-    ``timer`` and ``starter`` are the two rclpy timers, for a node that destroys them.
+    ``timer`` and ``starter`` are the two rclpy timers; the PhasedTimer owns them, so a node
+    that is done with it calls :meth:`destroy`, not ``destroy_timer``.
+
+    :param clock: the clock of the instants (default: the node's).
     """
 
-    def __init__(self, node, period, callback, phase=0.0):
+    def __init__(self, node, period, callback, phase=0.0, clock=None):
         self._period_ns = int(round(period * 1e9))
         self._phase_ns = int(round(check_phase(phase, period) * 1e9))
-        self._node, self._clock = node, node.get_clock()
-        self.timer = node.create_timer(period, callback, autostart=False)
+        self._node, self._clock = node, node.get_clock() if clock is None else clock
+        self.timer = node.create_timer(period, callback, autostart=False, clock=self._clock)
         self.attempts = 0
         self.phase_error_ns = None
-        self.starter = node.create_timer(self._delay_to_start(), self._start)
+        self.starter = node.create_timer(self._delay_to_start(), self._start, clock=self._clock)
+
+    def destroy(self):
+        """
+        Destroy both timers.
+
+        The EventsExecutor delivers an expiry it queued before the timer was destroyed, so
+        the start-up callback may still come; it then finds no timer and does nothing.
+        """
+        timers, self.timer, self.starter = (self.timer, self.starter), None, None
+        for timer in timers:
+            self._node.destroy_timer(timer)
 
     def _delay_to_start(self):
         """Aim at the next phased instant; return the start-up timer's delay (s)."""
@@ -81,6 +95,8 @@ class PhasedTimer:
         return (self._target_ns - START_LEAD_NS - now) * 1e-9
 
     def _start(self):
+        if self.starter is None:  # destroyed
+            return
         now = self._clock.now().nanoseconds
         # The EventsExecutor queues a call for every expiry, so a start-up timer that expired
         # again while the executor was busy is called once more after it was re-armed.

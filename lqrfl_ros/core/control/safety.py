@@ -8,6 +8,12 @@ of the states' headers.
 - **Stale state.** No valid state for ``state_timeout``: command zero torque once, report
   WARN and count a ``stale_state_events``. Stamps are then ordered afresh, so one state
   stamped in the future locks real states out for ``state_timeout`` at most.
+- **Lockstep stamps.** In lockstep the loop waits for every node by design, so nothing goes
+  stale; instead, once states have been refused for a stamp going back for
+  ``state_timeout`` (from the first of them), the next one is taken, stamps are ordered
+  afresh from it, and a ``stamps_reordered`` is counted. States stamped in the future then
+  lock real ones out for ``state_timeout`` at most here too (in practice one re-send
+  period of the plant, which re-sends an unanswered state).
 - **Ramp-in.** When valid states return, the torque is scaled from 0 to 1 over
   ``resume_ramp``, so the arm gets no torque step.
 - **Supervisor lost.** No weights for ``weights_timeout`` (counted from the first weights
@@ -48,15 +54,16 @@ class ControllerSafety:
     event is a key once it has happened).
     """
 
-    def __init__(self, limits=SafetyLimits()):
-        """Start waiting for the first state and reference."""
-        self.limits = limits
+    def __init__(self, limits=SafetyLimits(), lockstep=False):
+        """Start waiting for the first state and reference (``lockstep``: the time mode)."""
+        self.limits, self.lockstep = limits, lockstep
         self.level, self.message = WARN, 'waiting for joint states and a reference'
         self.counters = {}
         self.stale = False
         self.supervisor_lost = False
         self._last_stamp = None
         self._last_state_time = None
+        self._refused_since = None
         self._last_weights_time = None
         self._resumed_at = None
 
@@ -66,14 +73,30 @@ class ControllerSafety:
     def _count(self, event):
         self.counters[event] = self.counters.get(event, 0) + 1
 
-    def state_refusal(self, stamp):
-        """Return why a state stamped ``stamp`` is refused (its stamp went back), or None."""
-        if self._last_stamp is not None and stamp < self._last_stamp:
-            return f'stamp went backward ({stamp} < {self._last_stamp} ns)'
-        return None
+    def state_refusal(self, stamp, now):
+        """
+        Return why a state stamped ``stamp``, received at ``now``, is refused, or None.
+
+        A stamp going back is refused; in lockstep only until such refusals have lasted
+        ``state_timeout`` (see the module docstring).
+        """
+        if self._last_stamp is None or stamp >= self._last_stamp:
+            return None
+        if self.lockstep:
+            if self._refused_since is None:
+                self._refused_since = now
+            elif (now - self._refused_since) * 1e-9 > self.limits.state_timeout:
+                return None
+        return f'stamp went backward ({stamp} < {self._last_stamp} ns)'
 
     def state_received(self, stamp, now):
         """Take a valid state (one :meth:`state_refusal` let through) received at ``now``."""
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            refused = (now - self._refused_since) * 1e-9
+            self._count('stamps_reordered')
+            self._report(WARN, f'states stamped before {self._last_stamp} ns refused for '
+                               f'{refused:.3f} s: stamps ordered afresh from {stamp} ns')
+        self._refused_since = None
         self._last_stamp, self._last_state_time = stamp, now
         if self.stale:
             self.stale = False
