@@ -151,6 +151,20 @@ def test_header_stamp_of_cdr():
     assert header_stamp_ns(b'\x00\x01') is None
 
 
+def test_a_stamp_whose_nanoseconds_are_a_second_or_more_is_not_a_time():
+    # (2**31 - 1, 2**32 - 1) would be a second past the largest one a header can carry.
+    largest = Time(sec=2 ** 31 - 1, nanosec=999_999_999)
+    data = serialize_message(joint_state(largest, [0.0, 0.0], [0.0, 0.0]))
+    assert header_stamp_ns(data) == read_serialized_joint_state(data)[0] == 2 ** 31 * 10 ** 9 - 1
+    over = serialize_message(joint_state(Time(sec=2 ** 31 - 1, nanosec=2 ** 32 - 1),
+                                         [0.0, 0.0], [0.0, 0.0]))
+    assert header_stamp_ns(over) is None
+    with pytest.raises(InvalidMessage, match='stamp nanosec must be < 1000000000, got 4294967295'):
+        read_serialized_joint_state(over)
+    big_endian = b'\x00\x00' + over[2:4] + struct.pack('>iI', 0, 10 ** 9) + over[12:]
+    assert header_stamp_ns(big_endian) is None
+
+
 def test_written_joint_states_decode_to_the_message():
     rng = random.Random(5)
     for _ in range(300):

@@ -68,7 +68,7 @@ def test_in_lockstep_states_stamped_in_the_future_lock_real_ones_out_for_state_t
     assert safety.state_refusal(real, 10 * MS) is not None
     assert safety.state_refusal(real, 110 * MS) is not None  # exactly state_timeout: not yet
     assert safety.state_refusal(real, 210 * MS) is None
-    safety.state_received(real, 210 * MS)
+    assert safety.state_received(real, 210 * MS)
     assert safety.counters == {'stamps_reordered': 1}
     assert safety.level == WARN and safety.message == (
         f'states stamped before {future} ns refused for 0.200 s: stamps ordered afresh from '

@@ -381,7 +381,8 @@ class LqrControllerNode(LifecycleNode):
         if refusal is not None:
             self.health.refuse('joint_state', refusal)
             return
-        self._safety.state_received(stamp, now)
+        if self._safety.state_received(stamp, now):
+            self._sync_health()
         self._state = (stamp, np.concatenate([q, dq]))
         self._answer()
 

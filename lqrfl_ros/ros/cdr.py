@@ -22,7 +22,6 @@ import struct
 from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, joint_vectors,
                                     reference_vectors, TORQUE_LAYOUT, torque_values,
                                     WEIGHTS_LAYOUT, weights_values)
-from lqrfl_ros.ros.modes import stamp_ns
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -42,17 +41,37 @@ def _padding(offset, alignment):
     return (_HEADER_BYTES - offset) % alignment
 
 
+def _time_ns(sec, nanosec):
+    """
+    Return a builtin_interfaces/Time as integer ns.
+
+    :raises InvalidMessage: for ``nanosec`` of a second or more, which is not a time: the
+        nanoseconds of the largest ``sec`` would carry over into a second no header holds.
+    """
+    if nanosec >= 1_000_000_000:
+        raise InvalidMessage(f'stamp nanosec must be < 1000000000, got {nanosec}')
+    return sec * 1_000_000_000 + nanosec
+
+
+def _msg_time_ns(time):
+    """Return a decoded Time or Duration message as integer ns (checked as ``_time_ns``)."""
+    return _time_ns(time.sec, time.nanosec)
+
+
 def header_stamp_ns(data):
     """
     Return the header stamp (ns) of a serialized message whose first field is a Header.
 
     ``data`` is CDR: a 4-byte encapsulation (byte 1: 0 big, 1 little endian), then
-    ``int32 sec, uint32 nanosec``. Returns None when the bytes are too short.
+    ``int32 sec, uint32 nanosec``. Returns None when the bytes are too short or the stamp is
+    not a time.
     """
     if len(data) < 12:
         return None
-    sec, nanosec = _STAMP['<' if data[1] & 1 else '>'].unpack_from(data, _HEADER_BYTES)
-    return sec * 1_000_000_000 + nanosec
+    try:
+        return _time_ns(*_STAMP['<' if data[1] & 1 else '>'].unpack_from(data, _HEADER_BYTES))
+    except InvalidMessage:
+        return None
 
 
 class _Reader:
@@ -86,8 +105,7 @@ class _Reader:
         """Read a builtin_interfaces/Time (int32 sec, uint32 nanosec) as integer ns."""
         pos = self._pos + -self._pos % 4
         self._pos = pos + 8
-        sec, nanosec = _STAMP[self._order].unpack_from(self._data, pos)
-        return sec * 1_000_000_000 + nanosec
+        return _time_ns(*_STAMP[self._order].unpack_from(self._data, pos))
 
     def doubles(self):
         """Read a sequence of doubles as a tuple."""
@@ -124,7 +142,7 @@ def _joint_state_xcdr1(reader):
 
 
 def _joint_state_fields(msg):
-    return stamp_ns(msg.header.stamp), list(msg.name), msg.position, msg.velocity, msg.effort
+    return _msg_time_ns(msg.header.stamp), list(msg.name), msg.position, msg.velocity, msg.effort
 
 
 def parse_joint_state(data):
@@ -149,8 +167,8 @@ def _joint_trajectory_xcdr1(reader):
 
 
 def _joint_trajectory_fields(msg):
-    return stamp_ns(msg.header.stamp), list(msg.joint_names), [
-        (p.positions, p.velocities, p.accelerations, p.effort, stamp_ns(p.time_from_start))
+    return _msg_time_ns(msg.header.stamp), list(msg.joint_names), [
+        (p.positions, p.velocities, p.accelerations, p.effort, _msg_time_ns(p.time_from_start))
         for p in msg.points]
 
 

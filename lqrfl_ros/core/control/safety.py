@@ -90,8 +90,14 @@ class ControllerSafety:
         return f'stamp went backward ({stamp} < {self._last_stamp} ns)'
 
     def state_received(self, stamp, now):
-        """Take a valid state (one :meth:`state_refusal` let through) received at ``now``."""
-        if self._last_stamp is not None and stamp < self._last_stamp:
+        """
+        Take a valid state (one :meth:`state_refusal` let through) received at ``now``.
+
+        Return True if stamps were ordered afresh: the WARN that says so lasts only until
+        the command, so the node shows it at once.
+        """
+        reordered = self._last_stamp is not None and stamp < self._last_stamp
+        if reordered:
             refused = (now - self._refused_since) * 1e-9
             self._count('stamps_reordered')
             self._report(WARN, f'states stamped before {self._last_stamp} ns refused for '
@@ -106,6 +112,7 @@ class ControllerSafety:
                                    'lost, keeping the last weights')
             else:
                 self._report(OK, 'joint states resumed: ramping torque in')
+        return reordered
 
     def weights_received(self, now):
         """Take weights that were accepted at ``now``."""

@@ -1,0 +1,55 @@
+"""
+The lockstep suite against what stops its simulated time: bad stamps, an inactive controller.
+
+The suite's nodes run in the test's executor from the params file ``lqrfl run`` would
+give them.
+"""
+
+from pathlib import Path
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lqrfl_ros.core.sim.scenarios import get_scenario
+from lqrfl_ros.core.sim.simulation import Rates
+from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.ros import topics
+from lqrfl_ros.ros.messages import joint_state
+from lqrfl_ros.suite.bootstrap import SuiteConfig
+from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
+import pytest
+from ros_harness import TIMEOUT
+from sensor_msgs.msg import JointState
+
+pytestmark = pytest.mark.ros
+
+RATES = Rates(physics=1000.0, control=200.0, supervisor=20.0)
+
+
+def lockstep_suite(ros, tmp_path, **config):
+    """Start the lockstep suite's nodes in the harness; return them by name."""
+    parameters = suite_parameters(SuiteConfig(scenario=get_scenario('table4'), mode='lockstep',
+                                              rates=RATES, **config))
+    path = write_params_file(parameters, Path(tmp_path) / 'params.yaml')
+    args = ['--ros-args', '--params-file', str(path)]
+    return {name: ros.add(NODES[name].node_class(cli_args=args)) for name in parameters}
+
+
+def test_states_stamped_at_the_end_of_time_neither_kill_nor_lock_the_loop(ros, tmp_path):
+    nodes = lockstep_suite(ros, tmp_path, controller='lqrfl_paper')
+    plant, controller = nodes['plant_sim'], nodes['lqr_controller']
+    assert ros.spin_until(lambda: plant.sim_time > 0.2)
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    assert ros.wait_matched(states)
+    last = 2 ** 31 - 1  # the largest sec; the nanoseconds of a Time are below 1e9
+    bogus = [Time(sec=last, nanosec=2 ** 32 - 1)] + [
+        Time(sec=last - 2 + k, nanosec=999_999_999) for k in range(3)]
+    for time in bogus:
+        states.publish(joint_state(time, [0.0, 0.0], [0.0, 0.0]))
+    assert ros.spin_until(lambda: 'refused_joint_state' in controller.health.counters)
+    held = plant.sim_time
+    # Refused for state_timeout at most (in practice one re-send period of the plant), then
+    # stamps are ordered afresh and the loop goes on: a second of simulated time.
+    assert ros.spin_until(lambda: plant.sim_time > held + 1.0, 2 * TIMEOUT), (
+        plant.sim_time, controller.health.counters)
+    assert controller.health.counters['stamps_reordered'] >= 1
+    assert controller.health.level == DiagnosticStatus.OK
