@@ -6,6 +6,7 @@ give them.
 """
 
 from pathlib import Path
+import re
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -17,6 +18,7 @@ from lqrfl_ros.ros.messages import joint_state
 from lqrfl_ros.suite.bootstrap import SuiteConfig
 from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
 import pytest
+from rclpy.lifecycle import TransitionCallbackReturn
 from ros_harness import TIMEOUT
 from sensor_msgs.msg import JointState
 
@@ -53,3 +55,42 @@ def test_states_stamped_at_the_end_of_time_neither_kill_nor_lock_the_loop(ros, t
         plant.sim_time, controller.health.counters)
     assert controller.health.counters['stamps_reordered'] >= 1
     assert controller.health.level == DiagnosticStatus.OK
+
+
+def test_every_node_keeps_reporting_while_simulated_time_stands_still(ros, tmp_path):
+    # --inactive: the controller answers no state, the plant re-sends its first one and
+    # the simulated time stays at 0. Diagnostics run on the system clock, and say why.
+    nodes = lockstep_suite(ros, tmp_path, controller='lqrfl_paper', inactive=True,
+                           visualizer=False)
+    diagnostics = ros.inbox(DiagnosticArray, topics.DIAGNOSTICS)
+    names = {f'/{name}' for name in nodes}
+
+    def latest():
+        return {status.name: status for msg in diagnostics for status in msg.status}
+
+    def reported_twice():
+        counts = {}
+        for msg in diagnostics:
+            for status in msg.status:
+                counts[status.name] = counts.get(status.name, 0) + 1
+        return all(counts.get(name, 0) >= 2 for name in names)
+    assert ros.spin_until(reported_twice, 2 * TIMEOUT), sorted(latest())
+    assert nodes['plant_sim'].sim_time == 0.0
+    assert ros.spin_until(lambda: latest()['/plant_sim'].level == DiagnosticStatus.WARN)
+    plant, controller = latest()['/plant_sim'], latest()['/lqr_controller']
+    # Unconfigured, the controller does not subscribe the states: the first one waits.
+    assert re.fullmatch(r'waiting: the first state waits for 3 subscribers of joint_states, 2 '
+                        r'matched after \d+\.\d s \(is lqr_controller active\?\); simulated '
+                        'time stands still', plant.message), plant.message
+    assert (controller.level, controller.message) == (
+        DiagnosticStatus.WARN, 'unconfigured: not answering joint states')
+    # Active, the loop runs and the plant is OK; deactivated, its state waits unanswered.
+    node = nodes['lqr_controller']
+    assert node.trigger_configure() == node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    assert ros.spin_until(lambda: nodes['plant_sim'].sim_time > 0.3)
+    assert ros.spin_until(lambda: latest()['/plant_sim'].level == DiagnosticStatus.OK)
+    assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    assert ros.spin_until(lambda: latest()['/plant_sim'].level == DiagnosticStatus.WARN)
+    assert re.fullmatch(r'waiting: no torque command for the state at sim time \d+\.\d{3} s for '
+                        r'\d+\.\d s \(is lqr_controller active\?\); simulated time stands still',
+                        latest()['/plant_sim'].message), latest()['/plant_sim'].message

@@ -40,6 +40,8 @@ from std_srvs.srv import Trigger
 
 # Lockstep start-up: re-send the current state until someone answers it.
 LOCKSTEP_RESEND_PERIOD = 0.2
+# Lockstep: a state unanswered for this long (s) is reported (WARN) until it is answered.
+LOCKSTEP_WAIT_WARN = 1.0
 # The largest torque limit and disturbance a joint of an arm this size can have (N m).
 MAX_TORQUE = 100.0
 # A joint faster than this (rad/s) has diverged: no arm of this kind turns so fast.
@@ -98,6 +100,11 @@ class PlantSim(Node):
         # been silent when it timed out (WARN); None when not so.
         self._diverged = None
         self._command_lost = None
+        # Lockstep: since when (steady ns) the plant waits, for its first subscribers or the
+        # answer to its state, and what it waits for once that lasts LOCKSTEP_WAIT_WARN or
+        # more (WARN), else None.
+        self._waiting_since = time.monotonic_ns()
+        self._waiting = None
         declare(self, SPECS, self._apply, clock_source=True)
         self._rng = np.random.default_rng(self._config['noise_seed'])
         self._measured = None
@@ -190,6 +197,10 @@ class PlantSim(Node):
             self._answered = True
             self._advance()
             self._publish()
+            self._waiting_since = self._last_command
+            if self._waiting is not None:
+                self._waiting = None
+                self._report()
 
     def _advance(self):
         applied = (self._tau + self._disturbance(self.sim_time)).tolist()
@@ -212,7 +223,7 @@ class PlantSim(Node):
             self._report()
 
     def _report(self):
-        """Report the worst of: a dropped non-finite step, a command timeout, running."""
+        """Report the worst of: a dropped step, a command timeout, a long wait, running."""
         if self._diverged:
             self.health.report(ERROR, f'integration diverged (non-finite, or a joint over '
                                       f'{MAX_SPEED:g} rad/s) under torque {self._diverged}: '
@@ -220,6 +231,9 @@ class PlantSim(Node):
         elif self._command_lost is not None:
             self.health.report(WARN, f'no torque command for {self._command_lost:.3f} s: '
                                      'applying zero')
+        elif self._waiting is not None:
+            self.health.report(WARN, f'waiting: {self._waiting} (is lqr_controller active?); '
+                                     'simulated time stands still')
         else:
             self.health.report(OK, f'simulating in {self._config["mode"]} mode')
 
@@ -238,9 +252,19 @@ class PlantSim(Node):
 
     def _resend(self):
         # The first state waits for every listener, so that none of them misses the start.
-        ready = (self._steps > 0 or self._state_pub.get_subscription_count()
-                 >= self._config['lockstep_wait_subscribers'])
-        if not self._answered and ready:
+        subscribers, needed = (self._state_pub.get_subscription_count(),
+                               self._config['lockstep_wait_subscribers'])
+        ready = self._steps > 0 or subscribers >= needed
+        if self._answered:
+            return
+        waited = (time.monotonic_ns() - self._waiting_since) * 1e-9
+        if waited >= LOCKSTEP_WAIT_WARN:
+            self._waiting = (f'no torque command for the state at sim time {self.sim_time:.3f} '
+                             f's for {waited:.1f} s' if ready else
+                             f'the first state waits for {needed} subscribers of joint_states, '
+                             f'{subscribers} matched after {waited:.1f} s')
+            self._report()
+        if ready:
             self._publish(with_clock=True)
 
     def _measure(self):

@@ -5,6 +5,7 @@ from lqrfl_ros.ros.log_limit import LogLimiter, with_held
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.schedule import PhasedTimer
 from lqrfl_ros.ros.topics import DIAGNOSTICS
+from rclpy.clock import Clock, ClockType
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 # Each reason of a log line goes out at most once per this many seconds.
@@ -17,7 +18,9 @@ class Health:
     """
     Health of one node, published on ``/diagnostics`` once a second.
 
-    It goes out ``phase`` seconds past each whole second of the node clock (see ``schedule``).
+    It goes out ``phase`` seconds past each whole second of the system clock (see
+    ``schedule``): the node clock in realtime; in lockstep the node clock is the simulated
+    time, which stands still while the loop waits, and the report must go on then too.
 
     ``refuse(kind, reason)`` counts a rejected input and logs why. Every line this goes
     through a :class:`~lqrfl_ros.ros.log_limit.LogLimiter`: a new reason at once, each
@@ -32,7 +35,8 @@ class Health:
         self.counters = {}
         self.values = {}
         self._sources = []
-        self._timer = PhasedTimer(node, period, self.publish, phase)
+        self._timer = PhasedTimer(node, period, self.publish, phase,
+                                  clock=Clock(clock_type=ClockType.SYSTEM_TIME))
         self._limiter = LogLimiter(LOG_PERIOD)
 
     def log(self, level, kind, text):
