@@ -17,7 +17,8 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
-from lqrfl_ros.suite.namespaces import check_namespace, ConflictWatch, namespace_arguments
+from lqrfl_ros.suite.namespaces import (check_namespace, ConflictWatch, LONGEST_NAME,
+                                        namespace_arguments)
 from lqrfl_ros.suite.parameters import params_file_text
 from mcap_ros2.reader import read_ros2_messages
 import numpy as np
@@ -63,9 +64,18 @@ def test_namespaces_are_checked_and_put_into_the_arguments():
     assert check_namespace('') == '' and check_namespace('/') == ''
     assert check_namespace('arm_a') == '/arm_a' == check_namespace('/arm_a/')
     assert check_namespace('/cell1/arm_b') == '/cell1/arm_b'
-    for bad in ('1arm', 'arm-a', 'a//b', 'arm a'):
+    # '__' (rcl's remapping rules), a trailing newline (a '$' would let it through).
+    for bad in ('1arm', 'arm-a', 'a//b', 'arm a', 'a__b', '__', 'arm\n', '/arm_a\n'):
         with pytest.raises(ValueError, match='is not a ROS namespace'):
             check_namespace(bad)
+    # As long as ROS takes the suite's longest name under it, and not one character more.
+    room = 255 - 8 - len(LONGEST_NAME) - 2  # rcl's limit, the two '/'
+    assert check_namespace('a' * room) == '/' + 'a' * room
+    for length in (room + 1, 300):
+        with pytest.raises(ValueError, match=f'a namespace of {length} characters is too long: '
+                                             f'the names of the suite under it would be up to '
+                                             f'{length + 2 + len(LONGEST_NAME)} characters'):
+            check_namespace('a' * length)
     assert namespace_arguments('') == []
     assert namespace_arguments('/arm_a') == ['-r', '__ns:=/arm_a', '-r', '/clock:=clock']
     text = params_file_text({'plant_sim': {'tau_max': [1.0, 1.0]}, '/**': {'arm.m1': 1.0}},
@@ -91,6 +101,10 @@ def test_the_suite_that_came_later_stops():
     alone = ConflictWatch((300, 'c:3'), grace=1.0)
     assert not alone.must_stop(2, now=0.0) and not alone.must_stop(1, now=0.5)
     assert not alone.must_stop(2, now=1.2)
+    # Before its own plant has started, one plant in the graph is another suite's.
+    early = ConflictWatch((300, 'c:3'), grace=1.0)
+    assert not early.must_stop(0, now=0.0, mine=0)
+    assert not early.must_stop(1, now=0.1, mine=0) and early.must_stop(1, now=1.2, mine=0)
 
 
 @pytest.mark.slow
@@ -123,16 +137,31 @@ def test_two_namespaced_lockstep_suites_run_side_by_side_without_crosstalk(tmp_p
                                    err_msg=namespace)
 
 
+def recorded_motion(path, since_ns):
+    """Return the torque commands and joint angles (deg) logged from ``since_ns`` (UNIX ns)."""
+    torques, angles = [], []
+    for message in read_ros2_messages(str(path)):
+        if message.log_time_ns < since_ns:
+            continue
+        if message.channel.topic == '/joint_torque_cmd':
+            torques.append(list(message.ros_msg.data))
+        elif message.channel.topic == '/joint_states':
+            angles.append(np.degrees(message.ros_msg.position))
+    return np.array(torques), np.array(angles)
+
+
 @pytest.mark.slow
 def test_a_second_suite_in_the_same_namespace_stops_with_one_line(tmp_path):
     first_log = open(tmp_path / 'first.log', 'w')
-    first = lqrfl('run', '--mode', 'realtime', *rate_args(), log=first_log)
+    first = lqrfl('run', '--mode', 'realtime', '--no-viz', '--record',
+                  str(tmp_path / 'first.mcap'), *rate_args(), log=first_log)
     try:
         deadline = time.monotonic() + RUN_TIMEOUT
         while 'running' not in (tmp_path / 'first.log').read_text():
             assert time.monotonic() < deadline and first.poll() is None
             time.sleep(0.2)
-        time.sleep(2.0)  # its nodes are up and discovered
+        time.sleep(8.0)  # its nodes are up and discovered, and the arm at rest on the target
+        at_rest = time.time_ns()
         second = subprocess.run([sys.executable, '-m', 'lqrfl_ros.cli.main', 'run',
                                  '--duration', '30', *rate_args()], cwd=REPO,
                                 capture_output=True, text=True, timeout=RUN_TIMEOUT,
@@ -150,3 +179,10 @@ def test_a_second_suite_in_the_same_namespace_stops_with_one_line(tmp_path):
         except subprocess.TimeoutExpired:
             first.kill()
             first.wait()
+    # The second suite stopped before it sent anything: the first arm stayed at rest (no
+    # state of another arm, no torque of another controller reached it).
+    torques, angles = recorded_motion(tmp_path / 'first.mcap', at_rest)
+    assert len(torques) > 100 and len(angles) > 100
+    assert np.abs(torques - torques[0]).max() < 0.01  # N m (the disturbance was 1.45)
+    # Still settling, smoothly: no step between two states (it moved 2.4 deg).
+    assert np.abs(np.diff(angles, axis=0)).max() < 0.01  # deg

@@ -128,6 +128,17 @@ def positive_int(text):
     return value
 
 
+def port_number(text):
+    """Argument type of a TCP port: an integer 0..65535 (0: the system picks a free one)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f'must be a port 0..65535, got {text}')
+    return value
+
+
 def rates_from(args):
     """Return the Rates the options give (raises RateError for incompatible rates)."""
     return Rates(physics=args.physics_rate, control=args.control_rate,

@@ -3,8 +3,8 @@
 import json
 
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
-                                   rates_from)
+from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, port_number,
+                                   positive_seconds, rates_from)
 from lqrfl_ros.core.control.registry import get_controller, SUITE_CONTROLLERS
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
@@ -70,9 +70,10 @@ def register(subparsers):
                         help='record every topic into an MCAP file')
     parser.add_argument('--no-viz', action='store_true',
                         help='leave out arm_visualizer (the arm as markers on /arm_markers)')
-    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, metavar='PORT',
+    parser.add_argument('--foxglove', type=port_number, nargs='?', const=DEFAULT_PORT,
+                        metavar='PORT',
                         help='serve the live suite to the Foxglove app on ws://127.0.0.1:PORT '
-                             '(default port %(const)s)')
+                             '(default port %(const)s; 0: a free one, named in the log)')
     parser.set_defaults(run=run)
 
 

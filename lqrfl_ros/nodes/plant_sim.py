@@ -146,7 +146,9 @@ class PlantSim(Node):
             raise ValueError('noise_std must be >= 0')
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
         check_phase(config['tick_phase'], 1.0 / rates.control)
-        clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
+        # /clock is published in lockstep only, so only there must its rate divide the states'.
+        clock_every = (Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
+                       if config['mode'] == 'lockstep' else None)
         # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')

@@ -95,9 +95,10 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks).
     :param check_conflicts: stop with a SuiteError if another plant_sim runs in the
-        namespace (:class:`PlantConflict`); the run then lasts at least
-        :data:`~lqrfl_ros.suite.namespaces.CONFLICT_WINDOW` seconds, the time discovery
-        takes.
+        namespace (:class:`PlantConflict`): the suite's nodes start only after the first
+        :data:`~lqrfl_ros.suite.namespaces.CONFLICT_LOOK` seconds of looking, and the run
+        lasts at least :data:`~lqrfl_ros.suite.namespaces.CONFLICT_WINDOW` seconds, the
+        time discovery takes.
     """
     localhost_only()
     check_priority(config.rt_priority)
@@ -114,6 +115,26 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
                           foxglove_port)
 
 
+def _add_nodes(config, parameters, ros_args, recorder_path, foxglove_port, nodes, executor):
+    """Add the recorder, the Foxglove bridge and the nodes of one process; return the recorder."""
+    recorder = None
+    if recorder_path:
+        from lqrfl_ros.tools.recorder import McapRecorder
+        recorder = McapRecorder(recorder_path, cli_args=ros_args)
+        nodes.append(recorder)
+    if foxglove_port is not None:
+        from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
+        try:
+            nodes.append(FoxgloveBridge(foxglove_port, cli_args=ros_args))
+        except RuntimeError as exc:  # foxglove-sdk's error: the port is in use, say
+            raise SuiteError(f'cannot serve Foxglove on port {foxglove_port}: {exc}') from None
+    if not config.processes:
+        nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
+    for node in nodes[1:]:
+        executor.add_node(node)
+    return recorder
+
+
 def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
                foxglove_port=None):
     # First, so that a stop while the middleware starts winds the run down like any other.
@@ -123,46 +144,49 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
     ros_args = ['--ros-args', '--params-file', params_file.path,
                 *namespace_arguments(config.namespace)]
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    nodes, processes = [], NodeProcesses()
+    nodes, processes, reasons = [], NodeProcesses(), []
     try:
         probe = Probe(duration, _initial_weights(parameters), record=record, cli_args=ros_args)
         nodes.append(probe)
-        recorder = None
-        if recorder_path:
-            from lqrfl_ros.tools.recorder import McapRecorder
-            recorder = McapRecorder(recorder_path, cli_args=ros_args)
-            nodes.append(recorder)
-        if foxglove_port is not None:
-            from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
-            nodes.append(FoxgloveBridge(foxglove_port, cli_args=ros_args))
-        if not config.processes:
-            nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
         executor = make_executor()
-        for node in nodes:
-            executor.add_node(node)
-        # The node processes start only after the collection: a run does not wait for the
-        # probe, so a long collection here must not overlap it.
-        with startup_heap_frozen():
-            if config.processes:
-                processes.start(parameters, config, ros_args, pass_fds=(params_file.fd,))
-            conflict = PlantConflict(probe, config.namespace) if check_conflicts else None
-            reasons = []
+        executor.add_node(probe)
+        conflict = PlantConflict(probe, config.namespace) if check_conflicts else None
 
-            def finished():
-                watching = conflict is not None and conflict.watching()
-                if watching and (reason := conflict.found()) is not None:
+        def conflict_found():
+            if conflict is not None and conflict.watching():
+                reason = conflict.found()
+                if reason is not None:
                     reasons.append(reason)
-                    return True
-                done = probe.done() or processes.exited() or (
-                    on_spin is not None and on_spin(probe))
-                if done and watching and not processes.exited():
-                    # The run is whole, but discovery has not had its time: the recording
-                    # ends here, and the look for another plant goes on.
-                    if recorder is not None:
-                        recorder.close()
-                    return False
-                return done
-            spin_until(executor, stop, until=finished)
+            return bool(reasons)
+        recorder = None
+
+        def finished():
+            if conflict_found():
+                return True
+            done = probe.done() or processes.exited() or (
+                on_spin is not None and on_spin(probe))
+            if done and conflict is not None and conflict.watching() and not processes.exited():
+                # The run is whole, but discovery has not had its time: the recording
+                # ends here, and the look for another plant goes on.
+                if recorder is not None:
+                    recorder.close()
+                return False
+            return done
+        if conflict is not None:
+            # Nothing that moves an arm (a state, a reference, a torque, a target from a
+            # Foxglove client) goes out before the look for another suite.
+            spin_until(executor, stop, until=lambda: conflict_found() or conflict.looked())
+        if not (reasons or stop.is_set()):
+            recorder = _add_nodes(config, parameters, ros_args, recorder_path, foxglove_port,
+                                  nodes, executor)
+            # The node processes start only after the collection: a run does not wait for
+            # the probe, so a long collection here must not overlap it.
+            with startup_heap_frozen():
+                if config.processes:
+                    processes.start(parameters, config, ros_args, pass_fds=(params_file.fd,))
+                if conflict is not None:
+                    conflict.started()
+                spin_until(executor, stop, until=finished)
         # A node that ended before it was asked to is a failed run, whatever it printed.
         failed = [f'{name} (exit {code})' for name, code in processes.exited()]
     finally:

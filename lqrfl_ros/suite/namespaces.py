@@ -4,7 +4,9 @@ Several suites on one DDS domain: namespaces, and who stops when two share one.
 Two suites in one namespace of one domain would mix their messages. Each suite announces
 when it started on the latched topic ``suite_started`` of its namespace
 (std_msgs/Header: the start time, and who it is), and watches the graph for plant_sim
-nodes there. The suite that came later stops; the one that was there first runs on.
+nodes there. The suite that came later stops; the one that was there first runs on. A
+suite looks for :data:`CONFLICT_LOOK` seconds before it starts any node, so that, as far
+as discovery allows, a later suite stops before it has sent the first one's arm anything.
 """
 
 import os
@@ -15,15 +17,26 @@ import time
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.modes import ns_to_stamp, stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS
+from rclpy.exceptions import NameValidationException
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from std_msgs.msg import Header
 
-# A namespace: '/'-separated names of letters, digits and '_', none starting with a digit.
-_NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+# A namespace: '/'-separated names of letters, digits and '_', none starting with a digit,
+# and no '__' (rcl's remapping rules, by which a namespace reaches the nodes, read '__' as
+# the start of a token such as '__ns').
+_NAMESPACE = re.compile(r'(/[A-Za-z_][A-Za-z0-9_]*)+')
+# The longest name the suite makes under its namespace (a parameter service of a node): a
+# namespace is as long as rcl takes only if this name under it is too.
+LONGEST_NAME = 'fuzzy_supervisor/set_parameters_atomically'
 SUITE_STARTED = 'suite_started'
 # How long after start-up a suite looks for another plant in its namespace (s):
 # discovering the other participants of a domain takes a second or two, more on a loaded
 # machine.
 CONFLICT_WINDOW = 5.0
+# How long of that window a suite looks before it starts its nodes (s): the time discovery
+# takes here, mostly (measured on a loaded machine: 0.25 s, or 2.5 s when the first
+# announcements of the new participant were missed).
+CONFLICT_LOOK = 3.0
 # How long a second plant may be in the graph before its suite's announcement must have
 # come (s); a plant without one (started by hand) counts as earlier than this suite.
 ANNOUNCEMENT_GRACE = 1.0
@@ -33,11 +46,19 @@ def check_namespace(namespace):
     """Return ``namespace`` as an absolute ROS namespace ('' for the root), or raise."""
     if not namespace or namespace == '/':
         return ''
-    absolute = namespace if namespace.startswith('/') else f'/{namespace}'
-    if not _NAMESPACE.match(absolute.rstrip('/')):
+    absolute = (namespace if namespace.startswith('/') else f'/{namespace}').rstrip('/')
+    if not _NAMESPACE.fullmatch(absolute) or '__' in absolute:
         raise ValueError(f'namespace {namespace!r} is not a ROS namespace: names of letters, '
-                         "digits and '_' separated by '/', none starting with a digit")
-    return absolute.rstrip('/')
+                         "digits and '_' separated by '/', none starting with a digit, and "
+                         "no '__'")
+    try:
+        validate_full_topic_name(f'{absolute}/{LONGEST_NAME}', is_service=True)
+    except NameValidationException as exc:
+        rcl = str(exc).splitlines()[0].rstrip(':')
+        raise ValueError(f'a namespace of {len(namespace)} characters is too long: the names of '
+                         f'the suite under it would be up to '
+                         f'{len(absolute) + 1 + len(LONGEST_NAME)} characters ({rcl})') from None
+    return absolute
 
 
 def namespace_arguments(namespace):
@@ -73,11 +94,15 @@ class ConflictWatch:
         else:
             self.later.add(other[1])
 
-    def must_stop(self, plants, now):
-        """Return True if this suite must stop, with ``plants`` plant_sim nodes seen now."""
+    def must_stop(self, plants, now, mine=1):
+        """
+        Return True if this suite must stop, with ``plants`` plant_sim nodes seen now.
+
+        :param mine: how many of them are this suite's own (0 before it has started).
+        """
         if self.earlier is not None:
             return True
-        if plants - 1 <= len(self.later):
+        if plants - mine <= len(self.later):
             self._crowded_since = None
             return False
         if self._crowded_since is None:
@@ -93,14 +118,24 @@ class PlantConflict:
         self._node, self._namespace = node, namespace or '/'
         start = time.time_ns()
         self._watch = ConflictWatch((start, f'{socket.gethostname()}:{os.getpid()}'))
-        self._until = time.monotonic() + CONFLICT_WINDOW
+        now = time.monotonic()
+        self._looked, self._until = now + CONFLICT_LOOK, now + CONFLICT_WINDOW
         self._next = 0.0
+        self._started = False
         node.create_subscription(Header, SUITE_STARTED, self._on_started, LATCHED_QOS)
         node.create_publisher(Header, SUITE_STARTED, LATCHED_QOS).publish(
             Header(stamp=ns_to_stamp(start), frame_id=self._watch.me[1]))
 
     def _on_started(self, msg):
         self._watch.announced((stamp_ns(msg.stamp), msg.frame_id))
+
+    def looked(self):
+        """Return True once the look before the start has passed."""
+        return time.monotonic() > self._looked
+
+    def started(self):
+        """Take note that this suite's nodes (its plant among them) have been started."""
+        self._started = True
 
     def watching(self):
         """Return True until the window has passed."""
@@ -114,7 +149,7 @@ class PlantConflict:
         self._next = now + 0.2
         plants = sum(1 for name, namespace in self._node.get_node_names_and_namespaces()
                      if name == 'plant_sim' and namespace == self._namespace)
-        if not self._watch.must_stop(plants, now):
+        if not self._watch.must_stop(plants, now, mine=int(self._started)):
             return None
         domain = os.environ.get('ROS_DOMAIN_ID', '0')
         return (f'another plant_sim runs in namespace {self._namespace!r} on ROS_DOMAIN_ID '
