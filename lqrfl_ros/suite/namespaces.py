@@ -33,9 +33,9 @@ SUITE_STARTED = 'suite_started'
 # discovering the other participants of a domain takes a second or two, more on a loaded
 # machine.
 CONFLICT_WINDOW = 5.0
-# How long of that window a suite looks before it starts its nodes (s): the time discovery
-# takes here, mostly (measured on a loaded machine: 0.25 s, or 2.5 s when the first
-# announcements of the new participant were missed).
+# How long of that window a suite looks before it starts its nodes (s): discovery takes a
+# fraction of a second, or a few seconds when the new participant's first announcements go
+# unanswered and the next periodic ones find it.
 CONFLICT_LOOK = 3.0
 # How long a second plant may be in the graph before its suite's announcement must have
 # come (s); a plant without one (started by hand) counts as earlier than this suite.
