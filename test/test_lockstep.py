@@ -76,12 +76,14 @@ def test_every_node_keeps_reporting_while_simulated_time_stands_still(ros, tmp_p
         return all(counts.get(name, 0) >= 2 for name in names)
     assert ros.spin_until(reported_twice, 2 * TIMEOUT), sorted(latest())
     assert nodes['plant_sim'].sim_time == 0.0
-    assert ros.spin_until(lambda: latest()['/plant_sim'].level == DiagnosticStatus.WARN)
-    plant, controller = latest()['/plant_sim'], latest()['/lqr_controller']
-    # Unconfigured, the controller does not subscribe the states: the first one waits.
-    assert re.fullmatch(r'waiting: the first state waits for 3 subscribers of joint_states, 2 '
-                        r'matched after \d+\.\d s \(is lqr_controller active\?\); simulated '
-                        'time stands still', plant.message), plant.message
+    # Unconfigured, the controller does not subscribe the states: the first one waits (for
+    # as long as discovery takes, fewer of the others are matched).
+    waiting = (r'waiting: the first state waits for 3 subscribers of joint_states, 2 matched '
+               r'after \d+\.\d s \(is lqr_controller active\?\); simulated time stands still')
+    assert ros.spin_until(lambda: re.fullmatch(waiting, latest()['/plant_sim'].message)), (
+        latest()['/plant_sim'].message)
+    assert latest()['/plant_sim'].level == DiagnosticStatus.WARN
+    controller = latest()['/lqr_controller']
     assert (controller.level, controller.message) == (
         DiagnosticStatus.WARN, 'unconfigured: not answering joint states')
     # Active, the loop runs and the plant is OK; deactivated, its state waits unanswered.
