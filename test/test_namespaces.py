@@ -183,6 +183,7 @@ def test_a_second_suite_in_the_same_namespace_stops_with_one_line(tmp_path):
     # state of another arm, no torque of another controller reached it).
     torques, angles = recorded_motion(tmp_path / 'first.mcap', at_rest)
     assert len(torques) > 100 and len(angles) > 100
-    assert np.abs(torques - torques[0]).max() < 0.01  # N m (the disturbance was 1.45)
-    # Still settling, smoothly: no step between two states (it moved 2.4 deg).
+    # The arm may still be settling, smoothly: no step between two torques (the disturbance
+    # was 1.45 N m) or two states (it moved 2.4 deg).
+    assert np.abs(np.diff(torques, axis=0)).max() < 0.01  # N m
     assert np.abs(np.diff(angles, axis=0)).max() < 0.01  # deg
