@@ -71,3 +71,16 @@ def test_a_stale_start_up_call_long_before_the_instant_starts_nothing(ros):
     timer._start()
     assert timer.phase_error_ns is None and timer.attempts == 1
     assert timer.timer.is_canceled()
+
+
+@pytest.mark.ros
+def test_a_destroyed_timer_ignores_a_start_up_call_queued_before(ros):
+    # The EventsExecutor delivers an expiry it had queued before the destroy.
+    node = ros.add(rclpy.create_node('phased_timer_destroyed'))
+    timer = PhasedTimer(node, 0.01, lambda: None)
+    timers = (timer.timer, timer.starter)
+    timer.destroy()
+    timer.destroy()
+    timer._start()
+    assert timer.timer is timer.starter is None and timer.phase_error_ns is None
+    assert not any(t in node.timers for t in timers)

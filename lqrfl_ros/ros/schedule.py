@@ -78,14 +78,15 @@ class PhasedTimer:
 
     def destroy(self):
         """
-        Destroy both timers.
+        Destroy both timers (once; a second call does nothing).
 
         The EventsExecutor delivers an expiry it queued before the timer was destroyed, so
         the start-up callback may still come; it then finds no timer and does nothing.
         """
         timers, self.timer, self.starter = (self.timer, self.starter), None, None
         for timer in timers:
-            self._node.destroy_timer(timer)
+            if timer is not None:
+                self._node.destroy_timer(timer)
 
     def _delay_to_start(self):
         """Aim at the next phased instant; return the start-up timer's delay (s)."""
