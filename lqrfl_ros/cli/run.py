@@ -4,8 +4,8 @@ import argparse
 import json
 
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
-from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, positive_seconds,
-                                   rates_from)
+from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, port_number,
+                                   positive_seconds, rates_from)
 from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
@@ -76,9 +76,11 @@ def register(subparsers):
                         help='record every topic into an MCAP file')
     parser.add_argument('--no-viz', action='store_true',
                         help='leave out arm_visualizer (the arm as markers on /arm_markers)')
-    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, metavar='PORT',
+    parser.add_argument('--foxglove', type=port_number, nargs='?', const=DEFAULT_PORT,
+                        metavar='PORT',
                         help='serve the live suite to the Foxglove app on ws://127.0.0.1:PORT '
-                             '(default port %(const)s); web pages of other origins than the '
+                             '(default port %(const)s; 0: a free one, named in the log); web '
+                             'pages of other origins than the '
                              f'app\'s ({", ".join(FOXGLOVE_APP_ORIGINS)}) are refused')
     parser.add_argument('--foxglove-allow-origin', type=origin, action='append', default=[],
                         metavar='ORIGIN',
