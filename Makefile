@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench experiment robustness tune clean
+.PHONY: venv demo test bench experiment robustness tune pareto clean
 
 venv: $(STAMP)
 
@@ -33,6 +33,9 @@ robustness: venv
 
 tune: venv
 	$(BIN)/lqrfl tune --out out/tune
+
+pareto: venv
+	$(BIN)/lqrfl tune --config config/tuning/pareto.yaml --out out/pareto
 
 clean:
 	rm -rf $(VENV) build install log out *.egg-info

@@ -16,6 +16,7 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + PACKAGE + '/config/robustness', glob('config/robustness/*.yaml')),
+        ('share/' + PACKAGE + '/config/tuning', glob('config/tuning/*.yaml')),
         ('share/' + PACKAGE + '/config', ['config/lqrfl.rviz', 'config/foxglove_layout.json']),
     ],
     install_requires=['setuptools'],

@@ -7,7 +7,7 @@ cells of an integer grid and against Optuna's own hypervolume.
 
 import itertools
 
-from lqrfl_ros.tuning.pareto import (DOMINATED, DOMINATES_PART, dominates, hypervolume,
+from lqrfl_ros.tuning.pareto import (DOMINATED, dominates, DOMINATES_PART, hypervolume,
                                      nondominated, ON_FRONT, ParetoError, reference_point,
                                      verdict)
 import numpy as np

@@ -7,8 +7,10 @@
 #   trials: the budget: finished trials (complete or failed) per study
 #   batch: trials asked at once per study and run in one batched closed loop; with the
 #     CMA-ES sampler, its population size
-#   sampler: cmaes (continuous spaces) or tpe (multivariate, constant liar); rule
-#     consequents (--rules) are categorical, and take tpe
+#   sampler: cmaes (continuous spaces), tpe (multivariate, constant liar) or nsga2;
+#     rule consequents (--rules) are categorical, and take tpe
+#   objectives (optional): two campaign metrics the fixed-weight controllers' studies
+#     minimize at once, for the Pareto front (config/tuning/pareto.yaml)
 #   max_duration: cap (s) on every scenario's duration, in training and held-out runs
 #   training / held_out: scenarios (names in config/scenarios.yaml) and the sample
 #     indices of the campaign's arms: first_sample, samples. The two index ranges must

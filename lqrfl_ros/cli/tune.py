@@ -11,7 +11,9 @@ import time
 from lqrfl_ros.cli.options import output_dir, positive_int
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.tuning.comparison import compare
-from lqrfl_ros.tuning.config import DEFAULT_CONFIG, load_tuning, TuningError
+from lqrfl_ros.tuning.config import (COST_METRICS, DEFAULT_CONFIG, load_tuning,
+                                     MULTI_OBJECTIVE_SAMPLERS, SAMPLERS, TuningError)
+from lqrfl_ros.tuning.front import pareto_results, VERDICT_TEXT
 from lqrfl_ros.tuning.report import best_candidates, collect, write_outputs
 from lqrfl_ros.tuning.runner import run_tuning
 from lqrfl_ros.tuning.space import family
@@ -48,6 +50,14 @@ def register(subparsers):
                         help="trials asked at once per study (default: the file's)")
     parser.add_argument('--rules', action='store_true',
                         help='LQR-FL: tune the input ranges and the rule consequents too')
+    parser.add_argument('--objectives', nargs='+', metavar='METRIC',
+                        help='two metrics that make the study of each fixed-weight '
+                             'controller multi-objective, its front judged against the '
+                             f'LQR-FL points on the held-out arms ({", ".join(COST_METRICS)};'
+                             " default: the file's, if any)")
+    parser.add_argument('--sampler', choices=SAMPLERS,
+                        help="Optuna sampler (default: the file's; with --objectives and a "
+                             'file of cmaes, which takes one objective: tpe)')
     parser.add_argument('--workers', type=positive_int, default=os.cpu_count(), metavar='W',
                         help='worker processes (default: %(default)s)')
     parser.add_argument('--out', type=output_dir, default='out/tune', metavar='DIR',
@@ -59,10 +69,10 @@ def register(subparsers):
 def rerun_command(args):
     """Return the shell command that repeats (and so resumes) this tuning run."""
     words = ['lqrfl', 'tune', '--config', str(args.config), '--out', str(args.out)]
-    for option in ('trials', 'storage', 'study', 'samples', 'batch'):
+    for option in ('trials', 'storage', 'study', 'samples', 'batch', 'sampler'):
         if getattr(args, option) is not None:
             words += [f'--{option}', str(getattr(args, option))]
-    for option in ('controller', 'seed', 'scenarios'):
+    for option in ('controller', 'seed', 'scenarios', 'objectives'):
         if getattr(args, option):
             words += [f'--{option}'] + [str(value) for value in getattr(args, option)]
     return shlex.join(words + (['--rules'] if args.rules else []))
@@ -82,9 +92,12 @@ def _progress(total, quiet):
 
 def run(args):
     """Tune, compare on the held-out set, write the outputs."""
-    tuning = load_tuning(args.config).select(args.controller, args.seed, args.trials,
-                                             args.scenarios, args.samples, args.batch,
-                                             args.rules)
+    tuning = load_tuning(args.config)
+    sampler = args.sampler
+    if args.objectives and sampler is None and tuning.sampler not in MULTI_OBJECTIVE_SAMPLERS:
+        sampler = MULTI_OBJECTIVE_SAMPLERS[0]
+    tuning = tuning.select(args.controller, args.seed, args.trials, args.scenarios,
+                           args.samples, args.batch, args.rules, args.objectives, sampler)
     if args.rules and not any(family(name) == 'fuzzy' for name in tuning.controllers):
         raise TuningError('--rules tunes LQR-FL rule bases: give an lqrfl_* controller')
     if args.rules and any(family(name) != 'fuzzy' for name in tuning.controllers):
@@ -93,7 +106,9 @@ def run(args):
     total = tuning.trials * len(tuning.seeds) * len(tuning.controllers)
     print(f'{len(tuning.controllers)} controller(s) x {len(tuning.seeds)} seed(s) x '
           f'{tuning.trials} trials on {len(tuning.training.scenarios)} scenarios x '
-          f'{tuning.training.samples} arms; storage {storage}', flush=True)
+          f'{tuning.training.samples} arms; sampler {tuning.sampler}; '
+          + (f'objectives {" and ".join(tuning.objectives)} for the fixed-weight controllers; '
+             if tuning.objectives else '') + f'storage {storage}', flush=True)
     update, close = _progress(total, args.quiet)
     start = time.perf_counter()
     try:
@@ -109,6 +124,7 @@ def run(args):
                           'the trials in the storage); widen or move the bounds')
     compare_start = time.perf_counter()
     entries = compare(tuning, candidates)
+    pareto, pareto_failures = pareto_results(tuning, studies, entries)
     compare_time = time.perf_counter() - compare_start
     when = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
     header = [f'{when} on {platform.node() or "this machine"} ({os.cpu_count()} cores, load '
@@ -117,11 +133,15 @@ def run(args):
               f'{compare_time:.0f} s.']
     report, written, figures, comparison, tests = write_outputs(
         tuning, studies, entries, args.out, args.rules, storage, args.study,
-        rerun_command(args), header)
+        rerun_command(args), header, pareto, pareto_failures)
     for test in tests:
         print(f'{test["scenario"]:>14s} {test["first"]:<20s} vs {test["second"]:<18s} '
               f'{test["median_change_pct"]:+6.1f} % per arm, Wilcoxon p '
               f'{test["wilcoxon_p"]:.3g}')
+    for result in pareto:
+        for row in result['points']:
+            print(f'{result["scenario"]:>14s} {result["stratum"]:<22s} {row["label"]:<20s} '
+                  f'{VERDICT_TEXT.get(row["verdict"], "failed")}')
     print(f'{told} trials in {tune_time:.0f} s, comparison in {compare_time:.0f} s; wrote '
           f'{report}, {len(written)} parameter file(s) and {len(figures)} plots')
     return 0

@@ -13,12 +13,13 @@ from pathlib import Path
 
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.suite.parameters import params_file_text
+from lqrfl_ros.tuning.study import trial_cost
 import yaml
 
 
 def _header(name, trial, seed, trials):
     return (f'# lqrfl tune: the best trial of {name} (seed {seed}, trial {trial.number}, '
-            f'training cost {trial.value:.6g}) of {trials} trials per seed.\n')
+            f'training cost {trial_cost(trial):.6g}) of {trials} trials per seed.\n')
 
 
 def write_best(directory, name, trial, seed, trials, item):

@@ -17,7 +17,7 @@ sided) pair the arms: each arm's cost under one controller against the same arm 
 other, a tuned controller's per-arm cost being its median over the seeds.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from lqrfl_ros.core.control.registry import get_controller, lqr_name
 from lqrfl_ros.core.sim.mean_weights import scenario_mean_weights
@@ -34,13 +34,18 @@ TUNED = ' tuned'
 
 @dataclass
 class Entry:
-    """One compared controller: its label, the seeds it has (None: fixed), its costs."""
+    """
+    One compared controller: its label, the seeds it has (None: fixed), its costs.
+
+    ``metrics`` holds the objectives of the tuning (none without), shaped like ``costs``.
+    """
 
     label: str
     seeds: tuple
     # (seeds or 1, scenarios, arms), NaN where a run failed
     costs: np.ndarray
     errors: list
+    metrics: dict = field(default_factory=dict)
 
 
 def mean_label(model):
@@ -78,20 +83,27 @@ def compare(tuning, tuned):
     held_out = tuning.held_out
     fixed = _fixed_candidates(tuning)
     shape = (len(held_out.scenarios), held_out.samples)
-    entries = {label: Entry(label, None, np.full((1,) + shape, np.nan), [])
-               for label, _, _ in fixed}
+    objectives = tuning.objectives or ()
+
+    def entry(label, seeds):
+        full = (1 if seeds is None else len(seeds),) + shape
+        return Entry(label, seeds, np.full(full, np.nan), [],
+                     {key: np.full(full, np.nan) for key in objectives})
+    entries = {label: entry(label, None) for label, _, _ in fixed}
     for name, by_seed in tuned.items():
-        entries[name + TUNED] = Entry(name + TUNED, tuple(by_seed),
-                                      np.full((len(by_seed),) + shape, np.nan), [])
+        entries[name + TUNED] = entry(name + TUNED, tuple(by_seed))
     for s, scenario in enumerate(held_out.scenarios):
         one = replace(held_out, scenarios=(scenario,))
         jobs = [(label, 0, Candidate(name, options(scenario)))
                 for label, name, options in fixed]
         for name, by_seed in tuned.items():
             jobs += [(name + TUNED, k, item) for k, item in enumerate(by_seed.values())]
-        results = evaluate(tuning.campaign, [item for _, _, item in jobs], one, tuning.cost)
+        results = evaluate(tuning.campaign, [item for _, _, item in jobs], one, tuning.cost,
+                           objectives)
         for (label, k, _), result in zip(jobs, results):
             entries[label].costs[k, s] = result.costs[0]
+            for key in objectives:
+                entries[label].metrics[key][k, s] = result.metrics[key][0]
             if result.error:
                 entries[label].errors.append(f'{scenario.name}: {result.error}')
     return entries

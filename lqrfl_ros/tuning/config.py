@@ -4,7 +4,8 @@ What ``lqrfl tune`` tunes, on what, for which cost: the tuning file, checked.
 A tuning file (``config/tuning/default.yaml``) names a robustness campaign (the arm
 distribution, rates, torque limit), the controllers, seeds and trial budget, the sampler,
 the training and held-out sets (scenarios and disjoint ranges of sample indices), the
-cost weights and the search bounds. :func:`tuning_from_dict` checks every key and value
+cost weights, the search bounds and, for a multi-objective study of the fixed-weight
+controllers, its two objectives. :func:`tuning_from_dict` checks every key and value
 and names the one to fix.
 """
 
@@ -16,12 +17,19 @@ from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
-SAMPLERS = ('cmaes', 'tpe')
+SAMPLERS = ('cmaes', 'tpe', 'nsga2')
+# The samplers that optimize several objectives at once (Optuna's CMA-ES takes one).
+MULTI_OBJECTIVE_SAMPLERS = ('tpe', 'nsga2')
+# Below 2 NSGA-II has no pair of parents to cross.
+NSGA2_MIN_POPULATION = 2
 # Below 4 CMA-ES keeps one parent and its covariance update divides by zero.
 CMAES_MIN_POPULATION = 4
 COST_METRICS = tuple(key for key, _, _ in METRICS)
 _KEYS = {'description', 'campaign', 'controllers', 'seeds', 'trials', 'batch', 'sampler',
-         'max_duration', 'training', 'held_out', 'cost', 'bounds'}
+         'max_duration', 'training', 'held_out', 'cost', 'bounds', 'objectives'}
+_OPTIONAL_KEYS = {'description', 'objectives'}
+# The front is drawn, and its hypervolume computed, in a plane.
+OBJECTIVE_COUNT = 2
 _SET_KEYS = {'scenarios', 'first_sample', 'samples'}
 _BOUND_GROUPS = {'lqr': ('q1', 'q2', 'q3', 'q4', 'r'), 'ratio': None,
                  'inputs': ('e_lo', 'e_hi', 'de_lo', 'de_hi'),
@@ -63,16 +71,24 @@ class Tuning:
     bounds: dict
     description: str = ''
     source: str = None
+    # The metrics a multi-objective study of each fixed-weight controller minimizes; None:
+    # every study minimizes the cost.
+    objectives: tuple = None
 
     def select(self, controllers=None, seeds=None, trials=None, scenarios=None, samples=None,
-               batch=None, rules=False):
+               batch=None, rules=False, objectives=None, sampler=None):
         """
         Return a copy with other controllers, seeds, budget, training scenarios or arms.
 
         ``rules`` says whether the rule bases are tuned; it decides the sampler whose
-        population ``batch`` is checked against (:func:`sampler_name`).
+        population ``batch`` is checked against (:func:`sampler_name`). ``objectives``
+        and ``sampler`` replace the file's.
         """
         tuning = self
+        if sampler is not None:
+            tuning = replace(tuning, sampler=_sampler(sampler))
+        if objectives is not None:
+            tuning = replace(tuning, objectives=_objectives(objectives))
         if controllers is not None:
             tuning = replace(tuning, controllers=_controllers(controllers))
         if seeds is not None:
@@ -90,12 +106,54 @@ class Tuning:
                 training.samples if samples is None else _positive(samples, 'samples')))
         _check_disjoint(tuning.training, tuning.held_out)
         _check_batch(sampler_name(tuning, rules), tuning.batch)
+        _check_objectives(tuning)
         return tuning
 
 
 def sampler_name(tuning, rules):
     """Return the sampler used: TPE for the categorical rule consequents, else the file's."""
     return 'tpe' if rules else tuning.sampler
+
+
+def _sampler(name):
+    if name not in SAMPLERS:
+        raise TuningError(f'sampler must be one of {list(SAMPLERS)}, got {name!r}')
+    return name
+
+
+def _objectives(names):
+    if not isinstance(names, (list, tuple)):
+        raise TuningError(f'objectives is a list of {OBJECTIVE_COUNT} metric names, got '
+                          f'{names!r}')
+    unknown = [name for name in names if name not in COST_METRICS]
+    if unknown:
+        raise TuningError(f'unknown objective {unknown[0]!r}: the objectives are metrics '
+                          f'every rollout reports, {list(COST_METRICS)}')
+    if len(set(names)) != len(names):
+        raise TuningError(f'objectives must be distinct, got {list(names)}')
+    if len(names) != OBJECTIVE_COUNT:
+        raise TuningError(f'objectives: give {OBJECTIVE_COUNT} metrics (the front is a '
+                          f'curve in their plane), got {len(names)}: {list(names)}; one '
+                          'objective is a cost: set it with cost and leave objectives out')
+    return tuple(names)
+
+
+def fixed_weight(name):
+    """Return whether registry controller ``name`` has fixed weights (no supervisor)."""
+    return not get_controller(name).supervised
+
+
+def _check_objectives(tuning):
+    if tuning.objectives is None:
+        return
+    if not any(fixed_weight(name) for name in tuning.controllers):
+        raise TuningError(f'objectives make the studies of the fixed-weight controllers '
+                          f'multi-objective, and {", ".join(tuning.controllers)} have none: '
+                          'add lqr_paper, lqr_exact, pd or computed_torque')
+    if tuning.sampler not in MULTI_OBJECTIVE_SAMPLERS:
+        raise TuningError(f'the {tuning.sampler} sampler optimizes one objective and '
+                          f'objectives {list(tuning.objectives)} are two: choose sampler '
+                          f'{" or ".join(MULTI_OBJECTIVE_SAMPLERS)}')
 
 
 def _positive(value, key):
@@ -164,6 +222,9 @@ def _check_batch(sampler, batch):
     if sampler == 'cmaes' and batch < CMAES_MIN_POPULATION:
         raise TuningError(f'the CMA-ES sampler needs a population of at least '
                           f'{CMAES_MIN_POPULATION}: batch {batch} is too small')
+    if sampler == 'nsga2' and batch < NSGA2_MIN_POPULATION:
+        raise TuningError(f'the NSGA-II sampler needs a population of at least '
+                          f'{NSGA2_MIN_POPULATION}: batch {batch} is too small')
 
 
 def _bound(value, key, positive):
@@ -230,7 +291,7 @@ def tuning_from_dict(data, base_dir='.', source=None):
     """Return a :class:`Tuning` from a mapping such as a parsed tuning file."""
     if not isinstance(data, dict):
         raise TuningError(f'a tuning file is a mapping, got {type(data).__name__}')
-    unknown, missing = sorted(set(data) - _KEYS), sorted(_KEYS - {'description'} - set(data))
+    unknown, missing = sorted(set(data) - _KEYS), sorted(_KEYS - _OPTIONAL_KEYS - set(data))
     if unknown or missing:
         raise TuningError(f'unknown keys {unknown}, missing keys {missing}; the keys are '
                           f'{sorted(_KEYS)}')
@@ -238,19 +299,21 @@ def tuning_from_dict(data, base_dir='.', source=None):
     limit = data['max_duration']
     if limit is not None:
         campaign = campaign.select(max_duration=limit)
-    sampler = data['sampler']
-    if sampler not in SAMPLERS:
-        raise TuningError(f'sampler must be one of {list(SAMPLERS)}, got {sampler!r}')
+    sampler = _sampler(data['sampler'])
     training = _sample_set(campaign, data['training'], 'training')
     held_out = _sample_set(campaign, data['held_out'], 'held_out')
     _check_disjoint(training, held_out)
     _check_batch(sampler, _positive(data['batch'], 'batch'))
-    return Tuning(campaign=campaign, controllers=_controllers(data['controllers']),
-                  seeds=_seeds(data['seeds']), trials=_positive(data['trials'], 'trials'),
-                  batch=_positive(data['batch'], 'batch'), sampler=sampler,
-                  training=training, held_out=held_out, cost=_cost(data['cost']),
-                  bounds=_bounds(data['bounds']),
-                  description=str(data.get('description', '')), source=source)
+    objectives = data.get('objectives')
+    tuning = Tuning(campaign=campaign, controllers=_controllers(data['controllers']),
+                    seeds=_seeds(data['seeds']), trials=_positive(data['trials'], 'trials'),
+                    batch=_positive(data['batch'], 'batch'), sampler=sampler,
+                    training=training, held_out=held_out, cost=_cost(data['cost']),
+                    bounds=_bounds(data['bounds']),
+                    description=str(data.get('description', '')), source=source,
+                    objectives=None if objectives is None else _objectives(objectives))
+    _check_objectives(tuning)
+    return tuning
 
 
 def load_tuning(path=None):

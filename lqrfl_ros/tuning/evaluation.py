@@ -14,7 +14,7 @@ controller node checks it), when a rollout fails in the loop (a non-finite state
 redesign refused), or when a tracking error exceeds the campaign's divergence limit.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from lqrfl_ros.analysis.robustness import metric_columns, offline_metrics, sample_inputs
 from lqrfl_ros.core.control.lqr import LqrController
@@ -30,15 +30,26 @@ import numpy as np
 
 @dataclass
 class Evaluation:
-    """A candidate's cost per scenario and arm (NaN where it failed) and why it failed."""
+    """
+    A candidate's cost per scenario and arm (NaN where it failed) and why it failed.
+
+    ``metrics`` holds the campaign metrics asked for (the objectives of a multi-objective
+    study), each per scenario and arm like ``costs``.
+    """
 
     costs: np.ndarray
     error: str = None
+    metrics: dict = field(default_factory=dict)
 
     @property
     def cost(self):
         """Return the mean over scenarios of the mean over arms, NaN if the run failed."""
         return float('nan') if self.error else float(np.mean(np.mean(self.costs, axis=1)))
+
+    def means(self, objectives):
+        """Return each metric of ``objectives``: the mean over scenarios of the arms' mean."""
+        return [float('nan') if self.error else float(np.mean(np.mean(
+            self.metrics[key], axis=1))) for key in objectives]
 
 
 def rollout_cost(columns, weights):
@@ -81,17 +92,20 @@ def _groups(candidates):
     return list(groups.values())
 
 
-def evaluate(campaign, candidates, sample_set, weights):
+def evaluate(campaign, candidates, sample_set, weights, metrics=()):
     """
     Return one :class:`Evaluation` per candidate on every scenario and arm of ``sample_set``.
 
     :param campaign: the robustness Campaign whose arms, rates and torque limit apply.
     :param candidates: :class:`~lqrfl_ros.tuning.space.Candidate` s.
     :param weights: the cost weights, metric -> weight.
+    :param metrics: campaign metrics to keep per scenario and arm (``Evaluation.metrics``).
     """
     indices = sample_set.indices
     shape = (len(sample_set.scenarios), len(indices))
-    results = [Evaluation(np.full(shape, np.nan)) for _ in candidates]
+    results = [Evaluation(np.full(shape, np.nan),
+                          metrics={key: np.full(shape, np.nan) for key in metrics})
+               for _ in candidates]
     for k, item in enumerate(candidates):
         results[k].error = design_error(campaign, item)
     runnable = [k for k, result in enumerate(results) if result.error is None]
@@ -132,6 +146,8 @@ def _run_scenario(campaign, scenario, s, candidates, results, indices, weights):
     for k, result in enumerate(results):
         rows = slice(k * count, (k + 1) * count)
         result.costs[s] = costs[rows]
+        for key, values in result.metrics.items():
+            values[s] = columns[key][rows]
         if result.error:
             continue
         for index, error, worst in zip(indices, batch.errors[rows],

@@ -84,3 +84,38 @@ def plot_sets(rule_bases, path):
     axes[0].legend(loc='upper right')
     axes[0].set_title(f'membership functions ({", ".join(INPUT_SETS)}; S, M, B)')
     return save_figure(fig, path)
+
+
+def plot_front(results, objectives, path):
+    """
+    Draw one scenario's fronts, one panel per stratum, with the compared points on them.
+
+    :param results: the ``pareto`` entries of one scenario (``front.pareto_results``).
+    :param objectives: the two objective names, x then y.
+    """
+    first, second = objectives
+    columns = min(3, len(results))
+    rows = -(-len(results) // columns)
+    fig = Figure(figsize=(4.6 * columns, 4.0 * rows))
+    axes = fig.subplots(rows, columns, squeeze=False).ravel()
+    markers = 'osD^vP*X'
+    for ax, result in zip(axes, results):
+        x = [row[first] for row in result['front']]
+        y = [row[second] for row in result['front']]
+        ax.step(x, y, where='post', color='0.4', lw=1.0)
+        ax.plot(x, y, 'o', color='0.4', ms=3, label='fixed-weight front')
+        for k, row in enumerate(result['points']):
+            if row['verdict'] is None:
+                continue
+            ax.plot(row[first], row[second], markers[k % len(markers)], color=f'C{k}',
+                    ms=7, label=f'{row["label"]} ({row["verdict"]})')
+        ax.set_title(f'{result["scenario"]}, {result["stratum"]}', fontsize=9)
+        ax.set_xscale('log')
+        ax.set_yscale('log')
+        ax.set_xlabel(f'{first} (mean over the arms)')
+        ax.set_ylabel(f'{second} (mean over the arms)')
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(loc='best', fontsize=6)
+    for ax in axes[len(results):]:
+        ax.set_visible(False)
+    return save_figure(fig, path)

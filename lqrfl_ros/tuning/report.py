@@ -17,10 +17,12 @@ from lqrfl_ros.tuning.best import write_best
 from lqrfl_ros.tuning.comparison import (adaptation_pairs, median_interval, paired_test,
                                          scenario_costs)
 from lqrfl_ros.tuning.config import sampler_name
-from lqrfl_ros.tuning.plots import plot_history, plot_importance, plot_ranges, plot_sets
+from lqrfl_ros.tuning.front import pareto_lines
+from lqrfl_ros.tuning.plots import (plot_front, plot_history, plot_importance, plot_ranges,
+                                    plot_sets)
 from lqrfl_ros.tuning.space import candidate, family, output_range, paper_rule_data
 from lqrfl_ros.tuning.study import (best_trial, budget_used, INTERRUPTED, open_storage,
-                                    open_study)
+                                    open_study, trial_cost)
 
 # A difference is called one at this two-sided p value of the paired test.
 SIGNIFICANCE = 0.05
@@ -61,10 +63,10 @@ def _study_summary(study):
     best = best_trial(study)
     return {'trials': budget_used(study), 'complete': states.get('COMPLETE', 0),
             'failed': sum(reasons.values()), 'interrupted': interrupted,
-            'fail_reasons': dict(reasons), 'best_value': best.value if best else None,
+            'fail_reasons': dict(reasons), 'best_value': trial_cost(best) if best else None,
             'best_trial': best.number if best else None,
             'best_params': best.params if best else {},
-            'history': [t.value if t.state.name == 'COMPLETE' else None
+            'history': [trial_cost(t) if t.state.name == 'COMPLETE' else None
                         for t in sorted(trials, key=lambda t: t.number) if t.state.name in (
                             'COMPLETE', 'FAIL')]}
 
@@ -77,7 +79,8 @@ def _importances(by_seed):
         if len(complete) < 4:
             continue
         values = optuna.importance.get_param_importances(
-            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
+            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+            target=trial_cost if len(study.directions) > 1 else None)
         totals.update(values)
         count += 1
     return {key: value / count for key, value in totals.most_common()} if count else {}
@@ -154,8 +157,13 @@ def _setup_lines(tuning, rules, storage_url, prefix):
 
 
 def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, command,
-                  header_lines=()):
-    """Write report.md, results.json, the plots and the best files; return the report path."""
+                  header_lines=(), pareto=(), pareto_failures=()):
+    """
+    Write report.md, results.json, the plots and the best files; return the report path.
+
+    :param pareto: the fronts of ``front.pareto_results`` (none: no section), and
+        ``pareto_failures`` its front designs that failed on the held-out arms.
+    """
     out = Path(out)
     plots = out / 'plots'
     plots.mkdir(parents=True, exist_ok=True)
@@ -185,7 +193,7 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
             written += write_best(out / name, name, trial, seed, tuning.trials,
                                   candidate(name, best['best_params']))
             bests.append(f'- {name} tuned: seed {seed}, trial {trial.number}, training cost '
-                         f'{_format(trial.value)}: ' + ', '.join(
+                         f'{_format(trial_cost(trial))}: ' + ', '.join(
                              f'{key} {_format(value)}' for key, value in trial.params.items())
                          + f'; files in `{name}/`')
     if failures:
@@ -212,6 +220,17 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     lines += [f'- {label}: {describe_controller(label)}' for label in entries
               if entries[label].seeds is None]
     lines += ['', 'The best trial of each tuned controller over the seeds:', ''] + bests
+    scenarios = list(dict.fromkeys(result['scenario'] for result in pareto))
+    if pareto:
+        plane = ', '.join(tuning.objectives)
+        lines += ['', '## Pareto front of the fixed weights', '',
+                  f'The held-out front of the fixed-weight designs in ({plane}), per '
+                  'scenario and stratum of the arms, and where each compared controller '
+                  'lies to it (doc/tuning.md, "Pareto front").']
+        lines += pareto_lines(pareto, tuning.objectives)
+        if pareto_failures:
+            lines += ['', 'Front designs that failed on the held-out arms (left out):', '']
+            lines += [f'- {failure}' for failure in pareto_failures]
     lines += ['', '## Plots', '']
     histories = {name: {seed: s['history'] for seed, s in by_seed.items()}
                  for name, by_seed in summaries.items()}
@@ -236,6 +255,9 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
         bases.update({f'seed {seed}': parse_rule_base(candidate(
             name, by_seed[seed]['best_params']).rule_base) for seed in tuned})
         figures.append(plot_sets(bases, plots / f'{name}_sets.png'))
+    figures += [plot_front([result for result in pareto if result['scenario'] == scenario],
+                           tuning.objectives, plots / f'pareto_{scenario}.png')
+                for scenario in scenarios]
     lines += [f'![{path.stem}](plots/{path.name})' for path in figures]
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n')
@@ -244,6 +266,8 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
                'cost': tuning.cost, 'studies': summaries,
                'held_out': {f'{scenario}|{label}': value
                             for (scenario, label), value in comparison.items()},
-               'tests': tests, 'best_files': [str(path) for path in written]}
+               'tests': tests, 'best_files': [str(path) for path in written],
+               'objectives': None if tuning.objectives is None else list(tuning.objectives),
+               'pareto': list(pareto)}
     (out / 'results.json').write_text(json.dumps(json_ready(results), indent=1))
     return report, written, figures, comparison, tests

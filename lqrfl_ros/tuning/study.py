@@ -5,7 +5,11 @@ The storage is any Optuna RDB URL (``sqlite:///out/tune/study.db`` by default; a
 PostgreSQL URL lets several machines work on one study). A study is named
 ``[PREFIX-]CONTROLLER[-rules]-seedS`` and records the setup it was started with (search
 space, cost, training set, sampler); running the same command again resumes it, and a
-command with another setup is refused rather than mixing the two.
+command with another setup is refused rather than mixing the two. With objectives
+(``Tuning.objectives``) the study of a fixed-weight controller minimizes those two metrics
+(the mean over the training scenarios of the mean over the arms) and its Pareto-optimal
+trials are the front; the objectives are part of its setup, so a single-objective and a
+multi-objective study never mix. Every trial also records its cost (attribute ``cost``).
 
 Trials are asked ``batch`` at a time per study, and the asked trials of every study of a
 group run together in one batched closed loop (``evaluation.evaluate``); each is then told
@@ -21,7 +25,7 @@ import os
 import socket
 import warnings
 
-from lqrfl_ros.tuning.config import sampler_name, TuningError
+from lqrfl_ros.tuning.config import fixed_weight, sampler_name, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate
 from lqrfl_ros.tuning.space import candidate, search_space
 
@@ -56,9 +60,16 @@ def study_name(prefix, name, seed, rules):
                     + [f'seed{seed}'])
 
 
+def study_objectives(tuning, name):
+    """Return the metrics the study of controller ``name`` minimizes, or None: its cost."""
+    return tuning.objectives if tuning.objectives and fixed_weight(name) else None
+
+
 def fingerprint(tuning, name, rules):
     """Return the setup a study is bound to, as a JSON-able mapping."""
-    return {'space': [d.name for d in search_space(tuning.bounds, name, rules)],
+    objectives = study_objectives(tuning, name)
+    setup = {} if objectives is None else {'objectives': list(objectives)}
+    return {**setup, 'space': [d.name for d in search_space(tuning.bounds, name, rules)],
             'bounds': json.loads(json.dumps(tuning.bounds)), 'cost': tuning.cost,
             'sampler': sampler_name(tuning, rules),
             'training': {'scenarios': [s.name for s in tuning.training.scenarios],
@@ -72,6 +83,8 @@ def _sampler(tuning, seed, rules):
     if sampler_name(tuning, rules) == 'cmaes':
         return optuna.samplers.CmaEsSampler(seed=seed, popsize=tuning.batch,
                                             warn_independent_sampling=False)
+    if sampler_name(tuning, rules) == 'nsga2':
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=tuning.batch)
     return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
                                       n_startup_trials=max(10, tuning.batch))
 
@@ -80,7 +93,9 @@ def open_study(storage, tuning, name, seed, rules, prefix=None):
     """Create or load the study of ``name`` and ``seed``; refuse one of another setup."""
     optuna = _optuna()
     label = study_name(prefix, name, seed, rules)
-    study = optuna.create_study(storage=storage, study_name=label, direction='minimize',
+    objectives = study_objectives(tuning, name)
+    study = optuna.create_study(storage=storage, study_name=label,
+                                directions=['minimize'] * len(objectives or ('cost',)),
                                 sampler=_sampler(tuning, seed, rules), load_if_exists=True)
     setup = fingerprint(tuning, name, rules)
     stored = study.user_attrs.get('setup')
@@ -89,7 +104,8 @@ def open_study(storage, tuning, name, seed, rules, prefix=None):
         study.set_user_attr('controller', name)
         study.set_user_attr('seed', seed)
     elif stored != setup:
-        changed = sorted(key for key in setup if stored.get(key) != setup[key])
+        changed = sorted(key for key in set(setup) | set(stored)
+                         if stored.get(key) != setup.get(key))
         raise TuningError(f'study {label!r} in this storage was run with another setup '
                           f'({", ".join(changed)} differ); give another --study or '
                           '--storage to start a new one')
@@ -202,6 +218,7 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
     for study in studies:
         fail_interrupted(storage, study)
     space = search_space(tuning.bounds, name, rules)
+    objectives = study_objectives(tuning, name)
     told = 0
     while True:
         asked = []
@@ -221,21 +238,27 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
         if not asked:
             return told
         results = evaluate(tuning.campaign, [item for _, _, item in asked], tuning.training,
-                           tuning.cost)
+                           tuning.cost, objectives or ())
         for (study, trial, _), result in zip(asked, results):
             if result.error:
                 trial.set_user_attr('fail_reason', result.error)
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
             else:
                 trial.set_user_attr('scenario_costs', result.costs.mean(axis=1).tolist())
-                study.tell(trial, result.cost)
+                trial.set_user_attr('cost', result.cost)
+                study.tell(trial, result.means(objectives) if objectives else result.cost)
             told += 1
         if on_round is not None:
             on_round(told)
 
 
+def trial_cost(trial):
+    """Return a complete trial's cost: its value, or a multi-objective trial's ``cost``."""
+    return trial.value if len(trial.values) == 1 else trial.user_attrs['cost']
+
+
 def best_trial(study):
-    """Return the study's best complete trial, or None if no trial completed."""
+    """Return the study's complete trial of the lowest cost, or None if none completed."""
     optuna = _optuna()
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-    return min(complete, key=lambda trial: trial.value) if complete else None
+    return min(complete, key=trial_cost) if complete else None
