@@ -31,14 +31,14 @@
 #       of computed torque's outer loop (1/s^2, 1/s)
 description: >-
   The paper-model LQR tuned for ITAE and control energy at once (multi-objective TPE) and
-  LQR-FL tuned for ITAE + 0.01 x energy, 200 trials each on three scenarios and 8 sampled
+  LQR-FL tuned for ITAE + 0.01 x energy, 100 trials each on three scenarios and 8 sampled
   arms; the LQR front on 32 other arms, on the steps and the moving references, against
   the paper's LQR and LQR-FL, LQR on the supervisor's average weights and tuned LQR-FL.
 campaign: robustness/default.yaml
 controllers: [lqr_paper, lqrfl_paper]
 objectives: [itae, control_energy]
 seeds: [0]
-trials: 200
+trials: 100
 batch: 10
 sampler: tpe
 max_duration: 6.0

@@ -124,7 +124,7 @@ def run(args):
                           'the trials in the storage); widen or move the bounds')
     compare_start = time.perf_counter()
     entries = compare(tuning, candidates)
-    pareto, pareto_failures = pareto_results(tuning, studies, entries)
+    pareto, pareto_failures = pareto_results(tuning, studies, entries, args.workers)
     compare_time = time.perf_counter() - compare_start
     when = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
     header = [f'{when} on {platform.node() or "this machine"} ({os.cpu_count()} cores, load '

@@ -22,6 +22,7 @@ import math
 
 from lqrfl_ros.analysis.robustness import sample_inputs
 from lqrfl_ros.analysis.strata import stratify, whole
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.tuning.comparison import TUNED
 from lqrfl_ros.tuning.evaluation import evaluate
 from lqrfl_ros.tuning.pareto import nondominated, reference_point, verdict
@@ -86,16 +87,29 @@ def arm_strata(tuning, scenario):
     return strata
 
 
+def _held_out_runs(tuning, items, workers):
+    """Return the held-out :class:`Evaluation` of each candidate, on up to ``workers``."""
+    objectives = tuning.objectives
+    chunks = [chunk for chunk in np.array_split(np.arange(len(items)), workers) if len(chunk)]
+    if len(chunks) < 2:
+        return evaluate(tuning.campaign, items, tuning.held_out, tuning.cost, objectives)
+    with process_pool(len(chunks)) as pool:
+        futures = [pool.submit(evaluate, tuning.campaign, [items[k] for k in chunk],
+                               tuning.held_out, tuning.cost, objectives) for chunk in chunks]
+        return [run for future in futures for run in future.result()]
+
+
 def _record(objectives, values, **extra):
     return {**{key: float(value) for key, value in zip(objectives, values)}, **extra}
 
 
-def pareto_results(tuning, studies, entries):
+def pareto_results(tuning, studies, entries, workers=1):
     """
     Return ``(results, failures)``: one front per held-out scenario and stratum.
 
     :param studies: ``{controller: {seed: study}}`` (``report.collect``).
     :param entries: the held-out comparison (``comparison.compare``), with the objectives.
+    :param workers: processes the front designs' held-out runs are split over.
     :returns: the ``pareto`` list of ``results.json`` (see doc/tuning.md), and a line per
         front design that failed on the held-out arms (left out of every front).
     """
@@ -103,8 +117,8 @@ def pareto_results(tuning, studies, entries):
     designs = front_designs(tuning, studies)
     if not objectives or not designs:
         return [], []
-    runs = evaluate(tuning.campaign, [candidate(d.controller, d.params) for d in designs],
-                    tuning.held_out, tuning.cost, objectives)
+    runs = _held_out_runs(tuning, [candidate(d.controller, d.params) for d in designs],
+                          workers)
     failures = [f'{d.controller} seed {d.seed} trial {d.trial}: {run.error}'
                 for d, run in zip(designs, runs) if run.error]
     kept = [(d, run) for d, run in zip(designs, runs) if not run.error]
