@@ -16,6 +16,7 @@ from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.tuning import study as study_module
 from lqrfl_ros.tuning.config import load_tuning, tuning_from_dict, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate
+from lqrfl_ros.tuning.front import held_out_runs
 from lqrfl_ros.tuning.pareto import dominates, nondominated, verdict
 from lqrfl_ros.tuning.runner import run_tuning
 from lqrfl_ros.tuning.space import candidate
@@ -171,3 +172,14 @@ def test_the_report_places_the_lqrfl_points_against_the_held_out_front(tmp_path)
     report = (out / 'report.md').read_text()
     assert '## Pareto front of the fixed weights' in report
     assert '### table4, all (8 arms)' in report
+
+
+def test_the_front_designs_run_alike_on_one_or_two_workers():
+    tuning = quick()
+    items = [candidate('lqr_paper', {'q1': q, 'q2': q, 'q3': 0.1, 'q4': 0.1, 'r': 0.1})
+             for q in (1.0, 10.0, 100.0)]
+    one, two = held_out_runs(tuning, items, 1), held_out_runs(tuning, items, 2)
+    for a, b in zip(one, two):
+        assert a.error is None and b.error is None
+        for key in OBJECTIVES:
+            np.testing.assert_allclose(a.metrics[key], b.metrics[key], rtol=VALUE_RTOL)

@@ -87,7 +87,7 @@ def arm_strata(tuning, scenario):
     return strata
 
 
-def _held_out_runs(tuning, items, workers):
+def held_out_runs(tuning, items, workers):
     """Return the held-out :class:`Evaluation` of each candidate, on up to ``workers``."""
     objectives = tuning.objectives
     chunks = [chunk for chunk in np.array_split(np.arange(len(items)), workers) if len(chunk)]
@@ -117,7 +117,7 @@ def pareto_results(tuning, studies, entries, workers=1):
     designs = front_designs(tuning, studies)
     if not objectives or not designs:
         return [], []
-    runs = _held_out_runs(tuning, [candidate(d.controller, d.params) for d in designs],
+    runs = held_out_runs(tuning, [candidate(d.controller, d.params) for d in designs],
                           workers)
     failures = [f'{d.controller} seed {d.seed} trial {d.trial}: {run.error}'
                 for d, run in zip(designs, runs) if run.error]
