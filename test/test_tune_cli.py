@@ -132,7 +132,7 @@ def test_bad_bounds_in_the_file_exit_2(tmp_path, capsys):
 def tuned_files(tmp_path, name, values):
     """Write the best files of controller ``name`` at ``values``; return (paths, item)."""
     item = candidate(name, values)
-    trial = SimpleNamespace(number=7, value=0.123)
+    trial = SimpleNamespace(number=7, value=0.123, values=[0.123])
     return write_best(tmp_path / name, name, trial, 0, 100, item), item
 
 

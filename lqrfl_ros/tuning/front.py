@@ -118,7 +118,7 @@ def pareto_results(tuning, studies, entries, workers=1):
     if not objectives or not designs:
         return [], []
     runs = held_out_runs(tuning, [candidate(d.controller, d.params) for d in designs],
-                          workers)
+                         workers)
     failures = [f'{d.controller} seed {d.seed} trial {d.trial}: {run.error}'
                 for d, run in zip(designs, runs) if run.error]
     kept = [(d, run) for d, run in zip(designs, runs) if not run.error]
