@@ -9,6 +9,7 @@ from collections import Counter
 import json
 import math
 from pathlib import Path
+import warnings
 
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.core.control.registry import describe_controller
@@ -27,7 +28,8 @@ from lqrfl_ros.tuning.study import (best_trial, budget_used, INTERRUPTED, open_s
 # A difference is called one at this two-sided p value of the paired test.
 SIGNIFICANCE = 0.05
 SAMPLER_TEXT = {'cmaes': 'CMA-ES (Optuna CmaEsSampler, population = batch)',
-                'tpe': 'TPE (Optuna TPESampler, multivariate, constant liar)'}
+                'tpe': 'TPE (Optuna TPESampler, multivariate, constant liar)',
+                'nsga2': 'NSGA-II (Optuna NSGAIISampler, population = batch)'}
 
 
 def _format(value):
@@ -78,9 +80,12 @@ def _importances(by_seed):
         complete = [t for t in study.get_trials(deepcopy=False) if t.state.name == 'COMPLETE']
         if len(complete) < 4:
             continue
-        values = optuna.importance.get_param_importances(
-            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
-            target=trial_cost if len(study.directions) > 1 else None)
+        with warnings.catch_warnings():
+            # Given a target, PED-ANOVA warns that it ranks for low values: the cost is.
+            warnings.filterwarnings('ignore', message='PedAnovaImportanceEvaluator computes')
+            values = optuna.importance.get_param_importances(
+                study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+                target=trial_cost if len(study.directions) > 1 else None)
         totals.update(values)
         count += 1
     return {key: value / count for key, value in totals.most_common()} if count else {}
@@ -133,12 +138,17 @@ def _pair_table(tuning, entries):
 def _setup_lines(tuning, rules, storage_url, prefix):
     training, held_out = tuning.training, tuning.held_out
     cost = ' + '.join(f'{weight:g} x {key}' for key, weight in tuning.cost.items())
+    objectives = [] if tuning.objectives is None else [
+        f"- objectives of the fixed-weight controllers' studies: "
+        f'{" and ".join(tuning.objectives)}, both minimized (their tuned controller below is '
+        'the trial of the lowest cost); the LQR-FL studies minimize the cost']
     return [
         f'- controllers: {", ".join(tuning.controllers)}'
         + ('; with the input ranges and the 25 rule consequents' if rules else ''),
         f'- budget: {tuning.trials} trials per study, optimizer seeds '
         f'{", ".join(str(s) for s in tuning.seeds)}, {tuning.batch} trials asked at once',
         f'- sampler: {SAMPLER_TEXT[sampler_name(tuning, rules)]}',
+    ] + objectives + [
         f'- storage: `{storage_url}`, studies `{prefix + "-" if prefix else ""}'
         f'CONTROLLER{"-rules" if rules else ""}-seedS`',
         f"- cost per rollout: {cost}; a trial's cost is the mean over the training "
