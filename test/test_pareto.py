@@ -7,7 +7,7 @@ cells of an integer grid and against Optuna's own hypervolume.
 
 import itertools
 
-from lqrfl_ros.tuning.pareto import (DOMINATED, dominates, DOMINATES_PART, hypervolume,
+from lqrfl_ros.tuning.pareto import (beyond, DOMINATED, dominates, DOMINATES_PART, hypervolume,
                                      nondominated, ON_FRONT, ParetoError, reference_point,
                                      verdict)
 import numpy as np
@@ -91,6 +91,13 @@ def test_verdicts_and_the_hypervolume_of_each_side():
     # A point equal to a front point lies on the front and adds nothing of its own.
     label, _, point_only = verdict(FRONT, [2.0, 2.0], REF)
     assert (label, point_only) == (ON_FRONT, 0.0)
+
+
+def test_beyond_names_the_objectives_past_the_front_ends():
+    assert beyond(FRONT, [0.5, 4.5]) == [0]
+    assert beyond(FRONT, [4.5, 0.5]) == [1]
+    assert beyond(FRONT, [0.5, 0.5]) == [0, 1]
+    assert beyond(FRONT, [3.0, 1.5]) == [] and beyond(FRONT, [1.0, 1.0]) == []
 
 
 def test_reference_point_lies_beyond_every_point():

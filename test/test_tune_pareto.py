@@ -156,6 +156,8 @@ def test_the_report_places_the_lqrfl_points_against_the_held_out_front(tmp_path)
                 assert [row['hv_front_only'], row['hv_point_only']] == pytest.approx(
                     list(expected[1:]), rel=VALUE_RTOL, abs=0.0)
                 assert dominates(point, result['reference_point'])
+                assert row['beyond'] == [OBJECTIVES[k] for k in range(2)
+                                         if point[k] < front[:, k].min()]
         # A front design, run again on the held-out arms, gives the stored means.
         first = whole['front'][0]
         again = evaluate(tuning.campaign, [candidate(first['controller'], first['params'])],

@@ -25,7 +25,7 @@ from lqrfl_ros.analysis.strata import stratify, whole
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.tuning.comparison import TUNED
 from lqrfl_ros.tuning.evaluation import evaluate
-from lqrfl_ros.tuning.pareto import nondominated, reference_point, verdict
+from lqrfl_ros.tuning.pareto import beyond, nondominated, reference_point, verdict
 from lqrfl_ros.tuning.space import candidate
 from lqrfl_ros.tuning.study import best_trial, study_objectives, trial_cost
 import numpy as np
@@ -141,11 +141,13 @@ def pareto_results(tuning, studies, entries, workers=1):
             for label, value in placed.items():
                 if not np.isfinite(value).all():
                     rows.append(_record(objectives, value, label=label, verdict=None,
-                                        hv_front_only=None, hv_point_only=None))
+                                        hv_front_only=None, hv_point_only=None,
+                                        beyond=None))
                     continue
                 judged, front_only, point_only = verdict(front, value, reference)
                 rows.append(_record(objectives, value, label=label, verdict=judged,
-                                    hv_front_only=front_only, hv_point_only=point_only))
+                                    hv_front_only=front_only, hv_point_only=point_only,
+                                    beyond=[objectives[k] for k in beyond(front, value)]))
             results.append({
                 'scenario': scenario.name, 'param': stratum.param, 'value': stratum.value,
                 'bin': stratum.edges, 'reference_point': [float(v) for v in reference],
@@ -172,10 +174,12 @@ def pareto_lines(results, objectives):
                   f'Front: {len(result["front"])} fixed-weight designs; reference point '
                   f'({reference}).', '',
                   f'| point | {first} | {second} | verdict | hypervolume front only | '
-                  'hypervolume point only |', '|---|---|---|---|---|---|']
+                  'hypervolume point only | better than every front design in |',
+                  '|---|---|---|---|---|---|---|']
         for row in result['points']:
             lines.append(f'| {row["label"]} | {_number(row[first])} | '
                          f'{_number(row[second])} | '
                          f'{VERDICT_TEXT.get(row["verdict"], "failed")} | '
-                         f'{_number(row["hv_front_only"])} | {_number(row["hv_point_only"])} |')
+                         f'{_number(row["hv_front_only"])} | {_number(row["hv_point_only"])} | '
+                         f'{", ".join(row["beyond"] or []) or "-"} |')
     return lines

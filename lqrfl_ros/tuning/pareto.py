@@ -90,6 +90,17 @@ def reference_point(*sets, margin=REFERENCE_MARGIN):
     return high + margin * spread
 
 
+def beyond(front, point):
+    """
+    Return the objectives (0, 1) in which ``point`` is better than every ``front`` point.
+
+    A point beyond an end of the front lies where the front has no design at all: its
+    verdict compares it with no design as good in that objective.
+    """
+    front, point = _points(front, 'front'), _point(point)
+    return [k for k in range(2) if len(front) and point[k] < front[:, k].min()]
+
+
 def verdict(front, point, reference):
     """
     Return ``(verdict, hv_front_only, hv_point_only)`` of ``point`` against ``front``.
