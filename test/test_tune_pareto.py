@@ -185,3 +185,13 @@ def test_the_front_designs_run_alike_on_one_or_two_workers():
         assert a.error is None and b.error is None
         for key in OBJECTIVES:
             np.testing.assert_allclose(a.metrics[key], b.metrics[key], rtol=VALUE_RTOL)
+
+
+def test_nsga2_runs_a_two_objective_study(tmp_path):
+    tuning = quick(controllers=['lqr_paper'], sampler='nsga2', trials=4, batch=2)
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    assert run_tuning(tuning, url) == 4
+    study = open_study(open_storage(url), tuning, 'lqr_paper', 0, rules=False)
+    assert type(study.sampler).__name__ == 'NSGAIISampler'
+    assert study.user_attrs['setup']['sampler'] == 'nsga2'
+    assert all(len(t.values) == 2 for t in study.trials if t.state.name == 'COMPLETE')
