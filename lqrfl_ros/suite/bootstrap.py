@@ -129,8 +129,10 @@ def _add_nodes(config, parameters, ros_args, recorder_path, foxglove, nodes, exe
         from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
         try:
             nodes.append(FoxgloveBridge(**foxglove, cli_args=ros_args))
-        except RuntimeError as exc:  # foxglove-sdk's error: the port is in use, say
-            raise SuiteError(f'cannot serve Foxglove on port {foxglove["port"]}: {exc}') \
+        except (RuntimeError, OSError) as exc:
+            # foxglove-sdk's error, or the origin gate's bind: the port is in use, say.
+            reason = os.strerror(exc.errno) if getattr(exc, 'errno', None) else exc
+            raise SuiteError(f'cannot serve Foxglove on port {foxglove["port"]}: {reason}') \
                 from None
     if not config.processes:
         nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
