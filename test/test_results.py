@@ -116,3 +116,33 @@ def test_lqrfl_results_refuses_a_source_that_is_not_json_or_lacks_a_field(tmp_pa
     assert main(['results', '--table4', str(bad), '--root', str(tmp_path)]) == 2
     assert "no 'LQR'" in capsys.readouterr().err
     assert set(HEADLINES) == {'table4', 'robustness', 'tuning', 'pareto'}
+
+
+def test_the_pair_overview_gives_all_arms_and_how_the_strata_split():
+    from lqrfl_ros.analysis.headline import pair_overview
+    pairs = [_pair('A', 'B', -3.0, 0.001), _pair('A', 'B', 2.0, 0.01, 'payload', 0.2),
+             _pair('A', 'B', -9.0, 0.2, 'payload', 0.0),
+             _pair('A', 'B', -4.0, 0.001, 'payload', 0.1)]
+    text = '\n'.join(pair_overview(pairs, ['table4'], 'ITAE'))
+    assert '| table4 | -3.0 [-4.0, -2.0] n=10, A better | 1 A better, 1 B better, 1 no ' \
+           'difference |' in text
+
+
+def test_the_pareto_headline_counts_the_strata_and_says_when_a_point_is_past_the_front():
+    from lqrfl_ros.analysis.headline import pareto_by_condition, pareto_render, pareto_summary
+
+    def point(label, verdict, beyond=()):
+        return {'label': label, 'verdict': verdict, 'itae': 1.0, 'control_energy': 2.0,
+                'hv_front_only': 0.5, 'hv_point_only': 0.0, 'beyond': list(beyond)}
+    data = {'pareto': [
+        {'scenario': 'table4', 'param': None, 'value': None, 'bin': None, 'front': [{}],
+         'points': [point('A', 'dominated'), point('B', 'on_front', ['itae'])]},
+        {'scenario': 'table4', 'param': 'payload', 'value': 0.1, 'bin': None, 'front': [{}],
+         'points': [point('A', 'dominates_part'), point('B', 'on_front')]}]}
+    summary = pareto_summary(data)
+    short = pareto_render(summary)
+    assert "| table4 | dominated (strata: 1 dominates part) | on front, past the front's " \
+           'ITAE end (strata: 1 on front) |' in short
+    full = pareto_by_condition(summary)
+    assert '| table4 | payload = 0.1 | `A` | 1 | 2 | dominates part | 0.5 | 0 |' in full
+    assert 'Of 4 points:' in full

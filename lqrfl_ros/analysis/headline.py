@@ -42,12 +42,6 @@ def _number(value, digits=3):
     return f'{value:.{digits}g}'
 
 
-def _fixed(value, decimals=2):
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return 'n/a'
-    return f'{value:.{decimals}f}'
-
-
 def _paragraph(text):
     """Return ``text`` wrapped as the Markdown pages are."""
     return textwrap.fill(text, 90, break_on_hyphens=False)
@@ -133,7 +127,7 @@ def robustness_summary(data, source='robustness results.json'):
 
 
 def robustness_render(summary):
-    """Return the robustness block: ITAE per controller and scenario, then the pairs."""
+    """Return the robustness block: ITAE per controller and scenario, the pairs in short."""
     scenarios = summary['scenarios']
     cells = {(r['scenario'], r['controller']): r for r in summary['rows']}
     lines = [f'{summary["samples"]} sampled arms (seed {summary["seed"]}); ITAE (rad s^2) '
@@ -146,8 +140,54 @@ def robustness_render(summary):
             f'{_number(r["itae_median"])} / {_number(r["itae_p95"])}' if r else 'n/a'
             for r in row) + ' | ' + ' / '.join(
             _number(r['success_pct']) if r else 'n/a' for r in row) + ' % |')
-    lines += pair_tables(summary['pairs'], scenarios, 'ITAE')
+    lines += pair_overview(summary['pairs'], scenarios, 'ITAE')
     return '\n'.join(lines) + '\n'
+
+
+def robustness_by_condition(summary):
+    """Return the robustness pairs in full: a row per condition."""
+    return '\n'.join(pair_tables(summary['pairs'], summary['scenarios'], 'ITAE')[1:]) + '\n'
+
+
+def _pairs_by_name(pairs):
+    by_pair = {}
+    for pair in pairs:
+        by_pair.setdefault((pair['a'], pair['b']), []).append(pair)
+    return by_pair
+
+
+def pair_overview(pairs, scenarios, metric):
+    """
+    Return one short table per compared pair: a row per scenario.
+
+    Each row has the whole campaign's cell (as :func:`pair_tables` writes it) and how the
+    conditions of the strata split between the verdicts.
+    """
+    lines = []
+    for (a, b), items in _pairs_by_name(pairs).items():
+        lines += ['', f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % [95 % '
+                  f'interval] on all arms, and the verdicts of the strata (Holm-corrected, p '
+                  f'< {ALPHA:g}):', '', '| scenario | all arms | strata |', '|---|---|---|']
+        for scenario in scenarios:
+            rows = [p for p in items if p['scenario'] == scenario]
+            if not rows:
+                continue
+            whole = [p for p in rows if p.get('param') is None]
+            counts = {}
+            for pair in rows:
+                if pair.get('param') is not None:
+                    verdict = _verdict(pair, a, b)
+                    counts[verdict] = counts.get(verdict, 0) + 1
+            lines.append(f'| {scenario} | {_cell(whole[0], a, b) if whole else "n/a"} | '
+                         + (', '.join(f'{counts[key]} {key}' for key in sorted(counts))
+                            or 'n/a') + ' |')
+    return lines
+
+
+def _cell(pair, a, b):
+    lo, hi = pair['ci95']
+    return (f'{_signed(pair["median_rel_diff_pct"])} [{_signed(lo)}, {_signed(hi)}] '
+            f'n={pair["n"]}, {_verdict(pair, a, b)}')
 
 
 def pair_tables(pairs, scenarios, metric):
@@ -159,10 +199,7 @@ def pair_tables(pairs, scenarios, metric):
     counts the verdicts.
     """
     lines = []
-    by_pair = {}
-    for pair in pairs:
-        by_pair.setdefault((pair['a'], pair['b']), []).append(pair)
-    for (a, b), items in by_pair.items():
+    for (a, b), items in _pairs_by_name(pairs).items():
         conditions, cells, counts = [], {}, {}
         for pair in items:
             condition = _condition(pair)
@@ -170,10 +207,7 @@ def pair_tables(pairs, scenarios, metric):
                 conditions.append(condition)
             verdict = _verdict(pair, a, b)
             counts[verdict] = counts.get(verdict, 0) + 1
-            lo, hi = pair['ci95']
-            cells[(condition, pair['scenario'])] = (
-                f'{_signed(pair["median_rel_diff_pct"])} [{_signed(lo)}, {_signed(hi)}] '
-                f'n={pair["n"]}, {verdict}')
+            cells[(condition, pair['scenario'])] = _cell(pair, a, b)
         present = [s for s in scenarios if any(p['scenario'] == s for p in items)]
         lines += ['', f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % [95 % '
                   f'interval], Holm-corrected verdict at p < {ALPHA:g}:', '',
@@ -229,8 +263,13 @@ def tuning_render(summary):
         lines.append(f'| {scenario} | ' + ' | '.join(
             _number(summary['cost_median'].get(f'{scenario}|{label}')) for label in labels)
             + ' |')
-    lines += pair_tables(summary['pairs'], scenarios, 'cost')
+    lines += pair_overview(summary['pairs'], scenarios, 'cost')
     return '\n'.join(lines) + '\n'
+
+
+def tuning_by_condition(summary):
+    """Return the tuning pairs in full: a row per condition."""
+    return '\n'.join(pair_tables(summary['pairs'], summary['scenarios'], 'cost')[1:]) + '\n'
 
 
 # ----------------------------------------------------------------------------- Pareto
@@ -247,23 +286,63 @@ def pareto_summary(data, source='pareto results.json'):
                          'itae': point['itae'], 'control_energy': point['control_energy'],
                          'hv_front_only': point['hv_front_only'],
                          'hv_point_only': point['hv_point_only'],
+                         'beyond': point.get('beyond', []),
                          'front_size': len(item['front'])})
     return {'rows': rows}
 
 
+def _pareto_verdict(row):
+    return row['verdict'].replace('_', ' ') + ''.join(
+        f", past the front's {'ITAE' if name == 'itae' else 'energy'} end"
+        for name in row['beyond'])
+
+
 def pareto_render(summary):
-    """Return the Pareto block: each point against the fixed-weight front, by condition."""
-    lines = ['Each point against the front of fixed-weight LQR designs on the held-out arms '
-             '(ITAE, control energy); the hypervolume only the front covers, and only the '
-             'point covers:', '',
+    """Return the Pareto block in short: per scenario and point, all arms and the strata."""
+    rows = summary['rows']
+    labels = list(dict.fromkeys(row['label'] for row in rows))
+    scenarios = list(dict.fromkeys(row['scenario'] for row in rows))
+    lines = [_paragraph(
+        'Each point against the front of the fixed-weight LQR designs the search found, on '
+        'the held-out arms (ITAE, control energy): the verdict on all arms, then how the '
+        'payload strata split. "past the front\'s ... end": the point is better in that '
+        'objective than every design of the front, where the front has none to compare it '
+        'with.'), '', '| scenario | ' + ' | '.join(f'`{label}`' for label in labels) + ' |',
+        '|---|' + '---|' * len(labels)]
+    for scenario in scenarios:
+        cells = []
+        for label in labels:
+            mine = [row for row in rows if row['scenario'] == scenario and row['label'] == label]
+            whole = [row for row in mine if row['param'] is None]
+            counts = {}
+            for row in mine:
+                if row['param'] is not None:
+                    verdict = _pareto_verdict(row)
+                    counts[verdict] = counts.get(verdict, 0) + 1
+            strata = '; '.join(f'{counts[key]} {key}' for key in sorted(counts))
+            cells.append((_pareto_verdict(whole[0]) if whole else 'n/a')
+                         + (f' (strata: {strata})' if strata else ''))
+        lines.append(f'| {scenario} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
+def pareto_by_condition(summary):
+    """Return the Pareto block in full: each point against the front, by condition."""
+    lines = [_paragraph(
+        'Each point against the front of the fixed-weight LQR designs the search found, on '
+        'the held-out arms (ITAE, control energy); the hypervolume only the front covers, '
+        'and only the point covers. "past the front\'s ITAE end": the point has a lower '
+        'ITAE than every design of the front, where the front has no design to compare '
+        'it with.'), '',
              '| scenario | condition | point | ITAE | energy | verdict | front only | '
              'point only |', '|---|---|---|---|---|---|---|---|']
     counts = {}
     for row in summary['rows']:
-        counts[row['verdict']] = counts.get(row['verdict'], 0) + 1
+        verdict = _pareto_verdict(row)
+        counts[verdict] = counts.get(verdict, 0) + 1
         lines.append(f'| {row["scenario"]} | {_condition(row)} | `{row["label"]}` | '
                      f'{_number(row["itae"])} | {_number(row["control_energy"])} | '
-                     f'{row["verdict"]} | {_number(row["hv_front_only"])} | '
+                     f'{verdict} | {_number(row["hv_front_only"])} | '
                      f'{_number(row["hv_point_only"])} |')
     lines += ['', f'Of {len(summary["rows"])} points: ' + ', '.join(
         f'{counts[key]} {key}' for key in sorted(counts)) + '.']
@@ -272,22 +351,26 @@ def pareto_render(summary):
 
 @dataclass(frozen=True)
 class Headline:
-    """One headline: what it is made from, and how."""
+    """One headline: what it is made from, and its blocks (name: render of the summary)."""
 
     name: str
     source: str
     summary: object
-    render: object
+    renders: dict
 
 
-#: Every headline, by the name of its block and its files in doc/results/.
+#: Every headline, by the name of its summary in doc/results/; each block is a Markdown
+#: file there, of the block's name.
 HEADLINES = {h.name: h for h in (
-    Headline('table4', 'lqrfl reproduce --json FILE', table4_summary, table4_render),
+    Headline('table4', 'lqrfl reproduce --json FILE', table4_summary,
+             {'table4': table4_render}),
     Headline('robustness', 'lqrfl robustness (results.json)', robustness_summary,
-             robustness_render),
-    Headline('tuning', 'lqrfl tune (results.json)', tuning_summary, tuning_render),
+             {'robustness': robustness_render,
+              'robustness_by_condition': robustness_by_condition}),
+    Headline('tuning', 'lqrfl tune (results.json)', tuning_summary,
+             {'tuning': tuning_render, 'tuning_by_condition': tuning_by_condition}),
     Headline('pareto', 'lqrfl tune --objectives (results.json)', pareto_summary,
-             pareto_render),
+             {'pareto': pareto_render, 'pareto_by_condition': pareto_by_condition}),
 )}
 
 
@@ -332,7 +415,9 @@ def generated_files(root):
         if path.stem not in HEADLINES:
             raise HeadlineError(f'{path}: no headline of that name; one of '
                                 f'{", ".join(HEADLINES)}')
-        bodies[path.stem] = HEADLINES[path.stem].render(json.loads(path.read_text()))
+        summary = json.loads(path.read_text())
+        for block, render in HEADLINES[path.stem].renders.items():
+            bodies[block] = render(summary)
     files = {root / RESULTS_DIR / f'{name}.md': body for name, body in bodies.items()}
     for page in [root / 'README.md'] + sorted((root / 'doc').glob('*.md')):
         if not page.is_file():
@@ -340,8 +425,8 @@ def generated_files(root):
         text = new = page.read_text()
         for name in blocks(text):
             if name not in bodies:
-                raise HeadlineError(f'{page}: block {name!r} has no {RESULTS_DIR}/{name}'
-                                    '.json: run lqrfl results with its source')
+                raise HeadlineError(f'{page}: block {name!r} has no summary in {RESULTS_DIR}'
+                                    ': run lqrfl results with its source')
             new = splice(new, name, bodies[name])
         if new != text or blocks(text):
             files[page] = new
