@@ -6,19 +6,23 @@ import re
 import struct
 
 from builtin_interfaces.msg import Time
-from lqrfl_ros.ros.cdr import (gain_cdr, header_stamp_ns, joint_state_cdr, parse_float_array,
-                               parse_joint_state, read_serialized_joint_state,
+from geometry_msgs.msg import Point, Pose, PoseStamped
+from lqrfl_ros.ros.cdr import (gain_cdr, header_stamp_ns, joint_state_cdr, MAX_BYTES,
+                               MAX_JOINTS, MAX_POINTS, parse_float_array, parse_joint_state,
+                               parse_joint_trajectory, parse_path, read_serialized_joint_state,
                                read_serialized_torque_command, read_serialized_weights,
                                torque_command_cdr, weights_cdr)
 from lqrfl_ros.ros.messages import (array_layout, float_array, gain_message, InvalidMessage,
                                     joint_state, read_joint_state, read_torque_command,
                                     read_weights, torque_command, weights_message)
+from nav_msgs.msg import Path
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 NAMES = ['joint1', 'joint2', 'j', 'elbow_joint', 'gelenk_\u00fc', '', 'abc']
 
@@ -206,3 +210,63 @@ def test_serialized_arrays_are_checked_as_messages_are():
     for size in range(len(data)):
         with pytest.raises(InvalidMessage):
             parse_float_array(data[:size])
+
+
+def random_path(rng, count):
+    """Return a Path whose frame ids of every length shift the alignment of each pose."""
+    return Path(header=Header(stamp=Time(sec=rng.randint(0, 100), nanosec=7),
+                              frame_id='m' * rng.randint(0, 9)),
+                poses=[PoseStamped(header=Header(stamp=Time(sec=k, nanosec=rng.randint(0, 9)),
+                                                 frame_id='f' * rng.randint(0, 9)),
+                                   pose=Pose(position=Point(x=rng.uniform(-1, 1),
+                                                            y=rng.uniform(-1, 1), z=1.0)))
+                       for k in range(count)])
+
+
+def test_paths_parse_as_rclpy_decodes_them():
+    rng = random.Random(5)
+    for count in (0, 1, 2, 3, 7):
+        msg = random_path(rng, count)
+        stamp, poses = parse_path(serialize_message(msg))
+        assert stamp == msg.header.stamp.sec * 1_000_000_000 + 7
+        assert poses == [(pose.header.stamp.sec * 1_000_000_000 + pose.header.stamp.nanosec,
+                          pose.pose.position.x, pose.pose.position.y) for pose in msg.poses]
+
+
+def trajectory_bytes(names, points):
+    msg = JointTrajectory(joint_names=names, points=[
+        JointTrajectoryPoint(positions=[0.0] * len(names)) for _ in range(points)])
+    return serialize_message(msg)
+
+
+@pytest.mark.parametrize('parse, data, message', [
+    # 100 000 points of two joints, a Path of 100 000 poses, states of 8 MB: by their size.
+    (parse_joint_trajectory, trajectory_bytes(['joint1', 'joint2'], 100_000),
+     f'a JointTrajectory of .* bytes, at most {MAX_BYTES[JointTrajectory]} accepted'),
+    (parse_path, serialize_message(random_path(random.Random(1), 100_000)),
+     f'a Path of .* bytes, at most {MAX_BYTES[Path]} accepted'),
+    (parse_joint_state, serialize_message(JointState(name=['j'] * 10, position=[0.0] * 1_000_000)),
+     f'a JointState of .* bytes, at most {MAX_BYTES[JointState]} accepted'),
+    (parse_float_array, serialize_message(Float64MultiArray(data=[0.0] * 1_000_000)),
+     'a Float64MultiArray of .* bytes, at most'),
+    (parse_joint_trajectory, trajectory_bytes([f'j{k}' for k in range(40_000)], 0),
+     'a JointTrajectory of .* bytes, at most'),
+    # Small enough, but more items than accepted: by the sequence's length.
+    (parse_joint_trajectory, trajectory_bytes([], MAX_POINTS + 1),
+     f'{MAX_POINTS + 1} points, at most {MAX_POINTS} accepted'),
+    (parse_joint_trajectory, trajectory_bytes([f'j{k}' for k in range(1000)], 0),
+     f'1000 joint names, at most {MAX_JOINTS} accepted'),
+    (parse_joint_state, serialize_message(JointState(name=[''] * 1000)),
+     f'1000 joint names, at most {MAX_JOINTS} accepted'),
+    (parse_joint_state, serialize_message(JointState(position=[0.0] * 1000)),
+     f'1000 values, at most {MAX_JOINTS} accepted'),
+])
+def test_big_messages_are_refused_by_size_or_length_before_their_items_are_read(
+        parse, data, message):
+    with pytest.raises(InvalidMessage, match=message):
+        parse(data)
+    # The same through rclpy's decoder, which takes other encapsulations.
+    other = bytearray(data)
+    other[1] = 0x03
+    with pytest.raises(InvalidMessage):
+        parse(bytes(other))

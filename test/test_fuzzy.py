@@ -2,13 +2,16 @@
 
 import dataclasses
 import math
+import os
 
 from lqrfl_ros.bench.fuzzy_reference import paper_reference, ReferenceTuner
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.layout import input_sets, output_sets, rule_base_data
 from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
-from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base, RuleBaseError
+from lqrfl_ros.core.fuzzy.rule_base import (load_rule_base, MAX_FILE_BYTES, MAX_OVERLAP,
+                                            MAX_SETS, overlapping_subsets, paper_rule_base,
+                                            RuleBaseError)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 from numpy.testing import assert_allclose
@@ -270,3 +273,67 @@ def test_a_rule_base_of_other_ranges_and_rules_loads_and_matches_skfuzzy(tmp_pat
 def test_layout_refuses_bad_ranges_and_rules(change, message):
     with pytest.raises(RuleBaseError, match=message):
         rule_base_data(paper_data(), **change)
+
+
+def chained_sets(lo, hi, names):
+    """Return triangles on ``[lo, hi]``, each overlapping only its neighbours."""
+    c = np.linspace(lo, hi, len(names)).tolist()
+    bounds = [lo] + c + [hi]
+    return {name: {'shape': 'tri', 'points': [bounds[k], bounds[k + 1], bounds[k + 2]]}
+            for k, name in enumerate(names)}
+
+
+def many_output_sets(count):
+    """Return the paper's rule base with ``count`` sets on output q1, each in some rule."""
+    data = paper_data()
+    lo, hi = data['outputs']['q1']['range']
+    names = ['S', 'M', 'B'] + [f'X{k}' for k in range(count - 3)]
+    data['outputs']['q1']['sets'] = chained_sets(lo, hi, names)
+    cells = [(row, column) for row in data['rules'] for column in data['rules'][row]]
+    for k, (row, column) in enumerate(cells):
+        rest = data['rules'][row][column].split(' ', 1)[1]
+        data['rules'][row][column] = f'{names[k % len(names)]} {rest}'
+    return data
+
+
+def test_a_rule_base_of_the_most_sets_builds_exactly_from_few_groups(tmp_path):
+    """Twelve chained output sets: 23 overlapping groups (not 4095), and exact inference."""
+    rule_base = load_rule_base(write_yaml(tmp_path, many_output_sets(MAX_SETS)))
+    assert len(overlapping_subsets(rule_base.outputs[0])) == 2 * MAX_SETS - 1
+    fast = FuzzyTuner(rule_base)
+    inputs = sample_inputs(40)
+    assert_allclose(*fast_and_reference(fast, ReferenceTuner(rule_base), inputs),
+                    atol=1e-6 * 50, rtol=0)
+
+
+def test_more_sets_or_deeper_overlaps_than_the_bounds_are_refused(tmp_path):
+    with pytest.raises(RuleBaseError, match=f'outputs.q1.sets: 33 sets, at most {MAX_SETS}'):
+        load_rule_base(write_yaml(tmp_path, many_output_sets(33)))
+    data = paper_data()
+    lo, hi = data['outputs']['q1']['range']
+    data['outputs']['q1']['sets'].update({name: {'shape': 'tri', 'points': [lo, hi, hi]}
+                                          for name in ('X1', 'X2')})
+    with pytest.raises(RuleBaseError, match=f'q1.sets: 4 sets overlap at one point, at most '
+                                            f'{MAX_OVERLAP}'):
+        load_rule_base(write_yaml(tmp_path, data))
+    data = paper_data()
+    data['universe_samples'] = 10 ** 9
+    with pytest.raises(RuleBaseError, match='universe_samples: must be an integer in'):
+        load_rule_base(write_yaml(tmp_path, data))
+
+
+def test_only_a_regular_file_of_bounded_size_is_read(tmp_path):
+    """A device, a FIFO and a directory are refused before they are read; so is a big file."""
+    fifo = tmp_path / 'fifo'
+    os.mkfifo(fifo)
+    for path in ('/dev/zero', fifo, tmp_path):
+        with pytest.raises(RuleBaseError, match='not a regular file'):
+            load_rule_base(path)
+    big = tmp_path / 'big.yaml'
+    big.write_text('# padding\n' * (MAX_FILE_BYTES // 10 + 1))
+    with pytest.raises(RuleBaseError, match=f'longer than {MAX_FILE_BYTES} bytes'):
+        load_rule_base(big)
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe' * 10)
+    with pytest.raises(RuleBaseError, match='not a text file'):
+        load_rule_base(binary)

@@ -31,10 +31,11 @@ from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from
                                                    trajectory_keys, trajectory_types)
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
-from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr, reference_point_cdr
+from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_trajectory,
+                               parse_path, reference_point_cdr)
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import JOINT_NAMES
-from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, stamp_ns
+from lqrfl_ros.ros.messages import InvalidMessage, JOINT_NAMES
+from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFERENCE_PHASE
@@ -120,10 +121,12 @@ class IkTrajectory(Node):
         self._point_pub = self.create_publisher(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
                                                 STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
+        # Serialized: a big trajectory or path is refused by its size before it is decoded
+        # (ros/cdr.py), and only the fields used are read.
         self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                 self._on_joint_trajectory, STREAM_QOS)
+                                 self._on_joint_trajectory, STREAM_QOS, raw=True)
         self.create_subscription(Path, topics.CARTESIAN_PATH, self._on_cartesian_path,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         if self._config['mode'] == 'lockstep':
             # Only the stamp is needed: take the state serialized and read the stamp alone.
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
@@ -183,20 +186,28 @@ class IkTrajectory(Node):
                                         f'{np.degrees(q_goal).round(2).tolist()} deg')
         self._replace(move, now_ns, now_ns)
 
-    def _on_joint_trajectory(self, msg):
-        points = [TrajectoryPoint(tuple(p.positions), tuple(p.velocities),
-                                  tuple(p.accelerations), stamp_ns(p.time_from_start) * 1e-9)
-                  for p in msg.points]
+    def _on_joint_trajectory(self, data):
+        try:
+            stamp, names, points = parse_joint_trajectory(data)
+        except InvalidMessage as exc:
+            self.health.refuse('joint_trajectory', str(exc))
+            return
+        points = [TrajectoryPoint(positions, velocities, accelerations, time_ns * 1e-9)
+                  for positions, velocities, accelerations, _, time_ns in points]
         now_ns = self._now_ns()
-        start_ns = start_time_ns(stamp_ns(msg.header.stamp), now_ns)
+        start_ns = start_time_ns(stamp, now_ns)
         self._schedule('joint_trajectory', start_ns, now_ns, lambda start: build_joint_trajectory(
-            list(msg.joint_names), points, start, self._limits, JOINT_NAMES))
+            names, points, start, self._limits, JOINT_NAMES))
 
-    def _on_cartesian_path(self, msg):
-        xy = [(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses]
+    def _on_cartesian_path(self, data):
+        try:
+            stamp, poses = parse_path(data)
+        except InvalidMessage as exc:
+            self.health.refuse('cartesian_path', str(exc))
+            return
+        xy = [(x, y) for _, x, y in poses]
         now_ns = self._now_ns()
-        start_ns, times = path_times(stamp_ns(msg.header.stamp),
-                                     [stamp_ns(pose.header.stamp) for pose in msg.poses], now_ns)
+        start_ns, times = path_times(stamp, [pose[0] for pose in poses], now_ns)
         self._schedule('cartesian_path', start_ns, now_ns, lambda start: (
             build_cartesian_trajectory(self._params, xy, times, start, self._limits,
                                        self._config['elbow'])))

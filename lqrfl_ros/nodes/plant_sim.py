@@ -17,6 +17,7 @@ import math
 import time
 
 from lqrfl_ros.core.arm.dynamics import clip_torque, make_stepper, torque_limit
+from lqrfl_ros.core.sim.scenarios import Disturbance
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -132,8 +133,9 @@ class PlantSim(Node):
         rates = Rates(physics=config['physics_rate'], control=config['publish_rate'],
                       supervisor=config['publish_rate'])
         config['tau_max'] = torque_limit(as_array(config['tau_max'], (2,), 'tau_max'))
-        config['disturbance_torque'] = as_array(config['disturbance_torque'], (2,),
-                                                'disturbance_torque')
+        disturbance = Disturbance(
+            torque=tuple(as_array(config['disturbance_torque'], (2,), 'disturbance_torque')),
+            start=config['disturbance_start'], duration=config['disturbance_duration'])
         config['noise_std'] = as_array(config['noise_std'], (4,), 'noise_std')
         if np.any(config['noise_std'] < 0.0):
             raise ValueError('noise_std must be >= 0')
@@ -142,6 +144,7 @@ class PlantSim(Node):
         clock_every = Rates.ratio(rates.control, config['clock_rate'], 'publish', 'clock')
         # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
+        self._disturbance = disturbance
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
         self._step = make_stepper(params, 1.0 / rates.physics)
         self._clock_every = clock_every
@@ -157,12 +160,6 @@ class PlantSim(Node):
     def sim_time_ns(self):
         """Return the simulated time in integer nanoseconds (the lockstep time base)."""
         return self._steps * period_ns(self._rates.control)
-
-    def _disturbance(self, t):
-        c = self._config
-        if c['disturbance_start'] <= t < c['disturbance_start'] + c['disturbance_duration']:
-            return c['disturbance_torque']
-        return np.zeros(2)
 
     def _on_reset(self, request, response):
         self._x = as_array(self._config['initial_state'], (4,), 'initial_state').copy()

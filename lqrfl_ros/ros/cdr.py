@@ -14,6 +14,12 @@ The bytes open with a 4-byte encapsulation header: ``00 00`` is plain CDR (XCDR1
 endian, ``00 01`` little endian (what Fast DDS and Cyclone DDS send for ROS 2 types, and
 what is written here). Alignment counts from the end of that header; a double aligns to 8.
 Any other encapsulation is read through rclpy's ``deserialize_message``.
+
+Every message is refused by its size before anything in it is read, and every sequence by
+its length before its first item: a JointTrajectory of 100 000 points, a Path of as many
+poses or a JointState of 40 000 names costs one comparison, not seconds of the loop's time.
+The bounds (:data:`MAX_BYTES`, :data:`MAX_JOINTS`, :data:`MAX_POINTS`) are far above what
+the suite's arm, or a robot driving it through extra joints, sends.
 """
 
 import functools
@@ -23,6 +29,7 @@ from lqrfl_ros.ros.messages import (GAIN_LAYOUT, InvalidMessage, JOINT_NAMES, jo
                                     reference_vectors, TORQUE_LAYOUT, torque_values,
                                     WEIGHTS_LAYOUT, weights_values)
 from lqrfl_ros.ros.modes import stamp_ns
+from nav_msgs.msg import Path
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -35,6 +42,19 @@ _LITTLE_ENDIAN_XCDR1 = b'\x00\x01\x00\x00'
 _XCDR1_ORDER = {0: '>', 1: '<'}
 _U32 = {order: struct.Struct(order + 'I') for order in '<>'}
 _STAMP = {order: struct.Struct(order + 'iI') for order in '<>'}
+_POSE = {order: struct.Struct(order + '7d') for order in '<>'}
+
+# The most joints a JointState or JointTrajectory may name, and the most points (poses) a
+# JointTrajectory (Path) may hold.
+MAX_JOINTS = 256
+MAX_POINTS = 1000
+# The most bytes of each message type: a JointState of MAX_JOINTS joints with names of 64
+# characters is under 24 KiB; a trajectory of MAX_POINTS points of two joints, or a Path of
+# MAX_POINTS poses with frame ids, under 128 KiB.
+MAX_BYTES = {JointState: 64 * 1024, Float64MultiArray: 64 * 1024,
+             JointTrajectory: 256 * 1024, Path: 256 * 1024}
+# The most dimensions a Float64MultiArray's layout may have.
+MAX_DIMENSIONS = 16
 
 
 def _padding(offset, alignment):
@@ -69,16 +89,21 @@ class _Reader:
         self._pos = pos + 4
         return self._u32(self._data, pos)[0]
 
-    def count(self, item_bytes):
-        """Read a sequence's length, refused if that many items cannot fit in the rest."""
+    def count(self, item_bytes, limit, what):
+        """
+        Read a sequence's length, refused if that many items cannot fit in the rest.
+
+        :raises InvalidMessage: for more than ``limit`` items of ``what``.
+        """
         count = self.u32()
+        check_count(count, limit, what)
         if count * item_bytes > len(self._data) - self._pos:
             raise struct.error(f'{count} items cannot fit in {len(self._data)} bytes')
         return count
 
     def string(self):
         """Read a string: its length with the terminating NUL, then the characters."""
-        length = self.count(1)
+        length = self.count(1, len(self._data), 'characters')
         start, self._pos = self._pos, self._pos + length
         return self._data[start:self._pos].rstrip(b'\0').decode()
 
@@ -89,9 +114,15 @@ class _Reader:
         sec, nanosec = _STAMP[self._order].unpack_from(self._data, pos)
         return sec * 1_000_000_000 + nanosec
 
+    def pose(self):
+        """Read a geometry_msgs/Pose: position x, y, z, orientation x, y, z, w."""
+        pos = self._pos + _padding(self._pos, 8)
+        self._pos = pos + 56
+        return _POSE[self._order].unpack_from(self._data, pos)
+
     def doubles(self):
-        """Read a sequence of doubles as a tuple."""
-        count = self.count(8)
+        """Read a sequence of at most :data:`MAX_JOINTS` doubles as a tuple."""
+        count = self.count(8, MAX_JOINTS, 'values')
         if count:
             self._pos += _padding(self._pos, 8)
         # Past the end only through the padding: unpack_from raises struct.error then.
@@ -100,12 +131,27 @@ class _Reader:
         return values
 
 
+def check_count(count, limit, what):
+    """Refuse a sequence of ``count`` items of ``what`` if over ``limit``."""
+    if count > limit:
+        raise InvalidMessage(f'{count} {what}, at most {limit} accepted')
+
+
+def check_size(data, msg_type):
+    """Refuse serialized bytes longer than :data:`MAX_BYTES` allows for ``msg_type``."""
+    limit = MAX_BYTES[msg_type]
+    if len(data) > limit:
+        raise InvalidMessage(f'a {msg_type.__name__} of {len(data)} bytes, at most {limit} '
+                             'accepted')
+
+
 def _parse(data, msg_type, read_xcdr1, fields_of):
     """
     Return ``read_xcdr1(reader)`` for XCDR1 bytes, else ``fields_of`` the decoded message.
 
-    :raises InvalidMessage: if the bytes are not a whole ``msg_type``.
+    :raises InvalidMessage: if the bytes are too many or not a whole ``msg_type``.
     """
+    check_size(data, msg_type)
     order = _XCDR1_ORDER.get(data[1]) if len(data) >= _HEADER_BYTES and data[0] == 0 else None
     try:
         if order is not None:
@@ -119,11 +165,14 @@ def _parse(data, msg_type, read_xcdr1, fields_of):
 def _joint_state_xcdr1(reader):
     stamp = reader.stamp_ns()
     reader.string()  # header.frame_id
-    names = [reader.string() for _ in range(reader.count(4))]
+    names = [reader.string() for _ in range(reader.count(4, MAX_JOINTS, 'joint names'))]
     return stamp, names, reader.doubles(), reader.doubles(), reader.doubles()
 
 
 def _joint_state_fields(msg):
+    check_count(len(msg.name), MAX_JOINTS, 'joint names')
+    for values in (msg.position, msg.velocity, msg.effort):
+        check_count(len(values), MAX_JOINTS, 'values')
     return stamp_ns(msg.header.stamp), list(msg.name), msg.position, msg.velocity, msg.effort
 
 
@@ -141,14 +190,19 @@ def parse_joint_state(data):
 def _joint_trajectory_xcdr1(reader):
     stamp = reader.stamp_ns()
     reader.string()  # header.frame_id
-    names = [reader.string() for _ in range(reader.count(4))]
+    names = [reader.string() for _ in range(reader.count(4, MAX_JOINTS, 'joint names'))]
     # A point is at least four sequence lengths and a Duration.
     points = [(reader.doubles(), reader.doubles(), reader.doubles(), reader.doubles(),
-               reader.stamp_ns()) for _ in range(reader.count(24))]
+               reader.stamp_ns()) for _ in range(reader.count(24, MAX_POINTS, 'points'))]
     return stamp, names, points
 
 
 def _joint_trajectory_fields(msg):
+    check_count(len(msg.joint_names), MAX_JOINTS, 'joint names')
+    check_count(len(msg.points), MAX_POINTS, 'points')
+    for point in msg.points:
+        for values in (point.positions, point.velocities, point.accelerations, point.effort):
+            check_count(len(values), MAX_JOINTS, 'values')
     return stamp_ns(msg.header.stamp), list(msg.joint_names), [
         (p.positions, p.velocities, p.accelerations, p.effort, stamp_ns(p.time_from_start))
         for p in msg.points]
@@ -164,6 +218,37 @@ def parse_joint_trajectory(data):
     :raises InvalidMessage: if the bytes are not a whole JointTrajectory.
     """
     return _parse(data, JointTrajectory, _joint_trajectory_xcdr1, _joint_trajectory_fields)
+
+
+def _path_xcdr1(reader):
+    stamp = reader.stamp_ns()
+    reader.string()  # header.frame_id
+    poses = []
+    # A pose is at least a Time, a string length and seven doubles.
+    for _ in range(reader.count(68, MAX_POINTS, 'poses')):
+        pose_stamp = reader.stamp_ns()
+        reader.string()  # the pose's header.frame_id
+        x, y = reader.pose()[:2]
+        poses.append((pose_stamp, x, y))
+    return stamp, poses
+
+
+def _path_fields(msg):
+    check_count(len(msg.poses), MAX_POINTS, 'poses')
+    return stamp_ns(msg.header.stamp), [
+        (stamp_ns(pose.header.stamp), pose.pose.position.x, pose.pose.position.y)
+        for pose in msg.poses]
+
+
+def parse_path(data):
+    """
+    Return ``(stamp_ns, poses)`` of a serialized nav_msgs/Path, poses ``(stamp_ns, x, y)``.
+
+    The positions' z and the orientations are not returned (the arm moves in a plane).
+
+    :raises InvalidMessage: if the bytes are not a whole Path, or too many.
+    """
+    return _parse(data, Path, _path_xcdr1, _path_fields)
 
 
 def read_serialized_reference_point(data):
@@ -184,7 +269,8 @@ def read_serialized_reference_point(data):
 
 
 def _float_array_xcdr1(reader):
-    for _ in range(reader.count(12)):  # layout.dim: label, size, stride
+    # layout.dim: label, size, stride
+    for _ in range(reader.count(12, MAX_DIMENSIONS, 'layout dimensions')):
         reader.string()
         reader.u32()
         reader.u32()

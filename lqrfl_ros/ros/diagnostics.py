@@ -1,7 +1,7 @@
 """Per-node health: a level, a reason and counters, published as a DiagnosticArray."""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from lqrfl_ros.ros.log_limit import LogLimiter, with_held
+from lqrfl_ros.ros.log_limit import bounded, LogLimiter
 from lqrfl_ros.ros.qos import STREAM_QOS
 from lqrfl_ros.ros.schedule import PhasedTimer
 from lqrfl_ros.ros.topics import DIAGNOSTICS
@@ -21,8 +21,9 @@ class Health:
 
     ``refuse(kind, reason)`` counts a rejected input and logs why. Every line this goes
     through a :class:`~lqrfl_ros.ros.log_limit.LogLimiter`: a new reason at once, each
-    reason repeated at most once per ``LOG_PERIOD``, so a flood of bad messages does not
-    flood the log.
+    reason repeated at most once per ``LOG_PERIOD``, a few lines of one kind per
+    ``LOG_PERIOD`` at most, each line cut to a few hundred characters, so a flood of bad
+    messages does not flood the log.
     """
 
     def __init__(self, node, phase, period=1.0):
@@ -37,10 +38,9 @@ class Health:
 
     def log(self, level, kind, text):
         """Log ``text`` at ``level`` unless its reason of ``kind`` went out recently."""
-        held = self._limiter.admit(kind, text)
-        if held is None:
+        text = self._limiter.line(kind, text)
+        if text is None:
             return
-        text = with_held(text, held, LOG_PERIOD)
         # rclpy refuses one call site logging at several severities: one line each.
         log = self._node.get_logger()
         if level == OK:
@@ -52,6 +52,7 @@ class Health:
 
     def report(self, level, message):
         """Set the level and reason; log when they change (rate-limited per reason)."""
+        message = bounded(message)
         if (level, message) != (self.level, self.message):
             self.log(level, f'report {level}', message)
         self.level, self.message = level, message

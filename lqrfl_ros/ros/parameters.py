@@ -10,7 +10,7 @@ changes.
 
 import math
 
-from lqrfl_ros.ros.log_limit import LogLimiter, with_held
+from lqrfl_ros.ros.log_limit import LogLimiter
 from lqrfl_ros.ros.modes import check_sim_time
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
@@ -118,9 +118,9 @@ def declare(node, specs, apply, clock_source=False, apply_at_start=True):
     limiter = LogLimiter()
 
     def warn(text):
-        held = limiter.admit('parameter', text)
-        if held is not None:
-            node.get_logger().warning(with_held(text, held, limiter.period))
+        line = limiter.line('parameter', text)
+        if line is not None:
+            node.get_logger().warning(line)
 
     def on_set(parameters):
         fixed = sorted(p.name for p in parameters if p.name not in names)

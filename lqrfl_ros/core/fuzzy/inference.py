@@ -36,7 +36,8 @@ base with 1001 samples (checked in ``test/test_fuzzy.py``).
 from bisect import bisect_right
 from itertools import combinations
 
-from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
+from lqrfl_ros.core.fuzzy.rule_base import (load_rule_base, overlapping_subsets,
+                                            paper_rule_base)
 from lqrfl_ros.core.validation import as_array
 import numpy as np
 
@@ -114,13 +115,13 @@ def _output_pieces(var):
     Yield ``(sign, subset, t0, t1, area_poly, moment_poly)`` for output ``var``.
 
     ``subset`` holds the indices of the sets in ``T``; ``sign`` is the
-    inclusion-exclusion sign. Subsets whose sets do not overlap yield nothing.
+    inclusion-exclusion sign. Only the subsets whose sets overlap are formed: the others
+    would yield nothing, and there are exponentially many of them.
     """
-    for size in range(1, len(var.sets) + 1):
-        for subset in combinations(range(len(var.sets)), size):
-            corners = [var.sets[k].mf.corners for k in subset]
-            for piece in _level_pieces(corners):
-                yield ((-1.0) ** (size + 1), subset) + piece
+    for subset in overlapping_subsets(var):
+        corners = [var.sets[k].mf.corners for k in subset]
+        for piece in _level_pieces(corners):
+            yield ((-1.0) ** (len(subset) + 1), subset) + piece
 
 
 class FuzzyTuner:

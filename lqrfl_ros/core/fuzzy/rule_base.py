@@ -8,7 +8,9 @@ The result is an immutable :class:`RuleBase`. Every problem raises :class:`RuleB
 
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
+import stat
 
 from lqrfl_ros.core.config_paths import config_path, parse_yaml
 from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
@@ -19,6 +21,15 @@ OUTPUT_NAMES = ('q1', 'q2', 'q3', 'q4', 'r')
 SELECTION_MODES = ('max_abs', 'joint1', 'joint2')
 NO_RULE = '-'
 TOP_KEYS = ('universe_samples', 'selection', 'inputs', 'outputs', 'rules', 'fallback')
+
+# What a rule base may be. The inference tables grow with the sets of each variable and
+# with how many of them overlap at one point (the rules that can fire in one cell of the
+# input plane, and the groups of output sets the exact centroid sums over), so both are
+# bounded; with these bounds a build takes milliseconds (doc/fuzzy.md).
+MAX_FILE_BYTES = 64 * 1024
+MAX_SETS = 12
+MAX_OVERLAP = 3
+MAX_UNIVERSE_SAMPLES = 100_001
 
 
 class RuleBaseError(ValueError):
@@ -76,18 +87,43 @@ class RuleBase:
 
 
 def load_rule_base(path):
-    """Read and check a rule-base YAML file; raise :class:`RuleBaseError` on any problem."""
+    """
+    Read and check a rule-base YAML file; raise :class:`RuleBaseError` on any problem.
+
+    Only a regular file of at most :data:`MAX_FILE_BYTES` is read: a device, a FIFO or a
+    directory is refused before it is opened, so ``/dev/zero`` cannot fill the memory nor
+    a FIFO block the caller.
+    """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = _read_bounded(path)
     except OSError as exc:
         raise RuleBaseError(f'{path}: cannot read the rule-base file ({exc.strerror})') \
+            from exc
+    except UnicodeDecodeError as exc:
+        raise RuleBaseError(f'{path}: not a text file ({exc.reason} at byte {exc.start})') \
             from exc
     try:
         data = parse_yaml(text)
     except yaml.YAMLError as exc:
         raise RuleBaseError(f'{path}: invalid YAML: {exc}') from exc
     return parse_rule_base(data, source=str(path))
+
+
+def _read_bounded(path):
+    """Return the text of the regular file ``path``, refused if longer than the bound."""
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise RuleBaseError(f'{path}: not a regular file; give a rule-base YAML file')
+    # O_NONBLOCK: should the path turn into a FIFO after the check, open does not wait.
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    with os.fdopen(fd, 'rb') as stream:
+        if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+            raise RuleBaseError(f'{path}: not a regular file; give a rule-base YAML file')
+        data = stream.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise RuleBaseError(f'{path}: longer than {MAX_FILE_BYTES} bytes; a rule base of '
+                            f'{MAX_SETS} sets per variable fits in far less')
+    return data.decode()
 
 
 def paper_rule_base():
@@ -108,8 +144,10 @@ def parse_rule_base(data, source='<rule base>'):
         _fail(source, 'selection', f'unknown mode {selection!r}; use one of '
                                    f'{list(SELECTION_MODES)}')
     samples = data['universe_samples']
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-        _fail(source, 'universe_samples', f'must be an integer >= 2, got {samples!r}')
+    if isinstance(samples, bool) or not isinstance(samples, int) \
+            or not 2 <= samples <= MAX_UNIVERSE_SAMPLES:
+        _fail(source, 'universe_samples', f'must be an integer in [2, '
+                                          f'{MAX_UNIVERSE_SAMPLES}], got {samples!r}')
     fallback = tuple(_number(data['fallback'][name], source, f'fallback.{name}')
                      for name in _check_keys(data['fallback'], OUTPUT_NAMES, source,
                                              'fallback'))
@@ -156,9 +194,49 @@ def _parse_variable(variables, name, source, key):
     if not isinstance(sets, dict) or not sets:
         _fail(source, f'{key}.sets', 'must be a non-empty mapping of set name to '
                                      '{shape, points}')
-    return Variable(name, lo, hi, tuple(
+    if len(sets) > MAX_SETS:
+        _fail(source, f'{key}.sets', f'{len(sets)} sets, at most {MAX_SETS} allowed')
+    variable = Variable(name, lo, hi, tuple(
         FuzzySet(str(set_name), _parse_mf(set_spec, lo, hi, source, f'{key}.sets.{set_name}'))
         for set_name, set_spec in sets.items()))
+    depth = overlap_depth(variable)
+    if depth > MAX_OVERLAP:
+        _fail(source, f'{key}.sets', f'{depth} sets overlap at one point, at most '
+                                     f'{MAX_OVERLAP} may; narrow the supports')
+    return variable
+
+
+def overlap_depth(variable):
+    """Return the most sets of ``variable`` that are nonzero at one point."""
+    # Open supports (a, d): at a shared coordinate an end comes before a start.
+    events = sorted(event for fuzzy_set in variable.sets for event in (
+        (fuzzy_set.mf.corners[0], 1), (fuzzy_set.mf.corners[3], -1)))
+    depth = deepest = 0
+    for _, step in events:
+        depth += step
+        deepest = max(deepest, depth)
+    return deepest
+
+
+def overlapping_subsets(variable):
+    """
+    Return the groups of sets of ``variable`` nonzero together somewhere, as index tuples.
+
+    Ordered by size, then as :func:`itertools.combinations` orders them. Supports are
+    intervals, so a group overlaps when its largest left end is below its smallest right
+    end, and no group holding one that does not overlap does: growing only the groups
+    that overlap keeps the count at most ``len(sets) * 2 ** (depth - 1)``.
+    """
+    corners = [fuzzy_set.mf.corners for fuzzy_set in variable.sets]
+    level = [((k,), corners[k][0], corners[k][3]) for k in range(len(corners))
+             if corners[k][0] < corners[k][3]]
+    subsets = []
+    while level:
+        subsets.extend(subset for subset, _, _ in level)
+        level = [(subset + (k,), max(left, corners[k][0]), min(right, corners[k][3]))
+                 for subset, left, right in level for k in range(subset[-1] + 1, len(corners))
+                 if max(left, corners[k][0]) < min(right, corners[k][3])]
+    return subsets
 
 
 def _parse_mf(spec, lo, hi, source, key):

@@ -199,14 +199,19 @@ def joint_order(names, joints):
     Every joint is required, each once, and no other name is accepted.
     """
     names = list(names)
-    duplicates = sorted({name for name in names if names.count(name) > 1})
-    unknown = [name for name in names if name not in joints]
-    missing = [name for name in joints if name not in names]
+    index = {}
+    duplicates = set()
+    for k, name in enumerate(names):
+        if name in index:
+            duplicates.add(name)
+        index.setdefault(name, k)
+    unknown = [name for name in index if name not in joints]
+    missing = [name for name in joints if name not in index]
     if duplicates or unknown or missing:
         raise TrajectoryRefused(f'joint names must be each of {list(joints)} once, got {names}'
-                                f' (duplicate {duplicates}, unknown {unknown}, missing '
+                                f' (duplicate {sorted(duplicates)}, unknown {unknown}, missing '
                                 f'{missing})')
-    return [names.index(name) for name in joints]
+    return [index[name] for name in joints]
 
 
 @dataclass(frozen=True)
