@@ -90,6 +90,12 @@ ik_trajectory:
     joint_min_deg: [-180.0, -180.0]
     # upper joint limits [q1, q2] (deg), as joint_min_deg; range each in [-720, 720]
     joint_max_deg: [180.0, 180.0]
+    # the fastest a reference may turn a joint (rad/s); faster ones are refused whole; range
+    #   [0.001, 1000]
+    max_joint_speed: 20.0
+    # the torque per joint (N m) a reference may need of the arm model (the plant's torque
+    #   limit); references needing more are refused whole; range each in [0.001, 100]
+    tau_max: [10.0, 10.0]
     # step: target joint angles (deg); range each in [-720, 720]
     q_target_deg: [75.0, 45.0]
     # step: time of the step (s); range [0, 1e+06]

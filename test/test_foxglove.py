@@ -83,7 +83,7 @@ def client(port, results, target, encoding, done):
 @pytest.mark.parametrize('encoding', ['cdr', 'json'])
 def test_foxglove_client_sees_the_arm_and_retargets_it(ros, encoding):
     ik = ros.add(IkTrajectory(parameter_overrides=[Parameter('publish_rate', value=20.0),
-                                                   Parameter('retarget_duration', value=0.2)]))
+                                                   Parameter('retarget_duration', value=0.3)]))
     ros.add(ArmVisualizer(parameter_overrides=[Parameter('rate', value=20.0)]))
     bridge = ros.add(FoxgloveBridge(port=0))
     goals = ros.inbox(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)

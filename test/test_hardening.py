@@ -113,14 +113,14 @@ def test_plant_holds_its_last_state_when_the_motion_diverges_and_recovers(ros):
         plant._advance()
         assert np.all(np.isfinite(plant.state))
         assert np.max(np.abs(plant.state[2:])) <= MAX_SPEED
-    assert plant.health.level == ERROR and 'diverged' in plant.health.message
-    assert plant.health.counters['nonfinite_state_events'] == 1
+    # Each time it spins past the cut-off it is stopped where it was: one episode each.
+    assert plant.health.counters['nonfinite_state_events'] > 1
+    while plant.health.level != ERROR:
+        plant._advance()
+    assert 'diverged' in plant.health.message and 'stopped' in plant.health.message
     held = plant.state
-    plant._advance()
-    assert_allclose(plant.state, held, rtol=0.0, atol=0.0)
-    assert np.abs(held[2:]).max() > 100.0  # it spun up before it diverged
-    # Sane inputs again: zero torque, the paper's arm. The held state integrates again
-    # (under zero torque it keeps its kinetic energy, and stays under the speed limit).
+    assert_allclose(held[2:], 0.0, rtol=0.0, atol=0.0)
+    # Sane inputs again: zero torque, the paper's arm. The arm integrates again from rest.
     plant._on_command(serialize_message(torque_command([0.0, 0.0])))
     assert all(r.successful for r in plant.set_parameters([
         Parameter('arm.m1', value=0.53), Parameter('arm.m2', value=0.33),
@@ -128,7 +128,29 @@ def test_plant_holds_its_last_state_when_the_motion_diverges_and_recovers(ros):
     for _ in range(1000):
         plant._advance()
         assert plant.health.level == OK
-    assert not np.array_equal(plant.state, held)
+    assert_allclose(plant.state, held, rtol=0.0, atol=0.0)  # at rest under zero torque
+
+
+def test_after_a_divergence_zero_torque_brings_the_plant_back(ros):
+    """
+    The light arm of the test above diverges; then zero torque, nothing else changed.
+
+    Held at its speed, the state was over the cut-off again after a step or two of zero
+    torque, and the plant stayed in ERROR with a frozen state until ``~/reset``.
+    """
+    light = [Parameter('arm.m1', value=0.1), Parameter('arm.m2', value=0.1),
+             Parameter('arm.iz1', value=1e-3), Parameter('arm.iz2', value=1e-3),
+             Parameter('tau_max', value=[MAX_TORQUE, MAX_TORQUE])]
+    plant = ros.add(PlantSim(parameter_overrides=light))
+    plant._on_command(serialize_message(torque_command([MAX_TORQUE, -MAX_TORQUE])))
+    while plant.health.level != ERROR:
+        plant._advance()
+    plant._on_command(serialize_message(torque_command([0.0, 0.0])))
+    for _ in range(100):
+        plant._advance()
+        assert plant.health.level == OK, plant.health.message
+    assert plant.health.counters['nonfinite_state_events'] == 1
+    assert np.all(np.isfinite(plant.state)) and np.all(plant.state[2:] == 0.0)
 
 
 # --------------------------------------------------------- weights stable only on paper

@@ -458,7 +458,7 @@ def test_ik_publishes_the_step_reference(ros):
 @pytest.mark.ros
 def test_ik_retargets_to_a_reachable_point(ros):
     node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
-                                                              retarget_duration=0.2)))
+                                                              retarget_duration=0.3)))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.wait_matched(targets)
@@ -488,7 +488,7 @@ def test_ik_retargets_to_a_reachable_point(ros):
 @pytest.mark.ros
 def test_ik_refuses_unreachable_and_nan_targets(ros):
     node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
-                                                              retarget_duration=0.2)))
+                                                              retarget_duration=0.3)))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.wait_matched(targets)

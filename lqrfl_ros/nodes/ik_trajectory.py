@@ -18,17 +18,22 @@ Three inputs replace the reference while it runs (doc/trajectories.md):
 - ``~/cartesian_path`` (nav_msgs/Path, x-y in the arm plane): each pose through IK.
 
 An invalid input is refused whole with the reason (counted on ``/diagnostics``) and the
-reference stays as it was.
+reference stays as it was; so is one the arm cannot follow, faster than
+``max_joint_speed`` or needing more torque than ``tau_max`` of the arm model
+(core/reference/feasibility.py), configured or received.
 """
 
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, forward_kinematics,
-                                           inverse_kinematics)
+                                           inverse_kinematics, SingularityError,
+                                           WorkspaceError)
+from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
     path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint, TrajectoryRefused)
 from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
                                                    trajectory_keys, trajectory_types)
+from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from
 from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_trajectory,
@@ -94,16 +99,40 @@ SPECS = [
                   'refused whole beyond them', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('joint_max_deg', [180.0, 180.0], 'upper joint limits [q1, q2] (deg), as '
                   'joint_min_deg', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
+    ParameterSpec('max_joint_speed', 20.0, 'the fastest a reference may turn a joint (rad/s); '
+                  'faster ones are refused whole', lo=1e-3, hi=MAX_SPEED),
+    ParameterSpec('tau_max', [10.0, 10.0], 'the torque per joint (N m) a reference may need '
+                  "of the arm model (the plant's torque limit); references needing more are "
+                  'refused whole', lo=1e-3, hi=MAX_TORQUE),
 ] + TRAJECTORY_SPECS + arm_parameter_specs()
 
 
-def trajectory_spec(values):
-    """Return the trajectory_from_config mapping selected by the parameter values."""
-    kind = values['trajectory']
+def trajectory_spec(values, kind=None):
+    """Return the trajectory_from_config mapping of ``kind`` (default: the one selected)."""
+    kind = values['trajectory'] if kind is None else kind
     required, optional = trajectory_keys(kind)
     spec = {'type': kind}
     spec.update({key: values[key] for key in (*required, *optional)})
     return spec
+
+
+def check_unused_trajectories(values, params):
+    """
+    Check the parameters of every trajectory type not selected as the selected one's are.
+
+    Each is built, so NaN, inf, empty or misshapen arrays are refused (with the type in
+    the reason) whichever type is in force. Where a path lies is left to the time it is
+    selected: whether it is reachable depends on the arm, which may change before then.
+    """
+    for kind in trajectory_types():
+        if kind == values['trajectory']:
+            continue
+        try:
+            trajectory_from_config(trajectory_spec(values, kind), params)
+        except (WorkspaceError, SingularityError):
+            pass
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'trajectory {kind!r} (not in use): {exc}') from exc
 
 
 class IkTrajectory(Node):
@@ -143,8 +172,12 @@ class IkTrajectory(Node):
         limits = JointLimits(np.radians(values['joint_min_deg']),
                              np.radians(values['joint_max_deg']))
         params = arm_params_from(values)
+        motion = MotionLimits(values['max_joint_speed'], values['tau_max'])
         trajectory = trajectory_from_config(trajectory_spec(values), params)
+        check_followable(trajectory, params, motion)
+        check_unused_trajectories(values, params)
         self._config, self._params, self._limits = dict(values), params, limits
+        self._motion = motion
         # The configured trajectory starts at the first sample (the start of the run).
         self._configured, self._timeline = trajectory, None
         self._publish_goal(trajectory)
@@ -179,6 +212,7 @@ class IkTrajectory(Node):
                 raise ValueError(f'target {target.tolist()} m needs {problem}')
             q_now = self._timeline_at(now_ns).sample(now_ns)[0]
             move = JointQuintic(q_now, q_goal, self._config['retarget_duration'])
+            check_followable(move, self._params, self._motion)
         except (TypeError, ValueError) as exc:
             self.health.refuse('target_point', str(exc))
             return
@@ -217,6 +251,7 @@ class IkTrajectory(Node):
         try:
             trajectory = build(self._timeline_at(now_ns).sample(start_ns))
             check_not_over(start_ns, trajectory, now_ns)
+            check_followable(trajectory, self._params, self._motion)
         except (TrajectoryRefused, TypeError, ValueError) as exc:
             self.health.refuse(kind, str(exc))
             return

@@ -200,9 +200,12 @@ class PlantSim(Node):
                 self._diverged = None
                 self._report()
             return
-        # The state never goes non-finite: the step is dropped and the last state held
-        # until the inputs (torque, parameters) give a step within bounds again. From a held
-        # state under zero torque the arm keeps its kinetic energy, so sane inputs recover.
+        # The state never goes non-finite: the step is dropped and the arm stopped where it
+        # was (its last position, at rest), so the next step starts from rest. Kept at its
+        # speed, a state near the cut-off could stay over it even under zero torque, and the
+        # plant would never come back; from rest, sane inputs (torque, parameters) give a
+        # step within bounds again, and the same inputs stop it again each time.
+        self._x[2:] = 0.0
         if not self._diverged:
             self.health.count('nonfinite_state_events')
             self._diverged = applied
@@ -213,7 +216,7 @@ class PlantSim(Node):
         if self._diverged:
             self.health.report(ERROR, f'integration diverged (non-finite, or a joint over '
                                       f'{MAX_SPEED:g} rad/s) under torque {self._diverged}: '
-                                      'holding the last state')
+                                      'the arm is stopped at its last position')
         elif self._command_lost is not None:
             self.health.report(WARN, f'no torque command for {self._command_lost:.3f} s: '
                                      'applying zero')

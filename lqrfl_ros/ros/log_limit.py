@@ -72,15 +72,15 @@ class LogLimiter:
         self._held[key] = self._held.get(key, 0) + count
 
     def _forget_before(self, start):
-        """Drop the keys last sent before ``start``: what is kept is one period's worth."""
-        for key in [key for key, last in self._last.items() if last < start]:
+        """Drop the keys last sent at ``start`` or before: one period's worth is kept."""
+        for key in [key for key, last in self._last.items() if last <= start]:
             del self._last[key]
             held = self._held.pop(key, 0)
             if held:
                 # Told with the next line of the kind, whatever its key.
                 self._hold((key[0], None), held)
         for sent in self._sent.values():
-            while sent and sent[0] < start:
+            while sent and sent[0] <= start:
                 sent.popleft()
 
     def line(self, kind, text):

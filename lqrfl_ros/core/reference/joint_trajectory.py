@@ -159,19 +159,43 @@ class PointTrajectory(Trajectory):
         k = self.segment_index(t)
         return evaluate_segment(self.coefficients[k], t - self.times[k])
 
+    def dense_samples(self):
+        """
+        Return ``(times, segments, q, dq, ddq)`` at the checked samples, all segments at once.
+
+        :data:`LIMIT_CHECK_SAMPLES` + 1 per segment, from its start to its end, without the
+        start of the first (the reference in force, not this trajectory's); ``segments``
+        holds the segment of each sample.
+        """
+        spans = np.diff(self.times)
+        tau = spans[:, None] * np.linspace(0.0, 1.0, LIMIT_CHECK_SAMPLES + 1)[None, :]
+        coefficients = np.stack(self.coefficients)
+        powers = np.arange(coefficients.shape[1])
+        # d^n/dtau^n of tau^p is p (p - 1) ... tau^(p - n); the factor is 0 where p < n.
+        factors = [np.ones_like(powers), powers, powers * (powers - 1)]
+        values = [np.einsum('ksd,kdj->ksj', factor * tau[..., None] ** np.maximum(powers - n, 0),
+                            coefficients).reshape(-1, 2)[1:]
+                  for n, factor in enumerate(factors)]
+        times = (self.times[:-1, None] + tau).ravel()[1:]
+        segments = np.repeat(np.arange(len(spans)), tau.shape[1])[1:]
+        return (times, segments, *values)
+
+    def motion_samples(self, count=None):
+        """Return ``(times, q, dq, ddq)`` at :meth:`dense_samples`, whatever ``count``."""
+        times, _, q, dq, ddq = self.dense_samples()
+        return times, q, dq, ddq
+
     def limit_violation(self, limits):
         """Return where the interpolated path leaves ``limits`` (JointLimits), or None."""
-        for k, coefficients in enumerate(self.coefficients):
-            span = self.times[k + 1] - self.times[k]
-            # The start of the first segment is the reference in force, not this trajectory's.
-            taus = np.linspace(0.0, span, LIMIT_CHECK_SAMPLES + 1)[1 if k == 0 else 0:]
-            for tau, q in zip(taus, evaluate_segment(coefficients, taus)[0]):
-                problem = limits.violation(q.tolist())
-                if problem is not None:
-                    where = 'the current reference' if k == 0 else f'point {k - 1}'
-                    return (f'{problem} at t={self.times[k] + tau:.6g} s, between {where} '
-                            f'and point {k}')
-        return None
+        times, segments, q, _, _ = self.dense_samples()
+        outside = ((q < np.asarray(limits.lower)) | (q > np.asarray(limits.upper))).any(axis=1)
+        if not outside.any():
+            return None
+        k = int(np.argmax(outside))
+        segment = int(segments[k])
+        where = 'the current reference' if segment == 0 else f'point {segment - 1}'
+        return (f'{limits.violation(q[k].tolist())} at t={times[k]:.6g} s, between {where} '
+                f'and point {segment}')
 
 
 def hold(q):

@@ -88,6 +88,20 @@ class Trajectory:
     def _evaluate(self, t):
         raise NotImplementedError(f'{type(self).__name__} must implement _evaluate(t)')
 
+    def motion_samples(self, count):
+        """
+        Return ``(times, q, dq, ddq)`` at ``count`` times over the span (arrays, (n, 2)).
+
+        The span is ``duration``, or one period for a periodic trajectory; a trajectory
+        of no duration is sampled once, at 0.
+        """
+        period = getattr(self, 'period', None)
+        span = period if period is not None else self.duration
+        times = np.linspace(0.0, span, count) if np.isfinite(span) and span > 0.0 \
+            else np.zeros(1)
+        q, dq, ddq = (np.array(values) for values in zip(*map(self.sample, times)))
+        return times, q, dq, ddq
+
 
 class JointStep(Trajectory):
     """A step in the joint reference from ``q_start`` (default zeros) to ``q_target`` (rad)."""
