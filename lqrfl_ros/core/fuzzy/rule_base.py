@@ -25,7 +25,7 @@ TOP_KEYS = ('universe_samples', 'selection', 'inputs', 'outputs', 'rules', 'fall
 # What a rule base may be. The inference tables grow with the sets of each variable and
 # with how many of them overlap at one point (the rules that can fire in one cell of the
 # input plane, and the groups of output sets the exact centroid sums over), so both are
-# bounded; with these bounds a build takes milliseconds (doc/fuzzy.md).
+# bounded; with these bounds a build takes milliseconds (doc/failure_behaviour.md).
 MAX_FILE_BYTES = 64 * 1024
 MAX_SETS = 12
 MAX_OVERLAP = 3
