@@ -17,6 +17,7 @@ from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.sim.scenarios import load_scenarios
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.log_limit import LogLimiter, MAX_LINE_CHARS
@@ -183,3 +184,16 @@ def test_a_joint_trajectory_or_retarget_the_arm_cannot_follow_is_refused(ros):
         check_followable(scenario.reference(ArmParams()), ArmParams(),
                          MotionLimits(node.get_parameter('max_joint_speed').value,
                                       node.get_parameter('tau_max').value))
+
+
+@pytest.mark.ros
+def test_the_supervisor_refuses_a_rule_base_that_is_no_file_and_keeps_its_own(ros, tmp_path):
+    """``rule_base: /dev/zero`` hung the suite and filled the memory."""
+    node = ros.add(FuzzySupervisor())
+    tuner = node._tuner
+    fifo = tmp_path / 'fifo'
+    os.mkfifo(fifo)
+    for path in ('/dev/zero', str(fifo), str(tmp_path)):
+        result = node.set_parameters([Parameter('rule_base', value=path)])[0]
+        assert not result.successful and 'not a regular file' in result.reason, result.reason
+    assert node._tuner is tuner and node.get_parameter('rule_base').value == ''

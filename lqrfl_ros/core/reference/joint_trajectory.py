@@ -24,6 +24,7 @@ joint limits anywhere along the interpolated path.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 from lqrfl_ros.core.arm.kinematics import inverse_kinematics, WorkspaceError
@@ -159,35 +160,39 @@ class PointTrajectory(Trajectory):
         k = self.segment_index(t)
         return evaluate_segment(self.coefficients[k], t - self.times[k])
 
+    @functools.cached_property
     def dense_samples(self):
         """
         Return ``(times, segments, q, dq, ddq)`` at the checked samples, all segments at once.
 
         :data:`LIMIT_CHECK_SAMPLES` + 1 per segment, from its start to its end, without the
         start of the first (the reference in force, not this trajectory's); ``segments``
-        holds the segment of each sample.
+        holds the segment of each sample. Computed once, on first use.
         """
         spans = np.diff(self.times)
         tau = spans[:, None] * np.linspace(0.0, 1.0, LIMIT_CHECK_SAMPLES + 1)[None, :]
-        coefficients = np.stack(self.coefficients)
-        powers = np.arange(coefficients.shape[1])
-        # d^n/dtau^n of tau^p is p (p - 1) ... tau^(p - n); the factor is 0 where p < n.
-        factors = [np.ones_like(powers), powers, powers * (powers - 1)]
-        values = [np.einsum('ksd,kdj->ksj', factor * tau[..., None] ** np.maximum(powers - n, 0),
-                            coefficients).reshape(-1, 2)[1:]
-                  for n, factor in enumerate(factors)]
+        coefficients = np.stack(self.coefficients)[:, :, None, :]
+        # tau^p for every power p, then the polynomial and its two derivatives.
+        powers = [np.ones_like(tau)]
+        for _ in range(1, coefficients.shape[1]):
+            powers.append(powers[-1] * tau)
+        values = [np.zeros(tau.shape + (2,)) for _ in range(3)]
+        for p in range(coefficients.shape[1]):
+            for n, factor in enumerate((1, p, p * (p - 1))):
+                if p >= n:
+                    values[n] += factor * coefficients[:, p] * powers[p - n][..., None]
         times = (self.times[:-1, None] + tau).ravel()[1:]
         segments = np.repeat(np.arange(len(spans)), tau.shape[1])[1:]
-        return (times, segments, *values)
+        return (times, segments, *(value.reshape(-1, 2)[1:] for value in values))
 
     def motion_samples(self, count=None):
-        """Return ``(times, q, dq, ddq)`` at :meth:`dense_samples`, whatever ``count``."""
-        times, _, q, dq, ddq = self.dense_samples()
+        """Return ``(times, q, dq, ddq)`` at :attr:`dense_samples`, whatever ``count``."""
+        times, _, q, dq, ddq = self.dense_samples
         return times, q, dq, ddq
 
     def limit_violation(self, limits):
         """Return where the interpolated path leaves ``limits`` (JointLimits), or None."""
-        times, segments, q, _, _ = self.dense_samples()
+        times, segments, q, _, _ = self.dense_samples
         outside = ((q < np.asarray(limits.lower)) | (q > np.asarray(limits.upper))).any(axis=1)
         if not outside.any():
             return None
@@ -211,7 +216,7 @@ def _finite(values, what):
         raise TrajectoryRefused(f'{what} must be numbers, got {values!r}') from exc
     if array.ndim != 1:
         raise TrajectoryRefused(f'{what} must be a flat list, got shape {array.shape}')
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise TrajectoryRefused(f'{what} must be finite, got {array.tolist()}')
     return array
 
