@@ -19,23 +19,29 @@ Three inputs replace the reference while it runs (doc/trajectories.md):
 - ``~/cartesian_path`` (nav_msgs/Path, x-y in the arm plane): each pose through IK.
 
 An invalid input is refused whole with the reason (counted on ``/diagnostics``) and the
-reference stays as it was.
+reference stays as it was; so is one the arm cannot follow, faster than
+``max_joint_speed`` or needing more torque than ``tau_max`` of the arm model
+(core/reference/feasibility.py), configured or received.
 """
 
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, forward_kinematics,
-                                           inverse_kinematics)
+                                           inverse_kinematics, SingularityError,
+                                           WorkspaceError)
+from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
     path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint, TrajectoryRefused)
 from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
                                                    trajectory_keys, trajectory_types)
+from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
-from lqrfl_ros.ros.cdr import header_stamp_ns, joint_state_cdr, reference_point_cdr
+from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_trajectory,
+                               parse_path, reference_point_cdr)
 from lqrfl_ros.ros.diagnostics import Health, OK
-from lqrfl_ros.ros.messages import check_joint_names
-from lqrfl_ros.ros.modes import check_mode, ns_to_stamp, stamp_ns
+from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
+from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFERENCE_PHASE
@@ -94,16 +100,40 @@ SPECS = [
                   'refused whole beyond them', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
     ParameterSpec('joint_max_deg', [180.0, 180.0], 'upper joint limits [q1, q2] (deg), as '
                   'joint_min_deg', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
+    ParameterSpec('max_joint_speed', 20.0, 'the fastest a reference may turn a joint (rad/s); '
+                  'faster ones are refused whole', lo=1e-3, hi=MAX_SPEED),
+    ParameterSpec('tau_max', [10.0, 10.0], 'the torque per joint (N m) a reference may need '
+                  "of the arm model (the plant's torque limit); references needing more are "
+                  'refused whole', lo=1e-3, hi=MAX_TORQUE),
 ] + TRAJECTORY_SPECS + [joint_names_spec()] + arm_parameter_specs()
 
 
-def trajectory_spec(values):
-    """Return the trajectory_from_config mapping selected by the parameter values."""
-    kind = values['trajectory']
+def trajectory_spec(values, kind=None):
+    """Return the trajectory_from_config mapping of ``kind`` (default: the one selected)."""
+    kind = values['trajectory'] if kind is None else kind
     required, optional = trajectory_keys(kind)
     spec = {'type': kind}
     spec.update({key: values[key] for key in (*required, *optional)})
     return spec
+
+
+def check_unused_trajectories(values, params):
+    """
+    Check the parameters of every trajectory type not selected as the selected one's are.
+
+    Each is built, so NaN, inf, empty or misshapen arrays are refused (with the type in
+    the reason) whichever type is in force. Where a path lies is left to the time it is
+    selected: whether it is reachable depends on the arm, which may change before then.
+    """
+    for kind in trajectory_types():
+        if kind == values['trajectory']:
+            continue
+        try:
+            trajectory_from_config(trajectory_spec(values, kind), params)
+        except (WorkspaceError, SingularityError):
+            pass
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'trajectory {kind!r} (not in use): {exc}') from exc
 
 
 class IkTrajectory(Node):
@@ -121,10 +151,12 @@ class IkTrajectory(Node):
         self._point_pub = self.create_publisher(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
                                                 STREAM_QOS)
         self.create_subscription(PointStamped, topics.TARGET_POINT, self._on_target, STREAM_QOS)
+        # Serialized: a big trajectory or path is refused by its size before it is decoded
+        # (ros/cdr.py), and only the fields used are read.
         self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                 self._on_joint_trajectory, STREAM_QOS)
+                                 self._on_joint_trajectory, STREAM_QOS, raw=True)
         self.create_subscription(Path, topics.CARTESIAN_PATH, self._on_cartesian_path,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         if self._config['mode'] == 'lockstep':
             # Only the stamp is needed: take the state serialized and read the stamp alone.
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, STREAM_QOS,
@@ -142,9 +174,13 @@ class IkTrajectory(Node):
                              np.radians(values['joint_max_deg']))
         params = arm_params_from(values)
         joint_names = check_joint_names(values['joint_names'])
+        motion = MotionLimits(values['max_joint_speed'], values['tau_max'])
         trajectory = trajectory_from_config(trajectory_spec(values), params)
+        check_followable(trajectory, params, motion)
+        check_unused_trajectories(values, params)
         self._config, self._params, self._limits = dict(values), params, limits
         self._joint_names = joint_names
+        self._motion = motion
         # The configured trajectory starts at the first sample (the start of the run).
         self._configured, self._timeline = trajectory, None
         self._publish_goal(trajectory)
@@ -179,6 +215,7 @@ class IkTrajectory(Node):
                 raise ValueError(f'target {target.tolist()} m needs {problem}')
             q_now = self._timeline_at(now_ns).sample(now_ns)[0]
             move = JointQuintic(q_now, q_goal, self._config['retarget_duration'])
+            check_followable(move, self._params, self._motion)
         except (TypeError, ValueError) as exc:
             self.health.refuse('target_point', str(exc))
             return
@@ -186,20 +223,28 @@ class IkTrajectory(Node):
                                         f'{np.degrees(q_goal).round(2).tolist()} deg')
         self._replace(move, now_ns, now_ns)
 
-    def _on_joint_trajectory(self, msg):
-        points = [TrajectoryPoint(tuple(p.positions), tuple(p.velocities),
-                                  tuple(p.accelerations), stamp_ns(p.time_from_start) * 1e-9)
-                  for p in msg.points]
+    def _on_joint_trajectory(self, data):
+        try:
+            stamp, names, points = parse_joint_trajectory(data)
+        except InvalidMessage as exc:
+            self.health.refuse('joint_trajectory', str(exc))
+            return
+        points = [TrajectoryPoint(positions, velocities, accelerations, time_ns * 1e-9)
+                  for positions, velocities, accelerations, _, time_ns in points]
         now_ns = self._now_ns()
-        start_ns = start_time_ns(stamp_ns(msg.header.stamp), now_ns)
+        start_ns = start_time_ns(stamp, now_ns)
         self._schedule('joint_trajectory', start_ns, now_ns, lambda start: build_joint_trajectory(
-            list(msg.joint_names), points, start, self._limits, self._joint_names))
+            names, points, start, self._limits, self._joint_names))
 
-    def _on_cartesian_path(self, msg):
-        xy = [(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses]
+    def _on_cartesian_path(self, data):
+        try:
+            stamp, poses = parse_path(data)
+        except InvalidMessage as exc:
+            self.health.refuse('cartesian_path', str(exc))
+            return
+        xy = [(x, y) for _, x, y in poses]
         now_ns = self._now_ns()
-        start_ns, times = path_times(stamp_ns(msg.header.stamp),
-                                     [stamp_ns(pose.header.stamp) for pose in msg.poses], now_ns)
+        start_ns, times = path_times(stamp, [pose[0] for pose in poses], now_ns)
         self._schedule('cartesian_path', start_ns, now_ns, lambda start: (
             build_cartesian_trajectory(self._params, xy, times, start, self._limits,
                                        self._config['elbow'])))
@@ -209,6 +254,7 @@ class IkTrajectory(Node):
         try:
             trajectory = build(self._timeline_at(now_ns).sample(start_ns))
             check_not_over(start_ns, trajectory, now_ns)
+            check_followable(trajectory, self._params, self._motion)
         except (TrajectoryRefused, TypeError, ValueError) as exc:
             self.health.refuse(kind, str(exc))
             return

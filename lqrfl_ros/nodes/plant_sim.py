@@ -23,6 +23,7 @@ import time
 from lqrfl_ros.core.arm.drive import DriveParams, make_drive, MAX_DELAY_STEPS
 from lqrfl_ros.core.arm.dynamics import clip_torque, torque_limit
 from lqrfl_ros.core.arm.engines import check_engine, make_engine_stepper, read_model_file
+from lqrfl_ros.core.sim.scenarios import Disturbance
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.core.validation import as_array
 from lqrfl_ros.ros import topics
@@ -164,8 +165,9 @@ class PlantSim(Node):
         rates = Rates(physics=config['physics_rate'], control=config['publish_rate'],
                       supervisor=config['publish_rate'])
         config['tau_max'] = torque_limit(as_array(config['tau_max'], (2,), 'tau_max'))
-        config['disturbance_torque'] = as_array(config['disturbance_torque'], (2,),
-                                                'disturbance_torque')
+        disturbance = Disturbance(
+            torque=tuple(as_array(config['disturbance_torque'], (2,), 'disturbance_torque')),
+            start=config['disturbance_start'], duration=config['disturbance_duration'])
         config['noise_std'] = as_array(config['noise_std'], (4,), 'noise_std')
         if np.any(config['noise_std'] < 0.0):
             raise ValueError('noise_std must be >= 0')
@@ -183,6 +185,7 @@ class PlantSim(Node):
         drive = DriveParams(**{key: config[key] for key in DRIVE_KEYS})
         # Everything above validates; from here on the new configuration is committed.
         self._params, self._rates, self._config = params, rates, config
+        self._disturbance = disturbance
         self._substeps = Rates.ratio(rates.physics, rates.control, 'physics', 'publish')
         self._step, self._engine = step, engine
         self._clock_every = clock_every
@@ -201,12 +204,6 @@ class PlantSim(Node):
     def sim_time_ns(self):
         """Return the simulated time in integer nanoseconds (the lockstep time base)."""
         return self._steps * period_ns(self._rates.control)
-
-    def _disturbance(self, t):
-        c = self._config
-        if c['disturbance_start'] <= t < c['disturbance_start'] + c['disturbance_duration']:
-            return c['disturbance_torque']
-        return np.zeros(2)
 
     def _new_drive(self):
         """Start the drive afresh from the current state: zero torque, no history."""
@@ -265,9 +262,12 @@ class PlantSim(Node):
                 self._diverged = None
                 self._report()
             return
-        # The state never goes non-finite: the step is dropped and the last state held
-        # until the inputs (torque, parameters) give a step within bounds again. From a held
-        # state under zero torque the arm keeps its kinetic energy, so sane inputs recover.
+        # The state never goes non-finite: the step is dropped and the arm stopped where it
+        # was (its last position, at rest), so the next step starts from rest. Kept at its
+        # speed, a state near the cut-off could stay over it even under zero torque, and the
+        # plant would never come back; from rest, sane inputs (torque, parameters) give a
+        # step within bounds again, and the same inputs stop it again each time.
+        self._x[2:] = 0.0
         if self._drive is not None:
             # The drive's history holds the dropped step: it starts again from the held state.
             self._new_drive()
@@ -281,7 +281,7 @@ class PlantSim(Node):
         if self._diverged:
             self.health.report(ERROR, f'integration diverged (non-finite, or a joint over '
                                       f'{MAX_SPEED:g} rad/s) under torque {self._diverged}: '
-                                      'holding the last state')
+                                      'the arm is stopped at its last position')
         elif self._command_lost is not None:
             self.health.report(WARN, f'no torque command for {self._command_lost:.3f} s: '
                                      'applying zero')

@@ -24,6 +24,7 @@ joint limits anywhere along the interpolated path.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 from lqrfl_ros.core.arm.kinematics import inverse_kinematics, WorkspaceError
@@ -159,19 +160,47 @@ class PointTrajectory(Trajectory):
         k = self.segment_index(t)
         return evaluate_segment(self.coefficients[k], t - self.times[k])
 
+    @functools.cached_property
+    def dense_samples(self):
+        """
+        Return ``(times, segments, q, dq, ddq)`` at the checked samples, all segments at once.
+
+        :data:`LIMIT_CHECK_SAMPLES` + 1 per segment, from its start to its end, without the
+        start of the first (the reference in force, not this trajectory's); ``segments``
+        holds the segment of each sample. Computed once, on first use.
+        """
+        spans = np.diff(self.times)
+        tau = spans[:, None] * np.linspace(0.0, 1.0, LIMIT_CHECK_SAMPLES + 1)[None, :]
+        coefficients = np.stack(self.coefficients)[:, :, None, :]
+        # tau^p for every power p, then the polynomial and its two derivatives.
+        powers = [np.ones_like(tau)]
+        for _ in range(1, coefficients.shape[1]):
+            powers.append(powers[-1] * tau)
+        values = [np.zeros(tau.shape + (2,)) for _ in range(3)]
+        for p in range(coefficients.shape[1]):
+            for n, factor in enumerate((1, p, p * (p - 1))):
+                if p >= n:
+                    values[n] += factor * coefficients[:, p] * powers[p - n][..., None]
+        times = (self.times[:-1, None] + tau).ravel()[1:]
+        segments = np.repeat(np.arange(len(spans)), tau.shape[1])[1:]
+        return (times, segments, *(value.reshape(-1, 2)[1:] for value in values))
+
+    def motion_samples(self, count=None):
+        """Return ``(times, q, dq, ddq)`` at :attr:`dense_samples`, whatever ``count``."""
+        times, _, q, dq, ddq = self.dense_samples
+        return times, q, dq, ddq
+
     def limit_violation(self, limits):
         """Return where the interpolated path leaves ``limits`` (JointLimits), or None."""
-        for k, coefficients in enumerate(self.coefficients):
-            span = self.times[k + 1] - self.times[k]
-            # The start of the first segment is the reference in force, not this trajectory's.
-            taus = np.linspace(0.0, span, LIMIT_CHECK_SAMPLES + 1)[1 if k == 0 else 0:]
-            for tau, q in zip(taus, evaluate_segment(coefficients, taus)[0]):
-                problem = limits.violation(q.tolist())
-                if problem is not None:
-                    where = 'the current reference' if k == 0 else f'point {k - 1}'
-                    return (f'{problem} at t={self.times[k] + tau:.6g} s, between {where} '
-                            f'and point {k}')
-        return None
+        times, segments, q, _, _ = self.dense_samples
+        outside = ((q < np.asarray(limits.lower)) | (q > np.asarray(limits.upper))).any(axis=1)
+        if not outside.any():
+            return None
+        k = int(np.argmax(outside))
+        segment = int(segments[k])
+        where = 'the current reference' if segment == 0 else f'point {segment - 1}'
+        return (f'{limits.violation(q[k].tolist())} at t={times[k]:.6g} s, between {where} '
+                f'and point {segment}')
 
 
 def hold(q):
@@ -187,7 +216,7 @@ def _finite(values, what):
         raise TrajectoryRefused(f'{what} must be numbers, got {values!r}') from exc
     if array.ndim != 1:
         raise TrajectoryRefused(f'{what} must be a flat list, got shape {array.shape}')
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise TrajectoryRefused(f'{what} must be finite, got {array.tolist()}')
     return array
 
@@ -199,14 +228,19 @@ def joint_order(names, joints):
     Every joint is required, each once, and no other name is accepted.
     """
     names = list(names)
-    duplicates = sorted({name for name in names if names.count(name) > 1})
-    unknown = [name for name in names if name not in joints]
-    missing = [name for name in joints if name not in names]
+    index = {}
+    duplicates = set()
+    for k, name in enumerate(names):
+        if name in index:
+            duplicates.add(name)
+        index.setdefault(name, k)
+    unknown = [name for name in index if name not in joints]
+    missing = [name for name in joints if name not in index]
     if duplicates or unknown or missing:
         raise TrajectoryRefused(f'joint names must be each of {list(joints)} once, got {names}'
-                                f' (duplicate {duplicates}, unknown {unknown}, missing '
+                                f' (duplicate {sorted(duplicates)}, unknown {unknown}, missing '
                                 f'{missing})')
-    return [names.index(name) for name in joints]
+    return [index[name] for name in joints]
 
 
 @dataclass(frozen=True)
