@@ -42,9 +42,12 @@ def with_bad_sequence_size(msg, offset):
 
 def trajectory(names, count, seconds=1.0):
     """Return a positions-only JointTrajectory of ``count`` points to (0.1, 0.2) rad."""
+    def duration(k):
+        # A Duration's nanosec is under a second (a larger one is refused as no time).
+        sec, nanosec = divmod(int(seconds * (k + 1) / count * 1e9), 1_000_000_000)
+        return Duration(sec=sec, nanosec=nanosec)
     return JointTrajectory(joint_names=names, points=[JointTrajectoryPoint(
-        positions=[0.1, 0.2] + [0.0] * (len(names) - 2),
-        time_from_start=Duration(sec=0, nanosec=int(seconds * (k + 1) / count * 1e9)))
+        positions=[0.1, 0.2] + [0.0] * (len(names) - 2), time_from_start=duration(k))
         for k in range(count)])
 
 
