@@ -21,7 +21,6 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.baselines import ComputedTorque
-from lqrfl_ros.core.control.controller import Controller
 from lqrfl_ros.core.control.registry import controller_options, make_controller
 from lqrfl_ros.core.control.stability import updates_stability
 from lqrfl_ros.core.sim.mean_weights import with_mean_weights
@@ -169,7 +168,7 @@ def load_experiment(path=None):
                        experiment_from_dict, ExperimentError)
 
 
-class GainRecorder(Controller):
+class GainRecorder:
     """
     Wrap a controller and record ``(t, K, A, B, reference)`` whenever its gain changes.
 

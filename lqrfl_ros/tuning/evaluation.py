@@ -75,7 +75,7 @@ def _groups(candidates):
     groups = {}
     for index, item in enumerate(candidates):
         entry = get_controller(item.name)
-        key = (entry.batch, entry.model, entry.supervised, bool(item.options.get(
+        key = (entry.controller, entry.model, entry.supervised, bool(item.options.get(
             'feedforward', False)), item.options.get('relinearize_period'))
         groups.setdefault(key, []).append(index)
     return list(groups.values())
@@ -120,7 +120,7 @@ def _run_scenario(campaign, scenario, s, candidates, results, indices, weights):
     reference = scenario.reference(model)
     per_rollout = inputs * len(candidates)
     batch = simulate_batch(
-        [sample.plant for sample in per_rollout], reference, entry.batch(controllers),
+        [sample.plant for sample in per_rollout], reference, entry.controller.stack(controllers),
         scenario.duration, rates=campaign.rates, tuner=tuners or None,
         x0=scenario.initial_state_for(reference), tau_max=campaign.tau_max,
         disturbance=[sample.disturbance for sample in per_rollout],

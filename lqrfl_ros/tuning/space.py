@@ -10,15 +10,16 @@ The search space of each controller family, and a point of it as a controller.
   MATLAB's ``tunefis`` tunes the sets and then learns the rules.
 - Joint PD and computed torque: ``kp1, kp2, kd1, kd2``, log-uniform.
 
-A point is a mapping name -> value; :func:`candidate` turns it into the registry options
-(and the rule-base mapping of an LQR-FL) that the batched loop runs.
+Each registry entry declares its space (``registry.TuningSpace``): the bounds table, the
+tuned names and how a point becomes options; only the supervised designs' rule-base space
+is built here. A point is a mapping name -> value; :func:`candidate` turns it into the
+registry options (and the rule-base mapping of an LQR-FL) that the batched loop runs.
 """
 
 from dataclasses import dataclass
 import math
 
 from lqrfl_ros.core.config_paths import config_path, parse_yaml
-from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
 from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES
@@ -47,15 +48,8 @@ class Candidate:
 
 
 def family(name):
-    """Return the search-space family of registry controller ``name``."""
-    entry = get_controller(name)
-    if entry.supervised:
-        return 'fuzzy'
-    if entry.batch is JointPDBatch:
-        return 'pd'
-    if entry.batch is ComputedTorqueBatch:
-        return 'computed_torque'
-    return 'lqr'
+    """Return the search-space family of registry controller ``name`` (its bounds table)."""
+    return get_controller(name).tuning.bounds
 
 
 def paper_rule_data():
@@ -65,13 +59,11 @@ def paper_rule_data():
 
 def search_space(bounds, name, rules=False):
     """Return the :class:`Dimension` s tuned for controller ``name`` (``Tuning.bounds``)."""
-    kind = family(name)
-    if rules and kind != 'fuzzy':
-        raise ValueError(f'rules are tuned only for LQR-FL, and {name} is {kind}')
-    if kind == 'lqr':
-        return tuple(Dimension(key, *bounds['lqr'][key]) for key in OUTPUT_NAMES)
-    if kind in ('pd', 'computed_torque'):
-        return tuple(Dimension(key, *value) for key, value in bounds[kind].items())
+    tuning = get_controller(name).tuning
+    if rules and tuning.bounds != 'fuzzy':
+        raise ValueError(f'rules are tuned only for LQR-FL, and {name} is {tuning.bounds}')
+    if tuning.dimensions:
+        return tuple(Dimension(key, *bounds[tuning.bounds][key]) for key in tuning.dimensions)
     space = []
     for output in OUTPUT_NAMES:
         space += [Dimension(f'{output}_mid', *bounds['lqr'][output]),
@@ -97,13 +89,9 @@ def candidate(name, values, base_rules=None):
     :param base_rules: the rule-base mapping the tuned ranges and rules replace parts of
         (default: the paper's).
     """
-    kind = family(name)
-    if kind == 'lqr':
-        return Candidate(name, {'q_diag': [float(values[k]) for k in OUTPUT_NAMES[:4]],
-                                'r': float(values['r'])})
-    if kind in ('pd', 'computed_torque'):
-        return Candidate(name, {'kp': [float(values['kp1']), float(values['kp2'])],
-                                'kd': [float(values['kd1']), float(values['kd2'])]})
+    tuning = get_controller(name).tuning
+    if tuning.to_options is not None:
+        return Candidate(name, tuning.to_options(values))
     inputs = {var: (values[f'{var}_lo'], values[f'{var}_hi']) for var in ('e', 'de')
               if f'{var}_lo' in values}
     rules = {(e, de): tuple(values[f'rule_{e}_{de}_{output}'] for output in OUTPUT_NAMES)

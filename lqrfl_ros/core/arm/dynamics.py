@@ -12,8 +12,8 @@ The closed forms of ``M^-1 (tau - V dq)`` and ``M ddq + V dq`` are written once,
 arguments that are either Python floats (one arm, ``math.cos``) or numpy arrays of one
 value per arm (a batch of arms, ``np.cos``): the caller passes the ``cos`` and ``sin`` that
 fit. The scalar path keeps the speed of float arithmetic; the batched path
-(:func:`make_batch_stepper`, :func:`batch_inertia_constants`) does the same operations in
-the same order on every arm at once.
+(:func:`make_batch_stepper`, :func:`batch_inertia_constants`, and the controllers through
+:func:`inverse_torques`) does the same operations in the same order on every arm at once.
 """
 
 from dataclasses import asdict, dataclass, fields
@@ -123,23 +123,13 @@ def _accelerations(constants, q2, dq1, dq2, tau1, tau2, cos=math.cos, sin=math.s
     return (delta * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m12 * rhs1) / det
 
 
-def _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
+def inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin):
     """Return ``tau = M ddq + V dq`` in closed form; floats or arrays as :func:`_accelerations`."""
     alpha, beta, delta = constants
     bc, h = beta * cos(q2), beta * sin(q2)
     m11, m12 = alpha + 2.0 * bc, delta + bc
     return (m11 * ddq1 + m12 * ddq2 - h * (dq2 * dq1 + (dq1 + dq2) * dq2),
             m12 * ddq1 + delta * ddq2 + h * dq1 * dq1)
-
-
-def batch_inverse_dynamics(constants, q2, dq1, dq2, ddq1, ddq2):
-    """
-    Return ``(tau1, tau2)`` of ``M ddq + V dq`` for a batch of arms.
-
-    ``constants`` from :func:`batch_inertia_constants`; the other arguments hold one value
-    per arm (arrays that broadcast together).
-    """
-    return _inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, np.cos, np.sin)
 
 
 def mass_matrix(params, q):
@@ -184,8 +174,8 @@ def inverse_dynamics(params, q, dq, ddq):
     q = as_array(q, (2,), 'q').tolist()
     dq = as_array(dq, (2,), 'dq').tolist()
     ddq = as_array(ddq, (2,), 'ddq').tolist()
-    return np.array(_inverse_torques(inertia_constants(params), q[1], dq[0], dq[1], ddq[0],
-                                     ddq[1]))
+    return np.array(inverse_torques(inertia_constants(params), q[1], dq[0], dq[1], ddq[0],
+                                    ddq[1]))
 
 
 def state_derivative(params, x, tau):

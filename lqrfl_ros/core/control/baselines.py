@@ -1,9 +1,10 @@
 """
 Baseline controllers to compare LQR and LQR-FL against: joint PD and computed torque.
 
-Both are :class:`~lqrfl_ros.core.control.controller.Controller` s with the tracking error
-``e = q_ref - q``, ``de = dq_ref - dq``: ``gain`` is ``K = [Kp, Kd]`` (the feedback is
-``K [e; de]``) and ``(a, b)`` the model the gain was designed on.
+Both are :class:`~lqrfl_ros.core.control.controller.Controller` s (one loop, or N through
+``stack``) with the tracking error ``e = q_ref - q``, ``de = dq_ref - dq``: ``gain`` is
+``K = [Kp, Kd]`` (the feedback is ``K [e; de]``) and ``(a, b)`` the model the gain was
+designed on.
 
 Default gains follow one stated rule and are not tuned against any result: a critically
 damped (``zeta = 1``) second-order error response with natural frequency
@@ -11,9 +12,9 @@ damped (``zeta = 1``) second-order error response with natural frequency
 magnitude above the slowest periodic references of ``config/scenarios.yaml`` (0.17 Hz).
 """
 
-from lqrfl_ros.core.arm.dynamics import inverse_dynamics, mass_matrix
+from lqrfl_ros.core.arm.dynamics import inertia_constants, inverse_torques, mass_matrix
 from lqrfl_ros.core.arm.linear_models import exact_model
-from lqrfl_ros.core.control.controller import Controller
+from lqrfl_ros.core.control.controller import Controller, matvec
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
 import numpy as np
 
@@ -56,6 +57,8 @@ class JointPD(Controller):
     coupling ``M12`` and the change of ``M`` with ``q2`` move the real poles from there.
     """
 
+    per_loop = ('kp', 'kd', 'gain', 'a', 'b')
+
     def __init__(self, kp, kd, design_params=None, design_q=(0.0, 0.0)):
         """
         Build the controller from gains ``kp``, ``kd`` (scalars, (2,) or 2x2).
@@ -68,6 +71,10 @@ class JointPD(Controller):
         self.gain = _feedback_gain(self.kp, self.kd)
         self.a, self.b = (None, None) if design_params is None else exact_model(
             design_params, as_array(design_q, (2,), 'design_q'))
+        self._prepare()
+
+    def _prepare(self):
+        self._kp, self._kd = self.operands(self.kp), self.operands(self.kd)
 
     @classmethod
     def from_bandwidth(cls, params, wn=DEFAULT_WN, zeta=DEFAULT_ZETA):
@@ -76,12 +83,11 @@ class JointPD(Controller):
         inertia = np.diag(mass_matrix(params, np.zeros(2)))
         return cls(kp * inertia, kd * inertia, design_params=params)
 
-    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
-        """Return ``Kp e + Kd de`` for the measured state ``x``."""
-        x = as_array(x, (4,), 'x')
-        e = as_array(q_ref, (2,), 'q_ref') - x[:2]
-        de = as_array(dq_ref, (2,), 'dq_ref') - x[2:]
-        return self.kp @ e + self.kd @ de
+    def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return ``Kp e + Kd de``."""
+        p = matvec(self._kp, (q_ref[0] - x[0], q_ref[1] - x[1]))
+        d = matvec(self._kd, (dq_ref[0] - x[2], dq_ref[1] - x[3]))
+        return p[0] + d[0], p[1] + d[1]
 
 
 class ComputedTorque(Controller):
@@ -94,20 +100,31 @@ class ComputedTorque(Controller):
     ``Kp = wn^2 I``, ``Kd = 2 zeta wn I`` of :data:`DEFAULT_WN`, :data:`DEFAULT_ZETA`.
     """
 
+    per_loop = ('kp', 'kd', 'gain', 'a', 'b', 'constants')
+
     def __init__(self, params, kp=None, kd=None):
         """Build the controller on the model ``params``; unset gains take the defaults."""
         default_kp, default_kd = second_order_gains()
         self.params = params
+        self.constants = inertia_constants(params)
         self.kp = gain_matrix(default_kp if kp is None else kp, 'kp')
         self.kd = gain_matrix(default_kd if kd is None else kd, 'kd')
         self.gain = _feedback_gain(self.kp, self.kd)
         self.a = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 4))]])
         self.b = np.vstack([np.zeros((2, 2)), np.eye(2)])
+        self._prepare()
 
-    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
-        """Return the computed torque for the measured state ``x``."""
-        x = as_array(x, (4,), 'x')
-        e = as_array(q_ref, (2,), 'q_ref') - x[:2]
-        de = as_array(dq_ref, (2,), 'dq_ref') - x[2:]
-        v = as_array(ddq_ref, (2,), 'ddq_ref') + self.kd @ de + self.kp @ e
-        return inverse_dynamics(self.params, x[:2], x[2:], v)
+    def _prepare(self):
+        self._kp, self._kd = self.operands(self.kp), self.operands(self.kd)
+        self._constants = self.operands(self.constants)
+        self._cos, self._sin = self.trig
+
+    def _stacked(self, controllers):
+        self.params = [c.params for c in controllers]
+
+    def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return ``M(q) (ddq_ref + Kd de + Kp e) + V(q, dq) dq``."""
+        d = matvec(self._kd, (dq_ref[0] - x[2], dq_ref[1] - x[3]))
+        p = matvec(self._kp, (q_ref[0] - x[0], q_ref[1] - x[1]))
+        return inverse_torques(self._constants, x[1], x[2], x[3], ddq_ref[0] + d[0] + p[0],
+                               ddq_ref[1] + d[1] + p[1], self._cos, self._sin)

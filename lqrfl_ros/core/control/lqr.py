@@ -1,16 +1,19 @@
 """
 The LQR tracking law ``tau = -K (x - x_ref)``, with weights that can change online.
 
-One object serves the offline simulation and the ROS controller node, so both compute the
-same torque from the same state.
+One class serves the offline simulation, the batched loop (N loops through
+``LqrController.stack``) and the ROS controller node, so all compute the same torque from
+the same state.
 """
 
-from lqrfl_ros.core.arm.dynamics import ArmParams, inverse_dynamics
-from lqrfl_ros.core.arm.linear_models import check_model_name, exact_model, paper_model
-from lqrfl_ros.core.control.controller import Controller
-from lqrfl_ros.core.control.riccati import (check_sampled_stability, check_weights,
-                                            LqrDesignError, WarmRiccati, zero_order_hold)
-from lqrfl_ros.core.validation import as_array, as_positive, ShapeError
+from lqrfl_ros.core.arm.dynamics import ArmParams, inertia_constants, inverse_torques
+from lqrfl_ros.core.arm.linear_models import (batch_exact_model, check_model_name,
+                                              exact_model, paper_model)
+from lqrfl_ros.core.control.controller import Controller, matvec, StackError
+from lqrfl_ros.core.control.riccati import (BatchWarmRiccati, check_sampled_stability,
+                                            check_weights, LqrDesignError, WarmRiccati,
+                                            zero_order_hold)
+from lqrfl_ros.core.validation import as_positive
 import numpy as np
 
 # The paper's baseline weights (Section 4.1): Q = C^T C = diag(1, 1, 0, 0), R = 1.
@@ -29,10 +32,13 @@ class LqrController(Controller):
 
     With ``sample_period`` (s), a gain is accepted only if it also stabilizes the design
     model sampled at that period with a zero-order hold, the loop as it runs
-    (:func:`~lqrfl_ros.core.control.riccati.check_sampled_stability`).
+    (:func:`~lqrfl_ros.core.control.riccati.check_sampled_stability`); a stack of loops
+    does not check that, so its loops are built without it.
     """
 
     tunable = True
+    shared = ('model', 'feedforward', 'sample_period')
+    per_loop = ('q_diag', 'r', 'constants', 'relinearize_period', '_next_relinearize')
 
     def __init__(self, model='paper', params=None, q_diag=NOMINAL_Q_DIAG, r=NOMINAL_R,
                  feedforward=False, relinearize_period=0.01, sample_period=None):
@@ -40,16 +46,51 @@ class LqrController(Controller):
         self.sample_period = None if sample_period is None else as_positive(
             sample_period, 'sample_period')
         self.params = params if params is not None else ArmParams()
+        self.constants = inertia_constants(self.params)
         self.feedforward = bool(feedforward)
         self.relinearize_period = as_positive(relinearize_period, 'relinearize_period')
         self._next_relinearize = -np.inf
-        self.a, self.b = paper_model() if model == 'paper' else exact_model(
-            self.params, [0.0, 0.0])
+        a, b = paper_model() if model == 'paper' else exact_model(self.params, [0.0, 0.0])
         q_diag, r = check_weights(q_diag, r)
-        self._riccati = WarmRiccati(self.a, self.b, q_diag, r)
-        self._sampled = self._sample(self.a, self.b)
+        self._riccati = WarmRiccati(a, b, q_diag, r)
+        self._sampled = self._sample(a, b)
         self._check_sampled(self._sampled, self._riccati.gain)
-        self.gain, self.q_diag, self.r = self._riccati.gain, q_diag, r
+        self.q_diag, self.r = q_diag, r
+        self._prepare()
+
+    def _stacked(self, controllers):
+        if self.sample_period is not None:
+            raise StackError('a stack of LQR loops does not check the sampled loop: build '
+                             'the controllers without sample_period')
+        self.params = [c.params for c in controllers]
+        self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
+
+    def _prepare(self):
+        self._constants = self.operands(self.constants)
+        self._cos, self._sin = self.trig
+        self._refresh()
+
+    @property
+    def gain(self):
+        """Return the gain in force, (2, 4); (N, 2, 4) for a stack."""
+        return self._riccati.gain
+
+    @property
+    def a(self):
+        """Return the design model's ``A`` in force, (4, 4); (N, 4, 4) for a stack."""
+        return self._riccati.a
+
+    @property
+    def b(self):
+        """Return the design model's ``B`` in force, (4, 2); (N, 4, 2) for a stack."""
+        return self._riccati.b
+
+    def _refresh(self, rows=None):
+        """Copy the gains (of ``rows`` of a stack, default all) into the torque's operands."""
+        if rows is None:
+            self._gain = self.operands(self.gain)
+        else:
+            self._gain[:, :, rows] = self.gain[rows].transpose(1, 2, 0)
 
     def _sample(self, a, b):
         """Return the sampled model ``(Ad, Bd)``, or None without a sample period."""
@@ -59,8 +100,17 @@ class LqrController(Controller):
         if sampled is not None:
             check_sampled_stability(*sampled, gain, self.sample_period)
 
-    def set_weights(self, q_diag, r):
-        """Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``; raises LqrDesignError."""
+    def set_weights(self, q_diag, r, rows=None):
+        """
+        Redesign ``K`` for ``Q = diag(q_diag)``, ``R = r I``.
+
+        One loop: raises LqrDesignError (the previous gain stays) and returns the gain.
+        A stack: ``rows`` (index array) are redesigned for ``q_diag[i]``, ``r[i]``; weights
+        that :func:`~lqrfl_ros.core.control.riccati.check_weights` refuses and designs that
+        fail leave that loop as it was and record the error in ``errors``.
+        """
+        if self.batched:
+            return self._set_rows(q_diag, r, np.asarray(rows))
         q_diag, r = check_weights(q_diag, r)
         previous = self._riccati.gain, self._riccati.p
         gain = self._riccati.solve(q_diag, r)[0]
@@ -69,11 +119,31 @@ class LqrController(Controller):
         except LqrDesignError:
             self._riccati.gain, self._riccati.p = previous
             raise
-        self.gain, self.q_diag, self.r = gain, q_diag, r
-        return self.gain
+        self.q_diag, self.r = q_diag, r
+        self._refresh()
+        return gain
+
+    def _set_rows(self, q_diag, r, rows):
+        valid = (np.isfinite(q_diag).all(axis=1) & (q_diag.min(axis=1) >= 0.0)
+                 & np.isfinite(r) & (r > 0.0))
+        for row, q_row, r_row in zip(rows[~valid], q_diag[~valid], r[~valid]):
+            try:
+                check_weights(q_row, r_row)
+            except LqrDesignError as exc:
+                self.fail(row, exc)
+        if not valid.all():
+            rows, q_diag, r = rows[valid], q_diag[valid], r[valid]
+        errors = self._riccati.solve(q_diag, r, rows)
+        if errors:
+            ok = ~np.isin(rows, list(errors))
+            rows, q_diag, r = rows[ok], q_diag[ok], r[ok]
+            for row, exc in errors.items():
+                self.fail(row, exc)
+        self.q_diag[rows], self.r[rows] = q_diag, r
+        self._refresh(rows)
 
     def set_operating_point(self, q, dq, ddq):
-        """Re-linearize the ``exact`` model about ``(q, dq, ddq)`` and redesign ``K``."""
+        """Re-linearize the ``exact`` model of one loop about ``(q, dq, ddq)``; redesign."""
         a, b = exact_model(self.params, q, dq, ddq)
         previous = self._riccati.a, self._riccati.b, self._riccati.gain, self._riccati.p
         sampled = self._sample(a, b)
@@ -84,19 +154,44 @@ class LqrController(Controller):
             self._riccati.retarget(*previous[:2])
             self._riccati.gain, self._riccati.p = previous[2:]
             raise
-        self.a, self.b, self._sampled = a, b, sampled
-        self.gain = self._riccati.gain
+        self._sampled = sampled
+        self._refresh()
 
-    def torque(self, t, x, q_ref, dq_ref, ddq_ref):
-        """Return the joint torques for measured state ``x`` and the reference at time ``t``."""
-        x = as_array(x, (4,), 'x')
-        x_ref = np.concatenate((q_ref, dq_ref))
-        if x_ref.shape != (4,):
-            raise ShapeError(f'q_ref and dq_ref must have 2 values each, got {x_ref.size} in all')
-        if self.model == 'exact' and t >= self._next_relinearize:
-            self.set_operating_point(q_ref, dq_ref, ddq_ref)
-            self._next_relinearize = t + self.relinearize_period
-        tau = self.gain.dot(x_ref - x)
+    def _relinearize(self, t, q_ref, dq_ref, ddq_ref):
+        """Re-linearize the loops that are due, as :meth:`set_operating_point`."""
+        if not self.batched:
+            if t >= self._next_relinearize:
+                self.set_operating_point(q_ref, dq_ref, ddq_ref)
+                self._next_relinearize = t + self.relinearize_period
+            return
+        due = np.flatnonzero(t >= self._next_relinearize)
+        if not len(due):
+            return
+        constants = tuple(value[due] for value in self._constants)
+        q_ref, dq_ref, ddq_ref = (np.broadcast_to(value, (2, self.count))[:, due]
+                                  for value in (q_ref, dq_ref, ddq_ref))
+        a, b = batch_exact_model(constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0],
+                                 ddq_ref[1])
+        previous = self._riccati.a[due].copy(), self._riccati.b[due].copy()
+        self._riccati.retarget(a, b, due)
+        errors = self._riccati.solve(self.q_diag[due], self.r[due], due)
+        failed = np.isin(due, list(errors))
+        if errors:
+            self._riccati.retarget(previous[0][failed], previous[1][failed], due[failed])
+            for row, exc in errors.items():
+                self.fail(row, exc)
+        done = due[~failed]
+        self._next_relinearize[done] = t + self.relinearize_period[done]
+        self._refresh(done)
+
+    def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
+        """Return ``-K (x - x_ref)``, plus the feedforward."""
+        if self.model == 'exact':
+            self._relinearize(t, q_ref, dq_ref, ddq_ref)
+        tau = matvec(self._gain, (q_ref[0] - x[0], q_ref[1] - x[1], dq_ref[0] - x[2],
+                                  dq_ref[1] - x[3]))
         if self.feedforward:
-            tau = tau + inverse_dynamics(self.params, x_ref[:2], x_ref[2:], ddq_ref)
+            feedforward = inverse_torques(self._constants, q_ref[1], dq_ref[0], dq_ref[1],
+                                          ddq_ref[0], ddq_ref[1], self._cos, self._sin)
+            tau = [tau[0] + feedforward[0], tau[1] + feedforward[1]]
         return tau

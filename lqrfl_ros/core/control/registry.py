@@ -1,20 +1,30 @@
 """
 The controllers by name: one registry for every command, the node suite and the reports.
 
-Each entry has the name used everywhere (``lqrfl_paper``, ``pd``, ...), the paper's label
-of its family (``LQR``, ``LQR-FL``; Table 4 is written with these), the linear model an
-LQR design uses, and whether the fuzzy supervisor retunes it. ``make_controller(name,
-params, **options) -> (controller, tuner)`` builds one; ``tuner`` is the fuzzy supervisor
-(a FuzzyTuner) for the supervised designs and None for the others. ``params`` is the arm
-model the controller is designed on (ArmParams). ``make_batch_controller(name, params)``
-builds the same controller for N closed loops at once (``core/control/batch.py``), each
-designed on its own entry of ``params``, for ``core/sim/batch.py``.
+Each entry declares one controller: the name used everywhere (``lqrfl_paper``, ``pd``,
+...), the paper's label of its family (``LQR``, ``LQR-FL``; Table 4 is written with
+these), its class (a :class:`~lqrfl_ros.core.control.controller.Controller`, which runs
+one loop or N), its options with their types, defaults and ranges (:class:`Option`, plain
+data a ROS node can declare as parameters), its tuning space (:class:`TuningSpace`), the
+linear model an LQR design uses, and whether the fuzzy supervisor retunes it.
+
+- ``make_controller(name, params, **options) -> (controller, tuner)`` builds one loop;
+  ``tuner`` is the fuzzy supervisor (a FuzzyTuner) for the supervised designs and None
+  for the others. ``params`` is the arm model the controller is designed on (ArmParams).
+- ``make_batch_controller(name, params, options)`` builds the same controller for N closed
+  loops at once (``Controller.stack``), each designed on its own entry of ``params``, for
+  ``core/sim/batch.py``.
+- ``get_controller(name).parameter_options(values)`` turns the values of the entry's
+  options as a node holds them (unset ones None or empty) into ``make_controller``
+  options.
 
 ``lqr_flmean`` (``lqr_flmean_exact``) is plain LQR whose fixed weights are the time
 average of those the supervisor produced with ``lqrfl_paper`` (``lqrfl_exact``) in the
 same run: it tells what the online adaptation adds from what different average weights
 add. Its weights depend on the scenario, so it is built with them given
 (``core/sim/mean_weights.py`` finds them); ``weights_of`` names the supervised twin.
+
+Adding a controller is one class (``core/control/``) and one entry in ``_ENTRIES``.
 """
 
 from dataclasses import dataclass
@@ -22,8 +32,7 @@ from dataclasses import dataclass
 from lqrfl_ros.core.arm.linear_models import check_model_name
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, DEFAULT_ZETA, JointPD,
                                               second_order_gains)
-from lqrfl_ros.core.control.batch import ComputedTorqueBatch, JointPDBatch, LqrBatch
-from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
 
 
@@ -31,9 +40,74 @@ class UnknownControllerError(ValueError):
     """A controller name or option the registry does not know."""
 
 
-_LQR_OPTIONS = ('feedforward', 'q_diag', 'r')
-_EXACT_OPTIONS = _LQR_OPTIONS + ('relinearize_period',)
-_BASELINE_OPTIONS = ('kp', 'kd', 'wn', 'zeta')
+@dataclass(frozen=True)
+class Option:
+    """
+    One option of a controller, as ``make_controller`` takes it and a node declares it.
+
+    ``kind`` is ``'bool'``, ``'double'`` or ``'double_array'`` (then ``size`` values);
+    ``lo`` and ``hi`` bound a number or every element of an array (None: unbounded).
+    A default of None means unset: the controller then uses what ``description`` says.
+    """
+
+    name: str
+    kind: str
+    default: object
+    description: str
+    lo: float = None
+    hi: float = None
+    size: int = None
+
+
+@dataclass(frozen=True)
+class TuningSpace:
+    """
+    What ``lqrfl tune`` searches for a controller.
+
+    ``bounds`` names the table of ``Tuning.bounds`` the ranges come from, ``dimensions``
+    the tuned names in sampling order (log-uniform each) and ``to_options`` turns a point
+    (name -> value) into ``make_controller`` options. A supervised design searches its
+    rule base instead (``tuning/space.py``): ``bounds`` is ``'fuzzy'``, the rest empty.
+    """
+
+    bounds: str
+    dimensions: tuple = ()
+    to_options: object = None
+
+
+def _weight_options(values):
+    return {'q_diag': [float(values[key]) for key in ('q1', 'q2', 'q3', 'q4')],
+            'r': float(values['r'])}
+
+
+def _gain_options(values):
+    return {'kp': [float(values['kp1']), float(values['kp2'])],
+            'kd': [float(values['kd1']), float(values['kd2'])]}
+
+
+_LQR_SPACE = TuningSpace('lqr', ('q1', 'q2', 'q3', 'q4', 'r'), _weight_options)
+_FUZZY_SPACE = TuningSpace('fuzzy')
+_GAINS = ('kp1', 'kp2', 'kd1', 'kd2')
+
+_LQR_OPTIONS = (
+    Option('feedforward', 'bool', False, 'add M(q_ref) ddq_ref + V dq_ref to the feedback'),
+    Option('q_diag', 'double_array', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), '
+           'each >= 0', lo=0.0, hi=1e6, size=4),
+    Option('r', 'double', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
+)
+_EXACT_OPTIONS = _LQR_OPTIONS + (
+    Option('relinearize_period', 'double', 0.01, "re-linearization period of the 'exact' "
+           'model (s)', lo=1e-4, hi=1e3),)
+_BASELINE_OPTIONS = (
+    Option('kp', 'double_array', None, 'proportional gains per joint (unset: the wn, zeta '
+           'rule; give kd too)', lo=0.0, hi=1e6, size=2),
+    Option('kd', 'double_array', None, 'derivative gains per joint (unset: the wn, zeta '
+           'rule; give kp too)', lo=0.0, hi=1e6, size=2),
+    Option('wn', 'double', DEFAULT_WN, 'natural frequency of the error response (rad/s), '
+           'used without kp, kd', lo=1e-3, hi=1e4),
+    Option('zeta', 'double', DEFAULT_ZETA, 'damping ratio of the error response, used '
+           'without kp, kd', lo=1e-3, hi=100.0),
+)
 # The paper's names of the two designs it compares.
 LQR_LABEL, LQRFL_LABEL = 'LQR', 'LQR-FL'
 # The fixed-weight LQR on the supervisor's average weights.
@@ -47,14 +121,32 @@ class ControllerEntry:
     name: str
     label: str
     build: object
-    options: tuple
+    #: The :class:`Option` s ``make_controller`` takes for this controller.
+    specs: tuple
     description: str
+    #: The controller class ``build`` makes; its ``stack`` runs N loops.
+    controller: type
+    tuning: TuningSpace
     model: str = None
     supervised: bool = False
-    #: The batch class that stacks N controllers built by ``build`` (core/control/batch.py).
-    batch: type = LqrBatch
     #: The supervised controller whose time-average weights this one uses, if any.
     weights_of: str = None
+
+    @property
+    def options(self):
+        """Return the option names ``make_controller`` accepts."""
+        return tuple(option.name for option in self.specs)
+
+    def parameter_options(self, values):
+        """
+        Return ``make_controller`` options from ``values`` (option name -> value).
+
+        Names that are not options, and values left unset (None or an empty array), are
+        left out, so the controller uses its own choice there.
+        """
+        return {option.name: values[option.name] for option in self.specs
+                if values.get(option.name) is not None
+                and not (option.kind == 'double_array' and len(values[option.name]) == 0)}
 
 
 def _lqr(model, supervised):
@@ -78,8 +170,9 @@ def _mean_of(twin, model):
 
 
 def _mean_entry(twin, name, description):
-    return ControllerEntry(name, MEAN_LABEL, _mean_of(twin.name, twin.model), twin.options,
-                           description, model=twin.model, weights_of=twin.name)
+    return ControllerEntry(name, MEAN_LABEL, _mean_of(twin.name, twin.model), twin.specs,
+                           description, LqrController, _LQR_SPACE, model=twin.model,
+                           weights_of=twin.name)
 
 
 def _explicit_gains(options):
@@ -121,6 +214,7 @@ def _lqr_entry(supervised, model, description):
     return ControllerEntry(lqr_name(supervised, model), LQRFL_LABEL if supervised else LQR_LABEL,
                            _lqr(model, supervised),
                            _EXACT_OPTIONS if model == 'exact' else _LQR_OPTIONS, description,
+                           LqrController, _FUZZY_SPACE if supervised else _LQR_SPACE,
                            model=model, supervised=supervised)
 
 
@@ -133,10 +227,11 @@ _ENTRIES = (
     _lqr_entry(True, 'exact', 'LQR on Eq. 9 linearized along the reference, fuzzy weights'),
     ControllerEntry('pd', 'PD', _pd, _BASELINE_OPTIONS,
                     'joint PD, Kp_i = M_ii(0) wn^2, Kd_i = 2 zeta wn M_ii(0), '
-                    'wn = 2 pi 1.5 rad/s, zeta = 1', batch=JointPDBatch),
+                    'wn = 2 pi 1.5 rad/s, zeta = 1', JointPD,
+                    TuningSpace('pd', _GAINS, _gain_options)),
     ControllerEntry('computed_torque', 'CT', _computed_torque, _BASELINE_OPTIONS,
                     'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1',
-                    batch=ComputedTorqueBatch),
+                    ComputedTorque, TuningSpace('computed_torque', _GAINS, _gain_options)),
 )
 REGISTRY = {entry.name: entry for entry in _ENTRIES}
 REGISTRY.update({entry.name: entry for entry in (
@@ -192,7 +287,7 @@ def make_controller(name, params, **options):
 
 def make_batch_controller(name, params, options=None):
     """
-    Return ``(batch controller, tuner_or_None)``: controller ``name`` for N closed loops.
+    Return ``(controller, tuner_or_None)``: controller ``name`` for N closed loops.
 
     ``params`` holds the N arm models the loops' controllers are designed on, and
     ``options`` is one mapping of :func:`make_controller` options for every loop, or a
@@ -212,4 +307,4 @@ def make_batch_controller(name, params, options=None):
             designs[key] = make_controller(name, model, **loop_options)
         controllers.append(designs[key][0])
     tuner = next(iter(designs.values()))[1] if designs else None
-    return get_controller(name).batch(controllers), tuner
+    return get_controller(name).controller.stack(controllers), tuner

@@ -1,12 +1,13 @@
 """
 N independent closed loops advanced together: :func:`simulate` for a batch of rollouts.
 
-Every rollout has its own plant (ArmParams), controller design and weights (a batch
-controller from ``registry.make_batch_controller``), reference, initial state, torque
-pulse, measurement noise level and noise seed. The loop is ``simulate``'s: the same three
-clocks (``Rates.clocks``), the same supervisor schedule, torque limit, zero-order hold and
-RK4 step, on arrays with one entry per rollout, through the same closed forms
-(``dynamics.make_batch_stepper``, ``FuzzyTuner.batch_weights``, ``BatchWarmRiccati``). Each
+Every rollout has its own plant (ArmParams), controller design and weights (one
+controller of N loops from ``registry.make_batch_controller``, the class ``simulate`` runs
+for one), reference, initial state, torque pulse, measurement noise level and noise seed.
+The loop is ``simulate``'s: the same three clocks (``Rates.clocks``), the same supervisor
+schedule, torque limit, zero-order hold and RK4 step, on arrays with one entry per
+rollout, through the same closed forms (``dynamics.make_batch_stepper``,
+``FuzzyTuner.batch_weights``, the controller's torque law, ``BatchWarmRiccati``). Each
 rollout of a batch follows the scalar ``simulate`` of its own inputs to rounding.
 
 The metrics are accumulated while the loop runs (``metrics.OnlineMetrics``), so memory
@@ -231,7 +232,8 @@ class _Traces:
             dq_ref, rows).T
         self.tau[i] = tau[:, rows].T
         if controller.tunable:
-            self.q_diag[i], self.r[i] = controller.q_diag[rows], controller.r[rows]
+            q_diag, r = controller.weights()
+            self.q_diag[i], self.r[i] = q_diag[rows], r[rows]
 
     def results(self):
         """Return ``{rollout: SimResult}``."""
@@ -256,8 +258,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
 
     :param plant_params: a sequence of N ArmParams, the simulated arms.
     :param reference: one reference for every rollout, or a sequence of N.
-    :param controller: a batch controller of N loops (``registry.make_batch_controller``);
-        with a ``tuner`` it must be tunable.
+    :param controller: a controller of N loops (``registry.make_batch_controller``, or a
+        class's ``stack``); with a ``tuner`` it must be tunable.
     :param tuner: a FuzzyTuner for every rollout (LQR-FL), a sequence of N (each
         rollout's own rule base), or None for fixed weights.
     :param x0: initial states, (4,) or (N, 4); default: each reference's start at rest.
@@ -269,6 +271,9 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     :param trace_every: keep every this many control steps of those series.
     """
     count = len(plant_params)
+    if not controller.batched:
+        raise TypeError(f'this {type(controller).__name__} runs one loop; the batched loop '
+                        'takes N loops (registry.make_batch_controller, or stack of its class)')
     if controller.count != count:
         raise ShapeError(f'the controller has {controller.count} loops for {count} plants')
     tuners = _Tuners(tuner, count)
