@@ -51,10 +51,39 @@ def matvec(matrix, vector):
     rows = []
     for row in matrix:
         total = row[0] * vector[0]
-        for weight, value in zip(row[1:], vector[1:]):
-            total = total + weight * value
+        # Indexing, not zip over slices: slicing costs more than the sum at this size.
+        for k in range(1, len(vector)):
+            total = total + row[k] * vector[k]
         rows.append(total)
     return rows
+
+
+_ONE_LOOP = (('x', (4,)), ('q_ref', (2,)), ('dq_ref', (2,)), ('ddq_ref', (2,)))
+
+
+def _one_loop(x, q_ref, dq_ref, ddq_ref):
+    """
+    Return the state and the reference of one loop as lists of floats, checked.
+
+    The checks are :func:`~lqrfl_ros.core.validation.as_array`'s (shape, finite), done on
+    the control step's fast path with one conversion per argument and one sum; where they
+    fail, as_array names what is wrong.
+    """
+    try:
+        x_a, q_a = np.asarray(x, dtype=float), np.asarray(q_ref, dtype=float)
+        dq_a, ddq_a = np.asarray(dq_ref, dtype=float), np.asarray(ddq_ref, dtype=float)
+    except (TypeError, ValueError):
+        x_a = None
+    if x_a is not None and (x_a.shape, q_a.shape, dq_a.shape, ddq_a.shape) == _SHAPES:
+        values = x_a.tolist(), q_a.tolist(), dq_a.tolist(), ddq_a.tolist()
+        if math.isfinite(sum(values[0]) + sum(values[1]) + sum(values[2]) + sum(values[3])):
+            return values
+    # A wrong shape or value, or finite values whose sum overflowed.
+    return [as_array(value, shape, name).tolist() for value, (name, shape) in
+            zip((x, q_ref, dq_ref, ddq_ref), _ONE_LOOP)]
+
+
+_SHAPES = tuple(shape for _, shape in _ONE_LOOP)
 
 
 class Controller(abc.ABC):
@@ -138,11 +167,7 @@ class Controller(abc.ABC):
         """
         if self.batched:
             return np.array(self._torques(t, x, q_ref, dq_ref, ddq_ref))
-        x = as_array(x, (4,), 'x').tolist()
-        q_ref = as_array(q_ref, (2,), 'q_ref').tolist()
-        dq_ref = as_array(dq_ref, (2,), 'dq_ref').tolist()
-        ddq_ref = as_array(ddq_ref, (2,), 'ddq_ref').tolist()
-        return np.array(self._torques(t, x, q_ref, dq_ref, ddq_ref))
+        return np.array(self._torques(t, *_one_loop(x, q_ref, dq_ref, ddq_ref)))
 
     @abc.abstractmethod
     def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
