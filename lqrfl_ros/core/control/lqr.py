@@ -87,7 +87,10 @@ class LqrController(Controller):
 
     def _refresh(self, rows=None):
         """Copy the gains (of ``rows`` of a stack, default all) into the torque's operands."""
-        if rows is None:
+        if not self.batched:
+            # The one loop's gain changes at every supervisor update: tolist directly.
+            self._gain = self._riccati.gain.tolist()
+        elif rows is None:
             self._gain = self.operands(self.gain)
         else:
             self._gain[:, :, rows] = self.gain[rows].transpose(1, 2, 0)

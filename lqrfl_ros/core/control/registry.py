@@ -121,8 +121,8 @@ class ControllerEntry:
     name: str
     label: str
     build: object
-    #: The :class:`Option` s ``make_controller`` takes for this controller.
-    specs: tuple
+    #: The :class:`Option` s ``make_controller`` takes, also the ROS parameters it takes.
+    parameters: tuple
     description: str
     #: The controller class ``build`` makes; its ``stack`` runs N loops.
     controller: type
@@ -135,7 +135,7 @@ class ControllerEntry:
     @property
     def options(self):
         """Return the option names ``make_controller`` accepts."""
-        return tuple(option.name for option in self.specs)
+        return tuple(option.name for option in self.parameters)
 
     def parameter_options(self, values):
         """
@@ -144,7 +144,7 @@ class ControllerEntry:
         Names that are not options, and values left unset (None or an empty array), are
         left out, so the controller uses its own choice there.
         """
-        return {option.name: values[option.name] for option in self.specs
+        return {option.name: values[option.name] for option in self.parameters
                 if values.get(option.name) is not None
                 and not (option.kind == 'double_array' and len(values[option.name]) == 0)}
 
@@ -170,7 +170,7 @@ def _mean_of(twin, model):
 
 
 def _mean_entry(twin, name, description):
-    return ControllerEntry(name, MEAN_LABEL, _mean_of(twin.name, twin.model), twin.specs,
+    return ControllerEntry(name, MEAN_LABEL, _mean_of(twin.name, twin.model), twin.parameters,
                            description, LqrController, _LQR_SPACE, model=twin.model,
                            weights_of=twin.name)
 

@@ -84,8 +84,8 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
 
     :param plant_params: ArmParams of the simulated arm (may differ from the controller's).
     :param reference: an object with ``sample(t) -> (q_ref, dq_ref, ddq_ref)``.
-    :param controller: a :class:`~lqrfl_ros.core.control.controller.Controller`; with a
-        ``tuner`` it must be tunable.
+    :param controller: a :class:`~lqrfl_ros.core.control.controller.Controller` of one
+        loop; with a ``tuner`` it must be tunable.
     :param tuner: a FuzzyTuner for LQR-FL, or None for fixed weights.
     :param x0: initial state ``[q1, q2, dq1, dq2]``; default: the reference at t = 0, at rest.
     :param tau_max: torque limit per joint (N m), or None.
@@ -93,6 +93,9 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     :param noise_std: standard deviation of Gaussian noise on the measured state.
     :param seed: seed of the measurement noise.
     """
+    if controller.batched:
+        raise TypeError(f'this {type(controller).__name__} runs {controller.count} loops; '
+                        'simulate runs one (simulate_batch runs N)')
     per_control, per_supervisor, t_log = rates.clocks(duration)
     step = make_stepper(plant_params, 1.0 / rates.physics)
     n_steps = len(t_log)
