@@ -76,7 +76,7 @@ def _one_loop(x, q_ref, dq_ref, ddq_ref):
         x_a = None
     if x_a is not None and (x_a.shape, q_a.shape, dq_a.shape, ddq_a.shape) == _SHAPES:
         values = x_a.tolist(), q_a.tolist(), dq_a.tolist(), ddq_a.tolist()
-        if math.isfinite(sum(values[0]) + sum(values[1]) + sum(values[2]) + sum(values[3])):
+        if math.isfinite(sum(values[0] + values[1] + values[2] + values[3])):
             return values
     # A wrong shape or value, or finite values whose sum overflowed.
     return [as_array(value, shape, name).tolist() for value, (name, shape) in
