@@ -69,15 +69,17 @@ def _one_loop(x, q_ref, dq_ref, ddq_ref):
     the control step's fast path with one conversion per argument and one sum; where they
     fail, as_array names what is wrong.
     """
+    # No dtype conversion: integers and booleans compute as the floats they equal, and
+    # anything else fails the sum (then as_array below says what is wrong).
     try:
-        x_a, q_a = np.asarray(x, dtype=float), np.asarray(q_ref, dtype=float)
-        dq_a, ddq_a = np.asarray(dq_ref, dtype=float), np.asarray(ddq_ref, dtype=float)
+        arrays = np.asarray(x), np.asarray(q_ref), np.asarray(dq_ref), np.asarray(ddq_ref)
+        if (arrays[0].shape, arrays[1].shape, arrays[2].shape, arrays[3].shape) == _SHAPES:
+            values = (arrays[0].tolist(), arrays[1].tolist(), arrays[2].tolist(),
+                      arrays[3].tolist())
+            if math.isfinite(sum(values[0] + values[1] + values[2] + values[3])):
+                return values
     except (TypeError, ValueError):
-        x_a = None
-    if x_a is not None and (x_a.shape, q_a.shape, dq_a.shape, ddq_a.shape) == _SHAPES:
-        values = x_a.tolist(), q_a.tolist(), dq_a.tolist(), ddq_a.tolist()
-        if math.isfinite(sum(values[0] + values[1] + values[2] + values[3])):
-            return values
+        pass
     # A wrong shape or value, or finite values whose sum overflowed.
     return [as_array(value, shape, name).tolist() for value, (name, shape) in
             zip((x, q_ref, dq_ref, ddq_ref), _ONE_LOOP)]

@@ -66,6 +66,7 @@ class LqrController(Controller):
         self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
 
     def _prepare(self):
+        self._relinearizes = self.model == 'exact'
         self._constants = self.operands(self.constants)
         self._cos, self._sin = self.trig
         self._refresh()
@@ -189,7 +190,7 @@ class LqrController(Controller):
 
     def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
         """Return ``-K (x - x_ref)``, plus the feedforward."""
-        if self.model == 'exact':
+        if self._relinearizes:
             self._relinearize(t, q_ref, dq_ref, ddq_ref)
         tau = matvec(self._gain, (q_ref[0] - x[0], q_ref[1] - x[1], dq_ref[0] - x[2],
                                   dq_ref[1] - x[3]))
