@@ -123,8 +123,7 @@ class LqrController(Controller):
         except LqrDesignError:
             self._riccati.gain, self._riccati.p = previous
             raise
-        self.q_diag, self.r = q_diag, r
-        self._refresh()
+        self.q_diag, self.r, self._gain = q_diag, r, gain.tolist()
         return gain
 
     def _set_rows(self, q_diag, r, rows):
