@@ -195,20 +195,18 @@ lqr_controller:
     # controller '': take the weights from the fuzzy supervisor on lqr_weights (LQR-FL); false:
     #   q_diag and r only (plain LQR); read-only
     supervisor: true
-    # LQR designs: diagonal of Q = diag(q1..q4), each >= 0; the weights in force until the
-    #   supervisor sends others; range each in [0, 1e+06]
-    q_diag: [1.0, 1.0, 0.0, 0.0]
-    # LQR designs: R = r I (> 0); range [1e-09, 1e+06]
-    r: 1.0
-    # LQR designs: add M(q_ref) ddq_ref + V dq_ref; the reference then comes with ddq_ref on
-    #   desired_trajectory_point
+    # add M(q_ref) ddq_ref + V dq_ref to the feedback
     feedforward: false
-    # LQR on the 'exact' model: re-linearization period (s); range [0.0001, 1000]
+    # diagonal of Q = diag(q1..q4), each >= 0; range each in [0, 1e+06]
+    q_diag: [1.0, 1.0, 0.0, 0.0]
+    # R = r I (> 0); range [1e-09, 1e+06]
+    r: 1.0
+    # re-linearization period of the 'exact' model (s); range [0.0001, 1000]
     relinearize_period: 0.01
-    # pd, computed_torque: natural frequency (rad/s) of the critically damped error response
-    #   the gains are designed for; range [0.001, 10000]
+    # natural frequency of the error response (rad/s), used without kp, kd; range [0.001,
+    #   10000]
     wn: 9.42477796076938
-    # pd, computed_torque: damping ratio of that response; range [0.001, 100]
+    # damping ratio of the error response, used without kp, kd; range [0.001, 100]
     zeta: 1.0
     # zero torque after this long without a valid state (s, steady clock); range [0.001, 60]
     state_timeout: 0.1

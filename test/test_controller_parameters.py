@@ -3,7 +3,7 @@
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller, make_controller
 from lqrfl_ros.ros.controller_parameters import (controller_options, controller_parameter_specs,
-                                                 hosted_controller, NOT_PARAMETERS)
+                                                 hosted_controller)
 from numpy.testing import assert_array_equal
 import pytest
 
@@ -47,10 +47,17 @@ def test_the_options_are_those_each_controller_takes():
     assert paper.keys() == {'feedforward', 'q_diag', 'r', 'sample_period'}
     assert paper['sample_period'] == 1.0 / 500.0
     assert 'relinearize_period' in controller_options(get_controller('lqrfl_exact'), defaults())
-    # Every option a registry entry takes is a parameter, or known not to be one.
-    declared = {spec.name for spec in controller_parameter_specs()}
+    # Every option a registry entry takes is a parameter with the registry's default and
+    # range, but those without a default: sample_period (from control_rate), kp and kd.
+    specs = {spec.name: spec for spec in controller_parameter_specs()}
     for name in CONTROLLER_NAMES:
-        assert set(get_controller(name).options) <= declared | set(NOT_PARAMETERS), name
+        for option in get_controller(name).parameters:
+            if option.default is None:
+                assert option.name in ('sample_period', 'kp', 'kd') and option.name not in specs
+            else:
+                spec = specs[option.name]
+                assert (spec.default, spec.lo, spec.hi) == (option.default, option.lo,
+                                                            option.hi), option.name
 
 
 @pytest.mark.parametrize('name', CONTROLLER_NAMES)

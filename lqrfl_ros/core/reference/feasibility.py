@@ -2,7 +2,8 @@
 What the arm can follow: a reference bounded by joint speed and by the torque it needs.
 
 To follow a reference ``(q, dq, ddq)`` the arm of the model (Eq. 9) needs the torque
-``tau = M(q) ddq + V(q, dq) dq`` (:func:`~lqrfl_ros.core.arm.dynamics.batch_inverse_dynamics`).
+``tau = M(q) ddq + V(q, dq) dq + g(q) + f(dq)``, gravity and friction included
+(:func:`~lqrfl_ros.core.arm.dynamics.model_torques`).
 Where that is more than the torque limit, no controller can follow it: the tracking error
 grows and a feedback law on it winds the arm up (a circle of period 1 ms asks for hundreds
 of rad/s and far more torque than the arm has). So the acceleration a reference may ask
@@ -18,7 +19,7 @@ a set point, not a motion, and always passes.
 
 from dataclasses import dataclass
 
-from lqrfl_ros.core.arm.dynamics import batch_inverse_dynamics, inertia_constants
+from lqrfl_ros.core.arm.dynamics import model_torques
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -51,8 +52,8 @@ def motion_violation(params, limits, times, q, dq, ddq):
     :param times: (n,) sample times (s); ``q``, ``dq``, ``ddq`` (n, 2) the reference there.
     """
     q, dq, ddq = (np.asarray(values, dtype=float).reshape(-1, 2) for values in (q, dq, ddq))
-    torque = np.column_stack(batch_inverse_dynamics(
-        inertia_constants(params), q[:, 1], dq[:, 0], dq[:, 1], ddq[:, 0], ddq[:, 1]))
+    torque = np.column_stack(model_torques(params, q[:, 0], q[:, 1], dq[:, 0], dq[:, 1],
+                                           ddq[:, 0], ddq[:, 1], np))
     too_fast = np.abs(dq) > limits.speed
     too_strong = np.abs(torque) > np.asarray(limits.torque)
     for over, values, unit, bound in ((too_fast, dq, 'rad/s', 'speed'),
