@@ -169,3 +169,19 @@ def test_the_suite_on_mujoco_follows_the_offline_loop_on_a_vertical_arm(tmp_path
     control, tuner = make_controller('lqr_exact', PAPER)
     flat = simulate_scenario(scenario, control, tuner, rates=rates, tau_max=10.0)
     assert np.max(np.abs(flat.x[:n] - offline.x[:n])) > 1e-2
+
+
+def test_the_command_lines_engine_wins_over_a_params_file(tmp_path):
+    from lqrfl_ros.core.sim.scenarios import get_scenario
+    from lqrfl_ros.suite.bootstrap import SuiteConfig
+    from lqrfl_ros.suite.parameters import suite_parameters
+    user = tmp_path / 'mine.yaml'
+    user.write_text('plant_sim:\n  ros__parameters:\n    engine: builtin\n')
+    scenario = get_scenario('vertical')
+    chosen = suite_parameters(SuiteConfig(scenario=scenario, params_file=str(user),
+                                          engine='mujoco'))
+    assert chosen['plant_sim']['engine'] == 'mujoco'
+    assert suite_parameters(SuiteConfig(scenario=scenario, params_file=str(user)))[
+        'plant_sim']['engine'] == 'builtin'
+    # The scenario's arm is every node's arm.
+    assert chosen['plant_sim']['arm.gravity'] == chosen['lqr_controller']['arm.gravity'] == 9.81

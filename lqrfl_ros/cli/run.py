@@ -6,6 +6,7 @@ import json
 from lqrfl_ros.analysis.reproduction import comparison_table, json_metrics, table4_metrics
 from lqrfl_ros.cli.options import (add_rates, output_dir, output_file, port_number,
                                    positive_seconds, rates_from)
+from lqrfl_ros.core.arm.engines import ENGINES
 from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller
 from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
@@ -24,6 +25,9 @@ def add_suite_arguments(parser):
                         help='lockstep: deterministic, as fast as the machine allows; '
                              'realtime: wall-clock timers (default: %(default)s)')
     add_rates(parser)
+    parser.add_argument('--engine', choices=ENGINES, default=None,
+                        help="the plant's physics engine (default: the params file's, else "
+                             'builtin; doc/arm_model.md)')
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='run every node and topic under this namespace, so that several '
                              'suites share one ROS_DOMAIN_ID (default: the root namespace)')
@@ -117,7 +121,7 @@ def suite_config(args, controller):
         rates=rates_from(args), params_file=args.params_file, processes=args.processes,
         rt_priority=args.rt_priority, pin_cpus=args.pin_cpus,
         cpu_latency_us=args.cpu_latency_us, inactive=getattr(args, 'inactive', False),
-        namespace=args.namespace)
+        namespace=args.namespace, engine=args.engine)
 
 
 def scenario_metrics(scenario, results):

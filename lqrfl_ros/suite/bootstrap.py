@@ -60,6 +60,8 @@ class SuiteConfig:
     # ROS remapping rules for every node of the suite and the listeners, ``from:=to`` or
     # ``node:from:=to`` for one node (a robot's topics, doc/usage.md#a-ros2_control-robot).
     remaps: tuple = ()
+    # The plant's physics engine (core/arm/engines.py), None for the params file's choice.
+    engine: str = None
 
     def __post_init__(self):
         self.namespace = check_namespace(self.namespace)

@@ -210,6 +210,8 @@ def suite_parameters(config, record=False):
                   for key, value in merged.items()}
         merged['mode'] = config.mode
         merged['use_sim_time'] = config.mode == 'lockstep' and name != 'plant_sim'
+        if name == 'plant_sim' and config.engine is not None:
+            merged['engine'] = config.engine  # the command line's choice, over any file
         if name == 'plant_sim':
             # The scenario's payload is on the real arm only, not on the controller's model.
             merged['arm.m2'] = merged['arm.m2'] * config.scenario.payload_factor
