@@ -9,6 +9,9 @@ from dataclasses import replace
 import math
 import re
 import socket
+import subprocess
+import sys
+import time
 
 from lqrfl_ros.analysis.robustness import sample_inputs
 from lqrfl_ros.core.arm.dynamics import ArmParams
@@ -24,6 +27,7 @@ from lqrfl_ros.tuning.runner import groups, run_tuning
 from lqrfl_ros.tuning.space import Candidate, candidate, output_range, search_space
 from lqrfl_ros.tuning.study import budget_used, fail_interrupted, open_storage, open_study
 import numpy as np
+import optuna
 import pytest
 from scipy import stats
 import yaml
@@ -224,6 +228,32 @@ def test_unreachable_or_malformed_storage_is_one_clear_error(tmp_path):
         open_storage(f'sqlite:///{tmp_path}/missing/dir/study.db')
     with pytest.raises(TuningError, match='cannot use the storage'):
         open_storage('nosuchdb://host/x')
+
+
+# Each process waits for the file GO, then opens the storage URL: all at the same moment.
+OPEN_AT_ONCE = """
+import sys, time
+from pathlib import Path
+from lqrfl_ros.tuning.study import open_storage
+while not Path(sys.argv[2]).exists():
+    time.sleep(0.001)
+open_storage(sys.argv[1])
+"""
+
+
+@pytest.mark.slow
+def test_processes_starting_on_one_new_database_at_once_all_open_it(tmp_path):
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    processes = [subprocess.Popen([sys.executable, '-c', OPEN_AT_ONCE, url,
+                                   str(tmp_path / 'go')], stderr=subprocess.PIPE, text=True)
+                 for _ in range(4)]
+    # Past their imports (generous on a loaded machine), every process polls for the file.
+    time.sleep(10.0)
+    (tmp_path / 'go').touch()
+    errors = [process.communicate(timeout=300)[1] for process in processes]
+    assert [process.returncode for process in processes] == [0] * 4, errors
+    study = optuna.create_study(storage=url, study_name='shared')
+    assert study.study_name == 'shared'
 
 
 def test_groups_cover_every_study_once():

@@ -4,6 +4,7 @@
 The best parameters are files the node suite runs exactly as the offline loop does.
 """
 
+import math
 import os
 from pathlib import Path
 import signal
@@ -127,6 +128,31 @@ def test_bad_bounds_in_the_file_exit_2(tmp_path, capsys):
     assert main(['tune', '--config', str(path), '--out', str(tmp_path / 'o')]) == 2
     err = capsys.readouterr().err
     assert 'bounds.lqr.r needs low < high' in err and str(path) in err
+
+
+@pytest.mark.parametrize('group, key, value, message', [
+    ('bounds', 'lqr', {'q1': [0.01, math.inf]}, 'bounds.lqr.q1 needs finite values'),
+    ('bounds', 'ratio', [1.01, math.inf], 'bounds.ratio needs finite values'),
+    ('bounds', 'pd', {'kd1': [math.nan, 1.0]}, 'bounds.pd.kd1 needs finite values'),
+    ('cost', 'itae', math.nan, 'cost.itae is a finite weight >= 0, got nan'),
+    ('cost', 'control_energy', math.inf, 'cost.control_energy is a finite weight'),
+])
+def test_non_finite_numbers_in_the_file_are_one_line_and_exit_2(tmp_path, capsys, group, key,
+                                                                value, message):
+    data = yaml.safe_load(config_path('tuning/default.yaml').read_text())
+    data['campaign'] = str(config_path('robustness/default.yaml'))
+    if isinstance(value, dict):
+        data[group][key].update(value)
+    else:
+        data[group][key] = value
+    path = tmp_path / 'bad.yaml'
+    # YAML's own .inf and .nan, as a user writes them.
+    path.write_text(yaml.safe_dump(data))
+    assert '.inf' in path.read_text() or '.nan' in path.read_text()
+    code = main(['tune', '--config', str(path), '--out', str(tmp_path / 'o'), '--quiet',
+                 '--trials', '1'])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count('\n') == 1, err
 
 
 def tuned_files(tmp_path, name, values):

@@ -1,13 +1,16 @@
-"""Worker processes and BLAS threads: one OpenBLAS thread, pools that start loaded."""
+"""Worker processes: one OpenBLAS thread, pools that start loaded and die with the command."""
 
 import ast
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+import time
 
 from lqrfl_ros.analysis.workers import PRELOAD
 import pytest
+import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS')
@@ -56,3 +59,81 @@ def test_pool_workers_start_with_the_simulation_stack_and_one_blas_thread():
     assert 'numpy' in modules and 'scipy.linalg' in modules
     assert 'rclpy' not in modules
     assert threads and set(threads) == {1}
+
+
+def session_processes(session):
+    """Return ``{pid: (ppid, command line)}`` of the live processes of ``session``."""
+    found = {}
+    for entry in Path('/proc').iterdir():
+        try:
+            stat = (entry / 'stat').read_text()
+            command = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except (OSError, ValueError):
+            continue
+        # pid (comm) state ppid pgrp session ...: comm may hold spaces and parentheses.
+        fields = stat.rpartition(')')[2].split()
+        if fields[0] != 'Z' and int(fields[3]) == session:
+            found[int(entry.name)] = (int(fields[1]), command)
+    return found
+
+
+def pool_workers(processes):
+    """Return the pids of ``processes`` that a multiprocessing forkserver forked."""
+    servers = {pid for pid, (_, command) in processes.items()
+               if 'multiprocessing.forkserver' in command}
+    return [pid for pid, (ppid, _) in processes.items() if ppid in servers]
+
+
+def tune_file(tmp_path):
+    """Write a tuning file of two studies that run for minutes; return its path."""
+    data = yaml.safe_load((REPO / 'config/tuning/default.yaml').read_text())
+    data.update(campaign=str(REPO / 'config/robustness/default.yaml'), trials=1000, seeds=[0],
+                controllers=['lqr_paper', 'lqrfl_paper'])
+    path = tmp_path / 'tune.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+# Each command with a pool, at a size that keeps its workers busy for minutes.
+POOL_COMMANDS = {
+    'tune': lambda tmp: ['tune', '--config', str(tune_file(tmp)), '--workers', '2', '--quiet'],
+    'robustness': lambda tmp: ['robustness', '--samples', '20000', '--workers', '2',
+                               '--quiet'],
+    'experiment': lambda tmp: ['experiment', '--jobs', '2'],
+    'bench': lambda tmp: ['bench', '--skip-ros', '--skfuzzy-calls', '1', '--offline-repeats',
+                          '1', '--reference-seconds', '0.01', '--batch-seconds', '600'],
+}
+# Generous bounds for a loaded machine: the pool to start, then every process to be gone.
+POOL_START_TIMEOUT = 300.0
+GONE_TIMEOUT = 60.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(POOL_COMMANDS))
+def test_kill_9_of_a_command_leaves_none_of_its_processes(tmp_path, name):
+    arguments = POOL_COMMANDS[name](tmp_path)
+    if name != 'bench':
+        arguments += ['--out', str(tmp_path / 'out')]
+    command = subprocess.Popen([sys.executable, '-m', 'lqrfl_ros.cli.main'] + arguments,
+                               cwd=tmp_path, start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + POOL_START_TIMEOUT
+        while not pool_workers(session_processes(command.pid)):
+            assert command.poll() is None, f'lqrfl {name} ended before its pool started'
+            assert time.monotonic() < deadline, f'no pool worker in {POOL_START_TIMEOUT} s'
+            time.sleep(0.2)
+        os.kill(command.pid, signal.SIGKILL)
+        command.wait()
+        killed = time.monotonic()
+        left = session_processes(command.pid)
+        while left and time.monotonic() < killed + GONE_TIMEOUT:
+            time.sleep(0.1)
+            left = session_processes(command.pid)
+        assert not left, f'left {GONE_TIMEOUT} s after kill -9: {left}'
+        print(f'lqrfl {name}: every process gone {time.monotonic() - killed:.2f} s after kill -9')
+    finally:
+        try:
+            os.killpg(command.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

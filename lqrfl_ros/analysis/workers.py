@@ -5,15 +5,17 @@ The pool forks its workers from a fresh server process (``forkserver``), never f
 caller: a process that runs the ROS middleware has its threads, and a fork of it can
 inherit a lock some thread held and hang. The server imports the simulation stack once
 (:data:`PRELOAD`), so each worker starts with numpy, scipy and the core loaded instead of
-importing them again.
+importing them again. The first of them makes the server die with the command and each
+worker with the server (:mod:`lqrfl_ros.analysis.pool_lifetime`): a command killed by any
+signal, ``kill -9`` included, leaves no worker behind.
 """
 
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 
 # What every pool job needs; a job's own extras (matplotlib, Optuna) load in its workers.
-PRELOAD = ('lqrfl_ros.core.control.registry', 'lqrfl_ros.core.sim.batch',
-           'lqrfl_ros.core.sim.simulation')
+PRELOAD = ('lqrfl_ros.analysis.pool_lifetime', 'lqrfl_ros.core.control.registry',
+           'lqrfl_ros.core.sim.batch', 'lqrfl_ros.core.sim.simulation')
 
 
 def process_pool(workers):

@@ -9,13 +9,13 @@ also lets the controller publish a zero torque before the context goes down.
 
 import argparse
 from contextlib import contextmanager
-import ctypes
 import gc
 import os
 from pathlib import Path
 import signal
 import sys
 
+from lqrfl_ros.core.parent_death import die_with_parent
 from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, cpu_wakeup_latency,
                                     LatencyError, parse_cpus, PriorityError, set_cpu_affinity,
@@ -31,26 +31,6 @@ SPIN_TIMEOUT = 0.05
 PARENT_PID_ENV = 'LQRFL_PARENT_PID'
 # Seconds an orphaned node may take to wind down before SIGALRM ends it.
 ORPHAN_STOP_TIMEOUT = 5
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent(parent_pid):
-    """
-    Have the kernel send SIGTERM to this process when ``parent_pid``, its parent, dies.
-
-    SIGTERM winds a node down as Ctrl-C does. Returns False (and changes nothing) where
-    ``prctl`` is not available; exits at once if the parent is already gone.
-    """
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
-            return False
-    except (OSError, AttributeError):
-        return False
-    # The parent may have died before the request: then this process was re-parented.
-    if os.getppid() != parent_pid:
-        raise SystemExit(0)
-    return True
 
 
 def make_executor(kind='events'):
@@ -193,7 +173,8 @@ def node_main(node_class, argv=None):
     argv = argv if argv is not None else sys.argv
     stop = install_stop_handlers()
     if os.environ.get(PARENT_PID_ENV, '').isdigit():
-        die_with_parent(int(os.environ[PARENT_PID_ENV]))
+        # SIGTERM winds a node down as Ctrl-C does.
+        die_with_parent(int(os.environ[PARENT_PID_ENV]), signal.SIGTERM)
     try:
         options = node_arguments(argv)
     except RuntimeError as exc:

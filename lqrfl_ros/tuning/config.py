@@ -9,6 +9,7 @@ and names the one to fix.
 """
 
 from dataclasses import dataclass, replace
+import math
 from pathlib import Path
 
 from lqrfl_ros.analysis.robustness import load_campaign, METRICS
@@ -171,6 +172,8 @@ def _bound(value, key, positive):
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError) as exc:
         raise TuningError(f'bounds.{key} is [low, high], got {value!r}') from exc
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise TuningError(f'bounds.{key} needs finite values, got [{lo:g}, {hi:g}]')
     if not lo < hi or (positive and not lo > 0.0):
         raise TuningError(f'bounds.{key} needs low < high{" and low > 0" if positive else ""},'
                           f' got [{lo:g}, {hi:g}]')
@@ -210,8 +213,9 @@ def _cost(data):
         raise TuningError(f'cost: unknown metrics {unknown}; known: {list(COST_METRICS)}')
     cost = {}
     for key, weight in data.items():
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight < 0:
-            raise TuningError(f'cost.{key} is a weight >= 0, got {weight!r}')
+        if (isinstance(weight, bool) or not isinstance(weight, (int, float))
+                or not 0 <= weight < math.inf):
+            raise TuningError(f'cost.{key} is a finite weight >= 0, got {weight!r}')
         cost[key] = float(weight)
     if not any(cost.values()):
         raise TuningError('cost: give at least one metric a positive weight')

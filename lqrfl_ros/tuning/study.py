@@ -11,14 +11,20 @@ Trials are asked ``batch`` at a time per study, and the asked trials of every st
 group run together in one batched closed loop (``evaluation.evaluate``); each is then told
 its cost, or failed with its reason in the ``fail_reason`` attribute. A trial counts
 toward the budget once it has a result. A trial left running by a process that no longer
-exists (killed) is failed as ``interrupted`` on the next run on the same host and does
-not count toward the budget.
+exists (killed) is failed as ``interrupted`` and does not count toward the budget: by the
+next round of any process on the same host, which finds its process gone, or of any
+process anywhere once its Optuna heartbeat (recorded while it runs) is older than
+:data:`GRACE_PERIOD`.
 """
 
+from contextlib import contextmanager
 import datetime
+import fcntl
 import json
 import os
 import socket
+import threading
+import time
 import warnings
 
 from lqrfl_ros.tuning.config import sampler_name, TuningError
@@ -28,14 +34,49 @@ from lqrfl_ros.tuning.space import candidate, search_space
 INTERRUPTED = 'interrupted'
 # A running trial with no owner this long after it started lost its process (s).
 ORPHAN_AGE = 60.0
+# Optuna's heartbeat of a running trial (s): recorded every HEARTBEAT_INTERVAL by the
+# process that runs it; a trial with none for GRACE_PERIOD lost its process, on any host.
+HEARTBEAT_INTERVAL = 5
+GRACE_PERIOD = 30
 
 
 def _optuna():
     import optuna
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    # TPE's constant liar is marked experimental; the choice is stated in the report.
+    # TPE's constant liar and the heartbeat are marked experimental; the heartbeat is
+    # recorded here around the batched ask and tell, not by Study.optimize.
     warnings.filterwarnings('ignore', category=optuna.exceptions.ExperimentalWarning)
+    warnings.filterwarnings('ignore', message='Heartbeat of storage is supposed to be used')
     return optuna
+
+
+@contextmanager
+def _schema_lock(url):
+    """
+    Hold, for one process at a time, the right to create the tables of a new storage.
+
+    Two processes starting on one new database at once would both find no table and both
+    create them: the second fails (``table ... already exists``). For SQLite the lock is
+    an ``flock`` of the database file; a PostgreSQL server takes an advisory lock.
+    """
+    import sqlalchemy
+    parsed = sqlalchemy.engine.make_url(url)
+    backend = parsed.get_backend_name()
+    if backend == 'sqlite' and parsed.database not in (None, '', ':memory:'):
+        with open(parsed.database, 'ab') as database:
+            fcntl.flock(database, fcntl.LOCK_EX)
+            yield
+    elif backend == 'postgresql':
+        engine = sqlalchemy.create_engine(parsed, poolclass=sqlalchemy.pool.NullPool)
+        try:
+            with engine.connect() as connection:
+                # Any constant key: it only orders the creators; closing the session frees it.
+                connection.execute(sqlalchemy.text('SELECT pg_advisory_lock(2606)'))
+                yield
+        finally:
+            engine.dispose()
+    else:
+        yield
 
 
 def open_storage(url):
@@ -44,7 +85,10 @@ def open_storage(url):
     # Several processes write one SQLite file: wait for its lock rather than fail.
     engine = {'connect_args': {'timeout': 60}} if url.startswith('sqlite') else {}
     try:
-        return optuna.storages.RDBStorage(url, engine_kwargs=engine)
+        with _schema_lock(url):
+            return optuna.storages.RDBStorage(url, engine_kwargs=engine,
+                                              heartbeat_interval=HEARTBEAT_INTERVAL,
+                                              grace_period=GRACE_PERIOD)
     except Exception as exc:  # noqa: B902 - SQLAlchemy and driver errors have no common base
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise TuningError(f'cannot use the storage {url!r}: {first}') from exc
@@ -121,14 +165,17 @@ def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
     Fail the trials whose process is gone; return how many.
 
     Those are the running trials owned by a process of this host that no longer exists,
-    the trials such a process enqueued but never asked (popped here, then failed), and the
-    running trials that have had no owner for ``orphan_age`` seconds (asked by a process
-    that died before recording itself, which a live process does at once: only possible
-    when two processes pop each other's enqueued trials).
+    the trials such a process enqueued but never asked (popped here, then failed), the
+    running trials of any host whose heartbeat is older than the storage's grace period,
+    and the running trials that have had no owner for ``orphan_age`` seconds (asked by a
+    process that died before recording itself, which a live process does at once: only
+    possible when two processes pop each other's enqueued trials).
     """
     optuna = _optuna()
     state = optuna.trial.TrialState
     host, count = socket.gethostname(), 0
+    # Optuna's own query (fail_stale_trials uses it), so the reason can be recorded first.
+    stale = set(storage._get_stale_trial_ids(study._study_id))
     now = datetime.datetime.now()
     waiting = sum(1 for trial in study.get_trials(deepcopy=False, states=(state.WAITING,))
                   if _dead_pid(trial.user_attrs.get('owner'), host))
@@ -141,18 +188,22 @@ def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
         count += 1
     for trial in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
         owner = trial.user_attrs.get('owner')
-        if owner is None:
-            if (now - trial.datetime_start).total_seconds() < orphan_age:
-                continue
+        pid = _dead_pid(owner, host)
+        if pid is not None:
+            reason = f'{INTERRUPTED}: process {pid} ended before the trial did'
+        elif trial._trial_id in stale:
+            reason = (f'{INTERRUPTED}: no heartbeat for {GRACE_PERIOD} s from its process '
+                      f'{owner}')
+        elif owner is None and (now - trial.datetime_start).total_seconds() >= orphan_age:
             reason = f'{INTERRUPTED}: its process ended before recording itself'
         else:
-            pid = _dead_pid(owner, host)
-            if pid is None:
-                continue
-            reason = f'{INTERRUPTED}: process {pid} ended before the trial did'
-        # A trial of another process has no Trial object here: set through the storage.
-        storage.set_trial_user_attr(trial._trial_id, 'fail_reason', reason)
-        study.tell(trial.number, state=state.FAIL)
+            continue
+        try:
+            # A trial of another process has no Trial object here: set through the storage.
+            storage.set_trial_user_attr(trial._trial_id, 'fail_reason', reason)
+            study.tell(trial.number, state=state.FAIL)
+        except (optuna.exceptions.UpdateFinishedTrialError, ValueError):
+            continue  # another process failed it first ("Cannot tell a FAIL trial")
         count += 1
     return count
 
@@ -177,6 +228,26 @@ def _running_elsewhere(study):
                if trial.user_attrs.get('owner') != mine)
 
 
+@contextmanager
+def _heartbeat(storage, trials):
+    """Record the heartbeat of ``trials`` every ``HEARTBEAT_INTERVAL`` while the block runs."""
+    stop = threading.Event()
+
+    def beat():
+        while True:
+            for trial in trials:
+                storage.record_heartbeat(trial._trial_id)
+            if stop.wait(storage.get_heartbeat_interval()):
+                return
+    thread = threading.Thread(target=beat, name='heartbeat', daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
 def suggest(trial, space):
     """Return a point of ``space`` asked from an Optuna ``trial``."""
     values = {}
@@ -192,22 +263,26 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
     """
     Run the studies of controller ``name`` for ``seeds`` until each has its budget.
 
-    Each round asks up to ``tuning.batch`` trials of every unfinished study and evaluates
-    them all in one batched run of the training set; ``on_round`` is then called with the
-    trials told so far. Returns the trials told this call.
+    Each round first fails the trials whose process is gone (:func:`fail_interrupted`),
+    then asks up to ``tuning.batch`` trials of every unfinished study and evaluates them
+    all in one batched run of the training set, recording their heartbeat meanwhile;
+    ``on_round`` is then called with the trials told so far. With nothing left to ask
+    while other processes still run trials of an unfinished study, it waits for them:
+    should one of them die, its trials are asked again here. Returns the trials told this
+    call.
     """
     optuna = _optuna()
     storage = open_storage(storage_url)
     studies = [open_study(storage, tuning, name, seed, rules, prefix) for seed in seeds]
-    for study in studies:
-        fail_interrupted(storage, study)
     space = search_space(tuning.bounds, name, rules)
     told = 0
     while True:
-        asked = []
+        asked, waiting = [], False
         for study in studies:
-            free = tuning.trials - budget_used(study) - _running_elsewhere(study)
-            for _ in range(max(0, min(tuning.batch, free))):
+            fail_interrupted(storage, study)
+            used, elsewhere = budget_used(study), _running_elsewhere(study)
+            waiting |= used < tuning.trials and elsewhere > 0
+            for _ in range(max(0, min(tuning.batch, tuning.trials - used - elsewhere))):
                 # Enqueued with its owner, the trial is never running without one (but
                 # for a trial another process enqueued and this one popped: re-owned).
                 study.enqueue_trial({}, user_attrs={'owner': _owner()})
@@ -219,9 +294,13 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
                     trial.set_user_attr('fail_reason', f'{type(exc).__name__}: {exc}')
                     study.tell(trial, state=optuna.trial.TrialState.FAIL)
         if not asked:
-            return told
-        results = evaluate(tuning.campaign, [item for _, _, item in asked], tuning.training,
-                           tuning.cost)
+            if not waiting:
+                return told
+            time.sleep(HEARTBEAT_INTERVAL)
+            continue
+        with _heartbeat(storage, [trial for _, trial, _ in asked]):
+            results = evaluate(tuning.campaign, [item for _, _, item in asked],
+                               tuning.training, tuning.cost)
         for (study, trial, _), result in zip(asked, results):
             if result.error:
                 trial.set_user_attr('fail_reason', result.error)
