@@ -211,7 +211,7 @@ def test_a_trial_left_running_by_a_dead_process_is_failed_and_asked_again(tmp_pa
     assert fail_interrupted(storage, study) == 1
     assert fail_interrupted(storage, study, orphan_age=0.0) == 1
     # Enqueued by a process that died before asking it: popped and failed.
-    study.enqueue_trial({}, user_attrs={'owner': f'{socket.gethostname()}:{2 ** 22 + 1}'})
+    study.enqueue_trial({}, user_attrs={'enqueued_by': f'{socket.gethostname()}:{2 ** 22 + 1}'})
     assert fail_interrupted(storage, study) == 1
     assert not [t for t in study.trials if t.state.name in ('WAITING', 'RUNNING')]
     assert run_tuning(tuning, url) == 4

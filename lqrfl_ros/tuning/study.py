@@ -168,8 +168,8 @@ def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
     the trials such a process enqueued but never asked (popped here, then failed), the
     running trials of any host whose heartbeat is older than the storage's grace period,
     and the running trials that have had no owner for ``orphan_age`` seconds (asked by a
-    process that died before recording itself, which a live process does at once: only
-    possible when two processes pop each other's enqueued trials).
+    process that ended before its first heartbeat and recording itself, which a live
+    process does at once).
     """
     optuna = _optuna()
     state = optuna.trial.TrialState
@@ -178,7 +178,7 @@ def fail_interrupted(storage, study, orphan_age=ORPHAN_AGE):
     stale = set(storage._get_stale_trial_ids(study._study_id))
     now = datetime.datetime.now()
     waiting = sum(1 for trial in study.get_trials(deepcopy=False, states=(state.WAITING,))
-                  if _dead_pid(trial.user_attrs.get('owner'), host))
+                  if _dead_pid(trial.user_attrs.get('enqueued_by'), host))
     for _ in range(waiting):
         # ask() pops the oldest waiting trial: the dead process's.
         popped = study.ask()
@@ -283,10 +283,13 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
             used, elsewhere = budget_used(study), _running_elsewhere(study)
             waiting |= used < tuning.trials and elsewhere > 0
             for _ in range(max(0, min(tuning.batch, tuning.trials - used - elsewhere))):
-                # Enqueued with its owner, the trial is never running without one (but
-                # for a trial another process enqueued and this one popped: re-owned).
-                study.enqueue_trial({}, user_attrs={'owner': _owner()})
+                # Enqueued with its process, so that one that ends before asking it is
+                # known; ask() may pop a trial another process enqueued. The owner is set
+                # after the first heartbeat: a running trial with an owner has a
+                # heartbeat, and one without is an orphan after ORPHAN_AGE.
+                study.enqueue_trial({}, user_attrs={'enqueued_by': _owner()})
                 trial = study.ask()
+                storage.record_heartbeat(trial._trial_id)
                 trial.set_user_attr('owner', _owner())
                 try:
                     asked.append((study, trial, candidate(name, suggest(trial, space))))
