@@ -1,10 +1,19 @@
 """Packaging for lqrfl_ros (ament_python)."""
 
-from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'lqrfl_ros'
+
+
+def config_files():
+    """Return the data_files entries of config/ and of every folder under it."""
+    folders = sorted({path.parent for path in Path('config').rglob('*') if path.is_file()})
+    return [(f'share/{PACKAGE}/{folder.as_posix()}',
+             sorted(path.as_posix() for path in folder.iterdir() if path.is_file()))
+            for folder in folders]
+
 
 setup(
     name=PACKAGE,
@@ -13,11 +22,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
-        ('share/' + PACKAGE + '/config/experiments', glob('config/experiments/*.yaml')),
-        ('share/' + PACKAGE + '/config/robustness', glob('config/robustness/*.yaml')),
-        ('share/' + PACKAGE + '/config', ['config/lqrfl.rviz', 'config/foxglove_layout.json']),
-    ],
+    ] + config_files(),
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='lqrfl_ros developers',

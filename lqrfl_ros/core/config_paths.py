@@ -1,6 +1,7 @@
 """Locate the package's ``config`` directory, and read the YAML files found there."""
 
 from pathlib import Path
+import sys
 
 import yaml
 
@@ -14,14 +15,20 @@ def config_dir():
     Return the directory holding the package's YAML configuration.
 
     In the source tree (and an editable install) that is ``<repo>/config``; in an
-    installed package it is ``<share>/lqrfl_ros/config`` from the ament index.
+    installed package it is ``<share>/lqrfl_ros/config``: from the ament index where
+    ``AMENT_PREFIX_PATH`` names the install (a colcon workspace, sourced), else in the
+    prefix of this interpreter (``pip install .`` into a virtual environment).
     """
     source_tree = Path(__file__).resolve().parents[2] / 'config'
     if source_tree.is_dir():
         return source_tree
     # Imported here so the ROS-free core works without ament on the path.
-    from ament_index_python.packages import get_package_share_directory
-    return Path(get_package_share_directory(PACKAGE)) / 'config'
+    from ament_index_python.packages import (get_package_share_directory,
+                                             PackageNotFoundError)
+    try:
+        return Path(get_package_share_directory(PACKAGE)) / 'config'
+    except (PackageNotFoundError, EnvironmentError):
+        return Path(sys.prefix) / 'share' / PACKAGE / 'config'
 
 
 def config_path(name):
