@@ -37,9 +37,11 @@ def installed(tmp_path_factory):
     source = root / 'source'
     shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(*NOT_COPIED))
     prefix = root / 'prefix'
+    # --ignore-installed: this environment's own install of the package stays as it is.
     subprocess.run([sys.executable, '-m', 'pip', 'install', '--quiet', '--no-deps',
-                    '--no-build-isolation', '--disable-pip-version-check', '--prefix',
-                    str(prefix), '.'], cwd=source, check=True, timeout=COMMAND_TIMEOUT)
+                    '--ignore-installed', '--no-build-isolation',
+                    '--disable-pip-version-check', '--prefix', str(prefix), '.'],
+                   cwd=source, check=True, timeout=COMMAND_TIMEOUT)
     shutil.rmtree(source)
     site = Path(sysconfig.get_path('purelib', vars={'base': str(prefix)}))
     env = {**os.environ, 'PYTHONPATH': str(site),
