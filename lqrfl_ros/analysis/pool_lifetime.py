@@ -8,6 +8,9 @@ hold the server's liveness pipe open, keep the server and so each other running,
 re-parented to PID 1. A server started after its command ended exits by itself (its
 liveness pipe is at EOF before any worker exists); a worker forked after its server ended
 exits at once (:func:`lqrfl_ros.core.parent_death.die_with_parent`).
+
+The kernel sends the signal when the *thread* that started the process ends: the commands
+start their pools, and so the server, from their main thread.
 """
 
 import os
