@@ -24,6 +24,7 @@ from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
 from lqrfl_ros.tuning.best import write_best
 from lqrfl_ros.tuning.space import candidate
+from lqrfl_ros.tuning.study import open_storage
 import numpy as np
 from numpy.testing import assert_allclose
 import optuna
@@ -56,7 +57,8 @@ def tune_command(config, out):
 def finished_trials(url, name='lqr_paper-seed0'):
     """Return ``{number: (value, params)}`` of the study's complete trials (empty: none)."""
     try:
-        study = optuna.load_study(study_name=name, storage=url)
+        # open_storage: a database being created is waited for, not created a second time.
+        study = optuna.load_study(study_name=name, storage=open_storage(url))
     except KeyError:
         return {}
     return {t.number: (t.value, t.params) for t in study.get_trials(deepcopy=False)

@@ -17,7 +17,7 @@ import tempfile
 import time
 
 from lqrfl_ros.core.config_paths import config_path
-from lqrfl_ros.tuning.study import GRACE_PERIOD
+from lqrfl_ros.tuning.study import GRACE_PERIOD, open_storage
 import optuna
 import pytest
 import yaml
@@ -64,7 +64,9 @@ def tune_command(config, out, url):
 def trials_of(url):
     """Return the study's trials (empty before it exists)."""
     try:
-        return optuna.load_study(study_name=STUDY, storage=url).get_trials(deepcopy=False)
+        # open_storage: a database being created is waited for, not created a second time.
+        return optuna.load_study(study_name=STUDY, storage=open_storage(url)).get_trials(
+            deepcopy=False)
     except KeyError:
         return []
 

@@ -57,15 +57,20 @@ def _schema_lock(url):
 
     Two processes starting on one new database at once would both find no table and both
     create them: the second fails (``table ... already exists``). For SQLite the lock is
-    an ``flock`` of the database file; a PostgreSQL server takes an advisory lock.
+    an ``flock`` of the database's directory (not of the file: closing a descriptor of it
+    would drop the POSIX locks SQLite holds on it in this process); a PostgreSQL server
+    takes an advisory lock.
     """
     import sqlalchemy
     parsed = sqlalchemy.engine.make_url(url)
     backend = parsed.get_backend_name()
     if backend == 'sqlite' and parsed.database not in (None, '', ':memory:'):
-        with open(parsed.database, 'ab') as database:
-            fcntl.flock(database, fcntl.LOCK_EX)
+        folder = os.open(os.path.dirname(os.path.abspath(parsed.database)), os.O_RDONLY)
+        try:
+            fcntl.flock(folder, fcntl.LOCK_EX)
             yield
+        finally:
+            os.close(folder)
     elif backend == 'postgresql':
         engine = sqlalchemy.create_engine(parsed, poolclass=sqlalchemy.pool.NullPool)
         try:
