@@ -3,9 +3,12 @@
 import csv
 import json
 
-from lqrfl_ros.analysis.robustness import (campaign_from_dict, load_campaign, PARAMETERS,
-                                           parse_distribution, RobustnessError, run_campaign,
-                                           sample_inputs)
+from lqrfl_ros.analysis.robustness.campaign import campaign_from_dict, load_campaign
+from lqrfl_ros.analysis.robustness.chunks import run_campaign
+from lqrfl_ros.analysis.robustness.distributions import parse_distribution
+from lqrfl_ros.analysis.robustness.errors import RobustnessError
+from lqrfl_ros.analysis.robustness.parameters import PARAMETERS
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.cli.main import main
 import numpy as np
 import pytest
@@ -168,7 +171,9 @@ def test_default_campaign_file():
     campaign = load_campaign()
     labels = [spec.label for spec in campaign.controllers]
     assert {'lqr_paper', 'lqrfl_paper', 'lqr_exact', 'lqrfl_exact', 'lqr_exact_ff',
-            'lqrfl_exact_ff', 'pd', 'computed_torque'} == set(labels)
+            'lqrfl_exact_ff', 'lqr_flmean', 'pd', 'computed_torque'} == set(labels)
     assert campaign.samples >= 500 and len(campaign.scenarios) >= 3
+    assert campaign.compare.pairs == (('lqrfl_paper', 'lqr_flmean'),)
+    assert campaign.compare.by == ('payload', 'noise_q_deg', 'disturbance_torque')
     with pytest.raises(RobustnessError, match='unknown campaign keys'):
         campaign_from_dict(dict(QUICK, speed=2))

@@ -10,14 +10,15 @@ import math
 import re
 import socket
 
-from lqrfl_ros.analysis.robustness import sample_inputs
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
+from lqrfl_ros.analysis.strata import median_interval, paired_rows, whole
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
 from lqrfl_ros.core.sim.metrics import control_energy, itae
 from lqrfl_ros.core.sim.simulation import simulate
-from lqrfl_ros.tuning.comparison import compare, median_interval, paired_test
+from lqrfl_ros.tuning.comparison import compare
 from lqrfl_ros.tuning.config import load_tuning, sampler_name, tuning_from_dict, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate, scalar_evaluation
 from lqrfl_ros.tuning.runner import groups, run_tuning
@@ -235,24 +236,22 @@ def test_groups_cover_every_study_once():
         assert len(plan) >= min(workers, 10)
 
 
-def test_median_interval_and_paired_test_against_scipy():
+def test_median_interval_and_paired_rows_against_scipy():
     values = np.array([3.0, 1.0, 4.0, 1.5, 9.0, 2.6])
     median, low, high = median_interval(values)
     assert median == 2.8 and low <= median <= high
     assert low >= values.min() and high <= values.max()
     assert median_interval([2.0])[0] == 2.0 and math.isnan(median_interval([2.0])[1])
 
-    class Entry:
-        def __init__(self, costs):
-            self.costs = np.asarray(costs)[None, None, :]
-
     rng = np.random.default_rng(3)
     a = rng.uniform(1.0, 2.0, 20)
     b = a * rng.uniform(1.01, 1.3, 20)
-    test = paired_test({'A': Entry(a), 'B': Entry(b)}, 'A', 'B', 0)
-    assert test['wilcoxon_p'] == pytest.approx(stats.wilcoxon(a, b).pvalue, rel=1e-12)
-    assert test['better'] == 'A' and test['arms'] == 20
-    assert test['median_change_pct'] == pytest.approx(np.median(100 * (a / b - 1)), rel=1e-12)
+    (row,) = paired_rows('A', 'B', a, b, [whole(20)], 'cost', 'table4')
+    assert row['p_wilcoxon'] == pytest.approx(stats.wilcoxon(a, b).pvalue, rel=1e-12)
+    assert row['n'] == 20 and row['median_rel_diff_pct'] < 0.0
+    assert row['median_rel_diff_pct'] == pytest.approx(np.median(100 * (a / b - 1)),
+                                                       rel=1e-12)
+    assert row['param'] is None and row['bin'] is None and row['metric'] == 'cost'
 
 
 def test_held_out_comparison_runs_paper_mean_and_tuned_controllers():

@@ -20,13 +20,17 @@
 #     The nominal values are the model arm's, no payload, and the scenario's noise and
 #     pulse. A parameter left out keeps its nominal value (the scenario's own noise or
 #     pulse, if any).
+#   compare: the comparisons by condition (lqrfl robustness --by/--bins/--pair override
+#     them): by, sampled parameters (keys of uncertain) whose strata the pairs are
+#     compared in (a list distribution by value, any other in quantile bins); bins, the
+#     quantile bins (>= 2); pairs, [A, B] controller labels compared arm by arm
 #   success: final_error_deg (both joints, at the end of the run), max_saturation_pct
 #     (share of control steps with a torque at the limit), divergence_deg (a sample whose
 #     tracking error ever exceeds it is unstable), min_success_pct (to pass a scenario,
 #     with no unstable sample)
 description: >-
-  LQR and LQR-FL on the paper and the exact model, with and without feedforward, and
-  the joint PD and computed torque baselines, on arms whose masses, centres of mass and
+  LQR and LQR-FL on the paper and the exact model, with and without feedforward, LQR on
+  the time-average weights of LQR-FL (lqr_flmean), and the joint PD and computed torque baselines, on arms whose masses, centres of mass and
   inertias differ from the model, carrying an unknown payload, with noisy measurements
   and a torque pulse.
 samples: 500
@@ -40,6 +44,7 @@ controllers:
   - lqrfl_exact
   - {controller: lqr_exact, feedforward: true}
   - {controller: lqrfl_exact, feedforward: true}
+  - lqr_flmean
   - pd
   - computed_torque
 rates: {physics: 1000.0, control: 1000.0, supervisor: 100.0}
@@ -65,3 +70,7 @@ success:
   max_saturation_pct: 10.0
   divergence_deg: 180.0
   min_success_pct: 95.0
+compare:
+  by: [payload, noise_q_deg, disturbance_torque]
+  bins: 4
+  pairs: [[lqrfl_paper, lqr_flmean]]

@@ -49,6 +49,11 @@ class Stratum:
         return f'{self.param} in [{self.edges[0]:.4g}, {self.edges[1]:.4g}]'
 
 
+def stratum_label(row):
+    """Return the stratum of a result row (``param``, ``value``, ``bin``) as tables name it."""
+    return Stratum(row['param'], row['value'], row['bin'], None).label()
+
+
 def whole(count):
     """Return the stratum of all ``count`` arms."""
     return Stratum(None, None, None, np.arange(int(count)))
@@ -108,18 +113,32 @@ def paired_difference(a, b, level=0.95):
     if n == 0:
         return {'n': 0, 'median_rel_diff_pct': float('nan'),
                 'ci95': [float('nan'), float('nan')], 'p_wilcoxon': float('nan')}
-    relative = 100.0 * (a - b) / b
-    median = float(np.median(relative))
-    if n < 2 or np.ptp(relative) == 0.0:
-        low = high = median if n >= 2 else float('nan')
-    else:
-        interval = stats.bootstrap((relative,), np.median, confidence_level=level,
-                                   n_resamples=BOOTSTRAP_RESAMPLES, method='percentile',
-                                   rng=np.random.default_rng(BOOTSTRAP_SEED))
-        low = float(interval.confidence_interval.low)
-        high = float(interval.confidence_interval.high)
+    median, low, high = median_interval(100.0 * (a - b) / b, level)
     p = 1.0 if not np.any(a - b) else float(stats.wilcoxon(a, b).pvalue)
     return {'n': n, 'median_rel_diff_pct': median, 'ci95': [low, high], 'p_wilcoxon': p}
+
+
+def median_interval(values, level=0.95):
+    """
+    Return ``(median, low, high)``: the median of ``values`` and its bootstrap interval.
+
+    The percentile bootstrap of :data:`BOOTSTRAP_RESAMPLES` resamples, seeded (the numbers
+    repeat); the interval is NaN with fewer than two values or a non-finite one, and the
+    value itself when they are all equal.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 1 or len(values) == 0:
+        raise StrataError(f'median_interval needs a 1-D array of at least one value, got '
+                          f'shape {values.shape}')
+    median = float(np.median(values))
+    if len(values) < 2 or not np.isfinite(values).all():
+        return median, float('nan'), float('nan')
+    if np.ptp(values) == 0.0:
+        return median, median, median
+    result = stats.bootstrap((values,), np.median, confidence_level=level,
+                             n_resamples=BOOTSTRAP_RESAMPLES, method='percentile',
+                             rng=np.random.default_rng(BOOTSTRAP_SEED))
+    return median, float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def holm(p_values):
@@ -140,3 +159,47 @@ def holm(p_values):
     scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
     adjusted[order] = np.maximum.accumulate(scaled)
     return adjusted
+
+
+def stratum_fields(stratum):
+    """Return the ``param``, ``value`` and ``bin`` fields of a result row of ``stratum``."""
+    return {'param': stratum.param, 'value': stratum.value, 'bin': stratum.edges}
+
+
+def paired_rows(a, b, values_a, values_b, strata, metric, scenario):
+    """
+    Return one pair row per stratum: controller ``a`` against ``b`` on ``metric``.
+
+    ``values_a`` and ``values_b`` hold the metric of every arm under each (the same arms,
+    in the order of the strata's indices). A row has the fields ``a, b, scenario, param,
+    value, bin, n, metric, median_rel_diff_pct, ci95, p_wilcoxon``; :func:`with_holm` adds
+    ``p_holm``.
+    """
+    values_a, values_b = np.asarray(values_a, dtype=float), np.asarray(values_b, dtype=float)
+    rows = []
+    for stratum in strata:
+        row = {'a': a, 'b': b, 'scenario': scenario}
+        row.update(stratum_fields(stratum))
+        test = paired_difference(values_a[stratum.index], values_b[stratum.index])
+        row.update(n=test['n'], metric=metric)
+        row.update((key, test[key]) for key in ('median_rel_diff_pct', 'ci95', 'p_wilcoxon'))
+        rows.append(row)
+    return rows
+
+
+def with_holm(rows):
+    """
+    Return ``rows`` with ``p_holm``: Holm's correction within each family.
+
+    A family is every row of one pair ``(a, b)`` and one metric: all its scenarios and
+    strata, the whole-campaign rows included.
+    """
+    families = {}
+    for k, row in enumerate(rows):
+        families.setdefault((row['a'], row['b'], row['metric']), []).append(k)
+    rows = [dict(row) for row in rows]
+    for members in families.values():
+        adjusted = holm([rows[k]['p_wilcoxon'] for k in members])
+        for k, p in zip(members, adjusted):
+            rows[k]['p_holm'] = float(p)
+    return rows

@@ -7,9 +7,12 @@ import shlex
 import sys
 import time
 
-from lqrfl_ros.analysis.robustness import (DEFAULT_CONFIG, load_campaign, replay,
-                                           RobustnessError, run_campaign)
-from lqrfl_ros.analysis.robustness_report import write_outputs
+from lqrfl_ros.analysis.robustness.campaign import DEFAULT_CONFIG, load_campaign
+from lqrfl_ros.analysis.robustness.chunks import run_campaign
+from lqrfl_ros.analysis.robustness.errors import RobustnessError
+from lqrfl_ros.analysis.robustness.replay import replay
+from lqrfl_ros.analysis.robustness.report import write_outputs
+from lqrfl_ros.analysis.strata import DEFAULT_BINS, stratum_label
 from lqrfl_ros.cli.options import output_dir, positive_int, positive_seconds
 from lqrfl_ros.core.config_paths import config_path
 
@@ -46,6 +49,16 @@ def register(subparsers):
     parser.add_argument('--replay', type=int, metavar='INDEX',
                         help='re-run sample INDEX through the scalar simulate and the '
                              'batched loop and print both metric sets')
+    parser.add_argument('--by', nargs='+', metavar='PARAM',
+                        help="stratify the pairs' statistics by these sampled parameters "
+                             "(keys of the campaign's uncertain; default: the file's "
+                             'compare.by)')
+    parser.add_argument('--bins', type=int, metavar='K',
+                        help='quantile bins of a continuous --by parameter (>= 2; default: '
+                             f"the file's compare.bins, else {DEFAULT_BINS})")
+    parser.add_argument('--pair', nargs=2, action='append', metavar=('A', 'B'),
+                        help='compare controller A with B arm by arm, per scenario and '
+                             "stratum (repeatable; default: the file's compare.pairs)")
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(run=run)
 
@@ -56,9 +69,13 @@ def rerun_command(args):
     for option in ('samples', 'seed', 'max_duration'):
         if getattr(args, option) is not None:
             words += [f'--{option.replace("_", "-")}', str(getattr(args, option))]
-    for option in ('scenarios', 'controllers'):
+    for option in ('scenarios', 'controllers', 'by'):
         if getattr(args, option):
             words += [f'--{option}'] + getattr(args, option)
+    if args.bins is not None:
+        words += ['--bins', str(args.bins)]
+    for pair in args.pair or ():
+        words += ['--pair'] + pair
     return shlex.join(words)
 
 
@@ -74,7 +91,8 @@ def _progress(total, quiet):
 def run(args):
     """Run the campaign (or replay one sample) and write the outputs."""
     campaign = load_campaign(args.config).select(args.scenarios, args.controllers,
-                                                 args.samples, args.seed, args.max_duration)
+                                                 args.samples, args.seed, args.max_duration
+                                                 ).compared(args.by, args.bins, args.pair)
     if args.replay is not None:
         if args.replay < 0:
             raise RobustnessError(f'--replay needs a sample index >= 0, got {args.replay}')
@@ -96,13 +114,19 @@ def run(args):
     finally:
         close()
     wall_time = time.perf_counter() - start
-    paths, stats = write_outputs(campaign, pairs, args.out, rerun_command(args), wall_time,
-                                 where, args.config)
+    paths, stats, compared = write_outputs(campaign, pairs, args.out, rerun_command(args),
+                                           wall_time, where, args.config)
     for summary in sorted(stats.values(), key=lambda s: (s['scenario'], s['controller'])):
         itae = summary['metrics']['itae']
         print(f'{summary["scenario"]:>14s} {summary["controller"]:<16s} success '
               f'{summary["success_pct"]:5.1f} %, unstable {summary["unstable"]}, ITAE median '
               f'{itae["median"]:.4g} p95 {itae["p95"]:.4g}')
+    for row in compared['pairs']:
+        if row['metric'] == 'itae':
+            low, high = row['ci95']
+            print(f'{row["scenario"]:>14s} {row["a"]} vs {row["b"]} '
+                  f'{stratum_label(row)}: n {row["n"]}, ITAE {row["median_rel_diff_pct"]:+.1f} '
+                  f'% [{low:+.1f}, {high:+.1f}], Holm p {row["p_holm"]:.3g}')
     print(f'\n{runs} runs in {wall_time:.1f} s; wrote {paths[0]}, {paths[1]}, {paths[2]} and '
           f'{len(paths) - 3} plots')
     return 0

@@ -8,9 +8,10 @@ import shlex
 import sys
 import time
 
+from lqrfl_ros.analysis.strata import DEFAULT_BINS, stratum_label
 from lqrfl_ros.cli.options import output_dir, positive_int
 from lqrfl_ros.core.config_paths import config_path
-from lqrfl_ros.tuning.comparison import compare
+from lqrfl_ros.tuning.comparison import compare, held_out_comparison
 from lqrfl_ros.tuning.config import DEFAULT_CONFIG, load_tuning, TuningError
 from lqrfl_ros.tuning.report import best_candidates, collect, write_outputs
 from lqrfl_ros.tuning.runner import run_tuning
@@ -52,6 +53,12 @@ def register(subparsers):
                         help='worker processes (default: %(default)s)')
     parser.add_argument('--out', type=output_dir, default='out/tune', metavar='DIR',
                         help='output directory, created if missing (default: %(default)s)')
+    parser.add_argument('--by', nargs='+', metavar='PARAM',
+                        help='stratify the held-out paired tests by these sampled parameters '
+                             'of the campaign besides payload (keys of its uncertain)')
+    parser.add_argument('--bins', type=int, metavar='K',
+                        help=f'quantile bins of a continuous stratum (>= 2; default '
+                             f'{DEFAULT_BINS})')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(run=run)
 
@@ -59,10 +66,10 @@ def register(subparsers):
 def rerun_command(args):
     """Return the shell command that repeats (and so resumes) this tuning run."""
     words = ['lqrfl', 'tune', '--config', str(args.config), '--out', str(args.out)]
-    for option in ('trials', 'storage', 'study', 'samples', 'batch'):
+    for option in ('trials', 'storage', 'study', 'samples', 'batch', 'bins'):
         if getattr(args, option) is not None:
             words += [f'--{option}', str(getattr(args, option))]
-    for option in ('controller', 'seed', 'scenarios'):
+    for option in ('controller', 'seed', 'scenarios', 'by'):
         if getattr(args, option):
             words += [f'--{option}'] + [str(value) for value in getattr(args, option)]
     return shlex.join(words + (['--rules'] if args.rules else []))
@@ -89,6 +96,7 @@ def run(args):
         raise TuningError('--rules tunes LQR-FL rule bases: give an lqrfl_* controller')
     if args.rules and any(family(name) != 'fuzzy' for name in tuning.controllers):
         raise TuningError('--rules applies to every tuned controller: give lqrfl_* only')
+    comparison = held_out_comparison(tuning, args.by, args.bins)
     storage = args.storage or f'sqlite:///{Path(args.out).resolve() / "study.db"}'
     total = tuning.trials * len(tuning.seeds) * len(tuning.controllers)
     print(f'{len(tuning.controllers)} controller(s) x {len(tuning.seeds)} seed(s) x '
@@ -115,13 +123,13 @@ def run(args):
               f'{os.getloadavg()[0]:.1f} at the end): {told} trials run here in '
               f'{tune_time:.0f} s on {args.workers} worker(s), the held-out comparison in '
               f'{compare_time:.0f} s.']
-    report, written, figures, comparison, tests = write_outputs(
+    report, written, figures, _, pairs = write_outputs(
         tuning, studies, entries, args.out, args.rules, storage, args.study,
-        rerun_command(args), header)
-    for test in tests:
-        print(f'{test["scenario"]:>14s} {test["first"]:<20s} vs {test["second"]:<18s} '
-              f'{test["median_change_pct"]:+6.1f} % per arm, Wilcoxon p '
-              f'{test["wilcoxon_p"]:.3g}')
+        rerun_command(args), header, comparison)
+    for row in pairs:
+        print(f'{row["scenario"]:>14s} {row["a"]:<20s} vs {row["b"]:<18s} '
+              f'{stratum_label(row):<24s} {row["median_rel_diff_pct"]:+6.1f} % per arm, '
+              f'Holm p {row["p_holm"]:.3g}')
     print(f'{told} trials in {tune_time:.0f} s, comparison in {compare_time:.0f} s; wrote '
           f'{report}, {len(written)} parameter file(s) and {len(figures)} plots')
     return 0

@@ -64,3 +64,24 @@ def as_positive(value, name):
     if number <= 0.0:
         raise ValueError(f'{name} must be > 0, got {number}')
     return number
+
+
+def as_count(value, name, error=ValueError, minimum=0):
+    """
+    Return ``value`` if it is an integer >= ``minimum`` (not a bool), or raise ``error``.
+
+    Counts and seeds of configuration files: a float or a string is refused rather than
+    rounded, so a typo cannot become a different run.
+
+    :param error: the ValueError subclass to raise, so a file's readers report their own.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        what = {0: 'a non-negative integer', 1: 'a positive integer'}.get(
+            minimum, f'an integer >= {minimum}')
+        raise error(f'{name} must be {what}, got {value!r}')
+    return value
+
+
+def as_positive_int(value, name, error=ValueError):
+    """Return ``value`` if it is an integer >= 1 (not a bool), or raise ``error``."""
+    return as_count(value, name, error, minimum=1)

@@ -12,23 +12,26 @@ trial was trained on):
 
 A scenario's cost of a controller is the mean over the arms. For the tuned ones there is
 one per seed; the report gives their median and a 95 % bootstrap interval of the median
-over the seeds. The paired tests (Wilcoxon signed-rank, ``scipy.stats.wilcoxon``, two
-sided) pair the arms: each arm's cost under one controller against the same arm under the
-other, a tuned controller's per-arm cost being its median over the seeds.
+over the seeds. The paired tests (``analysis/strata.py``: the median relative difference
+with its bootstrap interval, the two-sided Wilcoxon signed-rank p) pair the arms: each
+arm's cost under one controller against the same arm under the other, a tuned
+controller's per-arm cost being its median over the seeds. They are made on all the
+held-out arms and within each stratum of payload and of any other sampled parameter
+asked for, with Holm's correction over the scenarios and strata of each pair.
 """
 
 from dataclasses import dataclass, replace
 
+from lqrfl_ros.analysis.robustness.conditions import (campaign_strata, check_comparison,
+                                                      Comparison)
+from lqrfl_ros.analysis.strata import (DEFAULT_BINS, paired_rows, stratum_fields,
+                                       with_holm)
 from lqrfl_ros.core.control.registry import get_controller, lqr_name
 from lqrfl_ros.core.sim.mean_weights import scenario_mean_weights
 from lqrfl_ros.tuning.evaluation import evaluate
 from lqrfl_ros.tuning.space import Candidate
 import numpy as np
-from scipy import stats
 
-# Resamples of the bootstrap interval, and its generator's seed (the numbers repeat).
-BOOTSTRAP_RESAMPLES = 9999
-BOOTSTRAP_SEED = 0
 TUNED = ' tuned'
 
 
@@ -102,43 +105,70 @@ def scenario_costs(entry):
     return np.mean(entry.costs, axis=2)
 
 
-def median_interval(values, level=0.95):
-    """Return ``(median, low, high)``: the median and its bootstrap interval."""
-    values = np.asarray(values, dtype=float)
-    median = float(np.median(values))
-    if len(values) < 2 or not np.isfinite(values).all():
-        return median, float('nan'), float('nan')
-    if np.ptp(values) == 0.0:
-        return median, median, median
-    result = stats.bootstrap((values,), np.median, confidence_level=level,
-                             n_resamples=BOOTSTRAP_RESAMPLES, method='percentile',
-                             rng=np.random.default_rng(BOOTSTRAP_SEED))
-    return median, float(result.confidence_interval.low), float(result.confidence_interval.high)
-
-
 def arm_costs(entry):
     """Return the cost per (scenario, arm); for a tuned controller the median over seeds."""
     return np.median(entry.costs, axis=0)
 
 
-def paired_test(entries, first, second, scenario):
+def held_out_comparison(tuning, by=(), bins=None):
     """
-    Compare controllers ``first`` and ``second`` arm by arm on scenario index ``scenario``.
+    Return the :class:`Comparison` of the held-out arms: by payload, then by ``by``.
 
-    :returns: ``{'arms', 'median_change_pct', 'wilcoxon_p', 'better'}``: the median over
-        arms of ``100 (first / second - 1)``, the two-sided p value, and which of the two
-        has the lower median cost.
+    Payload is always a stratum when the campaign samples it.
+
+    :raises RobustnessError: for a ``by`` the campaign does not sample or bins under 2.
     """
-    a, b = arm_costs(entries[first])[scenario], arm_costs(entries[second])[scenario]
-    keep = np.isfinite(a) & np.isfinite(b)
-    a, b = a[keep], b[keep]
-    if len(a) == 0:
-        return {'arms': 0, 'median_change_pct': float('nan'), 'wilcoxon_p': float('nan'),
-                'better': None}
-    differences = a - b
-    p = 1.0 if not np.any(differences) else float(stats.wilcoxon(a, b).pvalue)
-    return {'arms': int(len(a)), 'median_change_pct': float(np.median(100.0 * (a / b - 1.0))),
-            'wilcoxon_p': p, 'better': first if np.median(a) < np.median(b) else second}
+    sampled = tuning.campaign.uncertain_names
+    names = (['payload'] if 'payload' in sampled else []) + [
+        name for name in by or () if name != 'payload']
+    return check_comparison(tuning.campaign, Comparison(
+        tuple(names), DEFAULT_BINS if bins is None else bins), where='--')
+
+
+def held_out_strata(tuning, comparison):
+    """Return ``{scenario index: [Stratum]}`` of the held-out arms (positions in them)."""
+    return {s: campaign_strata(tuning.campaign, comparison, scenario,
+                               tuning.held_out.indices)
+            for s, scenario in enumerate(tuning.held_out.scenarios)}
+
+
+def strata_rows(tuning, entries, strata):
+    """
+    Return the ``strata`` rows: per held-out scenario, stratum and controller, its cost.
+
+    ``cost_median`` and ``cost_p95`` are over the arms of the stratum that ran (``n``
+    counts them) of each arm's cost (a tuned controller's: its median over the seeds).
+    """
+    rows = []
+    for s, scenario in enumerate(tuning.held_out.scenarios):
+        for stratum in strata[s]:
+            for label, entry in entries.items():
+                costs = arm_costs(entry)[s][stratum.index]
+                costs = costs[np.isfinite(costs)]
+                row = stratum_fields(stratum)
+                row.update(scenario=scenario.name, controller=label, n=int(len(costs)),
+                           cost_median=float(np.median(costs)) if len(costs) else None,
+                           cost_p95=float(np.quantile(costs, 0.95)) if len(costs) else None)
+                rows.append(row)
+    return rows
+
+
+def pair_rows(tuning, entries, strata):
+    """
+    Return the ``pairs`` rows of :func:`adaptation_pairs`, on the cost, Holm-corrected.
+
+    Per pair, held-out scenario and stratum; the family of Holm's correction is every
+    scenario and stratum of one pair.
+    """
+    rows = []
+    for first, second in adaptation_pairs(tuning):
+        if first not in entries or second not in entries:
+            continue
+        for s, scenario in enumerate(tuning.held_out.scenarios):
+            rows += paired_rows(first, second, arm_costs(entries[first])[s],
+                                arm_costs(entries[second])[s], strata[s], 'cost',
+                                scenario.name)
+    return with_holm(rows)
 
 
 def adaptation_pairs(tuning):

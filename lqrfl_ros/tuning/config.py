@@ -11,9 +11,11 @@ and names the one to fix.
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from lqrfl_ros.analysis.robustness import load_campaign, METRICS
+from lqrfl_ros.analysis.robustness.campaign import load_campaign
+from lqrfl_ros.analysis.robustness.metrics import METRICS
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
+from lqrfl_ros.core.validation import as_positive_int
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
 SAMPLERS = ('cmaes', 'tpe')
@@ -78,16 +80,17 @@ class Tuning:
         if seeds is not None:
             tuning = replace(tuning, seeds=_seeds(seeds))
         if trials is not None:
-            tuning = replace(tuning, trials=_positive(trials, 'trials'))
+            tuning = replace(tuning, trials=as_positive_int(trials, 'trials', TuningError))
         if batch is not None:
-            tuning = replace(tuning, batch=_positive(batch, 'batch'))
+            tuning = replace(tuning, batch=as_positive_int(batch, 'batch', TuningError))
         if scenarios is not None or samples is not None:
             training = tuning.training
             tuning = replace(tuning, training=SampleSet(
                 training.scenarios if scenarios is None else _scenarios(tuning.campaign,
                                                                         scenarios),
                 training.first_sample,
-                training.samples if samples is None else _positive(samples, 'samples')))
+                training.samples if samples is None else as_positive_int(
+                    samples, 'samples', TuningError)))
         _check_disjoint(tuning.training, tuning.held_out)
         _check_batch(sampler_name(tuning, rules), tuning.batch)
         return tuning
@@ -96,12 +99,6 @@ class Tuning:
 def sampler_name(tuning, rules):
     """Return the sampler used: TPE for the categorical rule consequents, else the file's."""
     return 'tpe' if rules else tuning.sampler
-
-
-def _positive(value, key):
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise TuningError(f'{key} must be a positive integer, got {value!r}')
-    return value
 
 
 def _seeds(values):
@@ -149,7 +146,7 @@ def _sample_set(campaign, data, key):
     if not isinstance(names, list) or not names:
         raise TuningError(f'{key}.scenarios must be a non-empty list, got {names!r}')
     return SampleSet(_scenarios(campaign, names), first,
-                     _positive(data['samples'], f'{key}.samples'))
+                     as_positive_int(data['samples'], f'{key}.samples', TuningError))
 
 
 def _check_disjoint(training, held_out):
@@ -244,10 +241,11 @@ def tuning_from_dict(data, base_dir='.', source=None):
     training = _sample_set(campaign, data['training'], 'training')
     held_out = _sample_set(campaign, data['held_out'], 'held_out')
     _check_disjoint(training, held_out)
-    _check_batch(sampler, _positive(data['batch'], 'batch'))
+    _check_batch(sampler, as_positive_int(data['batch'], 'batch', TuningError))
     return Tuning(campaign=campaign, controllers=_controllers(data['controllers']),
-                  seeds=_seeds(data['seeds']), trials=_positive(data['trials'], 'trials'),
-                  batch=_positive(data['batch'], 'batch'), sampler=sampler,
+                  seeds=_seeds(data['seeds']),
+                  trials=as_positive_int(data['trials'], 'trials', TuningError),
+                  batch=as_positive_int(data['batch'], 'batch', TuningError), sampler=sampler,
                   training=training, held_out=held_out, cost=_cost(data['cost']),
                   bounds=_bounds(data['bounds']),
                   description=str(data.get('description', '')), source=source)

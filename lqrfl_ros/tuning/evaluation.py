@@ -16,7 +16,8 @@ redesign refused), or when a tracking error exceeds the campaign's divergence li
 
 from dataclasses import dataclass
 
-from lqrfl_ros.analysis.robustness import metric_columns, offline_metrics, sample_inputs
+from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.registry import get_controller, make_controller
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner

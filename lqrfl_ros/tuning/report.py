@@ -11,11 +11,13 @@ import math
 from pathlib import Path
 
 from lqrfl_ros.analysis.json_data import json_ready
+from lqrfl_ros.analysis.robustness.report import signed_percent
+from lqrfl_ros.analysis.strata import median_interval, stratum_label
 from lqrfl_ros.core.control.registry import describe_controller
 from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES, parse_rule_base
 from lqrfl_ros.tuning.best import write_best
-from lqrfl_ros.tuning.comparison import (adaptation_pairs, median_interval, paired_test,
-                                         scenario_costs)
+from lqrfl_ros.tuning.comparison import (held_out_comparison, held_out_strata, pair_rows,
+                                         scenario_costs, strata_rows)
 from lqrfl_ros.tuning.config import sampler_name
 from lqrfl_ros.tuning.plots import plot_history, plot_importance, plot_ranges, plot_sets
 from lqrfl_ros.tuning.space import candidate, family, output_range, paper_rule_data
@@ -104,27 +106,23 @@ def _comparison_table(tuning, entries):
     return lines, summary
 
 
-def _pair_table(tuning, entries):
-    lines = ['| scenario | LQR-FL | against | median change per arm | Wilcoxon p | '
-             'verdict |', '|---|---|---|---|---|---|']
-    tests = []
-    for first, second in adaptation_pairs(tuning):
-        if first not in entries or second not in entries:
-            continue
-        for s, scenario in enumerate(tuning.held_out.scenarios):
-            test = paired_test(entries, first, second, s)
-            test.update(scenario=scenario.name, first=first, second=second)
-            tests.append(test)
-            if test['arms'] == 0:
-                verdict = 'no arm ran both'
-            elif test['wilcoxon_p'] >= SIGNIFICANCE:
-                verdict = 'no significant difference'
-            else:
-                verdict = f'{test["better"]} better'
-            lines.append(f'| {scenario.name} | {first} | {second} | '
-                         f'{test["median_change_pct"]:+.1f} % | {test["wilcoxon_p"]:.3g} | '
-                         f'{verdict} |')
-    return lines, tests
+def _pair_table(rows):
+    lines = ['| scenario | stratum | LQR-FL | against | n | median change per arm [95 % CI] '
+             '| Wilcoxon p | Holm p | verdict |', '|---|---|---|---|---|---|---|---|---|']
+    for row in rows:
+        if row['n'] == 0:
+            verdict = 'no arm ran both'
+        elif not row['p_holm'] < SIGNIFICANCE:
+            verdict = 'no significant difference'
+        else:
+            verdict = f'{row["a"] if row["median_rel_diff_pct"] < 0.0 else row["b"]} better'
+        low, high = row['ci95']
+        lines.append(f'| {row["scenario"]} | {stratum_label(row)} | {row["a"]} | {row["b"]} | '
+                     f'{row["n"]} | {signed_percent(row["median_rel_diff_pct"])} % '
+                     f'[{signed_percent(low)}, {signed_percent(high)}] | '
+                     f'{_format(row["p_wilcoxon"])} | '
+                     f'{_format(row["p_holm"])} | {verdict} |')
+    return lines
 
 
 def _setup_lines(tuning, rules, storage_url, prefix):
@@ -154,8 +152,14 @@ def _setup_lines(tuning, rules, storage_url, prefix):
 
 
 def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, command,
-                  header_lines=()):
-    """Write report.md, results.json, the plots and the best files; return the report path."""
+                  header_lines=(), comparison=None):
+    """
+    Write report.md, results.json, the plots and the best files.
+
+    :param comparison: the strata of the paired tests (default: by payload,
+        :func:`~lqrfl_ros.tuning.comparison.held_out_comparison`).
+    :returns: ``(report, best files, figures, held-out costs, pairs rows)``.
+    """
     out = Path(out)
     plots = out / 'plots'
     plots.mkdir(parents=True, exist_ok=True)
@@ -194,15 +198,23 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     lines += ['', '## Held-out comparison', '',
               'Cost on the held-out arms (mean over the arms, lower is better); for the tuned '
               'controllers the median over the seeds and its 95 % bootstrap interval.', '']
-    table, comparison = _comparison_table(tuning, entries)
+    table, summary = _comparison_table(tuning, entries)
     lines += table
-    pair_lines, tests = _pair_table(tuning, entries)
-    if tests:
+    comparison = comparison or held_out_comparison(tuning)
+    strata = held_out_strata(tuning, comparison)
+    pairs = pair_rows(tuning, entries, strata)
+    if pairs:
+        by = ', '.join(f'`{name}`' for name in comparison.by) or 'nothing'
         lines += ['', '## What the online adaptation adds', '',
                   "Each LQR-FL against fixed weights, arm by arm (the change is LQR-FL's "
-                  "cost over the other's, minus 1; a tuned controller's cost on an arm is "
-                  f'its median over the seeds). Significant at p < {SIGNIFICANCE:g}.', '']
-        lines += pair_lines
+                  "cost over the other's, minus 1, its median over the arms and that "
+                  "median's 95 % bootstrap interval; a tuned controller's cost on an arm is "
+                  'its median over the seeds), on all the held-out arms (`all`) and by '
+                  f'{by} (a parameter drawn from a list of values by value, any other in '
+                  f'{comparison.bins} quantile bins). The Holm p corrects the Wilcoxon p '
+                  'over every scenario and stratum of the pair; a difference is called one '
+                  f'at a Holm p < {SIGNIFICANCE:g}.', '']
+        lines += _pair_table(pairs)
     errors = [f'- {label}: {error}' for label, entry in entries.items()
               for error in entry.errors]
     if errors:
@@ -243,7 +255,10 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
                'seeds': list(tuning.seeds), 'trials': tuning.trials, 'rules': rules,
                'cost': tuning.cost, 'studies': summaries,
                'held_out': {f'{scenario}|{label}': value
-                            for (scenario, label), value in comparison.items()},
-               'tests': tests, 'best_files': [str(path) for path in written]}
+                            for (scenario, label), value in summary.items()},
+               'compare': {'by': list(comparison.by), 'bins': comparison.bins,
+                           'metrics': ['cost']},
+               'strata': strata_rows(tuning, entries, strata), 'pairs': pairs,
+               'best_files': [str(path) for path in written]}
     (out / 'results.json').write_text(json.dumps(json_ready(results), indent=1))
-    return report, written, figures, comparison, tests
+    return report, written, figures, summary, pairs

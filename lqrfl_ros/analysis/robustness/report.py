@@ -6,7 +6,9 @@ median / p95 / worst of each metric, CVaR95 of ITAE, the worst sample and how to
 it) and a generated summary; ``samples.csv`` one row per sample, controller and scenario
 with the sample's parameters and metrics; ``results.json`` the settings and every
 statistic (NaN and Inf written as null); ``plots/`` the overlays of the sampled responses
-on the nominal one, the ECDF of ITAE and box plots of the metrics, per scenario.
+on the nominal one, the ECDF of ITAE and box plots of the metrics, per scenario. The
+campaign's ``compare`` (``conditions.py``) adds ``strata`` and ``pairs`` to
+``results.json`` and one table per pair to ``report.md``.
 """
 
 import csv
@@ -17,9 +19,13 @@ import shlex
 
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_boxes, plot_ecdf, plot_overlay
-from lqrfl_ros.analysis.robustness import (is_step, METRICS, nominal_values, pair_summary,
-                                           PARAMETERS, sample_inputs, STEP_METRICS, UNITS,
-                                           verdicts)
+from lqrfl_ros.analysis.robustness.conditions import (campaign_strata, PAIR_METRICS,
+                                                      pair_rows, strata_rows)
+from lqrfl_ros.analysis.robustness.metrics import METRICS, STEP_METRICS
+from lqrfl_ros.analysis.robustness.parameters import PARAMETERS, UNITS
+from lqrfl_ros.analysis.robustness.sampling import nominal_values, sample_inputs
+from lqrfl_ros.analysis.robustness.summary import is_step, pair_summary, verdicts
+from lqrfl_ros.analysis.strata import stratum_label
 from lqrfl_ros.core.control.registry import describe_controller
 import numpy as np
 
@@ -154,8 +160,9 @@ def write_samples_csv(campaign, pairs, path):
     return path
 
 
-def results_json(campaign, stats, wall_time, where):
-    """Return the ``results.json`` document."""
+def results_json(campaign, stats, wall_time, where, conditions=None):
+    """Return the ``results.json`` document (``conditions``: ``{'strata', 'pairs'}``)."""
+    conditions = conditions or {'strata': [], 'pairs': []}
     return json_ready({
         'campaign': {'source': campaign.source, 'samples': campaign.samples,
                      'seed': campaign.seed, 'chunk_size': campaign.chunk_size,
@@ -173,7 +180,63 @@ def results_json(campaign, stats, wall_time, where):
                                      for spec in campaign.controllers]},
         'wall_time_s': wall_time, 'ran_on': where,
         'results': [stats[key] for key in sorted(stats)],
+        'compare': {'by': list(campaign.compare.by), 'bins': campaign.compare.bins,
+                    'pairs': [list(pair) for pair in campaign.compare.pairs],
+                    'metrics': list(PAIR_METRICS)},
+        'strata': conditions['strata'], 'pairs': conditions['pairs'],
     })
+
+
+def conditions(campaign, pairs):
+    """Return ``{'strata': rows, 'pairs': rows}`` of the campaign's ``compare``."""
+    strata = {i: campaign_strata(campaign, campaign.compare, scenario)
+              for i, scenario in enumerate(campaign.scenarios)}
+    return {'strata': strata_rows(campaign, pairs, strata),
+            'pairs': pair_rows(campaign, pairs, strata, campaign.compare)}
+
+
+def signed_percent(value):
+    """Return a relative difference in % with its sign, to 0.1 (n/a if not finite)."""
+    return 'n/a' if value is None or not math.isfinite(value) else f'{value:+.1f}'
+
+
+def pair_table(rows, a, b):
+    """Return the lines of the table of pair ``a`` / ``b``: per scenario and stratum."""
+    headers = ['scenario', 'stratum', 'n']
+    for metric in PAIR_METRICS:
+        headers += [f'{HEADERS[metric]}: median (A - B) / B % [95 % CI]', 'Wilcoxon p',
+                    'Holm p']
+    lines = ['| ' + ' | '.join(headers) + ' |', '|---' * len(headers) + '|']
+    cells = {}
+    for row in rows:
+        if (row['a'], row['b']) != (a, b):
+            continue
+        key = (row['scenario'], stratum_label(row))
+        line = cells.setdefault(key, [row['scenario'], key[1], str(row['n'])])
+        low, high = row['ci95']
+        line += [f'{signed_percent(row["median_rel_diff_pct"])} [{signed_percent(low)}, '
+                 f'{signed_percent(high)}]', _format(row['p_wilcoxon']),
+                 _format(row['p_holm'])]
+    return lines + ['| ' + ' | '.join(line) + ' |' for line in cells.values()]
+
+
+def conditions_lines(campaign, rows):
+    """Return the report's section of the pairs, one table per pair (none: no lines)."""
+    if not campaign.compare.pairs:
+        return []
+    by = ', '.join(f'`{name}`' for name in campaign.compare.by) or 'nothing'
+    lines = ['', '## By condition', '',
+             f'Pairs compared arm by arm on the same samples, per scenario, for the whole '
+             f'campaign (`all`) and by {by} (a parameter drawn from a list of values by '
+             f'value, any other in {campaign.compare.bins} quantile bins). A cell is the '
+             'median over the arms of the relative difference (A - B) / B in %, negative '
+             'when A is lower (better), with its 95 % bootstrap interval; the two-sided '
+             'Wilcoxon signed-rank p of the paired differences, and that p corrected by '
+             "Holm's method over every scenario and stratum of the pair and metric. An arm "
+             'where either controller failed is left out (`n` counts the rest).']
+    for a, b in campaign.compare.pairs:
+        lines += ['', f'### {a} (A) against {b} (B)', ''] + pair_table(rows, a, b)
+    return lines
 
 
 def write_plots(campaign, pairs, stats, out_dir):
@@ -207,8 +270,8 @@ def write_plots(campaign, pairs, stats, out_dir):
 
 
 def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
-                    where=None, config=None):
-    """Return the text of ``report.md``."""
+                    where=None, config=None, compared=None):
+    """Return the text of ``report.md`` (``compared``: the :func:`conditions`)."""
     rates = campaign.rates
     limit = 'none' if campaign.tau_max is None else f'{campaign.tau_max:g} N m'
     lines = ['# Robustness campaign', '']
@@ -236,6 +299,7 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
               + (f'; options {spec.options}' if spec.options else '')
               for spec in campaign.controllers]
     lines += ['', '## Summary', ''] + summary_lines(campaign, pairs, stats)
+    lines += conditions_lines(campaign, (compared or {'pairs': []})['pairs'])
     lines += ['', '## Results', '',
               'Statistics over the samples; a failed sample counts as inf. `success`: share '
               'of samples meeting the criteria; `unstable`: samples that diverged; '
@@ -260,17 +324,23 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
 
 def write_outputs(campaign, pairs, out_dir, command=None, wall_time=None, where=None,
                   config=None):
-    """Write ``report.md``, ``samples.csv``, ``results.json`` and ``plots/``; return paths."""
+    """
+    Write ``report.md``, ``samples.csv``, ``results.json`` and ``plots/``.
+
+    :returns: ``(paths, stats, compared)``: the files written, the :func:`summaries` and
+        the :func:`conditions`.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stats = summaries(campaign, pairs)
+    compared = conditions(campaign, pairs)
     plots = write_plots(campaign, pairs, stats, out_dir / 'plots')
     report = out_dir / 'report.md'
     report.write_text(report_markdown(campaign, pairs, stats, plots, command, wall_time,
-                                      where, config or campaign.source))
+                                      where, config or campaign.source, compared))
     samples = write_samples_csv(campaign, pairs, out_dir / 'samples.csv')
     results = out_dir / 'results.json'
-    results.write_text(json.dumps(results_json(campaign, stats, wall_time, where), indent=2,
-                                  allow_nan=False) + '\n')
+    results.write_text(json.dumps(results_json(campaign, stats, wall_time, where, compared),
+                                  indent=2, allow_nan=False) + '\n')
     return [report, samples, results] + [path for kinds in plots.values()
-                                         for path in kinds.values()], stats
+                                         for path in kinds.values()], stats, compared
