@@ -4,6 +4,7 @@
 The best parameters are files the node suite runs exactly as the offline loop does.
 """
 
+import json
 import os
 from pathlib import Path
 import signal
@@ -116,6 +117,53 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, arguments, message):
                 + arguments)
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count('\n') == 1, err
+
+
+@pytest.mark.parametrize('arguments, message', [
+    (['--by', 'moon'], '--by moon: not a sampled parameter of this campaign'),
+    (['--by', 'm1', '--bins', '1'], '--bins must be an integer >= 2, got 1'),
+])
+def test_a_bad_stratum_is_one_line_and_exit_2_before_any_trial(tmp_path, capsys, monkeypatch,
+                                                               arguments, message):
+    def no_trial(*args, **kwargs):
+        raise AssertionError('a trial ran')
+    monkeypatch.setattr('lqrfl_ros.cli.tune.run_tuning', no_trial)
+    code = main(['tune', '--config', str(write_config(tmp_path)), '--out',
+                 str(tmp_path / 'o'), '--quiet'] + arguments)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count('\n') == 1, err
+
+
+def test_the_held_out_paired_tests_are_reported_per_stratum(tmp_path, capsys):
+    config = write_config(tmp_path, controllers=['lqrfl_paper'], trials=4, max_duration=0.5,
+                          held_out={'scenarios': ['circle'], 'first_sample': 100,
+                                    'samples': 8})
+    out = tmp_path / 'out'
+    assert main(['tune', '--config', str(config), '--out', str(out), '--workers', '1',
+                 '--quiet', '--by', 'm1', '--bins', '2']) == 0
+    assert 'lqrfl_paper          vs lqr_flmean         payload = ' in capsys.readouterr().out
+    results = json.loads((out / 'results.json').read_text())
+    assert results['compare'] == {'by': ['payload', 'm1'], 'bins': 2, 'metrics': ['cost']}
+    pairs = results['pairs']
+    assert all(set(row) == {'a', 'b', 'scenario', 'param', 'value', 'bin', 'n', 'metric',
+                            'median_rel_diff_pct', 'ci95', 'p_wilcoxon', 'p_holm'}
+               for row in pairs)
+    assert {(row['a'], row['b']) for row in pairs} == {('lqrfl_paper', 'lqr_flmean')}
+    whole = [row for row in pairs if row['param'] is None]
+    payload = [row for row in pairs if row['param'] == 'payload']
+    m1 = [row for row in pairs if row['param'] == 'm1']
+    assert len(whole) == 1 and whole[0]['n'] == 8 and len(m1) == 2
+    assert sum(row['n'] for row in payload) == sum(row['n'] for row in m1) == 8
+    assert all(row['bin'] is None and row['value'] is not None for row in payload)
+    assert all(row['p_holm'] >= row['p_wilcoxon'] - 1e-15 for row in pairs)
+    strata = results['strata']
+    assert {row['controller'] for row in strata} == {'lqrfl_paper', 'lqr_flmean',
+                                                     'lqrfl_paper tuned'}
+    assert all(set(row) == {'param', 'value', 'bin', 'scenario', 'controller', 'n',
+                            'cost_median', 'cost_p95'} for row in strata)
+    report = (out / 'report.md').read_text()
+    assert '| circle | all | lqrfl_paper | lqr_flmean | 8 |' in report
+    assert '| circle | m1 in [' in report and 'Holm p' in report
 
 
 def test_bad_bounds_in_the_file_exit_2(tmp_path, capsys):
