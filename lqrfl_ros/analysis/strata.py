@@ -11,6 +11,7 @@ under both), and :func:`holm` corrects the p values of a family of such tests.
 
 from dataclasses import dataclass
 
+from lqrfl_ros.core.validation import as_count
 import numpy as np
 from scipy import stats
 
@@ -73,8 +74,7 @@ def stratify(param, values, bins=DEFAULT_BINS, discrete=None):
                           f'got shape {values.shape}')
     if not np.isfinite(values).all():
         raise StrataError(f'stratify {param!r}: the values must be finite')
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 2:
-        raise StrataError(f'stratify {param!r}: bins must be an integer >= 2, got {bins!r}')
+    as_count(bins, f'stratify {param!r}: bins', StrataError, minimum=2)
     distinct = np.unique(values)
     if discrete is None:
         discrete = len(distinct) <= bins

@@ -15,7 +15,7 @@ from lqrfl_ros.analysis.robustness.campaign import load_campaign
 from lqrfl_ros.analysis.robustness.metrics import METRICS
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
-from lqrfl_ros.core.validation import as_positive_int
+from lqrfl_ros.core.validation import as_count, as_positive_int
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
 SAMPLERS = ('cmaes', 'tpe')
@@ -105,8 +105,7 @@ def _seeds(values):
     if not isinstance(values, (list, tuple)) or not values:
         raise TuningError(f'seeds must be a non-empty list of integers >= 0, got {values!r}')
     for seed in values:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise TuningError(f'a seed is an integer >= 0, got {seed!r}')
+        as_count(seed, 'a seed', TuningError)
     if len(set(values)) != len(values):
         raise TuningError(f'seeds must be distinct, got {list(values)}')
     return tuple(values)
@@ -139,9 +138,7 @@ def _scenarios(campaign, names):
 def _sample_set(campaign, data, key):
     if not isinstance(data, dict) or set(data) != _SET_KEYS:
         raise TuningError(f'{key} is a mapping with keys {sorted(_SET_KEYS)}, got {data!r}')
-    first = data['first_sample']
-    if isinstance(first, bool) or not isinstance(first, int) or first < 0:
-        raise TuningError(f'{key}.first_sample must be an integer >= 0, got {first!r}')
+    first = as_count(data['first_sample'], f'{key}.first_sample', TuningError)
     names = data['scenarios']
     if not isinstance(names, list) or not names:
         raise TuningError(f'{key}.scenarios must be a non-empty list, got {names!r}')

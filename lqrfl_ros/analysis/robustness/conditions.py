@@ -16,6 +16,7 @@ from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.analysis.robustness.summary import metric_values, order_statistic, verdicts
 from lqrfl_ros.analysis.strata import (DEFAULT_BINS, paired_rows, stratify, stratum_fields,
                                        whole, with_holm)
+from lqrfl_ros.core.validation import as_count
 import numpy as np
 
 #: The metrics every pair is compared on.
@@ -71,9 +72,7 @@ def check_comparison(campaign, comparison, where='compare.'):
     different controllers the campaign runs, and ``bins`` be an integer >= 2. ``where``
     prefixes the names in the messages (``compare.`` in a file, ``--`` on the command line).
     """
-    bins = comparison.bins
-    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 2:
-        raise RobustnessError(f'{where}bins must be an integer >= 2, got {bins!r}')
+    as_count(comparison.bins, f'{where}bins', RobustnessError, minimum=2)
     uncertain = campaign.uncertain_names
     for name in comparison.by:
         if name not in uncertain:
