@@ -99,6 +99,8 @@ def test_the_campaign_files_compare_is_the_default_and_the_command_line_override
     assert campaign.compared(by=['payload']).compare.by == ('payload',)
     assert campaign.compared(pairs=[['pd', 'lqrfl_paper']]).compare.pairs == (
         ('pd', 'lqrfl_paper'),)
+    twice = campaign.compared(by=['m1', 'm1'], pairs=[['pd', 'lqr_flmean']] * 2).compare
+    assert twice.by == ('m1',) and twice.pairs == (('pd', 'lqr_flmean'),)
     # Selecting controllers keeps only the file's pairs of controllers still run.
     assert campaign.select(controllers=['lqrfl_paper', 'pd']).compare.pairs == ()
 

@@ -66,7 +66,7 @@ def comparison_from_dict(data):
 
 def check_comparison(campaign, comparison, where='compare.'):
     """
-    Return ``comparison`` if ``campaign`` can make it, else raise RobustnessError.
+    Return ``comparison``, each name once, if ``campaign`` can make it, else raise.
 
     Every ``by`` must be a key of the campaign's ``uncertain``, every pair name two
     different controllers the campaign runs, and ``bins`` be an integer >= 2. ``where``
@@ -86,7 +86,9 @@ def check_comparison(campaign, comparison, where='compare.'):
                                       f'{label!r}; it runs {labels}')
         if a == b:
             raise RobustnessError(f'{where}pair {a} {b}: compare two different controllers')
-    return comparison
+    # A parameter or pair named twice is made once (it would count twice in Holm's family).
+    return replace(comparison, by=tuple(dict.fromkeys(comparison.by)),
+                   pairs=tuple(dict.fromkeys(comparison.pairs)))
 
 
 def campaign_strata(campaign, comparison, scenario, indices=None):
