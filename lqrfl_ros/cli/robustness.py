@@ -25,7 +25,9 @@ def register(subparsers):
                     'model (masses, lengths, inertias, payload, noise, torque pulses), '
                     'batched, and write report.md (success rates, median / p95 / worst '
                     'metrics, CVaR95 of ITAE), samples.csv, results.json and plots. '
-                    '--replay INDEX re-runs one sample through the scalar loop.')
+                    '--pair A B compares two controllers arm by arm, per scenario and per '
+                    'stratum of the --by parameters. --replay INDEX re-runs one sample '
+                    'through the scalar loop.')
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='FILE', help='campaign file (default: %(default)s)')
     parser.add_argument('--samples', type=positive_int, metavar='N',
