@@ -127,8 +127,8 @@ def run(args):
         if row['metric'] == 'itae':
             low, high = row['ci95']
             print(f'{row["scenario"]:>14s} {row["a"]} vs {row["b"]} '
-                  f'{stratum_label(row)}: n {row["n"]}, ITAE {row["median_rel_diff_pct"]:+.1f} '
-                  f'% [{low:+.1f}, {high:+.1f}], Holm p {row["p_holm"]:.3g}')
+                  f'{stratum_label(row)}: n {row["n"]}, ITAE {row["median_rel_diff_pct"]:+.2f} '
+                  f'% [{low:+.2f}, {high:+.2f}], Holm p {row["p_holm"]:.3g}')
     print(f'\n{runs} runs in {wall_time:.1f} s; wrote {paths[0]}, {paths[1]}, {paths[2]} and '
           f'{len(paths) - 3} plots')
     return 0

@@ -128,7 +128,7 @@ def run(args):
         rerun_command(args), header, comparison)
     for row in pairs:
         print(f'{row["scenario"]:>14s} {row["a"]:<20s} vs {row["b"]:<18s} '
-              f'{stratum_label(row):<24s} {row["median_rel_diff_pct"]:+6.1f} % per arm, '
+              f'{stratum_label(row):<24s} {row["median_rel_diff_pct"]:+7.2f} % per arm, '
               f'Holm p {row["p_holm"]:.3g}')
     print(f'{told} trials in {tune_time:.0f} s, comparison in {compare_time:.0f} s; wrote '
           f'{report}, {len(written)} parameter file(s) and {len(figures)} plots')

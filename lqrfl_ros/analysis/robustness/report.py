@@ -196,8 +196,9 @@ def conditions(campaign, pairs):
 
 
 def signed_percent(value):
-    """Return a relative difference in % with its sign, to 0.1 (n/a if not finite)."""
-    return 'n/a' if value is None or not math.isfinite(value) else f'{value:+.1f}'
+    """Return a relative difference in % with its sign, to 0.01 (n/a if not finite)."""
+    # Two decimals: LQR-FL and its mean-weight LQR differ by tenths of a percent.
+    return 'n/a' if value is None or not math.isfinite(value) else f'{value:+.2f}'
 
 
 def pair_table(rows, a, b):
