@@ -84,7 +84,9 @@ def test_strata_and_pairs_in_results_json_and_report(tmp_path, capsys):
     assert smallest['p_holm'] == pytest.approx(min(1.0, 5 * smallest['p_wilcoxon']),
                                                rel=1e-12)
     report = (out / 'report.md').read_text()
-    for text in ('## By condition', '### lqrfl_paper (A) against lqr_flmean (B)',
+    for text in ('## By condition', '### Median ITAE (rad s^2) and success per stratum',
+                 '| scenario | stratum | n | lqrfl_paper | lqr_flmean | pd |',
+                 '### lqrfl_paper (A) against lqr_flmean (B)',
                  '### pd (A) against lqr_flmean (B)', '| table4 | payload = 0.2 |',
                  '| table4 | m1 in [', '| table4 | all | 12 |', 'Holm p'):
         assert text in report, text

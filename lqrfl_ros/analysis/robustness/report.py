@@ -221,22 +221,42 @@ def pair_table(rows, a, b):
     return lines + ['| ' + ' | '.join(line) + ' |' for line in cells.values()]
 
 
-def conditions_lines(campaign, rows):
-    """Return the report's section of the pairs, one table per pair (none: no lines)."""
-    if not campaign.compare.pairs:
+def strata_table(rows, campaign):
+    """Return the lines of the table of every controller's median ITAE and success per stratum."""
+    headers = ['scenario', 'stratum', 'n'] + [spec.label for spec in campaign.controllers]
+    lines = ['| ' + ' | '.join(headers) + ' |', '|---' * len(headers) + '|']
+    cells = {}
+    for row in rows:
+        if row['param'] is None:
+            continue
+        key = (row['scenario'], stratum_label(row))
+        line = cells.setdefault(key, [row['scenario'], key[1], str(row['n'])])
+        line.append(f'{_format(row["itae_median"])} ({row["success_pct"]:.0f} %)')
+    return lines + ['| ' + ' | '.join(line) + ' |' for line in cells.values()]
+
+
+def conditions_lines(campaign, compared):
+    """Return the report's section by condition (none without ``compare``: no lines)."""
+    if not campaign.compare.pairs and not campaign.compare.by:
         return []
     by = ', '.join(f'`{name}`' for name in campaign.compare.by) or 'nothing'
     lines = ['', '## By condition', '',
-             f'Pairs compared arm by arm on the same samples, per scenario, for the whole '
-             f'campaign (`all`) and by {by} (a parameter drawn from a list of values by '
-             f'value, any other in {campaign.compare.bins} quantile bins). A cell is the '
-             'median over the arms of the relative difference (A - B) / B in %, negative '
-             'when A is lower (better), with its 95 % bootstrap interval; the two-sided '
-             'Wilcoxon signed-rank p of the paired differences, and that p corrected by '
-             "Holm's method over every scenario and stratum of the pair and metric. An arm "
-             'where either controller failed is left out (`n` counts the rest).']
+             f'The arms of every scenario cut by {by}: a parameter drawn from a list of '
+             f'values by value, any other in {campaign.compare.bins} quantile bins of the '
+             'values drawn. The arms of a stratum are the same for every controller.']
+    if campaign.compare.by:
+        lines += ['', '### Median ITAE (rad s^2) and success per stratum', ''] + strata_table(
+            compared['strata'], campaign)
+    if campaign.compare.pairs:
+        lines += ['', 'The pairs, arm by arm, per scenario, for the whole campaign (`all`) and '
+                  'per stratum. A cell is the median over the arms of the relative difference '
+                  '(A - B) / B in %, negative when A is lower (better), with its 95 % '
+                  'bootstrap interval; the two-sided Wilcoxon signed-rank p of the paired '
+                  "differences, and that p corrected by Holm's method over every scenario and "
+                  'stratum of the pair and metric. An arm where either controller failed is '
+                  'left out (`n` counts the rest).']
     for a, b in campaign.compare.pairs:
-        lines += ['', f'### {a} (A) against {b} (B)', ''] + pair_table(rows, a, b)
+        lines += ['', f'### {a} (A) against {b} (B)', ''] + pair_table(compared['pairs'], a, b)
     return lines
 
 
@@ -300,7 +320,7 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
               + (f'; options {spec.options}' if spec.options else '')
               for spec in campaign.controllers]
     lines += ['', '## Summary', ''] + summary_lines(campaign, pairs, stats)
-    lines += conditions_lines(campaign, (compared or {'pairs': []})['pairs'])
+    lines += conditions_lines(campaign, compared or conditions(campaign, pairs))
     lines += ['', '## Results', '',
               'Statistics over the samples; a failed sample counts as inf. `success`: share '
               'of samples meeting the criteria; `unstable`: samples that diverged; '
