@@ -72,6 +72,7 @@ class Distribution:
 
 
 def number(value, key):
+    """Return ``value`` as a float if it is a finite number (not a bool), or raise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
             value):
         raise RobustnessError(f'{key}: must be a finite number, got {value!r}')
