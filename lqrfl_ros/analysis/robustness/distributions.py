@@ -72,7 +72,7 @@ class Distribution:
 
 
 def number(value, key):
-    """Return ``value`` as a float if it is a finite number (not a bool), or raise."""
+    """Return ``value`` as a float if it is finite, an int or float but not a bool; else raise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
             value):
         raise RobustnessError(f'{key}: must be a finite number, got {value!r}')
