@@ -3,9 +3,12 @@
 import csv
 import json
 
-from lqrfl_ros.analysis.robustness import (campaign_from_dict, load_campaign, PARAMETERS,
-                                           parse_distribution, RobustnessError, run_campaign,
-                                           sample_inputs)
+from lqrfl_ros.analysis.robustness.campaign import campaign_from_dict, load_campaign
+from lqrfl_ros.analysis.robustness.chunks import run_campaign
+from lqrfl_ros.analysis.robustness.distributions import parse_distribution
+from lqrfl_ros.analysis.robustness.errors import RobustnessError
+from lqrfl_ros.analysis.robustness.parameters import PARAMETERS
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.cli.main import main
 import numpy as np
 import pytest
@@ -168,7 +171,45 @@ def test_default_campaign_file():
     campaign = load_campaign()
     labels = [spec.label for spec in campaign.controllers]
     assert {'lqr_paper', 'lqrfl_paper', 'lqr_exact', 'lqrfl_exact', 'lqr_exact_ff',
-            'lqrfl_exact_ff', 'pd', 'computed_torque'} == set(labels)
+            'lqrfl_exact_ff', 'lqr_flmean', 'pd', 'computed_torque'} == set(labels)
     assert campaign.samples >= 500 and len(campaign.scenarios) >= 3
+    assert campaign.compare.pairs == (('lqrfl_paper', 'lqr_flmean'),)
+    assert campaign.compare.by == ('payload', 'noise_q_deg', 'disturbance_torque')
     with pytest.raises(RobustnessError, match='unknown campaign keys'):
         campaign_from_dict(dict(QUICK, speed=2))
+
+
+def test_the_draw_of_a_parameter_keeps_its_place_when_others_are_added():
+    # A sample's generator of a parameter is seeded with its position in PARAMETERS: the
+    # links, payload, noise and pulse keep the positions they had before the arm as built
+    # and the drive joined, so a campaign of them draws the arms it drew then.
+    assert PARAMETERS[:17] == ('m1', 'm2', 'l1', 'l2', 'r1', 'r2', 'iz1', 'iz2', 'payload',
+                               'noise_q_deg', 'noise_dq_deg', 'disturbance_torque',
+                               'disturbance_start', 'disturbance_duration', 'gravity', 'b1',
+                               'b2')
+
+
+def test_a_campaign_on_the_real_motors_arm_draws_its_friction_and_drive_and_replays():
+    data = {'samples': 4, 'seed': 5, 'chunk_size': 4, 'overlay_samples': 0,
+            'scenarios': ['real_motors'], 'controllers': ['lqrfl_paper', 'pd'],
+            'max_duration': 0.3, 'uncertain': {
+                'b1': '+/- 50 %', 'fc2': {'uniform': [0.0, 0.1]},
+                'torque_lag': {'uniform': [0.0, 0.01]}, 'delay_steps': [0, 2, 5],
+                'encoder_counts': [0, 4096]},
+            'success': {'final_error_deg': 90.0}}
+    campaign = campaign_from_dict(data, source='real motors')
+    scenario = campaign.scenarios[0]
+    samples = [sample_inputs(campaign, scenario, index) for index in range(4)]
+    for sample in samples:
+        # Around the scenario's arm: gravity and its friction, the drawn terms.
+        assert sample.plant.gravity == 9.81
+        assert abs(sample.plant.b1 / 0.011 - 1.0) <= 0.5
+        assert sample.drive.delay_steps in (0, 2, 5)
+        assert sample.drive.encoder_counts in (0, 4096)
+        assert 0.0 <= sample.drive.torque_lag <= 0.01
+    assert len({sample.drive for sample in samples}) > 1
+    # The batched loop with a drive per sample is the scalar loop, sample by sample.
+    lines = []
+    from lqrfl_ros.analysis.robustness.replay import replay
+    assert replay(campaign, 2, write=lines.append)
+    assert not any('DIFFER' in line for line in lines), lines

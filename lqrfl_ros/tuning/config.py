@@ -13,9 +13,11 @@ from dataclasses import dataclass, replace
 import math
 from pathlib import Path
 
-from lqrfl_ros.analysis.robustness import load_campaign, METRICS
+from lqrfl_ros.analysis.robustness.campaign import load_campaign
+from lqrfl_ros.analysis.robustness.metrics import METRICS
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
+from lqrfl_ros.core.validation import as_count, as_positive_int
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
 SAMPLERS = ('cmaes', 'tpe', 'nsga2')
@@ -95,16 +97,17 @@ class Tuning:
         if seeds is not None:
             tuning = replace(tuning, seeds=_seeds(seeds))
         if trials is not None:
-            tuning = replace(tuning, trials=_positive(trials, 'trials'))
+            tuning = replace(tuning, trials=as_positive_int(trials, 'trials', TuningError))
         if batch is not None:
-            tuning = replace(tuning, batch=_positive(batch, 'batch'))
+            tuning = replace(tuning, batch=as_positive_int(batch, 'batch', TuningError))
         if scenarios is not None or samples is not None:
             training = tuning.training
             tuning = replace(tuning, training=SampleSet(
                 training.scenarios if scenarios is None else _scenarios(tuning.campaign,
                                                                         scenarios),
                 training.first_sample,
-                training.samples if samples is None else _positive(samples, 'samples')))
+                training.samples if samples is None else as_positive_int(
+                    samples, 'samples', TuningError)))
         _check_disjoint(tuning.training, tuning.held_out)
         _check_batch(sampler_name(tuning, rules), tuning.batch)
         _check_objectives(tuning)
@@ -157,18 +160,11 @@ def _check_objectives(tuning):
                           f'{" or ".join(MULTI_OBJECTIVE_SAMPLERS)}')
 
 
-def _positive(value, key):
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise TuningError(f'{key} must be a positive integer, got {value!r}')
-    return value
-
-
 def _seeds(values):
     if not isinstance(values, (list, tuple)) or not values:
         raise TuningError(f'seeds must be a non-empty list of integers >= 0, got {values!r}')
     for seed in values:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise TuningError(f'a seed is an integer >= 0, got {seed!r}')
+        as_count(seed, 'a seed', TuningError)
     if len(set(values)) != len(values):
         raise TuningError(f'seeds must be distinct, got {list(values)}')
     return tuple(values)
@@ -201,14 +197,12 @@ def _scenarios(campaign, names):
 def _sample_set(campaign, data, key):
     if not isinstance(data, dict) or set(data) != _SET_KEYS:
         raise TuningError(f'{key} is a mapping with keys {sorted(_SET_KEYS)}, got {data!r}')
-    first = data['first_sample']
-    if isinstance(first, bool) or not isinstance(first, int) or first < 0:
-        raise TuningError(f'{key}.first_sample must be an integer >= 0, got {first!r}')
+    first = as_count(data['first_sample'], f'{key}.first_sample', TuningError)
     names = data['scenarios']
     if not isinstance(names, list) or not names:
         raise TuningError(f'{key}.scenarios must be a non-empty list, got {names!r}')
     return SampleSet(_scenarios(campaign, names), first,
-                     _positive(data['samples'], f'{key}.samples'))
+                     as_positive_int(data['samples'], f'{key}.samples', TuningError))
 
 
 def _check_disjoint(training, held_out):
@@ -307,13 +301,14 @@ def tuning_from_dict(data, base_dir='.', source=None):
     training = _sample_set(campaign, data['training'], 'training')
     held_out = _sample_set(campaign, data['held_out'], 'held_out')
     _check_disjoint(training, held_out)
-    _check_batch(sampler, _positive(data['batch'], 'batch'))
+    _check_batch(sampler, as_positive_int(data['batch'], 'batch', TuningError))
     objectives = data.get('objectives')
     tuning = Tuning(campaign=campaign, controllers=_controllers(data['controllers']),
-                    seeds=_seeds(data['seeds']), trials=_positive(data['trials'], 'trials'),
-                    batch=_positive(data['batch'], 'batch'), sampler=sampler,
-                    training=training, held_out=held_out, cost=_cost(data['cost']),
-                    bounds=_bounds(data['bounds']),
+                    seeds=_seeds(data['seeds']),
+                    trials=as_positive_int(data['trials'], 'trials', TuningError),
+                    batch=as_positive_int(data['batch'], 'batch', TuningError),
+                    sampler=sampler, training=training, held_out=held_out,
+                    cost=_cost(data['cost']), bounds=_bounds(data['bounds']),
                     description=str(data.get('description', '')), source=source,
                     objectives=None if objectives is None else _objectives(objectives))
     _check_objectives(tuning)
