@@ -50,7 +50,14 @@ def test_the_table4_summary_is_the_reproduction():
     from lqrfl_ros.analysis.reproduction import json_metrics, run_table4, table4_metrics
     summary = json.loads((REPO / 'doc' / 'results' / 'table4.json').read_text())
     fresh = table4_summary(json.loads(json.dumps(json_metrics(table4_metrics(run_table4())))))
-    assert fresh == summary
+    # The same run to rounding: a change in the order of float operations moves the last
+    # digits, never the rendered ones.
+    for label, joints in summary.items():
+        for joint, values in joints.items():
+            for key, value in values.items():
+                # None: a metric the response never reaches (no peak without overshoot).
+                expected = value if value is None else pytest.approx(value, rel=1e-9, abs=1e-12)
+                assert fresh[label][joint][key] == expected, (label, joint, key)
 
 
 def _pair(a, b, diff, p, param=None, value=None, bin_=None, scenario='table4'):
@@ -63,9 +70,9 @@ def test_a_pair_is_judged_on_its_holm_p_and_the_sign_of_its_difference():
     pairs = [_pair('A', 'B', -3.0, 0.001), _pair('A', 'B', 2.0, 0.01, 'payload', 0.2),
              _pair('A', 'B', -9.0, 0.2, 'm1', None, [1.0, 2.0])]
     text = '\n'.join(pair_tables(pairs, ['table4'], 'ITAE'))
-    assert '| all arms | -3.0 [-4.0, -2.0] n=10, A better |' in text
-    assert '| payload = 0.2 | +2.0 [+1.0, +3.0] n=10, B better |' in text
-    assert '| m1 1-2 | -9.0 [-10.0, -8.0] n=10, no difference |' in text
+    assert '| all arms | -3.00 [-4.00, -2.00] n=10, A better |' in text
+    assert '| payload = 0.2 | +2.00 [+1.00, +3.00] n=10, B better |' in text
+    assert '| m1 in [1, 2] | -9.00 [-10.00, -8.00] n=10, no difference |' in text
     assert 'Of 3 comparisons (conditions x scenarios): 1 A better, 1 B better, 1 no ' \
            'difference.' in text
 
@@ -118,14 +125,14 @@ def test_lqrfl_results_refuses_a_source_that_is_not_json_or_lacks_a_field(tmp_pa
     assert set(HEADLINES) == {'table4', 'robustness', 'tuning', 'pareto'}
 
 
-def test_the_pair_overview_gives_all_arms_and_how_the_strata_split():
+def test_the_pair_overview_gives_all_arms_and_the_strata_where_each_is_better():
     from lqrfl_ros.analysis.headline import pair_overview
     pairs = [_pair('A', 'B', -3.0, 0.001), _pair('A', 'B', 2.0, 0.01, 'payload', 0.2),
              _pair('A', 'B', -9.0, 0.2, 'payload', 0.0),
              _pair('A', 'B', -4.0, 0.001, 'payload', 0.1)]
     text = '\n'.join(pair_overview(pairs, ['table4'], 'ITAE'))
-    assert '| table4 | -3.0 [-4.0, -2.0] n=10, A better | 1 A better, 1 B better, 1 no ' \
-           'difference |' in text
+    assert '| table4 | -3.00 [-4.00, -2.00] n=10, A better | payload = 0.1 | payload = 0.2 |' \
+        in text
 
 
 def test_the_pareto_headline_counts_the_strata_and_says_when_a_point_is_past_the_front():

@@ -9,7 +9,7 @@ in results.json follow from the rollouts.
 
 import json
 
-from lqrfl_ros.analysis.robustness import sample_inputs
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.analysis.strata import stratify
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.config_paths import config_path

@@ -68,7 +68,7 @@ def _condition(pair):
     if pair.get('bin') is None:
         return f'{pair["param"]} = {pair["value"]:g}'
     lo, hi = pair['bin']
-    return f'{pair["param"]} {lo:.3g}-{hi:.3g}'
+    return f'{pair["param"]} in [{lo:.3g}, {hi:.3g}]'
 
 
 # ---------------------------------------------------------------------------- Table 4
@@ -130,8 +130,9 @@ def robustness_render(summary):
     """Return the robustness block: ITAE per controller and scenario, the pairs in short."""
     scenarios = summary['scenarios']
     cells = {(r['scenario'], r['controller']): r for r in summary['rows']}
-    lines = [f'{summary["samples"]} sampled arms (seed {summary["seed"]}); ITAE (rad s^2) '
-             'median / p95 over the arms, and the share of arms that succeed:', '',
+    lines = [_paragraph(f'{summary["samples"]} sampled arms (seed {summary["seed"]}); ITAE '
+                        '(rad s^2) median / p95 over the arms, and the share of arms that '
+                        'succeed:'), '',
              '| controller | ' + ' | '.join(scenarios) + ' | success ' + ' / '.join(scenarios)
              + ' |', '|---|' + '---|' * (len(scenarios) + 1)]
     for label in summary['controllers']:
@@ -160,27 +161,30 @@ def pair_overview(pairs, scenarios, metric):
     """
     Return one short table per compared pair: a row per scenario.
 
-    Each row has the whole campaign's cell (as :func:`pair_tables` writes it) and how the
-    conditions of the strata split between the verdicts.
+    Each row has the whole campaign's cell (as :func:`pair_tables` writes it) and the
+    strata where each of the two is better (Holm-corrected); the other strata show no
+    difference.
     """
     lines = []
     for (a, b), items in _pairs_by_name(pairs).items():
-        lines += ['', f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % [95 % '
-                  f'interval] on all arms, and the verdicts of the strata (Holm-corrected, p '
-                  f'< {ALPHA:g}):', '', '| scenario | all arms | strata |', '|---|---|---|']
+        lines += ['', _paragraph(
+            f'`{a}` against `{b}`, {metric} per arm: (A - B) / B in % [95 % interval] on '
+            f'all arms, and the strata where each is better (Holm-corrected, p < {ALPHA:g}; '
+            'in the others they do not differ):'), '',
+            f'| scenario | all arms | `{a}` better | `{b}` better |', '|---|---|---|---|']
         for scenario in scenarios:
             rows = [p for p in items if p['scenario'] == scenario]
             if not rows:
                 continue
             whole = [p for p in rows if p.get('param') is None]
-            counts = {}
+            better = {a: [], b: []}
             for pair in rows:
-                if pair.get('param') is not None:
-                    verdict = _verdict(pair, a, b)
-                    counts[verdict] = counts.get(verdict, 0) + 1
+                verdict = _verdict(pair, a, b)
+                if pair.get('param') is not None and verdict != 'no difference':
+                    better[verdict[:-len(' better')]].append(_condition(pair))
             lines.append(f'| {scenario} | {_cell(whole[0], a, b) if whole else "n/a"} | '
-                         + (', '.join(f'{counts[key]} {key}' for key in sorted(counts))
-                            or 'n/a') + ' |')
+                         f'{", ".join(better[a]) or "none"} | '
+                         f'{", ".join(better[b]) or "none"} |')
     return lines
 
 
@@ -209,8 +213,9 @@ def pair_tables(pairs, scenarios, metric):
             counts[verdict] = counts.get(verdict, 0) + 1
             cells[(condition, pair['scenario'])] = _cell(pair, a, b)
         present = [s for s in scenarios if any(p['scenario'] == s for p in items)]
-        lines += ['', f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % [95 % '
-                  f'interval], Holm-corrected verdict at p < {ALPHA:g}:', '',
+        lines += ['', _paragraph(f'`{a}` against `{b}`, {metric} per arm, (A - B) / B in % '
+                                 f'[95 % interval], Holm-corrected verdict at p < {ALPHA:g}:'),
+                  '',
                   '| condition | ' + ' | '.join(present) + ' |',
                   '|---|' + '---|' * len(present)]
         for condition in conditions:
@@ -225,7 +230,7 @@ def pair_tables(pairs, scenarios, metric):
 def _signed(value):
     if value is None or not math.isfinite(value):
         return 'n/a'
-    return f'{value:+.1f}'
+    return f'{value:+.2f}'
 
 
 # ----------------------------------------------------------------------------- tuning
@@ -254,9 +259,9 @@ def tuning_render(summary):
     """Return the tuning block: held-out cost per controller, then the pairs by condition."""
     cost = ' + '.join(f'{weight:g} x {key}' for key, weight in summary['cost'].items())
     labels, scenarios = summary['labels'], summary['scenarios']
-    lines = [f'{summary["trials"]} trials per seed, seeds '
-             f'{", ".join(str(s) for s in summary["seeds"])}; cost {cost}, mean over the '
-             'held-out arms (tuned: median over the seeds):', '',
+    lines = [_paragraph(f'{summary["trials"]} trials per seed, seeds '
+                        f'{", ".join(str(s) for s in summary["seeds"])}; cost {cost}, mean '
+                        'over the held-out arms (tuned: median over the seeds):'), '',
              '| scenario | ' + ' | '.join(f'`{label}`' for label in labels) + ' |',
              '|---|' + '---|' * len(labels)]
     for scenario in scenarios:

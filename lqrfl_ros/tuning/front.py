@@ -20,7 +20,7 @@ reference point beyond the worst value of the front and the points
 from dataclasses import dataclass
 import math
 
-from lqrfl_ros.analysis.robustness import sample_inputs
+from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.analysis.strata import stratify, whole
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.tuning.comparison import TUNED
