@@ -121,7 +121,7 @@ def robustness_summary(data, source='robustness results.json'):
                                          'median_rel_diff_pct', 'ci95', 'p_holm')}
              for pair in data.get('pairs', []) if pair['metric'] == 'itae']
     return {'samples': campaign['samples'], 'seed': campaign['seed'],
-            'scenarios': campaign['scenarios'],
+            'uncertain': campaign.get('uncertain', {}), 'scenarios': campaign['scenarios'],
             'controllers': [c['label'] for c in campaign['controllers']],
             'rows': rows, 'pairs': pairs}
 
@@ -146,8 +146,11 @@ def robustness_render(summary):
 
 
 def robustness_by_condition(summary):
-    """Return the robustness pairs in full: a row per condition."""
-    return '\n'.join(pair_tables(summary['pairs'], summary['scenarios'], 'ITAE')[1:]) + '\n'
+    """Return what the arms were drawn from, and the robustness pairs in full."""
+    drawn = '; '.join(f'{name} {text}' for name, text in summary.get('uncertain', {}).items())
+    lines = [_paragraph(f'The {summary["samples"]} arms are drawn: {drawn}.')] if drawn else []
+    return '\n'.join(lines + pair_tables(summary['pairs'], summary['scenarios'], 'ITAE')) + \
+        '\n'
 
 
 def _pairs_by_name(pairs):
@@ -159,19 +162,21 @@ def _pairs_by_name(pairs):
 
 def pair_overview(pairs, scenarios, metric):
     """
-    Return one short table per compared pair: a row per scenario.
+    Return one short table of every compared pair: a row per pair and scenario.
 
     Each row has the whole campaign's cell (as :func:`pair_tables` writes it) and the
     strata where each of the two is better (Holm-corrected); the other strata show no
     difference.
     """
-    lines = []
-    for (a, b), items in _pairs_by_name(pairs).items():
-        lines += ['', _paragraph(
-            f'`{a}` against `{b}`, {metric} per arm: (A - B) / B in % [95 % interval] on '
-            f'all arms, and the strata where each is better (Holm-corrected, p < {ALPHA:g}; '
-            'in the others they do not differ):'), '',
-            f'| scenario | all arms | `{a}` better | `{b}` better |', '|---|---|---|---|']
+    by_pair = _pairs_by_name(pairs)
+    if not by_pair:
+        return []
+    lines = ['', _paragraph(
+        f'A against B, {metric} per arm: (A - B) / B in % [95 % interval] on all arms, and '
+        f'the strata where each is better (Holm-corrected, p < {ALPHA:g}; in the others '
+        'they do not differ):'), '',
+        '| A against B | scenario | all arms | A better | B better |', '|---|---|---|---|---|']
+    for (a, b), items in by_pair.items():
         for scenario in scenarios:
             rows = [p for p in items if p['scenario'] == scenario]
             if not rows:
@@ -182,7 +187,8 @@ def pair_overview(pairs, scenarios, metric):
                 verdict = _verdict(pair, a, b)
                 if pair.get('param') is not None and verdict != 'no difference':
                     better[verdict[:-len(' better')]].append(_condition(pair))
-            lines.append(f'| {scenario} | {_cell(whole[0], a, b) if whole else "n/a"} | '
+            lines.append(f'| `{a}` against `{b}` | {scenario} | '
+                         f'{_cell(whole[0], a, b) if whole else "n/a"} | '
                          f'{", ".join(better[a]) or "none"} | '
                          f'{", ".join(better[b]) or "none"} |')
     return lines
@@ -252,29 +258,38 @@ def tuning_summary(data, source='tune results.json'):
     return {'trials': _need(data, 'trials', source), 'seeds': _need(data, 'seeds', source),
             'cost': _need(data, 'cost', source), 'scenarios': scenarios, 'labels': labels,
             'cost_median': {key: value['median'] for key, value in held_out.items()},
+            # The tuned controllers: one cost per optimizer seed.
+            'tuned': sorted({key.split('|', 1)[1] for key, value in held_out.items()
+                             if len(value.get('per_seed', ())) > 1}),
             'pairs': pairs}
 
 
-def tuning_render(summary):
-    """Return the tuning block: held-out cost per controller, then the pairs by condition."""
+def _tuning_setup(summary):
     cost = ' + '.join(f'{weight:g} x {key}' for key, weight in summary['cost'].items())
+    return (f'{summary["trials"]} trials per seed, seeds '
+            f'{", ".join(str(s) for s in summary["seeds"])}; cost {cost}, mean over the '
+            'held-out arms (tuned: median over the seeds)')
+
+
+def tuning_render(summary):
+    """Return the tuning block in short: the tuned designs against each other, by scenario."""
+    tuned = [pair for pair in summary['pairs'] if pair['a'] in summary['tuned']]
+    lines = pair_overview(tuned, summary['scenarios'], 'cost')
+    return '\n'.join([_paragraph(_tuning_setup(summary) + '.')] + lines) + '\n'
+
+
+def tuning_by_condition(summary):
+    """Return the tuning block in full: the held-out costs, then the pairs by condition."""
     labels, scenarios = summary['labels'], summary['scenarios']
-    lines = [_paragraph(f'{summary["trials"]} trials per seed, seeds '
-                        f'{", ".join(str(s) for s in summary["seeds"])}; cost {cost}, mean '
-                        'over the held-out arms (tuned: median over the seeds):'), '',
+    lines = [_paragraph(_tuning_setup(summary) + ':'), '',
              '| scenario | ' + ' | '.join(f'`{label}`' for label in labels) + ' |',
              '|---|' + '---|' * len(labels)]
     for scenario in scenarios:
         lines.append(f'| {scenario} | ' + ' | '.join(
             _number(summary['cost_median'].get(f'{scenario}|{label}')) for label in labels)
             + ' |')
-    lines += pair_overview(summary['pairs'], scenarios, 'cost')
+    lines += pair_tables(summary['pairs'], scenarios, 'cost')
     return '\n'.join(lines) + '\n'
-
-
-def tuning_by_condition(summary):
-    """Return the tuning pairs in full: a row per condition."""
-    return '\n'.join(pair_tables(summary['pairs'], summary['scenarios'], 'cost')[1:]) + '\n'
 
 
 # ----------------------------------------------------------------------------- Pareto
