@@ -5,6 +5,7 @@ Every public core function passes its array arguments through here, so a wrong s
 NaN fails early with a message that names the argument and says what was expected.
 """
 
+from dataclasses import fields
 import math
 
 import numpy as np
@@ -85,3 +86,19 @@ def as_count(value, name, error=ValueError, minimum=0):
 def as_positive_int(value, name, error=ValueError):
     """Return ``value`` if it is an integer >= 1 (not a bool), or raise ``error``."""
     return as_count(value, name, error, minimum=1)
+
+
+def from_mapping(cls, values, what, error=ValueError):
+    """
+    Return the dataclass ``cls`` built from the mapping ``values`` (a YAML section, say).
+
+    :raises TypeError: if ``values`` is not a mapping.
+    :raises error: naming the unknown keys (``what``: what one key is) and the known ones.
+    """
+    if not isinstance(values, dict):
+        raise TypeError(f'{what}s must be a mapping, got {type(values).__name__}')
+    known = [field.name for field in fields(cls)]
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise error(f'unknown {what}(s) {unknown}; expected some of {sorted(known)}')
+    return cls(**values)

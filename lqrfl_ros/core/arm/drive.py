@@ -23,10 +23,11 @@ loop or N: every quantity is an array whose last axis is the rollout when there 
 An ideal drive (every parameter 0) is never built: the loops then run as without one.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
-from lqrfl_ros.core.validation import as_scalar
+from lqrfl_ros.core.normal_streams import NormalStreams
+from lqrfl_ros.core.validation import as_scalar, from_mapping
 import numpy as np
 
 #: The longest measurement delay (physics steps): 10 s at 1 kHz.
@@ -35,9 +36,6 @@ MAX_DELAY_STEPS = 10000
 MAX_ENCODER_COUNTS = 2 ** 32
 # The generator stream of the torque noise, beside the measurement noise's of a seed.
 TORQUE_NOISE_STREAM = 1
-# Physics steps of torque noise drawn at once per rollout (the same numbers: a generator's
-# normal stream does not depend on how it is split into calls).
-NOISE_BLOCK = 1024
 
 
 class DriveError(ValueError):
@@ -71,12 +69,7 @@ class DriveParams:
     @classmethod
     def from_dict(cls, values):
         """Build from a mapping such as a scenario's; unknown keys raise DriveError."""
-        known = {field.name for field in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise DriveError(f'unknown drive parameter(s) {unknown}; expected some of '
-                             f'{sorted(known)}')
-        return cls(**values)
+        return from_mapping(cls, values, 'drive parameter', DriveError)
 
     def is_ideal(self):
         """Return whether the drive changes nothing (every parameter 0)."""
@@ -123,9 +116,9 @@ class Drive:
         self.noise_std = np.array([d.torque_noise for d in drives]).reshape(shape)
         self.noisy = bool(np.any(self.noise_std))
         seeds = [seeds] * count if np.ndim(seeds) == 0 else list(seeds)
-        self.generators = [np.random.default_rng([int(seed), TORQUE_NOISE_STREAM])
-                           for seed in seeds] if self.noisy else []
-        self.block, self.position = None, NOISE_BLOCK
+        self.draws = NormalStreams(
+            [np.random.default_rng([int(seed), TORQUE_NOISE_STREAM]) for seed in seeds]
+            if self.noisy else [], 2)
         self.delay = np.array([d.delay_steps for d in drives]).reshape(shape)
         length = int(np.max(self.delay)) + 1
         x0 = np.broadcast_to(np.asarray(x0, dtype=float), (4,) + shape)
@@ -150,12 +143,7 @@ class Drive:
 
     def _noise(self):
         """Return the next physics step's standard normal draws, (2,) or (2, N)."""
-        if self.position == NOISE_BLOCK:
-            self.block = np.stack([generator.standard_normal((NOISE_BLOCK, 2))
-                                   for generator in self.generators], axis=2)
-            self.position = 0
-        draw = self.block[self.position]
-        self.position += 1
+        draw = self.draws()
         return draw if self.many else draw[:, 0]
 
     def record(self, x):

@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass, fields
 import math
 
 from lqrfl_ros.core.arm.integration import rk4
-from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
+from lqrfl_ros.core.validation import as_array, as_positive, as_scalar, from_mapping
 import numpy as np
 
 #: The links' parameters (paper Table 2): each > 0.
@@ -101,14 +101,7 @@ class ArmParams:
     @classmethod
     def from_dict(cls, values):
         """Build from a mapping such as a YAML section; unknown keys raise ValueError."""
-        if not isinstance(values, dict):
-            raise TypeError(f'arm parameters must be a mapping, got {type(values).__name__}')
-        known = {field.name for field in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f'unknown arm parameter(s) {unknown}; expected some of '
-                             f'{sorted(known)}')
-        return cls(**values)
+        return from_mapping(cls, values, 'arm parameter')
 
     def as_dict(self):
         """Return the parameters as a plain dict."""

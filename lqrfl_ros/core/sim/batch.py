@@ -25,6 +25,7 @@ import sys
 
 from lqrfl_ros.core.arm.drive import DriveParams, make_drive
 from lqrfl_ros.core.arm.dynamics import clip_torque, make_batch_stepper, torque_limit
+from lqrfl_ros.core.normal_streams import NormalStreams
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.metrics import OnlineMetrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, pulse_on
@@ -33,10 +34,6 @@ from lqrfl_ros.core.validation import as_array, ShapeError
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-# Control steps of measurement noise drawn at once per rollout: one generator call per
-# block instead of per step, the same numbers (a generator's normal stream does not
-# depend on how it is split into calls).
-NOISE_BLOCK = 256
 # glibc's mallopt parameters and the values the batch sets (see _keep_freed_memory).
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _TRIM_THRESHOLD, _MMAP_THRESHOLD = 1 << 30, 32 << 20
@@ -120,18 +117,12 @@ class _Noise:
         seeds = [seeds] * count if np.ndim(seeds) == 0 else list(seeds)
         if len(seeds) != count:
             raise ShapeError(f'give one seed or one per rollout: {len(seeds)} for {count}')
-        self.generators = [np.random.default_rng(seed) for seed in seeds] if self.on else []
-        self.block, self.position = None, NOISE_BLOCK
+        self.draws = NormalStreams(
+            [np.random.default_rng(seed) for seed in seeds] if self.on else [], 4)
 
     def __call__(self):
         """Return the next step's noise (4, N), scaled by each rollout's std."""
-        if self.position == NOISE_BLOCK:
-            self.block = np.stack([generator.standard_normal((NOISE_BLOCK, 4))
-                                   for generator in self.generators], axis=2)
-            self.position = 0
-        draw = self.block[self.position]
-        self.position += 1
-        return self.std * draw
+        return self.std * self.draws()
 
 
 def _drive(drive, count, dt, duration, x, seeds):
