@@ -32,7 +32,7 @@ def test_bench_without_ros_writes_every_offline_key(tmp_path, capsys):
                 'batch_built_rollout_steps_per_s', 'batch_vs_mujoco'):
         assert figures[key] > 0.0, key
     assert figures['details']['mujoco']['count'] == figures['details']['batch']['best_count']
-    assert figures['details']['batch_built']['arm']['gravity'] == 9.81
+    assert figures['details']['batch_built']['scenario'] == 'real_motors'
     # The batched and the scalar evaluation of the same trials agree to rounding.
     assert figures['details']['tune']['max_relative_difference'] < 1e-9
     assert figures['details']['batch']['best_count'] in (20, 40)

@@ -21,6 +21,7 @@ from lqrfl_ros.bench.timing import wall_seconds
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import make_batch_controller, make_controller
 from lqrfl_ros.core.sim.batch import simulate_batch
+from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np
 
@@ -40,18 +41,20 @@ def _arms(count, seed=0, nominal=None):
                          for key, value in nominal.items()}) for _ in range(count)]
 
 
-def batch_run(count, duration, seed=0, arm=None):
+def batch_run(count, duration, seed=0, scenario=None):
     """
     Return ``(wall seconds, rollout-steps)`` of one batch of ``count`` rollouts.
 
-    :param arm: the built terms of the arm (``{'gravity': 9.81, ...}``); None: the paper's.
+    :param scenario: the name of a scenario whose arm (gravity, friction, armature) and
+        drive (lag, delay, encoder) the rollouts have; None: the paper's arm, ideal.
     """
-    model = ArmParams(**(arm or {}))
+    built = None if scenario is None else get_scenario(scenario)
+    model = ArmParams() if built is None else built.arm_params(ArmParams())
     controller, tuner = make_batch_controller(CONTROLLER, [model] * count)
     arms = _arms(count, seed, model)
     result, wall = wall_seconds(lambda: simulate_batch(
         arms, step_reference(), controller, duration, rates=RATES, tuner=tuner,
-        x0=np.zeros(4), tau_max=10.0))
+        x0=np.zeros(4), tau_max=10.0, drive=None if built is None else built.drive))
     if any(result.errors):
         raise RuntimeError(f'benchmark rollouts failed: {set(result.errors) - {None}}')
     return wall, count * len(RATES.clocks(duration)[2])
@@ -70,22 +73,23 @@ def scalar_run(duration, repeats=3):
     return best
 
 
-def _parallel(pool, workers, count, duration, arm=None):
+def _parallel(pool, workers, count, duration, scenario=None):
     """Run one batch per worker at once; return rollout-steps per wall second."""
     start = time.perf_counter()
-    futures = [pool.submit(batch_run, count, duration, seed, arm) for seed in range(workers)]
+    futures = [pool.submit(batch_run, count, duration, seed, scenario)
+               for seed in range(workers)]
     steps = sum(future.result()[1] for future in futures)
     return steps / (time.perf_counter() - start)
 
 
 def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, workers=None,
-                     arm=None):
+                     scenario=None):
     """
     Return the batched throughput at the best N on ``workers`` processes and its speed-up.
 
     Each N of ``counts`` runs ``search_duration`` seconds (at most ``duration``) once per
     worker, all at once; the best then runs the whole ``duration``. The scalar loop runs
-    the same ``duration`` in this process, alone. ``arm``: the built terms of the arm, as
+    the same ``duration`` in this process, alone. ``scenario``: the arm and drive, as
     :func:`batch_run` takes them.
     """
     workers = workers or os.cpu_count()
@@ -94,14 +98,14 @@ def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, work
     with process_pool(workers) as pool:
         # Start the workers and their imports before anything is timed.
         list(pool.map(batch_run, [2] * workers, [0.01] * workers))
-        search = {count: _parallel(pool, workers, count, search_duration, arm)
+        search = {count: _parallel(pool, workers, count, search_duration, scenario)
                   for count in counts}
         best = max(search, key=search.get)
-        rate = _parallel(pool, workers, best, duration, arm)
+        rate = _parallel(pool, workers, best, duration, scenario)
     return {'rollout_steps_per_s': rate, 'best_count': best, 'workers': workers,
             'duration_s': duration, 'search_steps_per_s': search,
             'scalar_us_per_step': scalar * 1e6, 'speedup_vs_scalar': rate * scalar,
-            'controller': CONTROLLER, 'supervisor_hz': RATES.supervisor, 'arm': arm}
+            'controller': CONTROLLER, 'supervisor_hz': RATES.supervisor, 'scenario': scenario}
 
 
 def robustness_peak_rss(samples=10000, scenario='table4', controller=CONTROLLER,

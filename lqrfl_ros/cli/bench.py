@@ -112,7 +112,7 @@ def run(args):
     """Measure everything, print the table, write the JSON."""
     from lqrfl_ros.bench.batch import batch_throughput, robustness_peak_rss
     from lqrfl_ros.bench.fuzzy_gain import fuzzy_speedup, gain_update
-    from lqrfl_ros.bench.mujoco_rollout import batch_vs_mujoco, BUILT_TERMS
+    from lqrfl_ros.bench.mujoco_rollout import batch_vs_mujoco, BUILT_SCENARIO
     from lqrfl_ros.bench.offline import offline_speed
     from lqrfl_ros.bench.tune import tune_throughput
     from lqrfl_ros.suite.bootstrap import localhost_only
@@ -165,12 +165,12 @@ def run(args):
                  f'scalar simulate {batch["scalar_us_per_step"]:.1f} us/step, one process'))
     print('batched loop on the built arm, and MuJoCo...', flush=True)
     built = batch_throughput(counts=(batch['best_count'],), duration=batch['duration_s'],
-                             arm=BUILT_TERMS)
+                             scenario=BUILT_SCENARIO)
     figures['batch_built_rollout_steps_per_s'] = built['rollout_steps_per_s']
     details['batch_built'] = built
     rows.append(('batch_built_rollout_steps_per_s', f'{built["rollout_steps_per_s"]:,.0f} '
-                 f'({built["workers"]} processes x {built["best_count"]} rollouts, vertical '
-                 'arm with friction and armature)',
+                 f'({built["workers"]} processes x {built["best_count"]} rollouts, the '
+                 f'{BUILT_SCENARIO} arm: gravity, friction, armature, lag, delay, encoder)',
                  f'paper arm: {batch["rollout_steps_per_s"]:,.0f}'))
     mujoco = batch_vs_mujoco(batch['best_count'], min(1.0, batch['duration_s']))
     figures['batch_vs_mujoco'], details['mujoco'] = mujoco['batch_vs_mujoco'], mujoco
