@@ -183,3 +183,12 @@ def test_the_paper_designs_cannot_hold_the_vertical_arm(scenario_name):
         control, tuner = make_controller(name, scenario.arm_params(ArmParams()))
         result = simulate_scenario(scenario, control, tuner, tau_max=10.0)
         assert np.degrees(abs(result.q[-1, 0] - np.radians(75.0))) > 30.0
+
+
+@pytest.mark.parametrize('arm', [ArmParams(fc1=0.5, fc2=0.5, fc_speed=0.01), BUILT,
+                                 ArmParams(b2=0.3), ArmParams(b1=2.0, ir1=1e-3, gear1=3.0)])
+def test_the_step_bound_is_that_of_numpys_eigenvalues_over_the_elbow_angle(arm):
+    damping = np.diag([arm.b1 + arm.fc1 / arm.fc_speed, arm.b2 + arm.fc2 / arm.fc_speed])
+    fastest = max(float(np.max(np.linalg.eigvals(np.linalg.solve(
+        mass_matrix(arm, [0.0, q2]), damping)).real)) for q2 in np.radians(np.arange(181)))
+    assert friction_step_bound(arm) == pytest.approx(2.0 / fastest, rel=1e-12)

@@ -120,6 +120,9 @@ class Drive:
             [np.random.default_rng([int(seed), TORQUE_NOISE_STREAM]) for seed in seeds]
             if self.noisy else [], 2)
         self.delay = np.array([d.delay_steps for d in drives]).reshape(shape)
+        # One delay for every rollout (the usual case) reads one row of the history.
+        self.same_delay = int(self.delay.flat[0]) if np.all(self.delay == self.delay.flat[0]) \
+            else None
         length = int(np.max(self.delay)) + 1
         x0 = np.broadcast_to(np.asarray(x0, dtype=float), (4,) + shape)
         self.history = np.repeat(x0[None], length, axis=0)
@@ -128,6 +131,8 @@ class Drive:
         self.quantized = bool(counts.any())
         self.resolution = np.where(counts > 0, 2.0 * math.pi / np.where(counts > 0, counts, 1.0),
                                    0.0).reshape(shape)
+        self.divisor = np.where(self.resolution > 0, self.resolution, 1.0)
+        self.every_quantized = bool(np.all(counts > 0))
 
     def applied(self, command):
         """Return the torque the arm gets over the next physics step for ``command``."""
@@ -154,15 +159,16 @@ class Drive:
     def measured(self, x):
         """Return what the sensors read of the current state ``x``: delayed, quantized."""
         if len(self.history) > 1:
-            rows = (self.position_in_history - self.delay) % len(self.history)
-            if self.many:
-                x = self.history[rows, :, np.arange(len(rows))].T
+            if self.same_delay is not None:
+                x = self.history[(self.position_in_history - self.same_delay)
+                                 % len(self.history)]
             else:
-                x = self.history[int(rows)]
+                rows = (self.position_in_history - self.delay) % len(self.history)
+                x = self.history[rows, :, np.arange(len(rows))].T
         if not self.quantized:
             return x
         x = np.array(x, dtype=float)
-        quantized = np.round(x[:2] / np.where(self.resolution > 0, self.resolution, 1.0)) * \
-            self.resolution
-        x[:2] = np.where(self.resolution > 0, quantized, x[:2])
+        quantized = np.round(x[:2] / self.divisor) * self.resolution
+        x[:2] = quantized if self.every_quantized else np.where(self.resolution > 0, quantized,
+                                                                 x[:2])
         return x

@@ -222,15 +222,23 @@ def friction_step_bound(params):
     Coulomb law's slope at zero), and the fastest mode decays at the largest eigenvalue of
     ``M(q)^-1 D``; RK4 is stable while ``dt`` times it is at most
     :data:`RK4_DAMPING_LIMIT`. The eigenvalue is taken at its largest over ``q2`` (a
-    one-degree grid; ``M`` does not depend on ``q1``). ``inf`` without friction.
+    one-degree grid; ``M`` does not depend on ``q1``), in closed form: for the 2x2 matrix
+    the largest real part is ``t / 2 + sqrt(max(0, t^2 / 4 - d))`` with ``t`` its trace and
+    ``d`` its determinant. ``inf`` without friction.
     """
-    damping = np.diag([params.b1 + params.fc1 / params.fc_speed,
-                       params.b2 + params.fc2 / params.fc_speed])
-    if not damping.any():
+    d1 = params.b1 + params.fc1 / params.fc_speed
+    d2 = params.b2 + params.fc2 / params.fc_speed
+    if d1 == 0.0 and d2 == 0.0:
         return math.inf
-    rate = max(float(np.max(np.linalg.eigvals(np.linalg.solve(
-        mass_matrix(params, [0.0, q2]), damping)).real)) for q2 in np.radians(np.arange(181)))
-    return RK4_DAMPING_LIMIT / rate
+    alpha, beta, delta, epsilon = inertia_constants(params)
+    c = np.cos(np.radians(np.arange(181)))
+    m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
+    det_m = m11 * epsilon - m12 * m12
+    # M^-1 D = [[epsilon d1, -m12 d2], [-m12 d1, m11 d2]] / det M.
+    trace = (epsilon * d1 + m11 * d2) / det_m
+    det = d1 * d2 / det_m
+    rate = trace / 2.0 + np.sqrt(np.maximum(0.0, trace * trace / 4.0 - det))
+    return RK4_DAMPING_LIMIT / float(np.max(rate))
 
 
 def check_physics_step(params, dt):
