@@ -169,6 +169,7 @@ class Drive:
             return x
         x = np.array(x, dtype=float)
         quantized = np.round(x[:2] / self.divisor) * self.resolution
-        x[:2] = quantized if self.every_quantized else np.where(self.resolution > 0, quantized,
-                                                                 x[:2])
+        if not self.every_quantized:
+            quantized = np.where(self.resolution > 0, quantized, x[:2])
+        x[:2] = quantized
         return x
