@@ -14,7 +14,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 # The README sections that report results: outside their generated blocks they state no
 # measured number (no decimal, no percentage, no "N x" ratio).
-RESULT_SECTIONS = ('Table 4 against the paper', 'Is LQR-FL worth it on an arm that is not the model?',
+RESULT_SECTIONS = ('Table 4 against the paper',
+                   'Is LQR-FL worth it on an arm that is not the model?',
                    'Does the online adaptation help? Equal-budget tuning')
 MEASURED = re.compile(r'\d+\.\d+|\d+\s*%|\b\d+(\.\d+)?x\b')
 
