@@ -81,10 +81,12 @@ def test_the_rviz_config_shows_the_markers_in_base_link():
 
 
 def test_setup_installs_the_viewer_files_and_the_executable():
+    # setup.py installs every file under config/ (test_install.py checks an install).
     setup = (REPO / 'setup.py').read_text()
-    for text in ("'config/lqrfl.rviz'", "'config/foxglove_layout.json'",
-                 "'arm_visualizer = lqrfl_ros.nodes.arm_visualizer:main'"):
-        assert text in setup
+    assert '] + config_files(),' in setup
+    for name in ('lqrfl.rviz', 'foxglove_layout.json'):
+        assert (REPO / 'config' / name).is_file()
+    assert "'arm_visualizer = lqrfl_ros.nodes.arm_visualizer:main'" in setup
 
 
 def _recorded(path):
