@@ -121,7 +121,8 @@ def robustness_summary(data, source='robustness results.json'):
                                          'median_rel_diff_pct', 'ci95', 'p_holm')}
              for pair in data.get('pairs', []) if pair['metric'] == 'itae']
     return {'samples': campaign['samples'], 'seed': campaign['seed'],
-            'uncertain': campaign.get('uncertain', {}), 'scenarios': campaign['scenarios'],
+            'uncertain': campaign.get('uncertain', {}), 'success': campaign.get('success'),
+            'scenarios': campaign['scenarios'],
             'controllers': [c['label'] for c in campaign['controllers']],
             'rows': rows, 'pairs': pairs}
 
@@ -130,9 +131,13 @@ def robustness_render(summary):
     """Return the robustness block: ITAE per controller and scenario, the pairs in short."""
     scenarios = summary['scenarios']
     cells = {(r['scenario'], r['controller']): r for r in summary['rows']}
+    success = summary.get('success')
+    criterion = '' if not success else (
+        f' (final error within {success["final_error_deg"]:g} deg, torque at the limit at '
+        f'most {success["max_saturation_pct"]:g} % of the time, no divergence)')
     lines = [_paragraph(f'{summary["samples"]} sampled arms (seed {summary["seed"]}); ITAE '
                         '(rad s^2) median / p95 over the arms, and the share of arms that '
-                        'succeed:'), '',
+                        f'succeed{criterion}:'), '',
              '| controller | ' + ' | '.join(scenarios) + ' | success ' + ' / '.join(scenarios)
              + ' |', '|---|' + '---|' * (len(scenarios) + 1)]
     for label in summary['controllers']:
