@@ -224,6 +224,25 @@ def test_a_trial_left_running_by_a_dead_process_is_failed_and_asked_again(tmp_pa
     assert unowned.number == 1 and len(study.trials) == 7
 
 
+def test_a_run_that_asked_a_foreign_waiting_trial_leaves_none_of_its_own_waiting(tmp_path):
+    # A process on another host enqueued a trial and was killed before asking it (its pid
+    # cannot be checked from here): the next ask() of this run pops that one, and the
+    # trial this run enqueued for itself stays waiting unless the run fails it at its end.
+    tuning = quick(controllers=['lqr_paper'], trials=8, batch=4, seeds=[0])
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    storage = open_storage(url)
+    study = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
+    study.enqueue_trial({}, user_attrs={'enqueued_by': 'another-host:12345'})
+    assert run_tuning(tuning, url) == 8
+    study = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
+    assert budget_used(study) == 8
+    assert not [t for t in study.trials if t.state.name in ('WAITING', 'RUNNING')]
+    reasons = [t.user_attrs.get('fail_reason', '') for t in study.trials
+               if t.state.name == 'FAIL' and t.user_attrs['fail_reason'].startswith('interr')]
+    assert reasons == ['interrupted: enqueued, not asked: its process had asked an older '
+                       'waiting trial']
+
+
 def test_unreachable_or_malformed_storage_is_one_clear_error(tmp_path):
     with pytest.raises(TuningError, match='cannot use the storage'):
         open_storage(f'sqlite:///{tmp_path}/missing/dir/study.db')

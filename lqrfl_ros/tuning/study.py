@@ -320,6 +320,8 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
                     study.tell(trial, state=optuna.trial.TrialState.FAIL)
         if not asked:
             if not waiting:
+                for study in studies:
+                    _fail_own_waiting(study)
                 return told
             time.sleep(HEARTBEAT_INTERVAL)
             continue
@@ -337,6 +339,27 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
             told += 1
         if on_round is not None:
             on_round(told)
+
+
+def _fail_own_waiting(study):
+    """
+    Fail, as interrupted, the waiting trials this process enqueued and will not ask.
+
+    ``ask`` pops the oldest waiting trial, so a process that asked another's (one a
+    process killed between its enqueue and its ask left behind) leaves one of its own
+    waiting; its last round over, nobody asks that one, and it would stand in the study as
+    a trial without a result.
+    """
+    optuna = _optuna()
+    state = optuna.trial.TrialState
+    mine = _owner()
+    own = sum(1 for trial in study.get_trials(deepcopy=False, states=(state.WAITING,))
+              if trial.user_attrs.get('enqueued_by') == mine)
+    for _ in range(own):
+        popped = study.ask()
+        popped.set_user_attr('fail_reason', f'{INTERRUPTED}: enqueued, not asked: its '
+                                            'process had asked an older waiting trial')
+        study.tell(popped, state=state.FAIL)
 
 
 def trial_cost(trial):
