@@ -288,9 +288,9 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
     then asks up to ``tuning.batch`` trials of every unfinished study and evaluates them
     all in one batched run of the training set, recording their heartbeat meanwhile;
     ``on_round`` is then called with the trials told so far. With nothing left to ask
-    while other processes still run trials of an unfinished study, it waits for them:
-    should one of them die, its trials are asked again here. Returns the trials told this
-    call.
+    while other processes still run trials of a study, it waits for them: should one of
+    them die, its trials are failed here and, while the budget is not met, asked again.
+    Returns the trials told this call.
     """
     optuna = _optuna()
     storage = open_storage(storage_url)
@@ -303,7 +303,10 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
         for study in studies:
             fail_interrupted(storage, study)
             used, elsewhere = budget_used(study), _running_elsewhere(study)
-            waiting |= used < tuning.trials and elsewhere > 0
+            # Running trials of other processes are waited for, budget met or not: a dead
+            # one's are failed here (its heartbeat stops), and the study ends with none
+            # running.
+            waiting |= elsewhere > 0
             for _ in range(max(0, min(tuning.batch, tuning.trials - used - elsewhere))):
                 # Enqueued with its process, so that one that ends before asking it is
                 # known; ask() may pop a trial another process enqueued. The owner is set
