@@ -34,6 +34,17 @@ def write_config(tmp_path, data, name='campaign.yaml'):
     return path
 
 
+def assert_refused(tmp_path, capsys, data, arguments, message):
+    """Run ``lqrfl robustness`` on campaign ``data``: exit 2 and one line with ``message``."""
+    config = write_config(tmp_path, data)
+    code = main(['robustness', '--config', str(config), '--out', str(tmp_path / 'out'),
+                 '--quiet'] + arguments)
+    error = capsys.readouterr().err
+    assert code == 2
+    assert error.count('\n') == 1 and error.startswith('lqrfl robustness: error: '), error
+    assert message in error, error
+
+
 def columns_text(pairs):
     """Return every sample's metrics as text, where NaN equals NaN."""
     return {key: {name: repr(values.tolist()) for name, values in pair.columns.items()}
@@ -148,13 +159,7 @@ def edited(**changes):
     (QUICK, ['--replay', '-1'], '--replay needs a sample index >= 0'),
 ])
 def test_bad_input_is_one_clear_line_and_exit_2(tmp_path, capsys, data, arguments, message):
-    config = write_config(tmp_path, data)
-    code = main(['robustness', '--config', str(config), '--out', str(tmp_path / 'out'),
-                 '--quiet'] + arguments)
-    error = capsys.readouterr().err
-    assert code == 2
-    assert error.count('\n') == 1 and error.startswith('lqrfl robustness: error: '), error
-    assert message in error, error
+    assert_refused(tmp_path, capsys, data, arguments, message)
 
 
 @pytest.mark.parametrize('spec, kind, values', [

@@ -10,7 +10,7 @@ from lqrfl_ros.analysis.strata import paired_difference
 from lqrfl_ros.cli.main import main
 import numpy as np
 import pytest
-import yaml
+from test_robustness import assert_refused, write_config
 
 # 12 arms of 0.3 s on the Table 4 step: LQR-FL against LQR on its mean weights.
 SMALL = {
@@ -26,12 +26,6 @@ STRATA_FIELDS = {'param', 'value', 'bin', 'scenario', 'controller', 'n', 'itae_m
                  'itae_p95', 'control_energy_median', 'success_pct'}
 PAIR_FIELDS = {'a', 'b', 'scenario', 'param', 'value', 'bin', 'n', 'metric',
                'median_rel_diff_pct', 'ci95', 'p_wilcoxon', 'p_holm'}
-
-
-def write_config(tmp_path, data):
-    path = tmp_path / 'campaign.yaml'
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def test_strata_and_pairs_in_results_json_and_report(tmp_path, capsys):
@@ -122,13 +116,7 @@ def test_bad_comparisons_are_one_line_and_exit_2_before_any_rollout(
     def no_rollout(*args, **kwargs):
         raise AssertionError('a rollout ran')
     monkeypatch.setattr('lqrfl_ros.cli.robustness.run_campaign', no_rollout)
-    config = write_config(tmp_path, SMALL)
-    code = main(['robustness', '--config', str(config), '--out', str(tmp_path / 'out'),
-                 '--quiet'] + arguments)
-    error = capsys.readouterr().err
-    assert code == 2
-    assert error.count('\n') == 1 and error.startswith('lqrfl robustness: error: '), error
-    assert message in error, error
+    assert_refused(tmp_path, capsys, SMALL, arguments, message)
 
 
 @pytest.mark.parametrize('compare, message', [
