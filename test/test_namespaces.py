@@ -137,6 +137,35 @@ def test_two_namespaced_lockstep_suites_run_side_by_side_without_crosstalk(tmp_p
                                    err_msg=namespace)
 
 
+def monitor_row(view, label):
+    """Return the two values of the row ``label`` of a ``lqrfl monitor`` view, or None."""
+    for line in view.splitlines():
+        if line.startswith(label):
+            try:
+                return [float(value) for value in line[len(label):].split()]
+            except ValueError:
+                return None  # a value is missing yet
+    return None
+
+
+def wait_at_rest(process, timeout):
+    """
+    Return once ``lqrfl monitor`` shows the suite's arm on its target and at rest.
+
+    The time that takes depends on the machine's load (the nodes' start-up, a realtime
+    loop that falls behind), so it is observed rather than assumed.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        assert time.monotonic() < deadline and process.poll() is None, 'the arm never settled'
+        view = subprocess.run([sys.executable, '-m', 'lqrfl_ros.cli.main', 'monitor', '--once'],
+                              cwd=REPO, capture_output=True, text=True, timeout=timeout).stdout
+        error = monitor_row(view, 'error ref-q [deg]')
+        rate = monitor_row(view, 'dq [deg/s]')
+        if error and rate and max(map(abs, error)) < 0.05 and max(map(abs, rate)) < 0.05:
+            return
+
+
 def recorded_motion(path, since_ns):
     """Return the torque commands and joint angles (deg) logged from ``since_ns`` (UNIX ns)."""
     torques, angles = [], []
@@ -160,7 +189,7 @@ def test_a_second_suite_in_the_same_namespace_stops_with_one_line(tmp_path):
         while 'running' not in (tmp_path / 'first.log').read_text():
             assert time.monotonic() < deadline and first.poll() is None
             time.sleep(0.2)
-        time.sleep(8.0)  # its nodes are up and discovered, and the arm at rest on the target
+        wait_at_rest(first, RUN_TIMEOUT)
         at_rest = time.time_ns()
         second = subprocess.run([sys.executable, '-m', 'lqrfl_ros.cli.main', 'run',
                                  '--duration', '30', *rate_args()], cwd=REPO,
