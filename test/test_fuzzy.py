@@ -10,8 +10,8 @@ from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.layout import input_sets, output_sets, rule_base_data
 from lqrfl_ros.core.fuzzy.membership import MembershipError, MembershipFunction
 from lqrfl_ros.core.fuzzy.rule_base import (load_rule_base, MAX_FILE_BYTES, MAX_OVERLAP,
-                                            MAX_SETS, overlapping_subsets, paper_rule_base,
-                                            RuleBaseError)
+                                            MAX_SETS, overlap_depth, overlapping_subsets,
+                                            paper_rule_base, RuleBaseError)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 from numpy.testing import assert_allclose
@@ -304,6 +304,37 @@ def test_a_rule_base_of_the_most_sets_builds_exactly_from_few_groups(tmp_path):
     inputs = sample_inputs(40)
     assert_allclose(*fast_and_reference(fast, ReferenceTuner(rule_base), inputs),
                     atol=1e-6 * 50, rtol=0)
+
+
+def deepest_sets(lo, hi):
+    """Return :data:`MAX_SETS` trapezoids on ``[lo, hi]``, :data:`MAX_OVERLAP` at a point."""
+    grid = np.linspace(lo, hi, MAX_SETS + MAX_OVERLAP).tolist()
+    return {f'S{k}': {'shape': 'trap', 'points': grid[k:k + 4]} for k in range(MAX_SETS)}
+
+
+def largest_rule_base():
+    """
+    Return the largest rule base the bounds accept, as a mapping.
+
+    Every variable has the most sets, as many overlapping at one point as may, and every
+    cell of the input plane has a rule (seeded consequents).
+    """
+    data = paper_data()
+    for variable in (*data['inputs'].values(), *data['outputs'].values()):
+        variable['sets'] = deepest_sets(*variable['range'])
+    names = list(deepest_sets(0.0, 1.0))
+    rng = np.random.default_rng(26)
+    data['rules'] = {e: {de: ' '.join(rng.choice(names, 4)) + ' / ' + rng.choice(names)
+                         for de in names} for e in names}
+    return data
+
+
+def test_the_largest_rule_base_is_accepted(tmp_path):
+    """The most sets, the deepest overlaps in every variable and every rule written."""
+    rule_base = load_rule_base(write_yaml(tmp_path, largest_rule_base()))
+    assert len(rule_base.rules) == MAX_SETS ** 2
+    assert all(len(var.sets) == MAX_SETS and overlap_depth(var) == MAX_OVERLAP
+               for var in (*rule_base.inputs, *rule_base.outputs))
 
 
 def test_more_sets_or_deeper_overlaps_than_the_bounds_are_refused(tmp_path):

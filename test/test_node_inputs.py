@@ -15,19 +15,29 @@ import sys
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.fuzzy.rule_base import load_rule_base
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.sim.scenarios import load_scenarios
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
 from lqrfl_ros.nodes.registry import NODES
+from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.log_limit import LogLimiter, MAX_LINE_CHARS
 from lqrfl_ros.ros.parameters import StartupError
+from lqrfl_ros.ros.qos import LATCHED_QOS
 from nav_msgs.msg import Path
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from test_background import HeldPool
+from test_fuzzy import largest_rule_base, write_yaml
+from test_nodes import state_msg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -200,3 +210,97 @@ def test_the_supervisor_refuses_a_rule_base_that_is_no_file_and_keeps_its_own(ro
         result = node.set_parameters([Parameter('rule_base', value=path)])[0]
         assert not result.successful and 'not a regular file' in result.reason, result.reason
     assert node._tuner is tuner and node.get_parameter('rule_base').value == ''
+
+
+def supervise(ros, publishers, e, de, until):
+    """Publish a state and a reference of tracking error ``(e, de)`` until ``until()``."""
+    states, references = publishers
+    q, dq = np.array([0.1, 0.2]), np.array([0.3, -0.1])
+
+    def send():
+        t = ros.probe.get_clock().now().nanoseconds * 1e-9
+        references.publish(state_msg(t, q + e, dq + de))
+        return state_msg(t, q, dq)
+    return ros.publish_until(states, send, until, period=0.01)
+
+
+@pytest.mark.ros
+def test_a_new_rule_base_builds_while_the_supervisor_goes_on_with_the_old_one(ros, tmp_path):
+    """
+    The callback answers before the build; weights go on meanwhile; then the new tuner.
+
+    The builds are held until the test runs them, so what the node does while one is
+    pending is seen whatever the machine's speed: it keeps evaluating the rule base in
+    force, a newer change supersedes a pending one, a failed build keeps the old tuner,
+    and a finished one is in force from the next tick on.
+    """
+    path = str(write_yaml(tmp_path, largest_rule_base()))
+    node = ros.add(FuzzySupervisor())
+    pool = HeldPool()
+    node._builds = BackgroundBuild(lambda: pool)
+    publishers = (ros.publisher(JointState, topics.JOINT_STATES),
+                  ros.publisher(JointState, topics.DESIRED_JOINT_STATES))
+    weights = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    assert ros.wait_matched(*publishers)
+    e, de = np.array([0.3, -0.1]), np.array([-0.2, 0.4])
+    paper = np.append(*paper_tuner().weights_for_joints(e, de))
+    largest = FuzzyTuner(load_rule_base(path))
+    new = np.append(*largest.weights_for_joints(e, de))
+    assert not np.allclose(paper, new, rtol=0.0, atol=1e-3)
+    old_tuner = node._tuner
+
+    for k, (value, error) in enumerate(((path, RuntimeError('worker died')), ('', None))):
+        assert node.set_parameters([Parameter('rule_base', value=path)])[0].successful
+        assert node.set_parameters([Parameter('rule_base', value=value)])[0].successful
+        # The first of the two is superseded before it ran.
+        assert pool.builds[2 * k][0].cancelled() and not pool.builds[2 * k + 1][0].done()
+        published = node.updates_published
+        assert supervise(ros, publishers, e, de, lambda: node.updates_published >= published + 5)
+        assert_allclose(weights.latest.data, paper, rtol=0.0, atol=1e-12)
+        pool.finish(2 * k + 1, error)
+        assert ros.spin_until(lambda: not node._builds.pending)
+        # A failed build leaves the tuner in force; a finished one (the paper's) replaces it.
+        assert (node._tuner is old_tuner) == (error is not None)
+    assert node.health.counters['rule_base_build_failed'] == 1
+
+    assert node.set_parameters([Parameter('rule_base', value=path)])[0].successful
+    assert node.get_parameter('rule_base').value == path
+    assert node.health.values['rule_base'] == 'config/fuzzy.yaml'
+    pool.finish(-1)
+    assert supervise(ros, publishers, e, de, lambda: np.allclose(
+        weights.latest.data, new, rtol=0.0, atol=1e-12))
+    assert node.health.values['rule_base'] == path
+
+
+@pytest.mark.ros
+def test_in_lockstep_the_evaluation_after_a_rule_base_change_uses_it(ros, tmp_path):
+    """The supervisor waits for the build (in its worker process) at its next evaluation."""
+    path = str(write_yaml(tmp_path, largest_rule_base()))
+    node = ros.add(FuzzySupervisor(parameter_overrides=[
+        Parameter('mode', value='lockstep'), Parameter('use_sim_time', value=True)]))
+    states = ros.publisher(JointState, topics.JOINT_STATES)
+    references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
+    weights = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
+    assert ros.wait_matched(states, references)
+    q, dq = np.array([0.1, 0.2]), np.array([0.3, -0.1])
+    e, de = np.array([0.3, -0.1]), np.array([-0.2, 0.4])
+    expected = [np.append(*tuner.weights_for_joints(e, de))
+                for tuner in (paper_tuner(), FuzzyTuner(load_rule_base(path)))]
+    for k, step in enumerate((0.01, 0.02)):
+        if k == 1:
+            assert node.set_parameters([Parameter('rule_base', value=path)])[0].successful
+            assert node._builds.pending
+
+        def send(step=step):
+            references.publish(state_msg(step, q + e, dq + de))
+            return state_msg(step, q, dq)
+        assert ros.publish_until(states, send, lambda: len(weights) == k + 1, timeout=60.0)
+        assert_allclose(weights.latest.data, expected[k], rtol=0.0, atol=1e-12)
+    pid = node._builds._pool._processes
+    assert len(pid) == 1
+    ros.executor.remove_node(node)
+    node.destroy_node()
+    ros.nodes.remove(node)
+    # Nothing is left behind: the worker process has ended with the node.
+    assert node._builds._pool is None and not any(
+        process.is_alive() for process in pid.values())

@@ -6,13 +6,24 @@ on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
 (Float64MultiArray ``[q1, q2, q3, q4, r]``, transient-local so a late controller gets the
 latest). In lockstep it evaluates on the states whose stamps fall on its period, and
 reads only those. The joints are those of ``joint_names``.
+
+A new ``rule_base`` is read and checked in the parameter callback, which refuses a bad
+one with the reason; its inference tables are built in a worker process
+(``core/background.py``), and the tuner in force stays until they are ready: the next tick
+takes them (realtime), or the next evaluation waits for them (lockstep, so which
+evaluation first uses them does not depend on the build's speed). Until then
+``ros2 param get`` gives the new file and the ``rule_base`` value on ``/diagnostics`` the
+one in force. A build that fails logs one line and keeps the tuner in force.
 """
 
-from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.analysis.workers import process_pool
+from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
+from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import joint_names_spec
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
-from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
 from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
@@ -32,7 +43,7 @@ SPECS = [
                   'whole multiples of the period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=100.0, read_only=True),
     ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
-                  '(the paper)'),
+                  '(the paper); a new one is in force once its tables are built'),
     joint_names_spec(),
 ]
 
@@ -43,6 +54,8 @@ class FuzzySupervisor(Node):
     def __init__(self, **kwargs):
         super().__init__('fuzzy_supervisor', **kwargs)
         self.health = Health(self, HEALTH_PHASES['fuzzy_supervisor'])
+        self._tuner = None
+        self._builds = BackgroundBuild(lambda: process_pool(1))
         declare(self, SPECS, self._apply)
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
@@ -66,9 +79,37 @@ class FuzzySupervisor(Node):
         check_mode(values['mode'])
         check_phase(values['tick_phase'], 1.0 / values['rate'])
         path = values['rule_base']
-        tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
+        rule_base = load_rule_base(path) if path else paper_rule_base()
         joint_names = check_joint_names(values['joint_names'])
-        self._config, self._tuner, self._joint_names = dict(values), tuner, joint_names
+        self._config, self._joint_names = dict(values), joint_names
+        if self._tuner is None:
+            # Start-up: nothing runs yet, and the node starts with its rule base in force.
+            self._use_tuner(path, FuzzyTuner(rule_base))
+        else:
+            self._builds.submit(FuzzyTuner, rule_base, tag=path)
+
+    def _use_tuner(self, path, tuner):
+        self._tuner = tuner
+        self.health.values['rule_base'] = path or 'config/fuzzy.yaml'
+
+    def _take_tuner(self, built):
+        """Put the tuner of a finished build in force, or log why it failed."""
+        if built is None:
+            return
+        if built.error is not None:
+            self.health.count('rule_base_build_failed')
+            self.health.log(ERROR, 'rule_base', f'rule base {built.tag!r} failed to build '
+                                                f'({built.error!r}): keeping '
+                                                f'{self.health.values["rule_base"]}')
+            return
+        self._use_tuner(built.tag, built.value)
+        self.health.log(OK, 'rule_base', f'rule base {self.health.values["rule_base"]} in '
+                                         'force')
+
+    def destroy_node(self):
+        """Destroy the node and end the worker process of the rule-base builds."""
+        self._builds.close()
+        super().destroy_node()
 
     def _read(self, data, kind):
         if self._lockstep:
@@ -109,9 +150,12 @@ class FuzzySupervisor(Node):
             return
         self._evaluated_stamp = stamp
         self._references = {t: r for t, r in self._references.items() if t > stamp}
+        if self._builds.pending:
+            self._take_tuner(self._builds.wait())
         self._evaluate(state, reference)
 
     def _tick(self):
+        self._take_tuner(self._builds.take())
         if self._state is not None and self._reference is not None:
             self._evaluate(self._state[1], self._reference[1])
 
