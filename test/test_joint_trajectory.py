@@ -6,8 +6,8 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import forward_kinematics
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, evaluate_segment,
-    JointLimits, path_times, PointTrajectory, ReferenceTimeline, segment_coefficients,
-    start_time_ns, TrajectoryPoint, TrajectoryRefused)
+    JointLimits, LIMIT_CHECK_SAMPLES, path_times, PointTrajectory, ReferenceTimeline,
+    segment_coefficients, start_time_ns, TrajectoryPoint, TrajectoryRefused)
 from lqrfl_ros.core.reference.trajectories import JointQuintic
 import numpy as np
 from numpy.testing import assert_allclose
@@ -61,6 +61,79 @@ def test_segment_refuses_bad_boundary_conditions():
         segment_coefficients(1.0, (np.zeros(2),), (np.zeros(2), np.zeros(2)))
     with pytest.raises(ValueError, match='> 0 s'):
         segment_coefficients(0.0, (np.zeros(2),), (np.ones(2),))
+
+
+@pytest.mark.parametrize('conditions', [1, 2, 3])
+def test_segments_at_once_are_each_segment_alone(conditions):
+    """The coefficients of N segments at once are those of each one by itself, exactly."""
+    rng = np.random.default_rng(20 + conditions)
+    spans = rng.uniform(0.01, 3.0, 40)
+    start = tuple(rng.normal(size=(40, 2)) for _ in range(conditions))
+    end = tuple(rng.normal(size=(40, 2)) for _ in range(conditions))
+    together = segment_coefficients(spans, start, end)
+    assert together.shape == (40, 2 * conditions, 2)
+    for k, span in enumerate(spans):
+        alone = segment_coefficients(span, [value[k] for value in start],
+                                     [value[k] for value in end])
+        np.testing.assert_array_equal(together[k], alone)
+
+
+def many_points(count, degree, rng):
+    """Return ``count`` points with ``degree`` fields (1: positions), at rest at the end."""
+    times = np.cumsum(rng.uniform(0.01, 0.2, count))
+    fields = [rng.normal(scale=0.5, size=(count, 2)) for _ in range(degree)]
+    for values in fields[1:]:
+        values[-1] = 0.0
+    fields += [None] * (3 - degree)
+    return points(*(values if values is None else values.tolist()
+                    for values in (fields[0], times, fields[1], fields[2])))
+
+
+@pytest.mark.parametrize('degree', [1, 2, 3])
+def test_the_largest_trajectory_is_the_segments_one_by_one(degree):
+    """
+    1000 points built at once equal, at every checked sample, each segment by itself.
+
+    The reference is the per-segment closed form: its coefficients from its own boundary
+    values, evaluated at the sample's time from the segment's start.
+    """
+    rng = np.random.default_rng(degree)
+    given = many_points(1000, degree, rng)
+    trajectory = build_joint_trajectory(NAMES, given, MOVING, JointLimits((-9, -9), (9, 9)))
+    times, segments, q, dq, ddq = trajectory.dense_samples
+    fields = [(point.positions, point.velocities, point.accelerations) for point in given]
+    knots = [MOVING[:degree]] + [tuple(np.array(value) for value in values[:degree])
+                                 for values in fields]
+    starts = np.concatenate([[0.0], [point.time_from_start for point in given]])
+    for k in range(0, 1000, 37):
+        alone = segment_coefficients(starts[k + 1] - starts[k], knots[k], knots[k + 1])
+        chosen = segments == k
+        # The samples' times from the segment start, as the trajectory forms them.
+        tau = (starts[k + 1] - starts[k]) * np.linspace(0.0, 1.0, LIMIT_CHECK_SAMPLES + 1)
+        tau = tau[1:] if k == 0 else tau
+        expected = evaluate_segment(alone, tau)
+        # Horner's rule against powers: both round each of their dozen operations, so they
+        # differ by some 1e-15 of the sum of the terms' magnitudes, the polynomial of |c|.
+        scales = evaluate_segment(np.abs(alone), tau)
+        for got, want, scale in zip((q, dq, ddq), expected, scales):
+            assert np.all(np.abs(got[chosen] - want) <= 1e-14 * scale)
+    assert_allclose(trajectory.sample(trajectory.duration + 1.0)[0], given[-1].positions,
+                    atol=0.0)
+
+
+def test_a_point_at_fault_among_many_is_named():
+    rng = np.random.default_rng(5)
+    given = many_points(1000, 2, rng)
+    bad = list(given)
+    bad[613] = TrajectoryPoint((0.1, math.inf), (0.0, 0.0), (), bad[613].time_from_start)
+    with pytest.raises(TrajectoryRefused, match=r'point 613 positions must be finite'):
+        build_joint_trajectory(NAMES, bad, REST, WIDE)
+    bad[613] = TrajectoryPoint((0.1, 0.2), (0.0,), (), bad[613].time_from_start)
+    with pytest.raises(TrajectoryRefused, match=r'point 613 has 1 velocities for 2 joint'):
+        build_joint_trajectory(NAMES, bad, REST, WIDE)
+    bad[613] = TrajectoryPoint((0.1, 'x'), (0.0, 0.0), (), bad[613].time_from_start)
+    with pytest.raises(TrajectoryRefused, match=r'point 613 positions must be numbers'):
+        build_joint_trajectory(NAMES, bad, REST, WIDE)
 
 
 def points(positions, times, velocities=None, accelerations=None):

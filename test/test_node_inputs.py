@@ -187,7 +187,8 @@ def test_a_joint_trajectory_or_retarget_the_arm_cannot_follow_is_refused(ros):
                                                                value=0.01)]))
     node._on_joint_trajectory(serialize_message(trajectory(['joint1', 'joint2'], 1,
                                                            seconds=0.001)))
-    assert node.health.counters['refused_joint_trajectory'] == 1
+    # Refused once its build in the worker process has ended.
+    assert ros.spin_until(lambda: node.health.counters.get('refused_joint_trajectory') == 1)
     target = PointStamped()
     target.point.x, target.point.y = 0.3, 0.3
     node._on_target(target)
@@ -304,3 +305,52 @@ def test_in_lockstep_the_evaluation_after_a_rule_base_change_uses_it(ros, tmp_pa
     # Nothing is left behind: the worker process has ended with the node.
     assert node._builds._pool is None and not any(
         process.is_alive() for process in pid.values())
+
+
+@pytest.mark.ros
+def test_the_largest_trajectory_builds_while_the_references_go_on(ros):
+    """
+    A JointTrajectory of 1000 points: the callback returns before its build, references go on.
+
+    The build is held until the test runs it, so what the node does meanwhile is seen
+    whatever the machine's speed: it keeps publishing the reference in force; a newer
+    trajectory supersedes one still building; the one built is then followed.
+    """
+    node = ros.add(IkTrajectory())
+    pool = HeldPool()
+    node._builds = BackgroundBuild(lambda: pool)
+    references = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
+    assert ros.spin_until(lambda: len(references) >= 1)
+    step = np.radians([75.0, 45.0])
+    largest = serialize_message(trajectory(['joint1', 'joint2'], 1000, seconds=100.0))
+    node._on_joint_trajectory(largest)
+    node._on_joint_trajectory(largest)
+    assert pool.builds[0][0].cancelled() and not pool.builds[1][0].done()
+    assert node.health.counters['superseded_joint_trajectory'] == 1
+    seen = len(references)
+    assert ros.spin_until(lambda: len(references) >= seen + 5)
+    assert all(np.allclose(msg.position, step, atol=1e-12) for msg in references[seen:])
+    pool.finish(1)
+    assert ros.spin_until(lambda: np.allclose(references.latest.position, [0.1, 0.2],
+                                              atol=1e-12))
+    assert not any(key.startswith('refused') for key in node.health.counters)
+
+
+@pytest.mark.ros
+def test_in_lockstep_the_reference_after_a_trajectory_follows_it(ros):
+    """The next state's reference waits for the build (in the worker process): exact."""
+    from lqrfl_ros.core.reference.joint_trajectory import (build_joint_trajectory,
+                                                           JointLimits, TrajectoryPoint)
+    from test_nodes import LockstepIk
+    ik = LockstepIk(ros, q_target_deg=[10.0, 20.0])
+    start = ik.reference_at(0.0)
+    ik.node._on_joint_trajectory(serialize_message(trajectory(['joint1', 'joint2'], 1000,
+                                                              seconds=100.0)))
+    times = [int(100.0 * (k + 1) / 1000 * 1e9) * 1e-9 for k in range(1000)]
+    expected = build_joint_trajectory(
+        ('joint1', 'joint2'), [TrajectoryPoint((0.1, 0.2), time_from_start=t) for t in times],
+        start, JointLimits(np.radians([-180.0] * 2), np.radians([180.0] * 2)))
+    for t in (0.05, 0.1, 0.5):
+        got = ik.reference_at(t)
+        for k in range(3):
+            assert_allclose(got[k], expected.sample(t)[k], rtol=0.0, atol=1e-12)

@@ -19,6 +19,7 @@ node's executor thread, which so also starts the pool (see ``analysis/workers.py
 why that matters to a pool's lifetime).
 """
 
+from concurrent.futures import BrokenExecutor
 from dataclasses import dataclass
 
 
@@ -50,11 +51,18 @@ class BackgroundBuild:
 
         :param tag: what the result is of (a file name, say), returned with it.
         """
-        if self._future is not None:
-            self._future.cancel()
+        self.cancel()
         if self._pool is None:
             self._pool = self._make_pool()
         self._future, self._tag = self._pool.submit(function, *args), tag
+
+    def cancel(self):
+        """Drop the pending build, if any (never taken); return its tag, else None."""
+        if self._future is None:
+            return None
+        self._future.cancel()
+        self._future = None
+        return self._tag
 
     @property
     def pending(self):
@@ -77,14 +85,17 @@ class BackgroundBuild:
         future, self._future = self._future, None
         try:
             return Built(self._tag, value=future.result())
+        except BrokenExecutor as exc:
+            # The worker died (killed, out of memory): the next build gets a new pool.
+            self._pool.shutdown(wait=False)
+            self._pool = None
+            return Built(self._tag, error=exc)
         except Exception as exc:  # noqa: B902 - any failure of a build is reported, not raised
             return Built(self._tag, error=exc)
 
     def close(self):
         """Drop the pending build and end the pool (waiting for a build that runs)."""
-        if self._future is not None:
-            self._future.cancel()
-        self._future = None
+        self.cancel()
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None

@@ -22,23 +22,33 @@ An invalid input is refused whole with the reason (counted on ``/diagnostics``) 
 reference stays as it was; so is one the arm cannot follow, faster than
 ``max_joint_speed`` or needing more torque than ``tau_max`` of the arm model
 (core/reference/feasibility.py), configured or received.
+
+A trajectory or path of up to 1000 points takes longer to read, build and check than a
+control period, so the callback only checks its size and stamp and samples the reference
+at its start; the rest runs in a worker process (``core/background.py``) while the
+references go on. The result is taken within a few milliseconds of its end, and in
+lockstep before the next reference is answered, so which one first follows it does not
+depend on the build's speed. A newer trajectory, path, target or parameter change
+supersedes one still building (counted ``superseded_<kind>``).
 """
 
 from geometry_msgs.msg import PointStamped
+from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, forward_kinematics,
                                            inverse_kinematics, SingularityError,
                                            WorkspaceError)
+from lqrfl_ros.core.background import BackgroundBuild
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
-    path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint, TrajectoryRefused)
+    path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint)
 from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
                                                    trajectory_keys, trajectory_types)
 from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
-from lqrfl_ros.ros.cdr import (header_stamp_ns, joint_state_cdr, parse_joint_trajectory,
-                               parse_path, reference_point_cdr)
+from lqrfl_ros.ros.cdr import (check_size, header_stamp_ns, joint_state_cdr,
+                               parse_joint_trajectory, parse_path, reference_point_cdr)
 from lqrfl_ros.ros.diagnostics import Health, OK
 from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, ns_to_stamp
@@ -48,9 +58,13 @@ from lqrfl_ros.ros.schedule import check_phase, HEALTH_PHASES, PhasedTimer, REFE
 from lqrfl_ros.ros.spin import node_main
 from nav_msgs.msg import Path
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+
+# How often (s, steady clock) a node with a build pending looks whether it has ended.
+BUILD_POLL_PERIOD = 0.005
 
 # Joint angles a parameter can give (deg): two turns either way. A reference further out
 # would only wind the arm up (and 1e308 deg drives it to divergence).
@@ -136,6 +150,38 @@ def check_unused_trajectories(values, params):
             raise ValueError(f'trajectory {kind!r} (not in use): {exc}') from exc
 
 
+def received_joint_trajectory(data, start_state, context):
+    """
+    Return the checked trajectory of a serialized JointTrajectory, or raise to refuse it.
+
+    ``context`` is :meth:`IkTrajectory._context`'s; runs in the worker process.
+    """
+    _, names, points = parse_joint_trajectory(data)
+    points = [TrajectoryPoint(positions, velocities, accelerations, time_ns * 1e-9)
+              for positions, velocities, accelerations, _, time_ns in points]
+    return _followable(build_joint_trajectory(names, points, start_state, context['limits'],
+                                              context['joint_names']), context)
+
+
+def received_cartesian_path(data, start_state, context):
+    """Return the checked trajectory of a serialized nav_msgs/Path, as the function above."""
+    stamp, poses = parse_path(data)
+    _, times = path_times(stamp, [pose[0] for pose in poses], context['now_ns'])
+    return _followable(build_cartesian_trajectory(
+        context['params'], [(x, y) for _, x, y in poses], times, start_state,
+        context['limits'], context['elbow']), context)
+
+
+def _followable(trajectory, context):
+    check_not_over(context['start_ns'], trajectory, context['now_ns'])
+    check_followable(trajectory, context['params'], context['motion'])
+    return trajectory
+
+
+RECEIVED = {'joint_trajectory': (JointTrajectory, received_joint_trajectory),
+            'cartesian_path': (Path, received_cartesian_path)}
+
+
 class IkTrajectory(Node):
     """The reference generator."""
 
@@ -143,6 +189,8 @@ class IkTrajectory(Node):
         super().__init__('ik_trajectory', **kwargs)
         self.health = Health(self, HEALTH_PHASES['ik_trajectory'])
         self._timeline = None
+        self._builds = BackgroundBuild(lambda: process_pool(1))
+        self._poll = None
         # Before declare: the configured trajectory's goal goes out when it is applied.
         self._goal_pub = self.create_publisher(PointStamped, topics.TRAJECTORY_GOAL,
                                                LATCHED_QOS)
@@ -183,7 +231,13 @@ class IkTrajectory(Node):
         self._motion = motion
         # The configured trajectory starts at the first sample (the start of the run).
         self._configured, self._timeline = trajectory, None
+        self._supersede()
         self._publish_goal(trajectory)
+
+    def destroy_node(self):
+        """Destroy the node and end the worker process of the received trajectories."""
+        self._builds.close()
+        super().destroy_node()
 
     def _timeline_at(self, now_ns):
         if self._timeline is None:
@@ -206,6 +260,7 @@ class IkTrajectory(Node):
     def _on_target(self, msg):
         target = np.array([msg.point.x, msg.point.y], dtype=float)
         now_ns = self._now_ns()
+        self._supersede()
         try:
             if not np.all(np.isfinite(target)):
                 raise ValueError(f'target is not finite: {target.tolist()}')
@@ -224,44 +279,61 @@ class IkTrajectory(Node):
         self._replace(move, now_ns, now_ns)
 
     def _on_joint_trajectory(self, data):
-        try:
-            stamp, names, points = parse_joint_trajectory(data)
-        except InvalidMessage as exc:
-            self.health.refuse('joint_trajectory', str(exc))
-            return
-        points = [TrajectoryPoint(positions, velocities, accelerations, time_ns * 1e-9)
-                  for positions, velocities, accelerations, _, time_ns in points]
-        now_ns = self._now_ns()
-        start_ns = start_time_ns(stamp, now_ns)
-        self._schedule('joint_trajectory', start_ns, now_ns, lambda start: build_joint_trajectory(
-            names, points, start, self._limits, self._joint_names))
+        self._receive('joint_trajectory', data)
 
     def _on_cartesian_path(self, data):
-        try:
-            stamp, poses = parse_path(data)
-        except InvalidMessage as exc:
-            self.health.refuse('cartesian_path', str(exc))
-            return
-        xy = [(x, y) for _, x, y in poses]
-        now_ns = self._now_ns()
-        start_ns, times = path_times(stamp, [pose[0] for pose in poses], now_ns)
-        self._schedule('cartesian_path', start_ns, now_ns, lambda start: (
-            build_cartesian_trajectory(self._params, xy, times, start, self._limits,
-                                       self._config['elbow'])))
+        self._receive('cartesian_path', data)
 
-    def _schedule(self, kind, start_ns, now_ns, build):
-        """Replace the reference from ``start_ns`` by ``build(reference there)``, or refuse."""
+    def _receive(self, kind, data):
+        """Check a trajectory's size and stamp and build the rest in the worker, or refuse."""
+        msg_type, build = RECEIVED[kind]
+        stamp = header_stamp_ns(data)
         try:
-            trajectory = build(self._timeline_at(now_ns).sample(start_ns))
-            check_not_over(start_ns, trajectory, now_ns)
-            check_followable(trajectory, self._params, self._motion)
-        except (TrajectoryRefused, TypeError, ValueError) as exc:
+            check_size(data, msg_type)
+            if stamp is None:
+                raise InvalidMessage(f'not a serialized {msg_type.__name__} ({len(data)} '
+                                     'bytes): no header stamp')
+        except InvalidMessage as exc:
             self.health.refuse(kind, str(exc))
             return
+        now_ns = self._now_ns()
+        start_ns = start_time_ns(stamp, now_ns)
+        context = {'start_ns': start_ns, 'now_ns': now_ns, 'params': self._params,
+                   'limits': self._limits, 'joint_names': self._joint_names,
+                   'elbow': self._config['elbow'], 'motion': self._motion}
+        self._supersede()
+        self._builds.submit(build, data, self._timeline_at(now_ns).sample(start_ns), context,
+                            tag=(kind, start_ns))
+        if self._poll is None:
+            # Steady clock: in lockstep the node clock stands still while the loop waits.
+            self._poll = self.create_timer(BUILD_POLL_PERIOD, self._take_built,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _supersede(self):
+        """Drop a build still pending: what replaces the reference now comes after it."""
+        tag = self._builds.cancel()
+        if tag is not None:
+            self.health.count(f'superseded_{tag[0]}')
+
+    def _take_built(self, wait=False):
+        """Put a received trajectory whose build has ended in force, or refuse it."""
+        built = self._builds.wait() if wait else self._builds.take()
+        if built is None and self._builds.pending:
+            return
+        if self._poll is not None:
+            self.destroy_timer(self._poll)
+            self._poll = None
+        if built is None:
+            return
+        kind, start_ns = built.tag
+        if built.error is not None:
+            self.health.refuse(kind, str(built.error))
+            return
+        trajectory = built.value
         self.health.log(OK, kind, f'{kind}: {getattr(trajectory, "interpolation", "hold")} '
                                   f'trajectory of {trajectory.duration:.6g} s from '
                                   f'{start_ns * 1e-9:.9g} s')
-        self._replace(trajectory, start_ns, now_ns)
+        self._replace(trajectory, start_ns, self._now_ns())
 
     def _replace(self, trajectory, start_ns, now_ns):
         self._timeline.replace(trajectory, start_ns)
@@ -277,6 +349,7 @@ class IkTrajectory(Node):
         self._pub.publish(joint_state_cdr(stamp_ns, q_ref, dq_ref, (), self._joint_names))
 
     def _tick(self):
+        self._take_built()
         self._publish(self._now_ns())
 
     def _on_state(self, data):
@@ -284,6 +357,7 @@ class IkTrajectory(Node):
         # gone out before the controller had matched this publisher.
         stamp = header_stamp_ns(data)
         if stamp is not None:
+            self._take_built(wait=True)
             self._publish(stamp)
 
 

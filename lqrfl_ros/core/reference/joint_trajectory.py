@@ -72,34 +72,42 @@ class JointLimits:
 
 def segment_coefficients(span, start, end):
     """
-    Return the polynomial coefficients of one segment, lowest power first, shape (n, 2).
+    Return the polynomial coefficients of segments, lowest power first.
 
     ``start`` and ``end`` are sequences of boundary values of the same length: ``(p,)`` for
-    a linear segment, ``(p, v)`` for a cubic one, ``(p, v, a)`` for a quintic one, each an
-    array of shape (2,). ``x(tau) = sum c[i] tau**i`` for ``0 <= tau <= span`` meets them at
-    ``tau = 0`` and ``tau = span``.
+    a linear segment, ``(p, v)`` for a cubic one, ``(p, v, a)`` for a quintic one. For one
+    segment ``span`` is a number and each value an array of shape (2,), and the result has
+    shape (n, 2); for N segments at once ``span`` has shape (N,), each value (N, 2), and
+    the result (N, n, 2). ``x(tau) = sum c[i] tau**i`` for ``0 <= tau <= span`` meets the
+    values at ``tau = 0`` and ``tau = span``.
     """
     if len(start) != len(end) or len(start) not in (1, 2, 3):
         raise ValueError(f'boundary conditions must be (p,), (p, v) or (p, v, a) at both ends, '
                          f'got {len(start)} and {len(end)} values')
-    t = float(span)
-    if not t > 0.0:
-        raise ValueError(f'a segment must last > 0 s, got {span}')
+    span = np.asarray(span, dtype=float)
+    if not np.all(span > 0.0):
+        raise ValueError(f'a segment must last > 0 s, got {span.min()}')
+    # A column per segment, so t broadcasts against the (..., 2) values.
+    t = span[..., None]
     p0, p1 = np.asarray(start[0], dtype=float), np.asarray(end[0], dtype=float)
     d = p1 - p0
     if len(start) == 1:
-        return np.array([p0, d / t])
-    v0, v1 = np.asarray(start[1], dtype=float), np.asarray(end[1], dtype=float)
-    if len(start) == 2:
-        return np.array([p0, v0, (3.0 * d - (2.0 * v0 + v1) * t) / t ** 2,
-                         (-2.0 * d + (v0 + v1) * t) / t ** 3])
-    a0, a1 = np.asarray(start[2], dtype=float), np.asarray(end[2], dtype=float)
-    return np.array([
-        p0, v0, a0 / 2.0,
-        (20.0 * d - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t ** 2) / (2.0 * t ** 3),
-        (-30.0 * d + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t ** 2)
-        / (2.0 * t ** 4),
-        (12.0 * d - 6.0 * (v1 + v0) * t + (a1 - a0) * t ** 2) / (2.0 * t ** 5)])
+        terms = [p0, d / t]
+    elif len(start) == 2:
+        v0, v1 = np.asarray(start[1], dtype=float), np.asarray(end[1], dtype=float)
+        terms = [p0, v0, (3.0 * d - (2.0 * v0 + v1) * t) / t ** 2,
+                 (-2.0 * d + (v0 + v1) * t) / t ** 3]
+    else:
+        v0, v1 = np.asarray(start[1], dtype=float), np.asarray(end[1], dtype=float)
+        a0, a1 = np.asarray(start[2], dtype=float), np.asarray(end[2], dtype=float)
+        terms = [
+            p0, v0, a0 / 2.0,
+            (20.0 * d - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t ** 2) / (2.0 * t ** 3),
+            (-30.0 * d + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t ** 2)
+            / (2.0 * t ** 4),
+            (12.0 * d - 6.0 * (v1 + v0) * t + (a1 - a0) * t ** 2) / (2.0 * t ** 5)]
+    shape = np.broadcast_shapes(*(np.shape(term) for term in terms))
+    return np.stack([np.broadcast_to(term, shape) for term in terms], axis=-2)
 
 
 def evaluate_segment(coefficients, tau):
@@ -140,13 +148,21 @@ class PointTrajectory(Trajectory):
         derivatives = [positions] + [values for values in (velocities, accelerations)
                                      if values is not None]
         self.interpolation = INTERPOLATIONS[len(derivatives) - 1]
-        ends = [np.asarray(values, dtype=float) for values in derivatives]
-        start = [np.asarray(value, dtype=float) for value in start_state[:len(ends)]]
-        self.points = [tuple(end[k] for end in ends) for k in range(len(ends[0]))]
-        knots = [tuple(start)] + self.points
-        self.coefficients = [segment_coefficients(self.times[k + 1] - self.times[k],
-                                                  knots[k], knots[k + 1])
-                             for k in range(len(self.points))]
+        # knots[j][k]: derivative j at knot k, the start state first: (n + 1, 2) each.
+        knots = [np.vstack([np.asarray(start_state[j], dtype=float).reshape(1, 2),
+                            np.asarray(values, dtype=float)])
+                 for j, values in enumerate(derivatives)]
+        self.end = knots[0][-1].copy()
+        # (n, degree + 1, 2): every segment at once.
+        self.coefficients = segment_coefficients(np.diff(self.times),
+                                                 [knot[:-1] for knot in knots],
+                                                 [knot[1:] for knot in knots])
+
+    def __getstate__(self):
+        """Return the state to pickle, without the samples: rebuilt where they are needed."""
+        state = dict(self.__dict__)
+        state.pop('dense_samples', None)
+        return state
 
     def segment_index(self, t):
         """Return the index of the segment in force at ``t`` (a point starts its segment)."""
@@ -155,8 +171,7 @@ class PointTrajectory(Trajectory):
 
     def _evaluate(self, t):
         if t >= self.duration:
-            position = self.points[-1][0]
-            return position.copy(), np.zeros(2), np.zeros(2)
+            return self.end.copy(), np.zeros(2), np.zeros(2)
         k = self.segment_index(t)
         return evaluate_segment(self.coefficients[k], t - self.times[k])
 
@@ -171,16 +186,10 @@ class PointTrajectory(Trajectory):
         """
         spans = np.diff(self.times)
         tau = spans[:, None] * np.linspace(0.0, 1.0, LIMIT_CHECK_SAMPLES + 1)[None, :]
-        coefficients = np.stack(self.coefficients)[:, :, None, :]
-        # tau^p for every power p, then the polynomial and its two derivatives.
-        powers = [np.ones_like(tau)]
-        for _ in range(1, coefficients.shape[1]):
-            powers.append(powers[-1] * tau)
-        values = [np.zeros(tau.shape + (2,)) for _ in range(3)]
-        for p in range(coefficients.shape[1]):
-            for n, factor in enumerate((1, p, p * (p - 1))):
-                if p >= n:
-                    values[n] += factor * coefficients[:, p] * powers[p - n][..., None]
+        # The polynomial and its two derivatives by Horner's rule, every segment at once.
+        powers = np.arange(self.coefficients.shape[1])
+        values = [_horner(self.coefficients[:, n:] * _falling(powers[n:], n)[:, None], tau)
+                  for n in range(3)]
         times = (self.times[:-1, None] + tau).ravel()[1:]
         segments = np.repeat(np.arange(len(spans)), tau.shape[1])[1:]
         return (times, segments, *(value.reshape(-1, 2)[1:] for value in values))
@@ -201,6 +210,30 @@ class PointTrajectory(Trajectory):
         where = 'the current reference' if segment == 0 else f'point {segment - 1}'
         return (f'{limits.violation(q[k].tolist())} at t={times[k]:.6g} s, between {where} '
                 f'and point {segment}')
+
+
+def _falling(powers, n):
+    """Return ``p (p - 1) ... (p - n + 1)`` for each of ``powers``: what d^n/dt^n puts on t^p."""
+    factor = np.ones(len(powers))
+    for k in range(n):
+        factor *= powers - k
+    return factor
+
+
+def _horner(coefficients, tau):
+    """
+    Return ``sum_i c[:, i] tau^i`` for segments' coefficients (N, m, 2) at ``tau`` (N, S).
+
+    The result has shape (N, S, 2); an empty ``m`` (a derivative beyond the degree) is 0.
+    The sums run joint first, (2, N, S): numpy is several times faster on a long last axis
+    than on one of length 2.
+    """
+    by_joint = np.moveaxis(coefficients, 2, 0)
+    result = np.zeros((2,) + tau.shape)
+    for i in range(coefficients.shape[1] - 1, -1, -1):
+        result *= tau
+        result += by_joint[:, :, i, None]
+    return np.moveaxis(result, 0, 2)
 
 
 def hold(q):
@@ -272,6 +305,9 @@ def build_joint_trajectory(names, points, start_state, limits, joints=('joint1',
     """
     Return the trajectory of a JointTrajectory message's content, or refuse it.
 
+    Each field is checked for all points at once (numpy over the points, not Python per
+    point), and a refusal names the first point at fault.
+
     :param names: the message's ``joint_names`` (any order; each of ``joints`` once).
     :param points: a sequence of :class:`TrajectoryPoint`.
     :param start_state: ``(q, dq, ddq)`` of the reference in force at the start time.
@@ -282,27 +318,17 @@ def build_joint_trajectory(names, points, start_state, limits, joints=('joint1',
     if len(points) == 0:
         return hold(np.asarray(start_state[0], dtype=float))
     order = joint_order(names, joints)
-    for k, point in enumerate(points):
-        if len(point.positions) != len(names):
-            raise TrajectoryRefused(f'point {k} has {len(point.positions)} positions for '
-                                    f'{len(names)} joint names')
-    positions = np.array([_finite(point.positions, f'point {k} positions')[order]
-                          for k, point in enumerate(points)])
+    positions = _point_field(points, 'positions', len(names))[:, order]
     fields = {}
     for field in ('velocities', 'accelerations'):
-        rows = [_finite(getattr(point, field), f'point {k} {field}')
-                for k, point in enumerate(points)]
-        carried = [len(row) > 0 for row in rows]
+        carried = [len(getattr(point, field)) > 0 for point in points]
         if not all(carried) and any(carried):
             k = carried.index(not carried[0])
             raise TrajectoryRefused(f'point {k} {"has" if carried[k] else "lacks"} {field} '
                                     f'while point 0 {"has" if carried[0] else "lacks"} them: '
                                     f'every point must carry the same fields')
-        for k, row in enumerate(rows):
-            if carried[0] and len(row) != len(names):
-                raise TrajectoryRefused(f'point {k} has {len(row)} {field} for {len(names)} '
-                                        f'joint names')
-        fields[field] = np.array([row[order] for row in rows]) if carried[0] else None
+        fields[field] = (_point_field(points, field, len(names))[:, order] if carried[0]
+                         else None)
     if fields['accelerations'] is not None and fields['velocities'] is None:
         raise TrajectoryRefused('points with accelerations must carry velocities too '
                                 '(quintic interpolation needs both)')
@@ -314,6 +340,32 @@ def build_joint_trajectory(names, points, start_state, limits, joints=('joint1',
     times = check_times([point.time_from_start for point in points])
     return _checked(PointTrajectory(start_state, times, positions, fields['velocities'],
                                     fields['accelerations']), limits)
+
+
+def _point_field(points, field, count):
+    """
+    Return ``field`` of every point as an (n, ``count``) float array, or refuse it.
+
+    Refused, naming the first point at fault, if a point has other than ``count`` values,
+    values that are not numbers, or values that are not finite.
+    """
+    rows = [getattr(point, field) for point in points]
+    sizes = np.fromiter(map(len, rows), dtype=int, count=len(rows))
+    if np.any(sizes != count):
+        k = int(np.argmax(sizes != count))
+        raise TrajectoryRefused(f'point {k} has {sizes[k]} {field} for {count} joint names')
+    try:
+        values = np.array(rows, dtype=float).reshape(len(rows), count)
+    except (TypeError, ValueError):
+        # One point at a time, only to name the one that is not numbers.
+        for k, row in enumerate(rows):
+            _finite(row, f'point {k} {field}')
+        raise
+    finite = np.isfinite(values).all(axis=1)
+    if not finite.all():
+        k = int(np.argmin(finite))
+        raise TrajectoryRefused(f'point {k} {field} must be finite, got {values[k].tolist()}')
+    return values
 
 
 def _checked(trajectory, limits):
