@@ -5,6 +5,7 @@ import math
 import os
 
 from lqrfl_ros.bench.fuzzy_reference import paper_reference, ReferenceTuner
+from lqrfl_ros.bench.input_stalls import largest_rule_base
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.layout import input_sets, output_sets, rule_base_data
@@ -304,29 +305,6 @@ def test_a_rule_base_of_the_most_sets_builds_exactly_from_few_groups(tmp_path):
     inputs = sample_inputs(40)
     assert_allclose(*fast_and_reference(fast, ReferenceTuner(rule_base), inputs),
                     atol=1e-6 * 50, rtol=0)
-
-
-def deepest_sets(lo, hi):
-    """Return :data:`MAX_SETS` trapezoids on ``[lo, hi]``, :data:`MAX_OVERLAP` at a point."""
-    grid = np.linspace(lo, hi, MAX_SETS + MAX_OVERLAP).tolist()
-    return {f'S{k}': {'shape': 'trap', 'points': grid[k:k + 4]} for k in range(MAX_SETS)}
-
-
-def largest_rule_base():
-    """
-    Return the largest rule base the bounds accept, as a mapping.
-
-    Every variable has the most sets, as many overlapping at one point as may, and every
-    cell of the input plane has a rule (seeded consequents).
-    """
-    data = paper_data()
-    for variable in (*data['inputs'].values(), *data['outputs'].values()):
-        variable['sets'] = deepest_sets(*variable['range'])
-    names = list(deepest_sets(0.0, 1.0))
-    rng = np.random.default_rng(26)
-    data['rules'] = {e: {de: ' '.join(rng.choice(names, 4)) + ' / ' + rng.choice(names)
-                         for de in names} for e in names}
-    return data
 
 
 def test_the_largest_rule_base_is_accepted(tmp_path):

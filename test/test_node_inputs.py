@@ -14,6 +14,7 @@ import sys
 
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PointStamped
+from lqrfl_ros.bench.input_stalls import largest_rule_base
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.background import BackgroundBuild
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
@@ -36,7 +37,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from test_background import HeldPool
-from test_fuzzy import largest_rule_base, write_yaml
+from test_fuzzy import write_yaml
 from test_nodes import state_msg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
