@@ -246,7 +246,8 @@ fuzzy_supervisor:
     # realtime: offset (s) of the evaluations from whole multiples of the period on the system
     #   clock (see doc/timing.md); range [0, 100]; read-only
     tick_phase: 0.0054
-    # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper)
+    # rule-base YAML file; '' = the package's config/fuzzy.yaml (the paper); a new one is in
+    #   force once its tables are built
     rule_base: ''
     # names of the arm's two joints, shoulder first, as in the JointStates and the
     #   trajectories; other joints of a JointState (a gripper) are left out, and torque

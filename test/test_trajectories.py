@@ -1,15 +1,20 @@
 """Tests for the reference generators and the trajectory factory."""
 
+import inspect
+
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import (forward_kinematics, jacobian, jacobian_dot,
                                            SingularityError, WorkspaceError)
-from lqrfl_ros.core.reference.trajectories import (CartesianCircle, CartesianFigureEight,
-                                                   CartesianLine, CartesianPath,
-                                                   CartesianWaypoints, JointQuintic, JointStep,
-                                                   JointWaypoints, quintic_blend,
-                                                   trajectory_from_config)
+from lqrfl_ros.core.reference.trajectories import (_FACTORY, CartesianCircle,
+                                                   CartesianFigureEight, CartesianLine,
+                                                   CartesianPath, CartesianWaypoints,
+                                                   JointQuintic, JointStep, JointWaypoints,
+                                                   quintic_blend, trajectory_from_config,
+                                                   TRAJECTORY_KEYS, trajectory_keys,
+                                                   trajectory_types)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
+from numpy.testing import assert_array_equal
 import pytest
 
 PARAMS = ArmParams()
@@ -234,3 +239,23 @@ def test_factory_refuses_an_unreachable_circle():
     with pytest.raises(WorkspaceError):
         trajectory_from_config({'type': 'circle', 'center': [0.0, 0.6], 'radius': 0.1,
                                 'period': 2.0}, PARAMS)
+
+
+def test_every_key_is_declared_once_with_its_constructors_default():
+    """The keys the nodes declare are those the types take, and agree on optional defaults."""
+    defaults = {key.name: key.default for key in TRAJECTORY_KEYS}
+    assert len(defaults) == len(TRAJECTORY_KEYS)
+    used = set()
+    for kind in trajectory_types():
+        required, optional = trajectory_keys(kind)
+        used.update(required, optional)
+        signature = inspect.signature(_FACTORY[kind][0]).parameters
+        for name in optional:
+            own = signature[name.removesuffix('_deg')].default
+            given = np.radians(defaults[name]) if name.endswith('_deg') else defaults[name]
+            if name == 'elbow':
+                assert given == own
+            else:
+                # A start of None is zeros (JointStep's q_start).
+                assert_array_equal(given, np.zeros(2) if own is None else own)
+    assert used == set(defaults)

@@ -34,7 +34,7 @@ supersedes one still building (counted ``superseded_<kind>``).
 
 from geometry_msgs.msg import PointStamped
 from lqrfl_ros.analysis.workers import process_pool
-from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, forward_kinematics,
+from lqrfl_ros.core.arm.kinematics import (check_elbow, forward_kinematics,
                                            inverse_kinematics, SingularityError,
                                            WorkspaceError)
 from lqrfl_ros.core.background import BackgroundBuild
@@ -42,7 +42,8 @@ from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
     path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint)
-from lqrfl_ros.core.reference.trajectories import (JointQuintic, trajectory_from_config,
+from lqrfl_ros.core.reference.trajectories import (JointQuintic, MAX_ANGLE_DEG,
+                                                   trajectory_from_config, TRAJECTORY_KEYS,
                                                    trajectory_keys, trajectory_types)
 from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE
 from lqrfl_ros.ros import topics
@@ -66,36 +67,10 @@ from trajectory_msgs.msg import JointTrajectory
 # How often (s, steady clock) a node with a build pending looks whether it has ended.
 BUILD_POLL_PERIOD = 0.005
 
-# Joint angles a parameter can give (deg): two turns either way. A reference further out
-# would only wind the arm up (and 1e308 deg drives it to divergence).
-MAX_ANGLE_DEG = 720.0
-
 # One ROS parameter per trajectory_from_config key; the 'trajectory' parameter picks the type
 # and only that type's keys are passed on.
-TRAJECTORY_SPECS = [
-    ParameterSpec('q_target_deg', [75.0, 45.0], 'step: target joint angles (deg)',
-                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
-    ParameterSpec('t_step', 0.0, 'step: time of the step (s)', lo=0.0, hi=1e6),
-    ParameterSpec('q_start_deg', [0.0, 0.0], 'step / quintic: start joint angles (deg)',
-                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
-    ParameterSpec('q_goal_deg', [75.0, 45.0], 'quintic: goal joint angles (deg)',
-                  lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
-    ParameterSpec('duration', 2.0, 'quintic / line: motion time (s)', lo=1e-3, hi=1e6),
-    ParameterSpec('t_start', 0.0, 'quintic: start time (s)', lo=0.0, hi=1e6),
-    ParameterSpec('waypoints_deg', [0.0, 0.0, 75.0, 45.0], 'joint_waypoints: flat '
-                  '[q1, q2, q1, q2, ...] (deg)', lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG),
-    ParameterSpec('segment_durations', [2.0], 'waypoints: time of each segment (s)'),
-    ParameterSpec('p_start', [0.2, 0.4], 'line: start point [x, y] (m)'),
-    ParameterSpec('p_goal', [0.4, 0.2], 'line: goal point [x, y] (m)'),
-    ParameterSpec('center', [0.3, 0.3], 'circle / figure_eight: centre [x, y] (m)'),
-    ParameterSpec('radius', 0.1, 'circle: radius (m)', lo=1e-6, hi=10.0),
-    ParameterSpec('period', 4.0, 'circle / figure_eight: period (s)', lo=1e-3, hi=1e6),
-    ParameterSpec('phase_deg', 0.0, 'circle: start phase (deg)', lo=-360.0, hi=360.0),
-    ParameterSpec('width', 0.2, 'figure_eight: full width (m)', lo=1e-6, hi=10.0),
-    ParameterSpec('height', 0.1, 'figure_eight: full height (m)', lo=1e-6, hi=10.0),
-    ParameterSpec('points', [0.2, 0.4, 0.4, 0.2], 'cartesian_waypoints: flat [x, y, ...] (m)'),
-    ParameterSpec('elbow', 'up', f'IK branch, one of {ELBOWS} (q2 >= 0 is up)'),
-]
+TRAJECTORY_SPECS = [ParameterSpec(key.name, key.default, key.description, key.lo, key.hi)
+                    for key in TRAJECTORY_KEYS]
 
 SPECS = [
     ParameterSpec('mode', 'realtime', "'realtime' (timer) or 'lockstep' (one reference per "

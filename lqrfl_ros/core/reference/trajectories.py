@@ -11,10 +11,12 @@ a fixed elbow branch. They are checked densely at construction, so a path that l
 workspace or nears a singularity is refused before it runs, never mid-run.
 """
 
+from dataclasses import dataclass
 import math
 
-from lqrfl_ros.core.arm.kinematics import (check_elbow, inverse_kinematics, joint_acceleration,
-                                           joint_velocity, SingularityError, WorkspaceError)
+from lqrfl_ros.core.arm.kinematics import (check_elbow, ELBOWS, inverse_kinematics,
+                                           joint_acceleration, joint_velocity,
+                                           SingularityError, WorkspaceError)
 from lqrfl_ros.core.validation import as_array, as_positive, as_scalar
 import numpy as np
 
@@ -297,8 +299,58 @@ def _radians(value, key):
         raise TypeError(f'{key} must be numeric (degrees), got {value!r}') from exc
 
 
-# type -> (constructor, required keys, optional keys, takes ArmParams). A key ending in _deg
-# is given in degrees and passed in radians without the suffix.
+# Joint angles a key can give (deg): two turns either way. A reference further out would
+# only wind the arm up (and 1e308 deg drives it to divergence).
+MAX_ANGLE_DEG = 720.0
+
+
+@dataclass(frozen=True)
+class TrajectoryKey:
+    """
+    One key of :func:`trajectory_from_config`, as a node declares it (a ROS parameter).
+
+    ``default`` is the value a node starts with (the types that require the key have no
+    default of their own); ``description`` says what it is, for which types; ``lo`` and
+    ``hi`` bound a number or every element of a list (None: unbounded).
+    """
+
+    name: str
+    default: object
+    description: str
+    lo: float = None
+    hi: float = None
+
+
+def _angles(name, default, description):
+    return TrajectoryKey(name, default, description, -MAX_ANGLE_DEG, MAX_ANGLE_DEG)
+
+
+# Every key any type takes, each once, in the order the nodes declare them.
+TRAJECTORY_KEYS = (
+    _angles('q_target_deg', [75.0, 45.0], 'step: target joint angles (deg)'),
+    TrajectoryKey('t_step', 0.0, 'step: time of the step (s)', 0.0, 1e6),
+    _angles('q_start_deg', [0.0, 0.0], 'step / quintic: start joint angles (deg)'),
+    _angles('q_goal_deg', [75.0, 45.0], 'quintic: goal joint angles (deg)'),
+    TrajectoryKey('duration', 2.0, 'quintic / line: motion time (s)', 1e-3, 1e6),
+    TrajectoryKey('t_start', 0.0, 'quintic: start time (s)', 0.0, 1e6),
+    _angles('waypoints_deg', [0.0, 0.0, 75.0, 45.0], 'joint_waypoints: flat '
+            '[q1, q2, q1, q2, ...] (deg)'),
+    TrajectoryKey('segment_durations', [2.0], 'waypoints: time of each segment (s)'),
+    TrajectoryKey('p_start', [0.2, 0.4], 'line: start point [x, y] (m)'),
+    TrajectoryKey('p_goal', [0.4, 0.2], 'line: goal point [x, y] (m)'),
+    TrajectoryKey('center', [0.3, 0.3], 'circle / figure_eight: centre [x, y] (m)'),
+    TrajectoryKey('radius', 0.1, 'circle: radius (m)', 1e-6, 10.0),
+    TrajectoryKey('period', 4.0, 'circle / figure_eight: period (s)', 1e-3, 1e6),
+    TrajectoryKey('phase_deg', 0.0, 'circle: start phase (deg)', -360.0, 360.0),
+    TrajectoryKey('width', 0.2, 'figure_eight: full width (m)', 1e-6, 10.0),
+    TrajectoryKey('height', 0.1, 'figure_eight: full height (m)', 1e-6, 10.0),
+    TrajectoryKey('points', [0.2, 0.4, 0.4, 0.2], 'cartesian_waypoints: flat [x, y, ...] (m)'),
+    TrajectoryKey('elbow', 'up', f'IK branch, one of {ELBOWS} (q2 >= 0 is up)'),
+)
+
+# type -> (constructor, required keys, optional keys, takes ArmParams): a new type is one
+# entry here (and its new keys above). A key ending in _deg is given in degrees and passed
+# in radians without the suffix.
 _FACTORY = {
     'step': (JointStep, ('q_target_deg',), ('t_step', 'q_start_deg'), False),
     'quintic': (JointQuintic, ('q_start_deg', 'q_goal_deg', 'duration'), ('t_start',), False),
