@@ -18,6 +18,7 @@ from lqrfl_ros.analysis.robustness.metrics import METRICS
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
 from lqrfl_ros.core.validation import as_count, as_positive_int
+from lqrfl_ros.tuning.space import bound_groups
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
 SAMPLERS = ('cmaes', 'tpe', 'nsga2')
@@ -34,10 +35,7 @@ _OPTIONAL_KEYS = {'description', 'objectives'}
 # The front is drawn, and its hypervolume computed, in a plane.
 OBJECTIVE_COUNT = 2
 _SET_KEYS = {'scenarios', 'first_sample', 'samples'}
-_BOUND_GROUPS = {'lqr': ('q1', 'q2', 'q3', 'q4', 'r'), 'ratio': None,
-                 'inputs': ('e_lo', 'e_hi', 'de_lo', 'de_hi'),
-                 'pd': ('kp1', 'kp2', 'kd1', 'kd2'),
-                 'computed_torque': ('kp1', 'kp2', 'kd1', 'kd2')}
+_BOUND_GROUPS = bound_groups()
 
 
 class TuningError(ValueError):

@@ -20,11 +20,33 @@ from dataclasses import dataclass
 import math
 
 from lqrfl_ros.core.config_paths import config_path, read_yaml_file
-from lqrfl_ros.core.control.registry import get_controller
+from lqrfl_ros.core.control.registry import get_controller, REGISTRY
 from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
-from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES
+from lqrfl_ros.core.fuzzy.rule_base import INPUT_NAMES, OUTPUT_NAMES
 
 FAMILIES = ('lqr', 'fuzzy', 'pd', 'computed_torque')
+# The bounds tables of the rule-base space, beside the registry's: one ratio range for
+# every output, and the range of each end of each input's range.
+RULE_BASE_BOUNDS = {'ratio': None,
+                    'inputs': tuple(f'{var}_{end}' for var in INPUT_NAMES
+                                    for end in ('lo', 'hi'))}
+
+
+def bound_groups():
+    """
+    Return the tables of ``Tuning.bounds``: name -> the names it bounds (None: one range).
+
+    The registry's spaces declare theirs (``TuningSpace.bounds`` and ``dimensions``); the
+    rule-base space adds :data:`RULE_BASE_BOUNDS` and bounds each output's middle by the
+    ``lqr`` table.
+    """
+    groups = {}
+    for entry in REGISTRY.values():
+        if entry.tuning.dimensions and groups.setdefault(
+                entry.tuning.bounds, entry.tuning.dimensions) != entry.tuning.dimensions:
+            raise TypeError(f'bounds table {entry.tuning.bounds!r} is declared twice, '
+                            'differently: one table, one set of names')
+    return {**groups, **RULE_BASE_BOUNDS}
 
 
 @dataclass(frozen=True)
