@@ -169,6 +169,10 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     """
     Write report.md, results.json, the plots and the best files.
 
+    The tables (:func:`_training_lines`, :func:`_held_out_lines`, ...), the plots
+    (:func:`_plots`) and the files (:func:`_write_best_files`, :func:`_results`) are each
+    their own function; this one puts them together.
+
     :param comparison: the strata of the paired tests (default: by payload,
         :func:`~lqrfl_ros.tuning.comparison.held_out_comparison`).
     :param pareto: the fronts of ``front.pareto_results`` (none: no section), and
@@ -176,15 +180,36 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     :returns: ``(report, best files, figures, held-out costs, pairs rows)``.
     """
     out = Path(out)
-    plots = out / 'plots'
-    plots.mkdir(parents=True, exist_ok=True)
     summaries = {name: {seed: _study_summary(study) for seed, study in by_seed.items()}
                  for name, by_seed in studies.items()}
+    comparison = comparison or held_out_comparison(tuning)
+    strata = held_out_strata(tuning, comparison)
+    pairs = pair_rows(tuning, entries, strata)
+    written, bests = _write_best_files(tuning, studies, summaries, out)
+    held_out, summary = _held_out_lines(tuning, entries, comparison, pairs)
+    figures = _plots(tuning, studies, summaries, pareto, out / 'plots')
     lines = ['# lqrfl tune', '', f'`{command}`', ''] + list(header_lines) + [
         '', '## Setup', ''] + _setup_lines(tuning, rules, storage_url, prefix)
-    lines += ['', '## Training', '', '| controller | seed | trials | failed | interrupted | '
-              'best training cost | best trial |', '|---|---|---|---|---|---|---|']
-    written, failures, bests = [], [], []
+    lines += _training_lines(summaries) + held_out
+    lines += ['', '## Compared controllers', '']
+    lines += [f'- {label}: {describe_controller(label)}' for label in entries
+              if entries[label].seeds is None]
+    lines += ['', 'The best trial of each tuned controller over the seeds:', ''] + bests
+    lines += _pareto_section(tuning, pareto, pareto_failures)
+    lines += ['', '## Plots', ''] + [f'![{path.stem}](plots/{path.name})' for path in figures]
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines) + '\n')
+    results = _results(tuning, command, rules, summaries, summary, comparison,
+                       strata_rows(tuning, entries, strata), pairs, written, pareto)
+    (out / 'results.json').write_text(json.dumps(json_ready(results), indent=1))
+    return report, written, figures, summary, pairs
+
+
+def _training_lines(summaries):
+    """Return the training table, and the failed trials by reason."""
+    lines = ['', '## Training', '', '| controller | seed | trials | failed | interrupted | '
+             'best training cost | best trial |', '|---|---|---|---|---|---|---|']
+    failures = []
     for name, by_seed in summaries.items():
         for seed, summary in by_seed.items():
             lines.append(f'| {name} | {seed} | {summary["trials"]} | {summary["failed"]} | '
@@ -196,28 +221,42 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
         if reasons:
             failures.append(f'- {name}: ' + ', '.join(
                 f'{reason} {count}' for reason, count in reasons.most_common()))
-        complete = {seed: s for seed, s in by_seed.items() if s['best_value'] is not None}
-        if complete:
-            seed = min(complete, key=lambda k: complete[k]['best_value'])
-            best = complete[seed]
-            trial = studies[name][seed].trials[best['best_trial']]
-            written += write_best(out / name, name, trial, seed, tuning.trials,
-                                  candidate(name, best['best_params']))
-            bests.append(f'- {name} tuned: seed {seed}, trial {trial.number}, training cost '
-                         f'{_format(trial_cost(trial))}: ' + ', '.join(
-                             f'{key} {_format(value)}' for key, value in trial.params.items())
-                         + f'; files in `{name}/`')
     if failures:
         lines += ['', 'Failed trials by reason (their full reasons are in the storage, '
                   'trial attribute `fail_reason`):', ''] + failures
-    lines += ['', '## Held-out comparison', '',
-              'Cost on the held-out arms (mean over the arms, lower is better); for the tuned '
-              'controllers the median over the seeds and its 95 % bootstrap interval.', '']
+    return lines
+
+
+def _write_best_files(tuning, studies, summaries, out):
+    """
+    Write the best files of each tuned controller (its best seed's best trial).
+
+    :returns: ``(paths written, one report line per controller)``.
+    """
+    written, bests = [], []
+    for name, by_seed in summaries.items():
+        complete = {seed: s for seed, s in by_seed.items() if s['best_value'] is not None}
+        if not complete:
+            continue
+        seed = min(complete, key=lambda k: complete[k]['best_value'])
+        best = complete[seed]
+        trial = studies[name][seed].trials[best['best_trial']]
+        written += write_best(out / name, name, trial, seed, tuning.trials,
+                              candidate(name, best['best_params']))
+        bests.append(f'- {name} tuned: seed {seed}, trial {trial.number}, training cost '
+                     f'{_format(trial_cost(trial))}: ' + ', '.join(
+                         f'{key} {_format(value)}' for key, value in trial.params.items())
+                     + f'; files in `{name}/`')
+    return written, bests
+
+
+def _held_out_lines(tuning, entries, comparison, pairs):
+    """Return the held-out sections (costs, paired tests, failed runs) and the costs."""
+    lines = ['', '## Held-out comparison', '',
+             'Cost on the held-out arms (mean over the arms, lower is better); for the tuned '
+             'controllers the median over the seeds and its 95 % bootstrap interval.', '']
     table, summary = _comparison_table(tuning, entries)
     lines += table
-    comparison = comparison or held_out_comparison(tuning)
-    strata = held_out_strata(tuning, comparison)
-    pairs = pair_rows(tuning, entries, strata)
     if pairs:
         by = ', '.join(f'`{name}`' for name in comparison.by) or 'nothing'
         lines += ['', '## What the online adaptation adds', '',
@@ -235,22 +274,28 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     if errors:
         lines += ['', 'Held-out runs that failed (their arms count as NaN and are left out '
                   'of the paired tests):', ''] + errors
-    lines += ['', '## Compared controllers', '']
-    lines += [f'- {label}: {describe_controller(label)}' for label in entries
-              if entries[label].seeds is None]
-    lines += ['', 'The best trial of each tuned controller over the seeds:', ''] + bests
-    scenarios = list(dict.fromkeys(result['scenario'] for result in pareto))
-    if pareto:
-        plane = ', '.join(tuning.objectives)
-        lines += ['', '## Pareto front of the fixed weights', '',
-                  f'The held-out front of the fixed-weight designs in ({plane}), per '
-                  'scenario and stratum of the arms, and where each compared controller '
-                  'lies to it (doc/tuning.md, "Pareto front").']
-        lines += pareto_lines(pareto, tuning.objectives)
-        if pareto_failures:
-            lines += ['', 'Front designs that failed on the held-out arms (left out):', '']
-            lines += [f'- {failure}' for failure in pareto_failures]
-    lines += ['', '## Plots', '']
+    return lines, summary
+
+
+def _pareto_section(tuning, pareto, pareto_failures):
+    """Return the Pareto section (none without fronts)."""
+    if not pareto:
+        return []
+    plane = ', '.join(tuning.objectives)
+    lines = ['', '## Pareto front of the fixed weights', '',
+             f'The held-out front of the fixed-weight designs in ({plane}), per scenario and '
+             'stratum of the arms, and where each compared controller lies to it '
+             '(doc/tuning.md, "Pareto front").']
+    lines += pareto_lines(pareto, tuning.objectives)
+    if pareto_failures:
+        lines += ['', 'Front designs that failed on the held-out arms (left out):', '']
+        lines += [f'- {failure}' for failure in pareto_failures]
+    return lines
+
+
+def _plots(tuning, studies, summaries, pareto, plots):
+    """Draw the plots into the directory ``plots``; return their paths."""
+    plots.mkdir(parents=True, exist_ok=True)
     histories = {name: {seed: s['history'] for seed, s in by_seed.items()}
                  for name, by_seed in summaries.items()}
     figures = [plot_history(histories, plots / 'history.png')]
@@ -274,22 +319,24 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
         bases.update({f'seed {seed}': parse_rule_base(candidate(
             name, by_seed[seed]['best_params']).rule_base) for seed in tuned})
         figures.append(plot_sets(bases, plots / f'{name}_sets.png'))
+    scenarios = list(dict.fromkeys(result['scenario'] for result in pareto))
     figures += [plot_front([result for result in pareto if result['scenario'] == scenario],
                            tuning.objectives, plots / f'pareto_{scenario}.png')
                 for scenario in scenarios]
-    lines += [f'![{path.stem}](plots/{path.name})' for path in figures]
-    report = out / 'report.md'
-    report.write_text('\n'.join(lines) + '\n')
-    results = {'command': command, 'controllers': list(tuning.controllers),
-               'seeds': list(tuning.seeds), 'trials': tuning.trials, 'rules': rules,
-               'cost': tuning.cost, 'studies': summaries,
-               'held_out': {f'{scenario}|{label}': value
-                            for (scenario, label), value in summary.items()},
-               'compare': {'by': list(comparison.by), 'bins': comparison.bins,
-                           'metrics': ['cost']},
-               'strata': strata_rows(tuning, entries, strata), 'pairs': pairs,
-               'best_files': [str(path) for path in written],
-               'objectives': None if tuning.objectives is None else list(tuning.objectives),
-               'pareto': list(pareto)}
-    (out / 'results.json').write_text(json.dumps(json_ready(results), indent=1))
-    return report, written, figures, summary, pairs
+    return figures
+
+
+def _results(tuning, command, rules, summaries, summary, comparison, strata, pairs,
+             written, pareto):
+    """Return the content of results.json."""
+    return {'command': command, 'controllers': list(tuning.controllers),
+            'seeds': list(tuning.seeds), 'trials': tuning.trials, 'rules': rules,
+            'cost': tuning.cost, 'studies': summaries,
+            'held_out': {f'{scenario}|{label}': value
+                         for (scenario, label), value in summary.items()},
+            'compare': {'by': list(comparison.by), 'bins': comparison.bins,
+                        'metrics': ['cost']},
+            'strata': strata, 'pairs': pairs,
+            'best_files': [str(path) for path in written],
+            'objectives': None if tuning.objectives is None else list(tuning.objectives),
+            'pareto': list(pareto)}
