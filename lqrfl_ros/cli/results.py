@@ -5,6 +5,7 @@ from pathlib import Path
 
 from lqrfl_ros.analysis.headline import generated_files, HEADLINES, write_summary
 from lqrfl_ros.core.config_paths import config_dir
+from lqrfl_ros.core.generated_files import write_generated_file
 
 
 def register(subparsers):
@@ -46,6 +47,5 @@ def run(args):
             print(f'{path} differs from the summaries: run lqrfl results')
             stale += 1
         else:
-            path.write_text(text)
-            print(f'wrote {path}')
+            print(f'wrote {write_generated_file(path, text)}')
     return 1 if stale else 0

@@ -11,6 +11,7 @@ specs give, as ros2_controllers' generate_parameter_library does for its nodes.
 from pathlib import Path
 import textwrap
 
+from lqrfl_ros.core.generated_files import write_generated_file
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs
 from lqrfl_ros.suite.parameters import WILDCARD
@@ -151,10 +152,4 @@ def stale_files(root):
 def write_generated(root):
     """Write every generated file under ``root``; return the paths written."""
     root = Path(root)
-    written = []
-    for name, make in GENERATED.items():
-        path = root / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(make())
-        written.append(path)
-    return written
+    return [write_generated_file(root / name, make()) for name, make in GENERATED.items()]

@@ -15,6 +15,7 @@ from pathlib import Path
 import sys
 
 import foxglove.layouts as fl
+from lqrfl_ros.core.generated_files import write_generated_file
 from lqrfl_ros.ros import topics
 from lqrfl_ros.suite.namespaces import check_namespace
 
@@ -91,7 +92,7 @@ def main(argv=None):
     if args.write or args.out is not None:
         path = args.out or LAYOUT_PATH
         try:
-            path.write_text(layout_text(check_namespace(args.namespace)))
+            write_generated_file(path, layout_text(check_namespace(args.namespace)))
         except (ValueError, OSError) as exc:
             parser.error(str(exc))
         print(f'wrote {path}')
