@@ -17,11 +17,12 @@ from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
 from lqrfl_ros.core.control.baselines import JointPD
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
+from lqrfl_ros.core.reference.stamped import hold_reference, MAX_HOLD
 from lqrfl_ros.core.reference.trajectories import JointQuintic
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
 from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
 from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
-from lqrfl_ros.nodes.lqr_controller import hold_reference, LqrControllerNode, MAX_HOLD
+from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
 from lqrfl_ros.nodes.plant_sim import PlantSim
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, torque_command, weights_message

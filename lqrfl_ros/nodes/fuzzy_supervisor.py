@@ -20,6 +20,7 @@ from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.background import BackgroundBuild
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
+from lqrfl_ros.core.reference.stamped import StampedReferences
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import joint_names_spec
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
@@ -68,8 +69,7 @@ class FuzzySupervisor(Node):
                                  STREAM_QOS, raw=True)
         self._state = None
         self._reference = None
-        self._references = {}
-        self._evaluated_stamp = None
+        self._references = StampedReferences()
         self.updates_published = 0
         if not self._lockstep:
             PhasedTimer(self, 1.0 / self._config['rate'], self._tick, self._config['tick_phase'])
@@ -134,7 +134,7 @@ class FuzzySupervisor(Node):
         if reference is None:
             return
         if self._lockstep:
-            self._references[reference[0]] = reference[1]
+            self._references.put(*reference)
             self._evaluate_lockstep()
         else:
             self._reference = reference
@@ -143,13 +143,10 @@ class FuzzySupervisor(Node):
         if self._state is None:
             return
         stamp, state = self._state
-        if stamp % self._period_ns or stamp == self._evaluated_stamp:
-            return
-        reference = self._references.get(stamp)
+        reference = None if stamp % self._period_ns else self._references.due(stamp)
         if reference is None:
             return
-        self._evaluated_stamp = stamp
-        self._references = {t: r for t, r in self._references.items() if t > stamp}
+        self._references.answered(stamp)
         if self._builds.pending:
             self._take_tuner(self._builds.wait())
         self._evaluate(state, reference)

@@ -24,6 +24,7 @@ import time
 from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.control.riccati import LqrDesignError
 from lqrfl_ros.core.control.safety import ControllerSafety, SafetyLimits
+from lqrfl_ros.core.reference.stamped import references_for
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
 from lqrfl_ros.ros.cdr import (gain_cdr, read_serialized_joint_state,
@@ -51,7 +52,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 WATCHDOG_PERIOD = 0.01
 SHUTDOWN_ACK_TIMEOUT = 0.5
-MAX_HOLD = 0.1
 ZERO_ACCELERATION = np.zeros(2)
 
 SPECS = [
@@ -81,19 +81,6 @@ SPECS = [
                   lo=0.0, hi=1e3, read_only=True),
     joint_names_spec(),
 ] + arm_parameter_specs()
-
-
-def hold_reference(stamp, reference, now):
-    """
-    Return the reference extrapolated to ``now`` with its velocity (first-order hold).
-
-    The reference node may publish slower than the state; holding it with its velocity
-    keeps a moving reference from lagging by up to one reference period. The hold is
-    limited to ``MAX_HOLD`` so a stalled reference node does not send the arm away.
-    """
-    q_ref, dq_ref = reference[:2]
-    elapsed = min(max((now - stamp) * 1e-9, 0.0), MAX_HOLD)
-    return (q_ref + dq_ref * elapsed, *reference[1:])
 
 
 class LqrControllerNode(LifecycleNode):
@@ -159,25 +146,22 @@ class LqrControllerNode(LifecycleNode):
             self._configured = False
             raise
         self._weights_period_ns = int(round(self._config['lockstep_weights_period'] * 1e9))
-        self._state = None
-        self._reference = None
-        self._references = {}
+        self._lockstep = self._config['mode'] == 'lockstep'
+        self._state, self._references = None, references_for(self._lockstep)
         self._weights_received = 0
-        self._answered_stamp = None
         self._pending_weights = None
         self._zero_torque = torque_command_cdr([0.0, 0.0], self._joint_names)
         self._torque_pub = self.create_lifecycle_publisher(
             Float64MultiArray, topics.JOINT_TORQUE_CMD, STREAM_QOS)
         # The time mode picks the callbacks, once: lockstep answers a state when its
         # reference (and on the supervisor's ticks its weights) has come; realtime answers
-        # every state with the latest reference and applies weights on a phased tick.
+        # every state with the latest reference (core/reference/stamped.py) and applies
+        # weights on a phased tick.
         timers = []
-        if self._config['mode'] == 'lockstep':
-            self._take_reference, self._on_weights = self._queue_reference, self._weights_lockstep
-            self._answer = self._answer_lockstep
+        if self._lockstep:
+            self._on_weights, self._answer = self._weights_lockstep, self._answer_lockstep
         else:
-            self._take_reference, self._on_weights = self._latest_reference, self._weights_pending
-            self._answer = self._answer_realtime
+            self._on_weights, self._answer = self._weights_pending, self._answer_realtime
             timers = [PhasedTimer(self, 1.0 / self._config['weights_rate'], self._weights_tick,
                                   self._config['weights_phase']),
                       # Steady clock: the safety timeouts hold whatever the node clock does.
@@ -232,8 +216,7 @@ class LqrControllerNode(LifecycleNode):
     def on_activate(self, state):
         """Answer joint states from now on, with a fresh safety state."""
         self._safety = ControllerSafety(self._safety.limits, self._safety.lockstep)
-        self._state, self._reference, self._references = None, None, {}
-        self._answered_stamp = None
+        self._state, self._references = None, references_for(self._lockstep)
         result = super().on_activate(state)
         self._active = True
         self._show_state('active')
@@ -359,14 +342,9 @@ class LqrControllerNode(LifecycleNode):
         except InvalidMessage as exc:
             self.health.refuse('reference', str(exc))
             return
-        self._take_reference(stamp, reference)
-
-    def _queue_reference(self, stamp, reference):
-        self._references[stamp] = reference
-        self._answer_lockstep()
-
-    def _latest_reference(self, stamp, reference):
-        self._reference = (stamp, reference)
+        self._references.put(stamp, reference)
+        if self._lockstep:
+            self._answer_lockstep()
 
     def _on_state(self, data):
         if not self._active:
@@ -387,17 +365,18 @@ class LqrControllerNode(LifecycleNode):
         self._answer()
 
     def _answer_realtime(self):
-        if self._reference is not None:
-            stamp, x = self._state
-            self._command(stamp, x, hold_reference(*self._reference, stamp))
+        stamp, x = self._state
+        reference = self._references.due(stamp)
+        if reference is not None:
+            self._command(stamp, x, reference)
 
     def _answer_lockstep(self):
         # Inactive or cleaned up: a reference or weights delivered after the transition
         # (queued before it) get no answer either.
-        if not self._active or self._state is None or self._state[0] == self._answered_stamp:
+        if not self._active or self._state is None:
             return
         stamp, x = self._state
-        reference = self._references.get(stamp)
+        reference = self._references.due(stamp)
         if reference is None:
             return
         period = self._weights_period_ns
@@ -406,8 +385,7 @@ class LqrControllerNode(LifecycleNode):
         if self._torque_pub.get_subscription_count() == 0:
             # Nobody would get the answer; the plant re-sends the state until someone does.
             return
-        self._answered_stamp = stamp
-        self._references = {t: r for t, r in self._references.items() if t > stamp}
+        self._references.answered(stamp)
         self._command(stamp, x, reference)
 
     def _command(self, stamp, x, reference):
