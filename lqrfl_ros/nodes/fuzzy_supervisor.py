@@ -147,8 +147,7 @@ class FuzzySupervisor(Node):
         if reference is None:
             return
         self._references.answered(stamp)
-        if self._builds.pending:
-            self._take_tuner(self._builds.wait())
+        self._take_tuner(self._builds.wait())
         self._evaluate(state, reference)
 
     def _tick(self):

@@ -129,7 +129,9 @@ def received_joint_trajectory(data, start_state, context):
     """
     Return the checked trajectory of a serialized JointTrajectory, or raise to refuse it.
 
-    ``context`` is :meth:`IkTrajectory._context`'s; runs in the worker process.
+    Runs in the worker process. ``start_state`` is the reference in force at the start;
+    ``context`` what the node had at receipt: ``start_ns``, ``now_ns``, the arm ``params``,
+    the joint ``limits``, ``joint_names``, the IK ``elbow`` and the ``motion`` limits.
     """
     _, names, points = parse_joint_trajectory(data)
     points = [TrajectoryPoint(positions, velocities, accelerations, time_ns * 1e-9)
@@ -139,7 +141,7 @@ def received_joint_trajectory(data, start_state, context):
 
 
 def received_cartesian_path(data, start_state, context):
-    """Return the checked trajectory of a serialized nav_msgs/Path, as the function above."""
+    """Return the checked trajectory of a serialized nav_msgs/Path, as for a trajectory."""
     stamp, poses = parse_path(data)
     _, times = path_times(stamp, [pose[0] for pose in poses], context['now_ns'])
     return _followable(build_cartesian_trajectory(
