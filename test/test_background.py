@@ -2,9 +2,12 @@
 
 from concurrent.futures import Future
 import math
+import os
+import subprocess
+import sys
+import time
 
-from lqrfl_ros.analysis.workers import process_pool
-from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 
 
 class HeldPool:
@@ -15,6 +18,10 @@ class HeldPool:
 
     def submit(self, function, *args):
         future = Future()
+        if function is int:
+            # The no-op that start() sends to spawn the worker: not a build.
+            future.set_result(function(*args))
+            return future
         self.builds.append((future, function, args))
         return future
 
@@ -57,7 +64,7 @@ def test_a_failed_build_is_taken_with_its_error():
 
 
 def test_builds_run_in_a_worker_process_that_ends_with_close():
-    builds = BackgroundBuild(lambda: process_pool(1))
+    builds = BackgroundBuild(worker_pool)
     builds.submit(math.factorial, 20, tag=20)
     built = builds.wait()
     assert (built.tag, built.value) == (20, math.factorial(20))
@@ -65,3 +72,41 @@ def test_builds_run_in_a_worker_process_that_ends_with_close():
     assert len(processes) == 1
     builds.close()
     assert builds._pool is None and not any(process.is_alive() for process in processes)
+
+
+KILLED_PARENT = """
+import math, sys, time
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
+if __name__ == '__main__':
+    builds = BackgroundBuild(worker_pool)
+    builds.start()
+    builds.submit(math.factorial, 5)
+    builds.wait()
+    print(*builds._pool._processes, flush=True)
+    time.sleep(60)
+"""
+
+
+def test_the_worker_dies_with_its_process_even_by_kill_9(tmp_path):
+    script = tmp_path / 'parent.py'
+    script.write_text(KILLED_PARENT)
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        worker = int(parent.stdout.readline())
+        assert os.path.exists(f'/proc/{worker}')
+    finally:
+        parent.kill()
+        parent.wait(timeout=30)
+    deadline = time.monotonic() + 30.0
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(worker)
+
+
+def alive(pid):
+    """Return whether process ``pid`` runs (a zombie awaiting its reaper does not)."""
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            return stat.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False

@@ -17,9 +17,8 @@ import tempfile
 import threading
 import time
 
-from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.dynamics import ArmParams
-from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.config_paths import config_path, read_yaml_file
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, MAX_OVERLAP, MAX_SETS
@@ -104,15 +103,18 @@ def loop_lateness_ms(start, done, steps=200):
 
 def lateness(build, repeats):
     """
-    Return how late the loop gets with the build in each place, and what handing it costs.
+    Return how late the loop gets with the build in each place, and what the process costs.
 
-    The first of the pair maps idle, inline, thread and process to the median lateness
+    The first of the three maps idle, inline, thread and process to the median lateness
     (ms); the second is the median time (ms) the caller spends handing the build to the
-    process.
+    process, the third the time (ms) it spent starting the process (once per node).
     """
-    builds = BackgroundBuild(lambda: process_pool(1))
+    builds = BackgroundBuild(worker_pool)
+    start = time.perf_counter()
+    builds.start()
+    started = time.perf_counter() - start
     builds.submit(build)
-    builds.wait()  # the worker started and its imports done: builds alone are timed
+    builds.wait()  # the worker's imports done: builds alone are timed
     threads, submits = [], []
 
     def in_thread():
@@ -134,7 +136,7 @@ def lateness(build, repeats):
             figures[name].append(loop_lateness_ms(start, done))
     builds.close()
     return ({name: statistics.median(values) for name, values in figures.items()},
-            statistics.median(submits) * 1e3)
+            statistics.median(submits) * 1e3, started * 1e3)
 
 
 class _RuleBaseBuild:
@@ -170,18 +172,18 @@ def measure(repeats=15):
         with open(path, 'w') as stream:
             yaml.safe_dump(largest_rule_base(), stream)
         rule_base = _RuleBaseBuild(path)
-        late, submit = lateness(rule_base, repeats)
+        late, submit, started = lateness(rule_base, repeats)
         figures = {'rule_base': {
             'file_bytes': len(open(path, 'rb').read()),
             'check_ms': median_ms(lambda: load_rule_base(path), repeats),
             'build_ms': median_ms(rule_base, repeats), 'submit_ms': submit,
-            'loop_lateness_ms': late}}
+            'pool_start_ms': started, 'loop_lateness_ms': late}}
     trajectory = _TrajectoryBuild()
-    late, submit = lateness(trajectory, repeats)
+    late, submit, started = lateness(trajectory, repeats)
     figures['joint_trajectory'] = {
         'points': MAX_POINTS, 'message_bytes': len(trajectory.data),
         'build_ms': median_ms(trajectory, repeats), 'submit_ms': submit,
-        'loop_lateness_ms': late}
+        'pool_start_ms': started, 'loop_lateness_ms': late}
     figures['machine'] = {'python': platform.python_version(), 'machine': platform.machine(),
                           'when_utc': time.strftime('%Y-%m-%d %H:%M', time.gmtime())}
     return figures

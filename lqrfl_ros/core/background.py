@@ -14,13 +14,33 @@ it (cancelled if it has not started, its result dropped if it has). The worker i
 process, not a thread: a build of pure Python holds the GIL, and in a thread it would
 still delay the executor thread by up to the interpreter's switch interval (5 ms) each
 time that wants to run (doc/failure_behaviour.md has the figures). The function and its
-arguments are pickled to the worker and the value back. Every call is made from the
-node's executor thread, which so also starts the pool (see ``analysis/workers.py`` for
-why that matters to a pool's lifetime).
+arguments are pickled to the worker and the value back.
+
+:func:`worker_pool` is the pool: one process, spawned (a fresh interpreter: forking a
+process that runs DDS threads can inherit a lock one of them held), which imports what a
+build needs on its first build. Spawning it takes the caller some tens of milliseconds in
+a process the size of a node's (copying its page tables, twice with the resource
+tracker), so a node :meth:`~BackgroundBuild.start` s it while it is built, before its
+loop runs; the worker's imports do not hold the caller up. It ends with the process that
+started it, even by ``kill -9`` (:func:`~lqrfl_ros.core.parent_death.die_with_parent`: the
+kernel signals it when the *thread* that started it ends, so every call is made from the
+node's executor thread, the main thread of its process).
 """
 
-from concurrent.futures import BrokenExecutor
+from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from dataclasses import dataclass
+import multiprocessing
+import os
+import signal
+
+from lqrfl_ros.core.parent_death import die_with_parent
+
+
+def worker_pool():
+    """Return a pool of one spawned worker process that dies with this one."""
+    return ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'),
+                               initializer=die_with_parent,
+                               initargs=(os.getpid(), signal.SIGKILL))
 
 
 @dataclass(frozen=True)
@@ -37,13 +57,20 @@ class BackgroundBuild:
 
     def __init__(self, pool):
         """
-        Create the builder; nothing starts before the first build.
+        Create the builder; nothing starts before :meth:`start` or the first build.
 
         :param pool: a callable returning an executor (``submit``, ``shutdown``), such as
-            ``lambda: analysis.workers.process_pool(1)``; called at the first build.
+            :func:`worker_pool`; called at the first build.
         """
         self._make_pool, self._pool = pool, None
         self._future, self._tag = None, None
+
+    def start(self):
+        """Start the pool now, with its worker, so that the first build does not."""
+        if self._pool is None:
+            self._pool = self._make_pool()
+            # The worker is spawned with the first task: a no-op.
+            self._pool.submit(int)
 
     def submit(self, function, *args, tag=None):
         """
@@ -52,8 +79,7 @@ class BackgroundBuild:
         :param tag: what the result is of (a file name, say), returned with it.
         """
         self.cancel()
-        if self._pool is None:
-            self._pool = self._make_pool()
+        self.start()
         self._future, self._tag = self._pool.submit(function, *args), tag
 
     def cancel(self):

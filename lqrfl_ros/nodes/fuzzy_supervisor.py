@@ -16,8 +16,7 @@ evaluation first uses them does not depend on the build's speed). Until then
 one in force. A build that fails logs one line and keeps the tuner in force.
 """
 
-from lqrfl_ros.analysis.workers import process_pool
-from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
 from lqrfl_ros.core.reference.stamped import StampedReferences
@@ -56,8 +55,10 @@ class FuzzySupervisor(Node):
         super().__init__('fuzzy_supervisor', **kwargs)
         self.health = Health(self, HEALTH_PHASES['fuzzy_supervisor'])
         self._tuner = None
-        self._builds = BackgroundBuild(lambda: process_pool(1))
+        self._builds = BackgroundBuild(worker_pool)
         declare(self, SPECS, self._apply)
+        # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
+        self._builds.start()
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])

@@ -33,11 +33,10 @@ supersedes one still building (counted ``superseded_<kind>``).
 """
 
 from geometry_msgs.msg import PointStamped
-from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.arm.kinematics import (check_elbow, forward_kinematics,
                                            inverse_kinematics, SingularityError,
                                            WorkspaceError)
-from lqrfl_ros.core.background import BackgroundBuild
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
@@ -166,12 +165,14 @@ class IkTrajectory(Node):
         super().__init__('ik_trajectory', **kwargs)
         self.health = Health(self, HEALTH_PHASES['ik_trajectory'])
         self._timeline = None
-        self._builds = BackgroundBuild(lambda: process_pool(1))
+        self._builds = BackgroundBuild(worker_pool)
         self._poll = None
         # Before declare: the configured trajectory's goal goes out when it is applied.
         self._goal_pub = self.create_publisher(PointStamped, topics.TRAJECTORY_GOAL,
                                                LATCHED_QOS)
         declare(self, SPECS, self._apply)
+        # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
+        self._builds.start()
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
         self._point_pub = self.create_publisher(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
                                                 STREAM_QOS)
