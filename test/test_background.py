@@ -7,7 +7,7 @@ import subprocess
 import sys
 import time
 
-from lqrfl_ros.core.background import BackgroundBuild, worker_pool
+from lqrfl_ros.core.background import BackgroundBuild, preload, worker_pool
 
 
 class HeldPool:
@@ -18,8 +18,8 @@ class HeldPool:
 
     def submit(self, function, *args):
         future = Future()
-        if function is int:
-            # The no-op that start() sends to spawn the worker: not a build.
+        if function is preload:
+            # What start() sends to spawn the worker: not a build.
             future.set_result(function(*args))
             return future
         self.builds.append((future, function, args))
@@ -76,7 +76,7 @@ def test_builds_run_in_a_worker_process_that_ends_with_close():
 
 KILLED_PARENT = """
 import math, sys, time
-from lqrfl_ros.core.background import BackgroundBuild, worker_pool
+from lqrfl_ros.core.background import BackgroundBuild, preload, worker_pool
 if __name__ == '__main__':
     builds = BackgroundBuild(worker_pool)
     builds.start()

@@ -21,7 +21,8 @@ process that runs DDS threads can inherit a lock one of them held), which import
 build needs on its first build. Spawning it takes the caller some tens of milliseconds in
 a process the size of a node's (copying its page tables, twice with the resource
 tracker), so a node :meth:`~BackgroundBuild.start` s it while it is built, before its
-loop runs; the worker's imports do not hold the caller up. It ends with the process that
+loop runs, and has it import what its builds need then; the worker's imports do not hold
+the caller up. It ends with the process that
 started it, even by ``kill -9`` (:func:`~lqrfl_ros.core.parent_death.die_with_parent`: the
 kernel signals it when the *thread* that started it ends, so every call is made from the
 node's executor thread, the main thread of its process).
@@ -29,6 +30,7 @@ node's executor thread, the main thread of its process).
 
 from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from dataclasses import dataclass
+import importlib
 import multiprocessing
 import os
 import signal
@@ -41,6 +43,12 @@ def worker_pool():
     return ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'),
                                initializer=die_with_parent,
                                initargs=(os.getpid(), signal.SIGKILL))
+
+
+def preload(modules):
+    """Import ``modules`` (names) in the worker; the first task of every pool."""
+    for name in modules:
+        importlib.import_module(name)
 
 
 @dataclass(frozen=True)
@@ -65,12 +73,17 @@ class BackgroundBuild:
         self._make_pool, self._pool = pool, None
         self._future, self._tag = None, None
 
-    def start(self):
-        """Start the pool now, with its worker, so that the first build does not."""
+    def start(self, *modules):
+        """
+        Start the pool now, with its worker, so that the first build does not.
+
+        :param modules: names of the modules the builds need, imported by the worker now
+            rather than at its first build (rclpy's take it most of a second).
+        """
         if self._pool is None:
             self._pool = self._make_pool()
-            # The worker is spawned with the first task: a no-op.
-            self._pool.submit(int)
+            # The worker is spawned with its first task.
+            self._pool.submit(preload, modules)
 
     def submit(self, function, *args, tag=None):
         """

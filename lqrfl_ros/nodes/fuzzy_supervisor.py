@@ -58,7 +58,7 @@ class FuzzySupervisor(Node):
         self._builds = BackgroundBuild(worker_pool)
         declare(self, SPECS, self._apply)
         # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
-        self._builds.start()
+        self._builds.start('lqrfl_ros.core.fuzzy.inference')
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])

@@ -172,7 +172,7 @@ class IkTrajectory(Node):
                                                LATCHED_QOS)
         declare(self, SPECS, self._apply)
         # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
-        self._builds.start()
+        self._builds.start('lqrfl_ros.nodes.ik_trajectory')
         self._pub = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES, STREAM_QOS)
         self._point_pub = self.create_publisher(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT,
                                                 STREAM_QOS)
