@@ -6,13 +6,24 @@ on ``(e, de) = (q_ref - q, dq_ref - dq)`` and publishes ``lqr_weights``
 (Float64MultiArray ``[q1, q2, q3, q4, r]``, transient-local so a late controller gets the
 latest). In lockstep it evaluates on the states whose stamps fall on its period, and
 reads only those. The joints are those of ``joint_names``.
+
+A new ``rule_base`` is read and checked in the parameter callback, which refuses a bad
+one with the reason; its inference tables are built in a worker process
+(``core/background.py``), and the tuner in force stays until they are ready: the next tick
+takes them (realtime), or the next evaluation waits for them (lockstep, so which
+evaluation first uses them does not depend on the build's speed). Until then
+``ros2 param get`` gives the new file and the ``rule_base`` value on ``/diagnostics`` the
+one in force. A build that fails logs one line and keeps the tuner in force.
 """
 
-from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
+from lqrfl_ros.core.background import BackgroundBuild, worker_pool
+from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
+from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
+from lqrfl_ros.core.reference.stamped import StampedReferences
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import joint_names_spec
 from lqrfl_ros.ros.cdr import header_stamp_ns, read_serialized_joint_state, weights_cdr
-from lqrfl_ros.ros.diagnostics import Health, OK, WARN
+from lqrfl_ros.ros.diagnostics import ERROR, Health, OK, WARN
 from lqrfl_ros.ros.messages import check_joint_names, InvalidMessage
 from lqrfl_ros.ros.modes import check_mode, period_ns
 from lqrfl_ros.ros.parameters import declare, ParameterSpec
@@ -32,7 +43,7 @@ SPECS = [
                   'whole multiples of the period on the system clock (see doc/timing.md)',
                   lo=0.0, hi=100.0, read_only=True),
     ParameterSpec('rule_base', '', "rule-base YAML file; '' = the package's config/fuzzy.yaml "
-                  '(the paper)'),
+                  '(the paper); a new one is in force once its tables are built'),
     joint_names_spec(),
 ]
 
@@ -43,7 +54,11 @@ class FuzzySupervisor(Node):
     def __init__(self, **kwargs):
         super().__init__('fuzzy_supervisor', **kwargs)
         self.health = Health(self, HEALTH_PHASES['fuzzy_supervisor'])
+        self._tuner = None
+        self._builds = BackgroundBuild(worker_pool)
         declare(self, SPECS, self._apply)
+        # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
+        self._builds.start('lqrfl_ros.core.fuzzy.inference')
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])
@@ -55,8 +70,7 @@ class FuzzySupervisor(Node):
                                  STREAM_QOS, raw=True)
         self._state = None
         self._reference = None
-        self._references = {}
-        self._evaluated_stamp = None
+        self._references = StampedReferences()
         self.updates_published = 0
         if not self._lockstep:
             PhasedTimer(self, 1.0 / self._config['rate'], self._tick, self._config['tick_phase'])
@@ -66,9 +80,37 @@ class FuzzySupervisor(Node):
         check_mode(values['mode'])
         check_phase(values['tick_phase'], 1.0 / values['rate'])
         path = values['rule_base']
-        tuner = FuzzyTuner.from_yaml(path) if path else paper_tuner()
+        rule_base = load_rule_base(path) if path else paper_rule_base()
         joint_names = check_joint_names(values['joint_names'])
-        self._config, self._tuner, self._joint_names = dict(values), tuner, joint_names
+        self._config, self._joint_names = dict(values), joint_names
+        if self._tuner is None:
+            # Start-up: nothing runs yet, and the node starts with its rule base in force.
+            self._use_tuner(path, FuzzyTuner(rule_base))
+        else:
+            self._builds.submit(FuzzyTuner, rule_base, tag=path)
+
+    def _use_tuner(self, path, tuner):
+        self._tuner = tuner
+        self.health.values['rule_base'] = path or 'config/fuzzy.yaml'
+
+    def _take_tuner(self, built):
+        """Put the tuner of a finished build in force, or log why it failed."""
+        if built is None:
+            return
+        if built.error is not None:
+            self.health.count('rule_base_build_failed')
+            self.health.log(ERROR, 'rule_base', f'rule base {built.tag!r} failed to build '
+                                                f'({built.error!r}): keeping '
+                                                f'{self.health.values["rule_base"]}')
+            return
+        self._use_tuner(built.tag, built.value)
+        self.health.log(OK, 'rule_base', f'rule base {self.health.values["rule_base"]} in '
+                                         'force')
+
+    def destroy_node(self):
+        """Destroy the node and end the worker process of the rule-base builds."""
+        self._builds.close()
+        super().destroy_node()
 
     def _read(self, data, kind):
         if self._lockstep:
@@ -93,7 +135,7 @@ class FuzzySupervisor(Node):
         if reference is None:
             return
         if self._lockstep:
-            self._references[reference[0]] = reference[1]
+            self._references.put(*reference)
             self._evaluate_lockstep()
         else:
             self._reference = reference
@@ -102,16 +144,15 @@ class FuzzySupervisor(Node):
         if self._state is None:
             return
         stamp, state = self._state
-        if stamp % self._period_ns or stamp == self._evaluated_stamp:
-            return
-        reference = self._references.get(stamp)
+        reference = None if stamp % self._period_ns else self._references.due(stamp)
         if reference is None:
             return
-        self._evaluated_stamp = stamp
-        self._references = {t: r for t, r in self._references.items() if t > stamp}
+        self._references.answered(stamp)
+        self._take_tuner(self._builds.wait())
         self._evaluate(state, reference)
 
     def _tick(self):
+        self._take_tuner(self._builds.take())
         if self._state is not None and self._reference is not None:
             self._evaluate(self._state[1], self._reference[1])
 
