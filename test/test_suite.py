@@ -335,7 +335,7 @@ def test_probe_keeps_a_burst_it_was_too_busy_to_take(ros):
     # busy must wait in its reader, not be dropped (ten would be kept with the stream QoS).
     from lqrfl_ros.ros import topics
     from lqrfl_ros.ros.cdr import joint_state_cdr
-    from lqrfl_ros.tools.probe import Probe
+    from lqrfl_ros.suite.probe import Probe
     from sensor_msgs.msg import JointState
     probe = Probe()
     states = ros.publisher(JointState, topics.JOINT_STATES)
@@ -386,7 +386,7 @@ def test_a_run_without_an_end_holds_flat_memory():
 @pytest.mark.ros
 def test_the_probe_keeps_only_its_plants_status_whatever_names_arrive(ros):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from lqrfl_ros.tools.probe import Probe
+    from lqrfl_ros.suite.probe import Probe
     probe = Probe(record=False)
     ros.add(probe)
 

@@ -1,1 +1,1 @@
-"""The bootstrap behind ``lqrfl run``: params files, node processes, the suite run."""
+"""The bootstrap behind ``lqrfl run``: params files, node processes, the probe, the suite run."""

@@ -4,7 +4,7 @@ The bootstrap: start the suite's nodes from one configuration, in one process or
 One process (default): the nodes are composed on one executor, as ros2/examples'
 ``composed.py`` does. ``processes=True``: each node runs as its own OS process with the
 same generated params file, which is also how the suite is spread over machines.
-Either way a :class:`~lqrfl_ros.tools.probe.Probe` in this process listens to the topics.
+Either way a :class:`~lqrfl_ros.suite.probe.Probe` in this process listens to the topics.
 """
 
 from dataclasses import dataclass
@@ -22,7 +22,7 @@ from lqrfl_ros.suite.errors import SuiteError
 from lqrfl_ros.suite.namespaces import check_namespace, namespace_arguments, PlantConflict
 from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.processes import NodeProcesses
-from lqrfl_ros.tools.probe import Probe
+from lqrfl_ros.suite.probe import Probe
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions

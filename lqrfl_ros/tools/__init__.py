@@ -1,1 +1,1 @@
-"""Listeners of a running suite: the probe that rebuilds a run, the MCAP recorder, the monitor."""
+"""Listeners of a running suite: the MCAP recorder, the monitor, the Foxglove bridge."""

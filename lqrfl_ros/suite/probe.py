@@ -15,9 +15,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.sim.simulation import SimResult
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
-from lqrfl_ros.ros.messages import (InvalidMessage, joint_indices, JOINT_NAMES, joint_vectors,
-                                    read_weights)
+from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state, read_serialized_weights
+from lqrfl_ros.ros.messages import InvalidMessage, joint_indices, JOINT_NAMES, joint_vectors
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
 from lqrfl_ros.suite.errors import SuiteError
@@ -67,7 +66,7 @@ class Probe(Node):
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  LISTENER_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                 LATCHED_QOS)
+                                 LATCHED_QOS, raw=True)
 
     # States and references are kept serialized and decoded in result(): building a
     # JointState per message would make the probe the slowest node of a lockstep run.
@@ -109,9 +108,9 @@ class Probe(Node):
             if reported is not None:
                 self._elapsed = max(self._elapsed, float(reported))
 
-    def _on_weights(self, msg):
+    def _on_weights(self, data):
         try:
-            self._weights = read_weights(msg)
+            self._weights = read_serialized_weights(data)
         except InvalidMessage:
             return
 
