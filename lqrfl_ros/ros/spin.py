@@ -3,8 +3,11 @@ Executors, clean shutdown and the ``main`` of every node.
 
 The nodes spin an EventsExecutor, the faster of rclpy's executors at 1 kHz
 (doc/performance.md). Its ``spin()`` runs no callback and ignores SIGINT in these wheels,
-so the nodes drive it with ``spin_once`` and handle SIGINT / SIGTERM themselves, which
-also lets the controller publish a zero torque before the context goes down.
+so the nodes drive it in slices (``spin_until_future_complete`` on a future that never
+completes, with a timeout) and handle SIGINT / SIGTERM themselves, which also lets the
+controller publish a zero torque before the context goes down. A slice runs every callback
+due in it inside the executor's C++ loop; driven one callback at a time (``spin_once``),
+the loop back into Python and the stop condition cost as much as a small callback.
 """
 
 import argparse
@@ -24,9 +27,13 @@ from lqrfl_ros.ros.transport import prefer_udp
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
+# Seconds of executor between two looks at the stop flag, and at the condition of
+# ``spin_until`` when it has one.
 SPIN_TIMEOUT = 0.05
+UNTIL_PERIOD = 0.005
 # Set by a parent process (the bootstrap) that a node must not outlive: its pid.
 PARENT_PID_ENV = 'LQRFL_PARENT_PID'
 # Seconds an orphaned node may take to wind down before SIGALRM ends it.
@@ -94,10 +101,16 @@ def install_stop_handlers():
 
 
 def spin_until(executor, stop, until=None):
-    """Spin ``executor`` until ``stop`` is set, ``until()`` is true or ROS shuts down."""
+    """
+    Spin ``executor`` until ``stop`` is set, ``until()`` is true or ROS shuts down.
+
+    ``until`` is asked every :data:`UNTIL_PERIOD` seconds or sooner, so the spin ends that
+    much after it came true at most.
+    """
+    never, period = Future(), SPIN_TIMEOUT if until is None else UNTIL_PERIOD
     try:
         while not stop.is_set() and (until is None or not until()):
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+            executor.spin_until_future_complete(never, timeout_sec=period)
     except ExternalShutdownException:
         pass
 
