@@ -101,6 +101,21 @@ class _Reader:
         self._data, self._order, self._pos = data, order, _HEADER_BYTES
         self._u32 = _U32[order].unpack_from
 
+    @property
+    def position(self):
+        """Return the offset of the next field (bytes from the start of ``data``)."""
+        return self._pos
+
+    @property
+    def data(self):
+        """Return the bytes read."""
+        return self._data
+
+    @property
+    def order(self):
+        """Return the byte order of the fields: ``<`` little or ``>`` big endian."""
+        return self._order
+
     def u32(self):
         """Read a uint32 (also a sequence's length)."""
         # The header is 4 bytes, so 4-byte alignment from it is 4-byte alignment from 0.
@@ -180,11 +195,76 @@ def _parse(data, msg_type, read_xcdr1, fields_of):
                              f'{exc}') from exc
 
 
+class _Layouts:
+    """
+    The layouts of the messages of a type seen so far, so that a repeat is read in one step.
+
+    A stream repeats everything of its messages but a stamp and the values: the same frame
+    id, joint names and array lengths, so the same bytes up to the first array of doubles
+    (the head) and the same total length. For a message whose length and head are those
+    of one seen before, the doubles lie where they lay in that one, and one ``unpack``
+    reads them all; anything else goes through :class:`_Reader`, field by field, and its
+    layout is kept (the last :data:`LIMIT` lengths). The head starts at ``head_start``:
+    after the stamp, which changes, or right after the encapsulation.
+    """
+
+    LIMIT = 8
+
+    def __init__(self, head_start):
+        self._head_start = head_start
+        self._known = {}
+
+    def learn(self, data, arrays_start, counts, fields):
+        """Keep the layout of little-endian ``data``: its arrays at ``arrays_start``."""
+        if len(self._known) >= self.LIMIT:
+            self._known.pop(next(iter(self._known)))
+        self._known[len(data)] = (bytes(data[:_HEADER_BYTES]),
+                                  bytes(data[self._head_start:arrays_start]), arrays_start,
+                                  _sequences_struct(arrays_start, counts), counts, fields)
+
+    def read(self, data):
+        """
+        Return ``(fields, arrays)`` of ``data`` if its layout is known, else None.
+
+        ``fields`` are those read from the head when the layout was learnt, ``arrays``
+        a tuple of each array's values.
+        """
+        known = self._known.get(len(data))
+        if known is None:
+            return None
+        encapsulation, head, arrays_start, arrays, counts, fields = known
+        if data[:_HEADER_BYTES] != encapsulation or \
+                data[self._head_start:arrays_start] != head:
+            return None
+        values = arrays.unpack_from(data, arrays_start)
+        sequences, start = [], 0
+        for count in counts:
+            if values[start] != count:
+                return None
+            sequences.append(values[start + 1:start + 1 + count])
+            start += 1 + count
+        return fields, tuple(sequences)
+
+
+def _learnt(layouts, reader, arrays_start, sequences, fields):
+    """Keep the layout of what ``reader`` read, if little endian; return ``sequences``."""
+    if reader.order == '<':
+        layouts.learn(reader.data, arrays_start, tuple(map(len, sequences)), fields)
+    return sequences
+
+
+# JointStates: the head runs from the end of the stamp to the position array.
+_JOINT_STATE_LAYOUTS = _Layouts(_HEADER_BYTES + 8)
+
+
 def _joint_state_xcdr1(reader):
     stamp = reader.stamp_ns()
     reader.string()  # header.frame_id
     names = [reader.string() for _ in range(reader.count(4, MAX_JOINTS, 'joint names'))]
-    return stamp, names, reader.doubles(), reader.doubles(), reader.doubles()
+    start = reader.position
+    arrays = _learnt(_JOINT_STATE_LAYOUTS, reader, start,
+                     (reader.doubles(), reader.doubles(), reader.doubles()), tuple(names))
+    return (stamp, names, *arrays)
 
 
 def _joint_state_fields(msg):
@@ -202,6 +282,11 @@ def parse_joint_state(data):
 
     :raises InvalidMessage: if the bytes are not a whole JointState.
     """
+    known = _JOINT_STATE_LAYOUTS.read(data)
+    if known is not None:
+        names, arrays = known
+        return (_time_ns(*_STAMP['<'].unpack_from(data, _HEADER_BYTES)), list(names),
+                *arrays)
     return _parse(data, JointState, _joint_state_xcdr1, _joint_state_fields)
 
 
@@ -289,6 +374,10 @@ def read_serialized_reference_point(data, joint_names=JOINT_NAMES):
     return stamp, reference_vectors(names, positions, velocities, accelerations, joint_names)
 
 
+# Float64MultiArrays: the head is the layout, from the encapsulation to the data array.
+_FLOAT_ARRAY_LAYOUTS = _Layouts(_HEADER_BYTES)
+
+
 def _float_array_xcdr1(reader):
     # layout.dim: label, size, stride
     for _ in range(reader.count(12, MAX_DIMENSIONS, 'layout dimensions')):
@@ -296,7 +385,8 @@ def _float_array_xcdr1(reader):
         reader.u32()
         reader.u32()
     reader.u32()  # layout.data_offset
-    return reader.doubles()
+    start = reader.position
+    return _learnt(_FLOAT_ARRAY_LAYOUTS, reader, start, (reader.doubles(),), ())[0]
 
 
 def parse_float_array(data):
@@ -305,6 +395,9 @@ def parse_float_array(data):
 
     :raises InvalidMessage: if the bytes are not a whole Float64MultiArray.
     """
+    known = _FLOAT_ARRAY_LAYOUTS.read(data)
+    if known is not None:
+        return known[1][0]
     return _parse(data, Float64MultiArray, _float_array_xcdr1, lambda msg: msg.data)
 
 
