@@ -2,8 +2,9 @@
 
 import json
 
+from lqrfl_ros.bench.measure import FIGURE_KEYS, median_run, selected_steps, UnknownFigure
 from lqrfl_ros.bench.offline import offline_speed
-from lqrfl_ros.cli.bench import _loop_row, median_run, TARGETS
+from lqrfl_ros.bench.table import CELLS, loop_row, TARGETS
 from lqrfl_ros.cli.main import main
 import pytest
 
@@ -56,27 +57,34 @@ def test_bench_refuses_runs_no_longer_than_the_warm_up(capsys):
 def test_loop_rows_name_the_realtime_settings_and_the_baseline():
     stats = {'served_pct': 99.7, 'latency_p50_ms': 0.4, 'latency_p99_ms': 0.8}
     plain = {'served_pct': 97.0, 'latency_p50_ms': 0.45, 'latency_p99_ms': 1.1}
-    name, measured, baseline = _loop_row(
-        'ros_processes_1khz', {**stats, 'rt_priority': 50, 'pinned_cpus': True,
-                               'cpu_latency_us': 0, 'runs': 3},
-        plain, stats)
-    assert name == 'ros_processes_1khz'
+    measured, baseline = loop_row({**stats, 'rt_priority': 50, 'pinned_cpus': True,
+                                   'cpu_latency_us': 0, 'runs': 3}, plain, stats)
     assert measured == ('99.70 % served, p50 0.400 ms, p99 0.800 ms (median of 3 runs, CPU '
                         'wake-up latency 0 us, SCHED_FIFO 50, plant and controller pinned; '
                         'without: 97.00 % served, p50 0.450 ms, p99 1.100 ms)')
     assert baseline.startswith('bare rclpy: 99.70 % served')
-    _, measured, _ = _loop_row('ros_inprocess_1khz',
-                               {**stats, 'rt_priority': 0, 'pinned_cpus': False,
-                                'cpu_latency_us': 5, 'runs': 3}, plain, stats)
+    measured, _ = loop_row({**stats, 'rt_priority': 0, 'pinned_cpus': False,
+                            'cpu_latency_us': 5, 'runs': 3}, plain, stats)
     assert measured.endswith('(median of 3 runs, CPU wake-up latency 5 us; without: 97.00 % '
                              'served, p50 0.450 ms, p99 1.100 ms)')
-    _, measured, _ = _loop_row('ros_inprocess_1khz',
-                               {**plain, 'rt_priority': 0, 'pinned_cpus': False,
-                                'cpu_latency_us': None, 'runs': 1},
-                               plain,
-                               {'served_pct': 0.0, 'latency_p50_ms': None,
-                                'latency_p99_ms': None})
+    measured, _ = loop_row({**plain, 'rt_priority': 0, 'pinned_cpus': False,
+                            'cpu_latency_us': None, 'runs': 1}, None,
+                           {'served_pct': 0.0, 'latency_p50_ms': None, 'latency_p99_ms': None})
     assert measured.endswith('(one run, normal scheduling)')
+
+
+def test_every_figure_has_a_target_and_a_row():
+    assert set(TARGETS) == set(FIGURE_KEYS) == set(CELLS)
+
+
+def test_a_figure_selected_brings_the_steps_whose_results_it_uses():
+    assert selected_steps(['gain_update_ms_median']) == ['offline', 'gain']
+    assert selected_steps(['batch_vs_mujoco', 'fuzzy_speedup']) == ['fuzzy', 'batch', 'mujoco']
+    assert selected_steps(['suite_cpu_cores_1khz', 'fleet_1khz'], skip_ros=True) == []
+    everything = selected_steps()
+    assert everything[:2] == ['fuzzy', 'offline'] and everything[-2:] == ['suite_cpu', 'fleet']
+    with pytest.raises(UnknownFigure, match='no such figure: served'):
+        selected_steps(['served'])
 
 
 def test_median_run_is_the_middle_served_share():

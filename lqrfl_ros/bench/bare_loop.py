@@ -3,9 +3,13 @@ The baseline ROS loop: two minimal nodes, a timer publishing JointState and an a
 
 It is what rclpy itself costs on this machine, measured the way the suite's loop is (at
 the sender, with :class:`~lqrfl_ros.ros.loop_timing.LoopTiming`). ``python -m
-lqrfl_ros.bench.bare_loop`` runs the answering node alone, for the two-process baseline.
+lqrfl_ros.bench.bare_loop`` runs the answering node alone, for the two-process baseline;
+with ``--seconds S`` it runs the pair in one process at 1 kHz for ``S`` seconds and prints
+its stats as JSON (``bench/cpu_load.py`` times it as a child process).
 """
 
+import argparse
+import json
 import sys
 import time
 
@@ -92,8 +96,17 @@ def measure(rate, seconds, separate_process=False, connect_timeout=30.0):
         rclpy.try_shutdown()
 
 
-def main():
-    """Run the answering node until SIGINT or SIGTERM."""
+def main(argv=None):
+    """Run the answering node until SIGINT or SIGTERM, or the pair for ``--seconds``."""
+    parser = argparse.ArgumentParser(prog='python -m lqrfl_ros.bench.bare_loop',
+                                     description=main.__doc__)
+    parser.add_argument('--seconds', type=float, default=None,
+                        help='run the pair in this process at 1 kHz this long once connected; '
+                             'print its stats as JSON')
+    args = parser.parse_args(argv)
+    if args.seconds is not None:
+        print(json.dumps(measure(1000.0, args.seconds)))
+        return 0
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = install_stop_handlers()
     node = Answerer()
@@ -104,7 +117,8 @@ def main():
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
