@@ -92,3 +92,34 @@ def test_median_run_is_the_middle_served_share():
     assert median_run(runs)['served_pct'] == 99.6
     assert median_run(runs[:2])['served_pct'] == 93.5
     assert median_run(runs[:1])['served_pct'] == 99.6
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_measures_the_processor_time_of_a_suite_and_a_fleet(tmp_path):
+    path = tmp_path / 'bench.json'
+    # Short runs: the keys and their consistency, not the figures.
+    assert main(['bench', '--only', 'suite_cpu_cores_1khz', 'fleet_1khz', '--json', str(path),
+                 '--cpu-seconds', '2', '4', '--seconds', '2', '--fleet-size', '2']) == 0
+    report = json.loads(path.read_text())
+    suite, bare = report['details']['suite_cpu'], report['details']['suite_cpu_bare_rclpy']
+    for figure in (suite, bare):
+        assert figure['seconds'] == [2.0, 4.0]
+        # The longer run costs more; the difference over 2 s of loop is the figure, and no
+        # loop of two cores takes more than two.
+        assert figure['cpu_s'][1] > figure['cpu_s'][0] > 0.0
+        assert figure['cpu_cores'] == pytest.approx(
+            (figure['cpu_s'][1] - figure['cpu_s'][0]) / 2.0, rel=1e-12)
+        assert 0.0 < figure['cpu_cores'] < 2.0
+    assert report['suite_cpu_cores_1khz'] == suite['cpu_cores']
+    # The suite's runs recorded every state and rebuilt the metrics from them.
+    assert all(run['states'] > 0 and run['metrics']['rms_error_deg_overall'] >= 0.0
+               for run in suite['runs'])
+    fleet = report['fleet_1khz']
+    runs = report['details']['fleet_runs']
+    assert fleet['suites'] == 2 and [run['namespace'] for run in runs] == ['/fleet_0', '/fleet_1']
+    assert fleet['served_pct'] == [run['served_pct'] for run in runs]
+    assert fleet['served_pct_min'] == min(fleet['served_pct'])
+    # Each suite's plant counted its own states, at 1 kHz over the last 2 s of its loop.
+    assert all(0 < run['states'] <= 2000 and 0.0 <= run['served_pct'] <= 100.0 for run in runs)
+    assert set(report) == {'suite_cpu_cores_1khz', 'fleet_1khz', 'details', 'machine'}

@@ -3,11 +3,12 @@ Executors, clean shutdown and the ``main`` of every node.
 
 The nodes spin an EventsExecutor, the faster of rclpy's executors at 1 kHz
 (doc/performance.md). Its ``spin()`` runs no callback and ignores SIGINT in these wheels,
-so the nodes drive it in slices (``spin_until_future_complete`` on a future that never
-completes, with a timeout) and handle SIGINT / SIGTERM themselves, which also lets the
-controller publish a zero torque before the context goes down. A slice runs every callback
-due in it inside the executor's C++ loop; driven one callback at a time (``spin_once``),
-the loop back into Python and the stop condition cost as much as a small callback.
+so the nodes drive it with ``spin_until_future_complete`` on a future that a periodic look at
+the stop flag completes, and handle SIGINT / SIGTERM themselves, which also lets the
+controller publish a zero torque before the context goes down. The callbacks then run one
+after another inside the executor's C++ loop; driven one callback at a time
+(``spin_once``), the way back into Python and the stop condition after each cost as much
+as a small callback.
 """
 
 import argparse
@@ -25,13 +26,14 @@ from lqrfl_ros.ros.realtime import (check_cpu_latency, check_priority, cpu_wakeu
                                     set_realtime_priority)
 from lqrfl_ros.ros.transport import prefer_udp
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
-# Seconds of executor between two looks at the stop flag, and at the condition of
-# ``spin_until`` when it has one.
+# Seconds between two looks at the stop flag, and at the condition of ``spin_until`` when
+# it has one.
 SPIN_TIMEOUT = 0.05
 UNTIL_PERIOD = 0.005
 # Set by a parent process (the bootstrap) that a node must not outlive: its pid.
@@ -100,19 +102,37 @@ def install_stop_handlers():
     return stop
 
 
-def spin_until(executor, stop, until=None):
+def spin_until(executor, stop, until=None, soon=None):
     """
     Spin ``executor`` until ``stop`` is set, ``until()`` is true or ROS shuts down.
 
-    ``until`` is asked every :data:`UNTIL_PERIOD` seconds or sooner, so the spin ends that
-    much after it came true at most.
+    A steady-clock timer on the executor's first node asks every :data:`UNTIL_PERIOD`
+    seconds (:data:`SPIN_TIMEOUT` without ``until``), so the spin ends that much after the
+    condition came true at most; and at once when the Future ``soon`` completes, so a
+    callback that makes ``until()`` true ends the spin right after it. The executor's C++
+    loop returns only when its queue runs empty or the future it spins for completes: a
+    lockstep loop keeps the queue full, so only a callback inside it can end the spin.
     """
-    never, period = Future(), SPIN_TIMEOUT if until is None else UNTIL_PERIOD
+    done = Future()
+
+    def look(_=None):
+        if not done.done() and (stop.is_set() or (until is not None and until())):
+            done.set_result(True)
+    look()
+    if done.done():
+        return
+    if soon is not None:
+        soon.add_done_callback(look)
+    node = executor.get_nodes()[0]
+    timer = node.create_timer(SPIN_TIMEOUT if until is None else UNTIL_PERIOD, look,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
     try:
-        while not stop.is_set() and (until is None or not until()):
-            executor.spin_until_future_complete(never, timeout_sec=period)
+        while not done.done():
+            executor.spin_until_future_complete(done, timeout_sec=SPIN_TIMEOUT)
     except ExternalShutdownException:
         pass
+    finally:
+        node.destroy_timer(timer)
 
 
 @contextmanager

@@ -95,7 +95,8 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
     :param foxglove: serve the topics to the Foxglove app on 127.0.0.1: the keyword
         arguments of :class:`~lqrfl_ros.tools.foxglove_bridge.FoxgloveBridge` (``port``,
         ``publish``, ``allowed_origins``), or None for no server.
-    :param on_spin: called with the probe after each executor step (live views).
+    :param on_spin: called with the probe every few milliseconds (live views); the run
+        ends when it returns True.
     :param record: keep every state and reference for ``probe.result()``; False listens to
         ``/diagnostics`` only (benchmarks). A run without a ``duration`` has no result to
         build and records nothing: it may last for hours, and its memory stays flat.
@@ -197,7 +198,7 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
                     processes.start(parameters, config, ros_args, pass_fds=(params_file.fd,))
                 if conflict is not None:
                     conflict.started()
-                spin_until(executor, stop, until=finished)
+                spin_until(executor, stop, until=finished, soon=probe.covered)
         # A node that ended before it was asked to is a failed run, whatever it printed.
         failed = [f'{name} (exit {code})' for name, code in processes.exited()]
     finally:

@@ -22,6 +22,7 @@ from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
 from lqrfl_ros.suite.errors import SuiteError
 import numpy as np
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -57,6 +58,8 @@ class Probe(Node):
         # Plant time covered so far (s), kept current by the callbacks: done() is asked
         # after every executor step.
         self._elapsed = 0.0
+        # Completed by the callback that covers ``duration``, so the spin ends right there.
+        self.covered = Future()
         self._first_wall = self._last_wall = None
         if not record:
             self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
@@ -79,7 +82,7 @@ class Probe(Node):
         self._mark_wall()
         self._states.append((stamp, data))
         self._weights_log.append(self._weights)
-        self._elapsed = (stamp - self._states[0][0]) * 1e-9
+        self._cover((stamp - self._states[0][0]) * 1e-9)
 
     def _mark_wall(self):
         self._last_wall = time.monotonic()
@@ -89,7 +92,7 @@ class Probe(Node):
     def _on_clock(self, msg):
         self._clock_ns = stamp_ns(msg.clock)
         self._mark_wall()
-        self._elapsed = max(self._elapsed, self._clock_ns * 1e-9)
+        self._cover(self._clock_ns * 1e-9)
 
     def _on_reference(self, data):
         if self.done():
@@ -106,13 +109,19 @@ class Probe(Node):
             # The plant reports its simulated time once a second.
             reported = self._plant_status.get('sim_time')
             if reported is not None:
-                self._elapsed = max(self._elapsed, float(reported))
+                self._cover(float(reported))
 
     def _on_weights(self, data):
         try:
             self._weights = read_serialized_weights(data)
         except InvalidMessage:
             return
+
+    def _cover(self, elapsed):
+        """Take ``elapsed`` s of plant time as covered if later; complete ``covered`` once done."""
+        self._elapsed = max(self._elapsed, elapsed)
+        if self.done() and not self.covered.done():
+            self.covered.set_result(True)
 
     def elapsed(self):
         """Return the plant time covered so far (s)."""
