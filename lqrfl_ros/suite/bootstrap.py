@@ -21,8 +21,8 @@ from lqrfl_ros.ros.transport import prefer_udp
 from lqrfl_ros.suite.errors import SuiteError
 from lqrfl_ros.suite.namespaces import check_namespace, namespace_arguments, PlantConflict
 from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
-from lqrfl_ros.suite.processes import NodeProcesses
 from lqrfl_ros.suite.probe import Probe
+from lqrfl_ros.suite.processes import NodeProcesses
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions
