@@ -120,6 +120,7 @@ def test_bench_measures_the_processor_time_of_a_suite_and_a_fleet(tmp_path):
     assert fleet['suites'] == 2 and [run['namespace'] for run in runs] == ['/fleet_0', '/fleet_1']
     assert fleet['served_pct'] == [run['served_pct'] for run in runs]
     assert fleet['served_pct_min'] == min(fleet['served_pct'])
+    assert fleet['states'] == [run['states'] for run in runs]
     # Each suite's plant counted its own states, at 1 kHz over the last 2 s of its loop.
     assert all(0 < run['states'] <= 2000 and 0.0 <= run['served_pct'] <= 100.0 for run in runs)
     assert set(report) == {'suite_cpu_cores_1khz', 'fleet_1khz', 'details', 'machine'}

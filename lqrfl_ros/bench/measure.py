@@ -159,9 +159,10 @@ def _suite_cpu(options, report, context):
 def _fleet(options, report, context):
     from lqrfl_ros.bench.cpu_load import fleet
     runs = fleet(options.fleet_size, options.seconds)
-    report['fleet_1khz'] = {'suites': len(runs),
+    report['fleet_1khz'] = {'suites': len(runs), 'seconds': options.seconds,
                             'served_pct_min': min(run['served_pct'] for run in runs),
-                            'served_pct': [run['served_pct'] for run in runs]}
+                            'served_pct': [run['served_pct'] for run in runs],
+                            'states': [run['states'] for run in runs]}
     report['details']['fleet_runs'] = runs
 
 

@@ -145,16 +145,21 @@ def _suite_cpu(report):
     suite, bare = report['details']['suite_cpu'], report['details']['suite_cpu_bare_rclpy']
     lengths = ' and '.join(f'{seconds:g}' for seconds in suite['seconds'])
     cpu = ' / '.join(f'{seconds:.1f}' for seconds in suite['cpu_s'])
+    states = ' / '.join(str(run['states']) for run in suite['runs'])
     return (f'{suite["cpu_cores"]:.3f} cores (CPU-s per s of loop; runs of {lengths} s: '
-            f'{cpu} CPU-s, one process, recording)', f'bare rclpy pair, one process: {bare["cpu_cores"]:.3f} cores')
+            f'{cpu} CPU-s, {states} states timed, one process, recording)', f'bare rclpy pair, one process: {bare["cpu_cores"]:.3f} cores')
 
 
 def _fleet(report):
-    runs = report['details']['fleet_runs']
-    served = ' / '.join(f'{run["served_pct"]:.2f}' for run in runs)
+    fleet = report['fleet_1khz']
+    served = ' / '.join(f'{served:.2f}' for served in fleet['served_pct'])
+    states = ' / '.join(str(states) for states in fleet['states'])
     alone = report['details'].get('suite_cpu')
-    return (f'{len(runs)} suites at once, one process each: {served} % served',
-            'one suite alone: ' + (f'{alone["runs"][-1]["served_pct"]:.2f} % served'
+    # A plant that falls behind skips ticks: fewer states, each of them maybe served.
+    return (f'{fleet["suites"]} suites at once, one process each: {served} % served of '
+            f'{states} states ({1000 * fleet["seconds"]:.0f} at 1 kHz)',
+            'one suite alone: ' + (f'{alone["runs"][-1]["served_pct"]:.2f} % served of '
+                                   f'{alone["runs"][-1]["states"]} states'
                                    if alone else 'not measured'))
 
 
