@@ -171,6 +171,8 @@ class PlantSim(Node):
         config['noise_std'] = as_array(config['noise_std'], (4,), 'noise_std')
         if np.any(config['noise_std'] < 0.0):
             raise ValueError('noise_std must be >= 0')
+        # Asked on every state: a numpy reduction there costs a tenth of the tick.
+        config['noisy'] = bool(config['noise_std'].any())
         x0 = as_array(config['initial_state'], (4,), 'initial_state')
         config['joint_names'] = check_joint_names(config['joint_names'])
         check_phase(config['tick_phase'], 1.0 / rates.control)
@@ -327,7 +329,7 @@ class PlantSim(Node):
         if self._measured is None or self._measured[0] != self._steps:
             std = self._config['noise_std']
             read = self._x if self._drive is None else self._drive.measured(self._x)
-            x = read + std * self._rng.standard_normal(4) if std.any() else read
+            x = read + std * self._rng.standard_normal(4) if self._config['noisy'] else read
             self._measured = (self._steps, x)
         return self._measured[1]
 
