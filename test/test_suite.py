@@ -24,6 +24,7 @@ from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.bootstrap import localhost_only, run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
+from lqrfl_ros.tools.recorder import recording
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -303,7 +304,7 @@ def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
     scenario = get_scenario('table4')
     config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES)
     path = tmp_path / 'run.mcap'
-    ros = run_suite(config, duration=0.2, recorder_path=path).result()
+    ros = run_suite(config, duration=0.2, recorder=recording(path)).result()
     by_topic = {}
     for message in read_ros2_messages(str(path)):
         by_topic.setdefault(message.channel.topic, []).append(message.ros_msg)

@@ -16,7 +16,7 @@ from lqrfl_ros.nodes.arm_visualizer import _styles
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import suite_parameters
 from lqrfl_ros.tools.foxglove_layout import LAYOUT_PATH, layout_text, main as layout_main
-from lqrfl_ros.tools.recorder import SUITE_TOPICS
+from lqrfl_ros.tools.recorder import recording, SUITE_TOPICS
 import pytest
 import yaml
 
@@ -103,7 +103,7 @@ def test_a_recording_holds_the_arm_markers(tmp_path):
                          mode='lockstep', rates=RATES)
     path = tmp_path / 'run.mcap'
     # Long enough in wall time for a few 30 Hz drawings whatever the machine's speed.
-    run_suite(config, duration=3.0, recorder_path=path)
+    run_suite(config, duration=3.0, recorder=recording(path))
     by_topic = _recorded(path)
     drawings = by_topic['/arm_markers']
     assert drawings
@@ -122,7 +122,7 @@ def test_run_no_viz_leaves_the_markers_out(tmp_path):
     config = SuiteConfig(scenario=get_scenario('table4'), controller='lqr_paper',
                          mode='lockstep', rates=RATES, visualizer=False)
     path = tmp_path / 'run.mcap'
-    run_suite(config, duration=0.5, recorder_path=path)
+    run_suite(config, duration=0.5, recorder=recording(path))
     assert '/arm_markers' not in _recorded(path)
 
 

@@ -12,8 +12,9 @@ from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario, load_scenarios
 from lqrfl_ros.ros.modes import MODES
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
-from lqrfl_ros.tools.foxglove_bridge import DEFAULT_PORT
+from lqrfl_ros.tools.foxglove_bridge import DEFAULT_PORT, serving
 from lqrfl_ros.tools.origin_gate import FOXGLOVE_APP_ORIGINS, normal_origin, OriginError
+from lqrfl_ros.tools.recorder import recording
 
 
 def add_suite_arguments(parser):
@@ -159,8 +160,11 @@ def run(args):
     name = get_controller(args.controller).label
     print(f'running {args.controller} on scenario {args.scenario!r} in {args.mode} mode'
           f'{" (one process per node)" if args.processes else ""}; Ctrl-C stops')
-    probe = run_suite(config, duration=args.duration, recorder_path=args.record,
-                      check_conflicts=True, foxglove=foxglove_options(args))
+    foxglove = foxglove_options(args)
+    probe = run_suite(config, duration=args.duration,
+                      recorder=None if args.record is None else recording(args.record),
+                      check_conflicts=True,
+                      listeners=() if foxglove is None else (serving(**foxglove),))
     if args.record:
         print(f'recorded {args.record}')
     if args.duration is None:

@@ -86,15 +86,17 @@ def _initial_weights(parameters):
     return np.array(controller['q_diag']), float(controller['r'])
 
 
-def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=True,
-              check_conflicts=False, foxglove=None):
+def run_suite(config, duration=None, recorder=None, on_spin=None, record=True,
+              check_conflicts=False, listeners=()):
     """
     Run the suite until ``duration`` seconds of plant time (or Ctrl-C); return the Probe.
 
-    :param recorder_path: write every topic into this MCAP file.
-    :param foxglove: serve the topics to the Foxglove app on 127.0.0.1: the keyword
-        arguments of :class:`~lqrfl_ros.tools.foxglove_bridge.FoxgloveBridge` (``port``,
-        ``publish``, ``allowed_origins``), or None for no server.
+    :param recorder: ``make(ros_args)``, a node that records the topics and is closed when
+        the run is whole, even while the look for another plant goes on (``lqrfl run
+        --record`` passes an MCAP recorder), or None.
+    :param listeners: more ``make(ros_args)`` of nodes that listen to the suite in this
+        process, as long as it runs (a live view: the Foxglove bridge); one may raise
+        SuiteError if it cannot start.
     :param on_spin: called with the probe every few milliseconds (live views); the run
         ends when it returns True.
     :param record: keep every state and reference for ``probe.result()``; False listens to
@@ -117,26 +119,16 @@ def run_suite(config, duration=None, recorder_path=None, on_spin=None, record=Tr
         for problem in (priority_problem, latency_problem):
             if problem:
                 print(f'warning: {problem}', file=sys.stderr)
-        return _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
-                          foxglove)
+        return _run_suite(config, duration, recorder, on_spin, record, check_conflicts,
+                          listeners)
 
 
-def _add_nodes(config, parameters, ros_args, recorder_path, foxglove, nodes, executor):
-    """Add the recorder, the Foxglove bridge and the nodes of one process; return the recorder."""
-    recorder = None
-    if recorder_path:
-        from lqrfl_ros.tools.recorder import McapRecorder
-        recorder = McapRecorder(recorder_path, cli_args=ros_args)
+def _add_nodes(config, parameters, ros_args, make_recorder, listeners, nodes, executor):
+    """Add the recorder, the listeners and the nodes of one process; return the recorder."""
+    recorder = None if make_recorder is None else make_recorder(ros_args)
+    if recorder is not None:
         nodes.append(recorder)
-    if foxglove is not None:
-        from lqrfl_ros.tools.foxglove_bridge import FoxgloveBridge
-        try:
-            nodes.append(FoxgloveBridge(**foxglove, cli_args=ros_args))
-        except (RuntimeError, OSError) as exc:
-            # foxglove-sdk's error, or the origin gate's bind: the port is in use, say.
-            reason = os.strerror(exc.errno) if getattr(exc, 'errno', None) else exc
-            raise SuiteError(f'cannot serve Foxglove on port {foxglove["port"]}: {reason}') \
-                from None
+    nodes.extend(make(ros_args) for make in listeners)
     if not config.processes:
         nodes.extend(NODES[name].node_class(cli_args=ros_args) for name in parameters)
     for node in nodes[1:]:
@@ -144,8 +136,7 @@ def _add_nodes(config, parameters, ros_args, recorder_path, foxglove, nodes, exe
     return recorder
 
 
-def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts,
-               foxglove=None):
+def _run_suite(config, duration, make_recorder, on_spin, record, check_conflicts, listeners):
     # First, so that a stop while the middleware starts winds the run down like any other.
     stop = install_stop_handlers()
     record = record and duration is not None
@@ -189,7 +180,7 @@ def _run_suite(config, duration, recorder_path, on_spin, record, check_conflicts
             # Foxglove client) goes out before the look for another suite.
             spin_until(executor, stop, until=lambda: conflict_found() or conflict.looked())
         if not (reasons or stop.is_set()):
-            recorder = _add_nodes(config, parameters, ros_args, recorder_path, foxglove,
+            recorder = _add_nodes(config, parameters, ros_args, make_recorder, listeners,
                                   nodes, executor)
             # The node processes start only after the collection: a run does not wait for
             # the probe, so a long collection here must not overlap it.

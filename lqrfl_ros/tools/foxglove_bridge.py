@@ -23,6 +23,7 @@ decode is dropped with a warning.
 """
 
 import json
+import os
 import queue
 import time
 
@@ -32,6 +33,7 @@ from geometry_msgs.msg import PointStamped
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.log_limit import LogLimiter, with_held
 from lqrfl_ros.ros.qos import STREAM_QOS
+from lqrfl_ros.suite.errors import SuiteError
 from lqrfl_ros.tools.origin_gate import FOXGLOVE_APP_ORIGINS, OriginGate
 from lqrfl_ros.tools.recorder import (IK_CARTESIAN_PATH, IK_JOINT_TRAJECTORY, message_class,
                                       message_definition, qos_for, SUITE_TOPICS, type_name)
@@ -276,3 +278,20 @@ class FoxgloveBridge(Node):
         if hasattr(self, 'gate'):
             self.close()
         return super().destroy_node()
+
+
+def serving(**options):
+    """
+    Return ``make(ros_args)`` of a FoxgloveBridge of ``options``: a ``run_suite`` listener.
+
+    A bridge that cannot serve (the port is in use, say) is a SuiteError with the reason.
+    """
+    def make(ros_args):
+        try:
+            return FoxgloveBridge(**options, cli_args=ros_args)
+        except (RuntimeError, OSError) as exc:
+            # foxglove-sdk's error, or the origin gate's bind.
+            reason = os.strerror(exc.errno) if getattr(exc, 'errno', None) else exc
+            raise SuiteError(f'cannot serve Foxglove on port '
+                             f'{options.get("port", DEFAULT_PORT)}: {reason}') from None
+    return make

@@ -357,3 +357,8 @@ class McapRecorder(Node):
         if hasattr(self, '_thread'):
             self.close()
         return super().destroy_node()
+
+
+def recording(path):
+    """Return ``make(ros_args)`` of a McapRecorder into ``path``: ``run_suite``'s recorder."""
+    return lambda ros_args: McapRecorder(path, cli_args=ros_args)
