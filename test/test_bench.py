@@ -110,7 +110,7 @@ def test_bench_measures_the_processor_time_of_a_suite_and_a_fleet(tmp_path):
         assert figure['cpu_s'][1] > figure['cpu_s'][0] > 0.0
         assert figure['cpu_cores'] == pytest.approx(
             (figure['cpu_s'][1] - figure['cpu_s'][0]) / 2.0, rel=1e-12)
-        assert 0.0 < figure['cpu_cores'] < 2.0
+        assert 0.0 < figure['cpu_cores'] < 2.0 and figure['cpu_ms_per_state'] > 0.0
     assert report['suite_cpu_cores_1khz'] == suite['cpu_cores']
     # The suite's runs recorded every state and rebuilt the metrics from them.
     assert all(run['states'] > 0 and run['metrics']['rms_error_deg_overall'] >= 0.0

@@ -75,11 +75,17 @@ def cpu_cores(loop, seconds=(10.0, 30.0)):
     Return the processor time per second of loop (cores) of ``loop``: SUITE or BARE_PAIR.
 
     ``seconds``: the two run lengths (s of loop). ``runs`` holds each run's loop timing
-    (served share, latency), CPU and wall seconds.
+    (served share, latency, the states timed), CPU and wall seconds; ``cpu_ms_per_state``
+    is the same difference per state timed.
     """
     lengths = check_run_lengths(seconds)
     runs = [_timed(loop, '--seconds', str(length)) for length in lengths]
-    return {'cpu_cores': (runs[1]['cpu_s'] - runs[0]['cpu_s']) / (lengths[1] - lengths[0]),
+    extra_cpu = runs[1]['cpu_s'] - runs[0]['cpu_s']
+    extra_states = runs[1]['states'] - runs[0]['states']
+    return {'cpu_cores': extra_cpu / (lengths[1] - lengths[0]),
+            # A loop that falls behind skips ticks, and then costs less per second than it
+            # would at 1 kHz; per state it does not.
+            'cpu_ms_per_state': 1e3 * extra_cpu / extra_states if extra_states > 0 else None,
             'seconds': list(lengths), 'cpu_s': [run['cpu_s'] for run in runs], 'runs': runs}
 
 

@@ -94,7 +94,7 @@ def main(argv=None):
                         help='plant seconds the figures cover')
     parser.add_argument('--settle', type=float, default=0.0,
                         help='seconds run before them (default: %(default)s)')
-    parser.add_argument('--namespace', default='', help='the suite\'s namespace')
+    parser.add_argument('--namespace', default='', help="the suite's namespace")
     args = parser.parse_args(argv)
     timing = realtime_loop(1000.0, False, args.seconds, namespace=args.namespace, record=True,
                            settle=args.settle)

@@ -141,13 +141,20 @@ def _lockstep(report):
             'and reference recorded (lqrfl demo)', '10 s of real time')
 
 
+def _per_state(figure):
+    per_state = figure['cpu_ms_per_state']
+    return 'no state timed' if per_state is None else f'{per_state:.3f} ms per state'
+
+
 def _suite_cpu(report):
     suite, bare = report['details']['suite_cpu'], report['details']['suite_cpu_bare_rclpy']
     lengths = ' and '.join(f'{seconds:g}' for seconds in suite['seconds'])
     cpu = ' / '.join(f'{seconds:.1f}' for seconds in suite['cpu_s'])
     states = ' / '.join(str(run['states']) for run in suite['runs'])
     return (f'{suite["cpu_cores"]:.3f} cores (CPU-s per s of loop; runs of {lengths} s: '
-            f'{cpu} CPU-s, {states} states timed, one process, recording)', f'bare rclpy pair, one process: {bare["cpu_cores"]:.3f} cores')
+            f'{cpu} CPU-s, {states} states timed, {_per_state(suite)}; one process, '
+            'recording)',
+            f'bare rclpy pair, one process: {bare["cpu_cores"]:.3f} cores, {_per_state(bare)}')
 
 
 def _fleet(report):
