@@ -7,7 +7,7 @@ import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseStamped
-from lqrfl_ros.ros import messages
+from lqrfl_ros.ros import cdr, messages
 from lqrfl_ros.ros.cdr import (gain_cdr, header_stamp_ns, joint_state_cdr, MAX_BYTES,
                                MAX_JOINTS, MAX_POINTS, parse_float_array, parse_joint_state,
                                parse_joint_trajectory, parse_path, read_serialized_joint_state,
@@ -64,6 +64,37 @@ def test_parse_matches_rclpy_on_random_messages():
         msg = random_joint_state(rng)
         parsed = parse_joint_state(serialize_message(msg))
         assert same([parsed[0], parsed[1], *map(list, parsed[2:])], fields_of(msg)), msg
+
+
+def test_a_stream_of_one_layout_parses_as_rclpy_decodes_it():
+    # The first message of a layout is read field by field and its layout kept; the rest are
+    # read with one unpack. Each must still be what rclpy decodes, and a message of the same
+    # length and head but other array lengths, or of other names, must not be misread.
+    rng = random.Random(11)
+    for names in (['joint1', 'joint2'], ['a', 'bb', 'ccc'], ['joint1', 'joint3']):
+        for _ in range(50):
+            values = [rng.uniform(-1e3, 1e3) for _ in range(3 * len(names))]
+            msg = JointState(header=Header(stamp=Time(sec=rng.randint(0, 2**31 - 1),
+                                                      nanosec=rng.randint(0, 999_999_999))),
+                             name=names, position=values[:len(names)],
+                             velocity=values[len(names):2 * len(names)],
+                             effort=values[2 * len(names):])
+            data = serialize_message(msg)
+            parsed = parse_joint_state(data)
+            assert same([parsed[0], parsed[1], *map(list, parsed[2:])], fields_of(msg)), msg
+            # From the first message on, the stream is read by its layout.
+            assert cdr._JOINT_STATE_LAYOUTS.read(data) is not None
+    # Same length and head as the last layout (two names), the doubles shared otherwise.
+    for lengths in ((3, 1, 2), (2, 0, 4), (0, 2, 4)):
+        msg = JointState(name=['joint1', 'joint3'], position=[1.0] * lengths[0],
+                         velocity=[2.0] * lengths[1], effort=[3.0] * lengths[2])
+        parsed = parse_joint_state(serialize_message(msg))
+        assert same([parsed[0], parsed[1], *map(list, parsed[2:])], fields_of(msg)), lengths
+    for values in ([4.0, 5.0], [4.0, 5.0, 6.0]):
+        data = serialize_message(torque_command(values[:2]) if len(values) == 2 else
+                                 Float64MultiArray(data=values))
+        assert parse_float_array(data) == tuple(values)
+        assert parse_float_array(data) == tuple(values)
 
 
 def written_out(order):

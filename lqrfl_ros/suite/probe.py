@@ -55,10 +55,9 @@ class Probe(Node):
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
         self._clock_ns = 0
-        # Plant time covered so far (s), kept current by the callbacks: done() is asked
-        # after every executor step.
+        # Plant time covered so far (s), kept current by the callbacks; ``covered`` is
+        # completed by the one that covers ``duration``, so the run's spin ends right there.
         self._elapsed = 0.0
-        # Completed by the callback that covers ``duration``, so the spin ends right there.
         self.covered = Future()
         self._first_wall = self._last_wall = None
         if not record:
