@@ -159,9 +159,11 @@ def _suite_cpu(options, report, context):
 def _fleet(options, report, context):
     from lqrfl_ros.bench.cpu_load import fleet
     runs = fleet(options.fleet_size, options.seconds)
+    served = [run['served_pct'] for run in runs]
+    # None (no report of the plant's timing) for a suite whose plant never reported.
     report['fleet_1khz'] = {'suites': len(runs), 'seconds': options.seconds,
-                            'served_pct_min': min(run['served_pct'] for run in runs),
-                            'served_pct': [run['served_pct'] for run in runs],
+                            'served_pct_min': None if None in served else min(served),
+                            'served_pct': served,
                             'states': [run['states'] for run in runs]}
     report['details']['fleet_runs'] = runs
 

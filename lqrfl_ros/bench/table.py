@@ -159,7 +159,8 @@ def _suite_cpu(report):
 
 def _fleet(report):
     fleet = report['fleet_1khz']
-    served = ' / '.join(f'{served:.2f}' for served in fleet['served_pct'])
+    served = ' / '.join('no report' if served is None else f'{served:.2f}'
+                        for served in fleet['served_pct'])
     states = ' / '.join(str(states) for states in fleet['states'])
     alone = report['details'].get('suite_cpu')
     # A plant that falls behind skips ticks: fewer states, each of them maybe served.
