@@ -8,10 +8,11 @@ from lqrfl_ros.cli.options import output_file, positive_int, positive_seconds
 def register(subparsers):
     """Add the ``bench`` subcommand."""
     parser = subparsers.add_parser(
-        'bench', help='measure the performance figures (a few minutes)',
+        'bench', help='measure the performance figures (several minutes)',
         description='Time the fuzzy fast path, the gain update, the offline loop and the ROS '
-                    'loop (realtime in one process and in one process per node, lockstep), '
-                    'each beside a baseline measured in the same run.')
+                    'loop (realtime in one process and in one process per node, lockstep, '
+                    'the processor time of one suite, several suites at once), each beside '
+                    'a baseline measured in the same run.')
     parser.add_argument('--json', type=output_file, metavar='PATH',
                         help='write the figures as JSON')
     parser.add_argument('--seconds', type=float, default=10.0,
