@@ -24,6 +24,7 @@ from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.bootstrap import localhost_only, run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
+from lqrfl_ros.tools.recorder import recording
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -303,7 +304,7 @@ def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
     scenario = get_scenario('table4')
     config = SuiteConfig(scenario=scenario, controller='lqrfl_paper', mode='lockstep', rates=RATES)
     path = tmp_path / 'run.mcap'
-    ros = run_suite(config, duration=0.2, recorder_path=path).result()
+    ros = run_suite(config, duration=0.2, recorder=recording(path)).result()
     by_topic = {}
     for message in read_ros2_messages(str(path)):
         by_topic.setdefault(message.channel.topic, []).append(message.ros_msg)
@@ -335,7 +336,7 @@ def test_probe_keeps_a_burst_it_was_too_busy_to_take(ros):
     # busy must wait in its reader, not be dropped (ten would be kept with the stream QoS).
     from lqrfl_ros.ros import topics
     from lqrfl_ros.ros.cdr import joint_state_cdr
-    from lqrfl_ros.tools.probe import Probe
+    from lqrfl_ros.suite.probe import Probe
     from sensor_msgs.msg import JointState
     probe = Probe()
     states = ros.publisher(JointState, topics.JOINT_STATES)
@@ -386,7 +387,7 @@ def test_a_run_without_an_end_holds_flat_memory():
 @pytest.mark.ros
 def test_the_probe_keeps_only_its_plants_status_whatever_names_arrive(ros):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from lqrfl_ros.tools.probe import Probe
+    from lqrfl_ros.suite.probe import Probe
     probe = Probe(record=False)
     ros.add(probe)
 

@@ -15,14 +15,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lqrfl_ros.core.sim.simulation import SimResult
 from lqrfl_ros.ros import topics
-from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state
-from lqrfl_ros.ros.messages import (InvalidMessage, joint_indices, JOINT_NAMES, joint_vectors,
-                                    read_weights)
+from lqrfl_ros.ros.cdr import header_stamp_ns, parse_joint_state, read_serialized_weights
+from lqrfl_ros.ros.messages import InvalidMessage, joint_indices, JOINT_NAMES, joint_vectors
 from lqrfl_ros.ros.modes import stamp_ns
 from lqrfl_ros.ros.qos import LATCHED_QOS, LISTENER_QOS, STREAM_QOS
 from lqrfl_ros.suite.errors import SuiteError
 import numpy as np
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -55,9 +55,10 @@ class Probe(Node):
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                  STREAM_QOS)
         self._clock_ns = 0
-        # Plant time covered so far (s), kept current by the callbacks: done() is asked
-        # after every executor step.
+        # Plant time covered so far (s), kept current by the callbacks; ``covered`` is
+        # completed by the one that covers ``duration``, so the run's spin ends right there.
         self._elapsed = 0.0
+        self.covered = Future()
         self._first_wall = self._last_wall = None
         if not record:
             self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock, STREAM_QOS)
@@ -67,7 +68,7 @@ class Probe(Node):
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_reference,
                                  LISTENER_QOS, raw=True)
         self.create_subscription(Float64MultiArray, topics.LQR_WEIGHTS, self._on_weights,
-                                 LATCHED_QOS)
+                                 LATCHED_QOS, raw=True)
 
     # States and references are kept serialized and decoded in result(): building a
     # JointState per message would make the probe the slowest node of a lockstep run.
@@ -80,7 +81,7 @@ class Probe(Node):
         self._mark_wall()
         self._states.append((stamp, data))
         self._weights_log.append(self._weights)
-        self._elapsed = (stamp - self._states[0][0]) * 1e-9
+        self._cover((stamp - self._states[0][0]) * 1e-9)
 
     def _mark_wall(self):
         self._last_wall = time.monotonic()
@@ -90,7 +91,7 @@ class Probe(Node):
     def _on_clock(self, msg):
         self._clock_ns = stamp_ns(msg.clock)
         self._mark_wall()
-        self._elapsed = max(self._elapsed, self._clock_ns * 1e-9)
+        self._cover(self._clock_ns * 1e-9)
 
     def _on_reference(self, data):
         if self.done():
@@ -107,13 +108,19 @@ class Probe(Node):
             # The plant reports its simulated time once a second.
             reported = self._plant_status.get('sim_time')
             if reported is not None:
-                self._elapsed = max(self._elapsed, float(reported))
+                self._cover(float(reported))
 
-    def _on_weights(self, msg):
+    def _on_weights(self, data):
         try:
-            self._weights = read_weights(msg)
+            self._weights = read_serialized_weights(data)
         except InvalidMessage:
             return
+
+    def _cover(self, elapsed):
+        """Take ``elapsed`` s of plant time as covered if later; complete ``covered`` once done."""
+        self._elapsed = max(self._elapsed, elapsed)
+        if self.done() and not self.covered.done():
+            self.covered.set_result(True)
 
     def elapsed(self):
         """Return the plant time covered so far (s)."""
