@@ -230,8 +230,9 @@ class LqrControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
-        """Answer joint states from now on, with a fresh safety state."""
+        """Answer joint states from now on, with a fresh safety state and controller state."""
         self._safety = ControllerSafety(self._safety.limits, self._safety.lockstep)
+        self._controller.reset()
         self._state, self._reference, self._references = None, None, {}
         self._answered_stamp = None
         result = super().on_activate(state)
@@ -283,11 +284,13 @@ class LqrControllerNode(LifecycleNode):
 
     def _publish_gain(self):
         self._published_gain = self._controller.gain
-        self._gain_pub.publish(gain_cdr(self._published_gain))
+        # The topic's layout is the 2x4 feedback on the state; an LQI's gain on its
+        # integrators (its last two columns) is not on it.
+        self._gain_pub.publish(gain_cdr(self._published_gain[:, :4]))
 
     @property
     def gain(self):
-        """Return the gain in force (2x4)."""
+        """Return the gain in force (2x4; 2x6 for an LQI)."""
         return self._controller.gain.copy()
 
     def _read_weights(self, data):

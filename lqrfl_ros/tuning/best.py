@@ -11,7 +11,7 @@ no node; their ``controller.yaml`` is an entry for an experiment's ``controllers
 
 from pathlib import Path
 
-from lqrfl_ros.core.control.registry import get_controller
+from lqrfl_ros.core.control.registry import get_controller, lqr_name
 from lqrfl_ros.suite.parameters import params_file_text
 from lqrfl_ros.tuning.study import trial_cost
 import yaml
@@ -40,7 +40,10 @@ def write_best(directory, name, trial, seed, trials, item):
                                        **item.options}], sort_keys=False))
         return [path]
     path = directory / 'best.yaml'
-    controller = {'model': entry.model, 'supervisor': entry.supervised}
+    # The LQR designs by model and supervisor (as lqrfl run's parameters have them), others
+    # by name.
+    controller = ({'model': entry.model, 'supervisor': entry.supervised}
+                  if name == lqr_name(entry.supervised, entry.model) else {'controller': name})
     parameters = {'lqr_controller': controller}
     written = [path]
     if entry.supervised:

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
 from lqrfl_ros.analysis.robustness.sampling import sample_inputs
-from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.registry import get_controller, make_controller
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
@@ -75,8 +74,8 @@ def design_error(campaign, candidate):
         if entry.model is None:
             make_controller(candidate.name, campaign.model_params, **options)
         else:
-            LqrController(model=entry.model, params=campaign.model_params,
-                          sample_period=1.0 / campaign.rates.control, **options)
+            entry.controller(model=entry.model, params=campaign.model_params,
+                             sample_period=1.0 / campaign.rates.control, **options)
     except ValueError as exc:
         return f'{type(exc).__name__}: {exc}'
     return None

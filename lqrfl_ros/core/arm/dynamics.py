@@ -167,20 +167,51 @@ def passive_constants(params):
             params.b1, params.b2, params.fc1, params.fc2, params.fc_speed)
 
 
+def gravity_constants(params):
+    """Return the constants of ``g(q)`` alone, laid out as :func:`passive_constants` (f = 0)."""
+    g0 = params.gravity
+    return ((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0,
+            0.0, 0.0, 0.0, 0.0, params.fc_speed)
+
+
+def friction_constants(params):
+    """Return the constants of ``f(dq)`` alone, laid out as :func:`passive_constants` (g = 0)."""
+    return 0.0, 0.0, params.b1, params.b2, params.fc1, params.fc2, params.fc_speed
+
+
+def stack_constants(rows):
+    """Return constant tuples of many arms (one tuple each) as one tuple of arrays."""
+    return tuple(np.array(values) for values in zip(*rows))
+
+
 def batch_passive_constants(params):
     """Return :func:`passive_constants` of many arms as arrays, None if no arm has any."""
     if all(passive_constants(p) is None for p in params):
         return None
-    rows = [passive_constants(p) or (0.0,) * 6 + (p.fc_speed,) for p in params]
-    return tuple(np.array(values) for values in zip(*rows))
+    return stack_constants([passive_constants(p) or (0.0,) * 6 + (p.fc_speed,) for p in params])
 
 
-def _passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
+def passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
     """Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``."""
     g1, g2, b1, b2, fc1, fc2, speed = constants
     c12 = g2 * cos(q1 + q2)
     return (g1 * cos(q1) + c12 + b1 * dq1 + fc1 * tanh(dq1 / speed),
             c12 + b2 * dq2 + fc2 * tanh(dq2 / speed))
+
+
+def full_torques(constants, passive, q1, q2, dq1, dq2, ddq1, ddq2, lib=math):
+    """
+    Return ``M ddq + V dq + g(q) + f(dq)`` from the model's constants.
+
+    ``constants`` from :func:`inertia_constants` and ``passive`` from
+    :func:`passive_constants` (None: no gravity or friction); floats with ``lib`` ``math``,
+    or arrays (one value per arm or sample) with ``np``.
+    """
+    tau1, tau2 = inverse_torques(constants, q2, dq1, dq2, ddq1, ddq2, lib.cos, lib.sin)
+    if passive is None:
+        return tau1, tau2
+    p1, p2 = passive_torques(passive, q1, q2, dq1, dq2, lib.cos, lib.tanh)
+    return tau1 + p1, tau2 + p2
 
 
 def model_torques(params, q1, q2, dq1, dq2, ddq1, ddq2, lib=math):
@@ -189,13 +220,8 @@ def model_torques(params, q1, q2, dq1, dq2, ddq1, ddq2, lib=math):
 
     Floats with ``lib`` ``math``, or arrays of samples with ``np``.
     """
-    tau1, tau2 = inverse_torques(inertia_constants(params), q2, dq1, dq2, ddq1, ddq2,
-                                 lib.cos, lib.sin)
-    passive = passive_constants(params)
-    if passive is None:
-        return tau1, tau2
-    p1, p2 = _passive_torques(passive, q1, q2, dq1, dq2, lib.cos, lib.tanh)
-    return tau1 + p1, tau2 + p2
+    return full_torques(inertia_constants(params), passive_constants(params), q1, q2, dq1,
+                        dq2, ddq1, ddq2, lib)
 
 
 def gravity_torques(params, q):
@@ -320,7 +346,7 @@ def forward_dynamics(params, q, dq, tau):
     tau = as_array(tau, (2,), 'tau')
     passive = passive_constants(params)
     if passive is not None:
-        tau = tau - _passive_torques(passive, q[0], q[1], dq[0], dq[1])
+        tau = tau - passive_torques(passive, q[0], q[1], dq[0], dq[1])
     return np.array(_accelerations(inertia_constants(params), q[1], dq[0], dq[1], tau[0],
                                    tau[1]))
 
@@ -422,8 +448,8 @@ def _stepper(constants, passive, dt, lib):
         def derivative(state):
             t1, t2 = tau1, tau2
             if passive is not None:
-                p1, p2 = _passive_torques(passive, state[0], state[1], state[2], state[3],
-                                          cos, tanh)
+                p1, p2 = passive_torques(passive, state[0], state[1], state[2], state[3],
+                                         cos, tanh)
                 t1, t2 = tau1 - p1, tau2 - p2
             return (state[2], state[3], *_accelerations(constants, state[1], state[2],
                                                         state[3], t1, t2, cos, sin))

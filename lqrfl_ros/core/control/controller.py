@@ -3,9 +3,12 @@ The controller interface every closed loop of the project drives, for one loop o
 
 A controller turns the measured state ``x = [q1, q2, dq1, dq2]`` and the reference
 ``(q_ref, dq_ref, ddq_ref)`` at time ``t`` into joint torques. Every controller also shows
-its state-feedback gain ``gain`` (2x4, the feedback on the error ``x_ref - x``) and the
-linear model ``(a, b)`` it was designed on, so its closed loop can be checked like an
-LQR's (``core/control/stability.py``); ``a`` and ``b`` are None where no model applies.
+its state-feedback gain ``gain`` (2x4, the feedback on the error ``x_ref - x``; 2x6 for a
+law with joint integrators, the last two columns on their state, ``core/control/lqi.py``)
+and the linear model ``(a, b)`` it was designed on, so its closed loop can be checked like
+an LQR's (``core/control/stability.py``); ``a`` and ``b`` are None where no model applies.
+A law that keeps a state from step to step (an integrator, advanced by the time between
+successive calls) clears it with :meth:`Controller.reset`; the loops reset it at the start.
 
 A controller that uses the reference acceleration ``ddq_ref`` says so
 (``uses_acceleration``), so that a loop which has the acceleration only at a cost (the node
@@ -164,6 +167,19 @@ class Controller(abc.ABC):
     def trig(self):
         """Return the ``(cos, sin)`` that fit the operands: math's for one loop, numpy's."""
         return (np.cos, np.sin) if self.batched else (math.cos, math.sin)
+
+    @property
+    def lib(self):
+        """Return the module whose functions fit the operands: math for one loop, numpy."""
+        return np if self.batched else math
+
+    def reset(self):
+        """
+        Return the controller's own state to that of a new one (a new run, a restart).
+
+        The state a law keeps from step to step (an integrator) is cleared; the design
+        (gains, weights) stays. Laws without such state have nothing to clear.
+        """
 
     def torque(self, t, x, q_ref, dq_ref, ddq_ref):
         """

@@ -6,7 +6,11 @@ One class serves the offline simulation, the batched loop (N loops through
 the same state.
 """
 
-from lqrfl_ros.core.arm.dynamics import ArmParams, inertia_constants, inverse_torques
+from dataclasses import replace
+
+from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, friction_constants,
+                                         gravity_constants, inertia_constants, inverse_torques,
+                                         passive_constants, passive_torques)
 from lqrfl_ros.core.arm.linear_models import (batch_exact_model, check_model_name,
                                               exact_model, paper_model)
 from lqrfl_ros.core.control.controller import Controller, matvec, StackError
@@ -30,6 +34,14 @@ class LqrController(Controller):
     ``M(q_ref) ddq_ref + V(q_ref, dq_ref) dq_ref`` to the feedback torque.
     A weight change or re-linearization that fails leaves the previous gain in force.
 
+    The arm as it is built (``params`` with gravity and friction, ``core/arm/dynamics.py``):
+    ``gravity_compensation`` adds the design model's ``g(q)`` at the measured ``q``; the
+    feedback then sees an arm without gravity, so the ``exact`` model is linearized without
+    it (no ``dg/dq`` in ``A``). ``friction_feedforward`` adds the design model's friction
+    at the reference rate, ``f(dq_ref)`` (viscous and smooth Coulomb); the viscous friction
+    of the deviation from ``dq_ref`` stays in the ``exact`` model's ``A``, as it stays in
+    the arm.
+
     With ``sample_period`` (s), a gain is accepted only if it also stabilizes the design
     model sampled at that period with a zero-order hold, the loop as it runs
     (:func:`~lqrfl_ros.core.control.riccati.check_sampled_stability`); a stack of loops
@@ -37,22 +49,34 @@ class LqrController(Controller):
     """
 
     tunable = True
-    shared = ('model', 'feedforward', 'sample_period')
-    per_loop = ('q_diag', 'r', 'constants', 'relinearize_period', '_next_relinearize')
+    shared = ('model', 'feedforward', 'sample_period', 'gravity_compensation',
+              'friction_feedforward')
+    per_loop = ('q_diag', 'r', 'constants', 'relinearize_period', '_next_relinearize',
+                'gravity', 'friction')
 
     def __init__(self, model='paper', params=None, q_diag=NOMINAL_Q_DIAG, r=NOMINAL_R,
-                 feedforward=False, relinearize_period=0.01, sample_period=None):
+                 feedforward=False, relinearize_period=0.01, sample_period=None,
+                 gravity_compensation=False, friction_feedforward=False):
         self.model = check_model_name(model)
         self.sample_period = None if sample_period is None else as_positive(
             sample_period, 'sample_period')
         self.params = params if params is not None else ArmParams()
         self.constants = inertia_constants(self.params)
         self.feedforward = bool(feedforward)
+        self.gravity_compensation = bool(gravity_compensation)
+        self.friction_feedforward = bool(friction_feedforward)
+        # The arm the feedback sees: without gravity where g(q) is compensated.
+        self.linearized = (replace(self.params, gravity=0.0) if self.gravity_compensation
+                           else self.params)
+        self.gravity = gravity_constants(self.params) if self.gravity_compensation else None
+        self.friction = friction_constants(self.params) if self.friction_feedforward else None
+        self._passive = passive_constants(self.linearized)
         self.relinearize_period = as_positive(relinearize_period, 'relinearize_period')
         self._next_relinearize = -np.inf
-        a, b = paper_model() if model == 'paper' else exact_model(self.params, [0.0, 0.0])
+        a, b = self._design_model(*(paper_model() if model == 'paper' else exact_model(
+            self.linearized, [0.0, 0.0])))
         q_diag, r = check_weights(q_diag, r)
-        self._riccati = WarmRiccati(a, b, q_diag, r)
+        self._riccati = WarmRiccati(a, b, self._design_weights(q_diag), r)
         self._sampled = self._sample(a, b)
         self._check_sampled(self._sampled, self._riccati.gain)
         self.q_diag, self.r = q_diag, r
@@ -63,13 +87,26 @@ class LqrController(Controller):
             raise StackError('a stack of LQR loops does not check the sampled loop: build '
                              'the controllers without sample_period')
         self.params = [c.params for c in controllers]
+        self.linearized = [c.linearized for c in controllers]
+        self._passive = batch_passive_constants(self.linearized)
         self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
 
     def _prepare(self):
         self._relinearizes = self.model == 'exact'
         self._constants = self.operands(self.constants)
+        self._gravity, self._friction = (None if value is None else self.operands(value)
+                                         for value in (self.gravity, self.friction))
         self._cos, self._sin = self.trig
+        self._tanh = self.lib.tanh
         self._refresh()
+
+    def _design_model(self, a, b):
+        """Return the model ``(A, B)`` the Riccati equation is solved on (a hook)."""
+        return a, b
+
+    def _design_weights(self, q_diag, rows=None):
+        """Return the Riccati weights of ``q_diag`` (a stack: of its ``rows``; a hook)."""
+        return q_diag
 
     @property
     def gain(self):
@@ -122,13 +159,14 @@ class LqrController(Controller):
             return self._set_rows(q_diag, r, np.asarray(rows))
         q_diag, r = check_weights(q_diag, r)
         previous = self._riccati.gain, self._riccati.p
-        gain = self._riccati.solve(q_diag, r)[0]
+        gain = self._riccati.solve(self._design_weights(q_diag), r)[0]
         try:
             self._check_sampled(self._sampled, gain)
         except LqrDesignError:
             self._riccati.gain, self._riccati.p = previous
             raise
-        self.q_diag, self.r, self._gain = q_diag, r, gain.tolist()
+        self.q_diag, self.r = q_diag, r
+        self._refresh()
         return gain
 
     def _set_rows(self, q_diag, r, rows):
@@ -141,7 +179,7 @@ class LqrController(Controller):
                 self.fail(row, exc)
         if not valid.all():
             rows, q_diag, r = rows[valid], q_diag[valid], r[valid]
-        errors = self._riccati.solve(q_diag, r, rows)
+        errors = self._riccati.solve(self._design_weights(q_diag, rows), r, rows)
         if errors:
             ok = ~np.isin(rows, list(errors))
             rows, q_diag, r = rows[ok], q_diag[ok], r[ok]
@@ -152,12 +190,13 @@ class LqrController(Controller):
 
     def set_operating_point(self, q, dq, ddq):
         """Re-linearize the ``exact`` model of one loop about ``(q, dq, ddq)``; redesign."""
-        a, b = exact_model(self.params, q, dq, ddq)
+        a, b = self._design_model(*exact_model(self.linearized, q, dq, ddq))
         previous = self._riccati.a, self._riccati.b, self._riccati.gain, self._riccati.p
         sampled = self._sample(a, b)
         self._riccati.retarget(a, b)
         try:
-            self._check_sampled(sampled, self._riccati.solve(self.q_diag, self.r)[0])
+            self._check_sampled(sampled, self._riccati.solve(self._design_weights(self.q_diag),
+                                                             self.r)[0])
         except ValueError:
             self._riccati.retarget(*previous[:2])
             self._riccati.gain, self._riccati.p = previous[2:]
@@ -178,11 +217,14 @@ class LqrController(Controller):
         constants = tuple(value[due] for value in self._constants)
         q_ref, dq_ref, ddq_ref = (np.broadcast_to(value, (2, self.count))[:, due]
                                   for value in (q_ref, dq_ref, ddq_ref))
-        a, b = batch_exact_model(constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0],
-                                 ddq_ref[1])
+        passive = None if self._passive is None else tuple(value[due] for value in self._passive)
+        a, b = self._design_model(*batch_exact_model(
+            constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0], ddq_ref[1], q1=q_ref[0],
+            passive=passive))
         previous = self._riccati.a[due].copy(), self._riccati.b[due].copy()
         self._riccati.retarget(a, b, due)
-        errors = self._riccati.solve(self.q_diag[due], self.r[due], due)
+        errors = self._riccati.solve(self._design_weights(self.q_diag[due], due), self.r[due],
+                                     due)
         failed = np.isin(due, list(errors))
         if errors:
             self._riccati.retarget(previous[0][failed], previous[1][failed], due[failed])
@@ -193,7 +235,7 @@ class LqrController(Controller):
         self._refresh(done)
 
     def _torques(self, t, x, q_ref, dq_ref, ddq_ref):
-        """Return ``-K (x - x_ref)``, plus the feedforward."""
+        """Return ``-K (x - x_ref)``, plus the feedforward and compensation in force."""
         if self._relinearizes:
             self._relinearize(t, q_ref, dq_ref, ddq_ref)
         tau = matvec(self._gain, (q_ref[0] - x[0], q_ref[1] - x[1], dq_ref[0] - x[2],
@@ -202,4 +244,12 @@ class LqrController(Controller):
             feedforward = inverse_torques(self._constants, q_ref[1], dq_ref[0], dq_ref[1],
                                           ddq_ref[0], ddq_ref[1], self._cos, self._sin)
             tau = [tau[0] + feedforward[0], tau[1] + feedforward[1]]
+        if self._gravity is not None:
+            gravity = passive_torques(self._gravity, x[0], x[1], 0.0, 0.0, self._cos,
+                                      self._tanh)
+            tau = [tau[0] + gravity[0], tau[1] + gravity[1]]
+        if self._friction is not None:
+            friction = passive_torques(self._friction, 0.0, 0.0, dq_ref[0], dq_ref[1],
+                                       self._cos, self._tanh)
+            tau = [tau[0] + friction[0], tau[1] + friction[1]]
         return tau

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from lqrfl_ros.core.arm.linear_models import check_model_name
 from lqrfl_ros.core.control.baselines import (ComputedTorque, DEFAULT_WN, DEFAULT_ZETA, JointPD,
                                               second_order_gains)
+from lqrfl_ros.core.control.lqi import DEFAULT_QI, DEFAULT_TORQUE_LIMIT, LqiController
 from lqrfl_ros.core.control.lqr import LqrController, NOMINAL_Q_DIAG, NOMINAL_R
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
 
@@ -97,10 +98,21 @@ _LQR_OPTIONS = (
     Option('q_diag', 'double_array', list(NOMINAL_Q_DIAG), 'diagonal of Q = diag(q1..q4), '
            'each >= 0', lo=0.0, hi=1e6, size=4),
     Option('r', 'double', NOMINAL_R, 'R = r I (> 0)', lo=1e-9, hi=1e6),
+    Option('gravity_compensation', 'bool', False, "add the design model's gravity torques "
+           "g(q) at the measured q; the 'exact' model is then linearized without gravity"),
+    Option('friction_feedforward', 'bool', False, "add the design model's friction at the "
+           'reference rate, f(dq_ref): viscous and smooth Coulomb'),
 )
-_EXACT_OPTIONS = _LQR_OPTIONS + (
-    Option('relinearize_period', 'double', 0.01, "re-linearization period of the 'exact' "
-           'model (s)', lo=1e-4, hi=1e3),)
+_RELINEARIZE = Option('relinearize_period', 'double', 0.01,
+                      "re-linearization period of the 'exact' model (s)", lo=1e-4, hi=1e3)
+_INTEGRAL_OPTIONS = (
+    Option('qi', 'double_array', list(DEFAULT_QI), 'integral weights of Q per joint, on '
+           'w = integral of (q_ref - q) dt (each > 0; the supervisor leaves them)',
+           lo=1e-9, hi=1e6, size=2),
+    Option('torque_limit', 'double', DEFAULT_TORQUE_LIMIT, 'anti-windup: the command (N m) '
+           'beyond which a step that would push it further does not integrate (the '
+           "plant's tau_max)", lo=1e-6, hi=1e6),
+)
 _BASELINE_OPTIONS = (
     Option('kp', 'double_array', None, 'proportional gains per joint (unset: the wn, zeta '
            'rule; give kd too)', lo=0.0, hi=1e6, size=2),
@@ -113,6 +125,8 @@ _BASELINE_OPTIONS = (
 )
 # The paper's names of the two designs it compares.
 LQR_LABEL, LQRFL_LABEL = 'LQR', 'LQR-FL'
+# The same designs with integral action.
+LQI_LABEL, LQIFL_LABEL = 'LQI', 'LQI-FL'
 # The fixed-weight LQR on the supervisor's average weights.
 MEAN_LABEL = 'LQR-FLmean'
 
@@ -152,10 +166,10 @@ class ControllerEntry:
                 and not (option.kind == 'double_array' and len(values[option.name]) == 0)}
 
 
-def _lqr(model, supervised):
+def _lqr(model, supervised, controller=LqrController):
     def build(params, **options):
         tuner = paper_tuner() if supervised else None
-        return LqrController(model=model, params=params, **options), tuner
+        return controller(model=model, params=params, **options), tuner
     return build
 
 
@@ -192,12 +206,16 @@ def _explicit_gains(options):
     return options['kp'], options['kd']
 
 
-def _pd(params, **options):
-    gains = _explicit_gains(options)
-    if gains is None:
-        return JointPD.from_bandwidth(params, options.get('wn', DEFAULT_WN),
-                                      options.get('zeta', DEFAULT_ZETA)), None
-    return JointPD(*gains, design_params=params), None
+def _pd(gravity_compensation):
+    def build(params, **options):
+        gains = _explicit_gains(options)
+        if gains is None:
+            return JointPD.from_bandwidth(params, options.get('wn', DEFAULT_WN),
+                                          options.get('zeta', DEFAULT_ZETA),
+                                          gravity_compensation), None
+        return JointPD(*gains, design_params=params,
+                       gravity_compensation=gravity_compensation), None
+    return build
 
 
 def _computed_torque(params, **options):
@@ -208,16 +226,26 @@ def _computed_torque(params, **options):
     return ComputedTorque(params, *gains), None
 
 
-def lqr_name(supervised, model):
-    """Return the registry name of the LQR design on ``model``, fuzzy-tuned or not."""
-    return f'{"lqrfl" if supervised else "lqr"}_{check_model_name(model)}'
+def lqr_name(supervised, model, integral=False):
+    """
+    Return the registry name of the LQR design on ``model``, fuzzy-tuned or not.
+
+    ``integral``: the LQI design (integral action), ``lqi_<model>``, ``lqrfl_lqi_<model>``.
+    """
+    family = ('lqrfl_lqi' if supervised else 'lqi') if integral else (
+        'lqrfl' if supervised else 'lqr')
+    return f'{family}_{check_model_name(model)}'
 
 
-def _lqr_entry(supervised, model, description):
-    return ControllerEntry(lqr_name(supervised, model), LQRFL_LABEL if supervised else LQR_LABEL,
-                           _lqr(model, supervised),
-                           _EXACT_OPTIONS if model == 'exact' else _LQR_OPTIONS, description,
-                           LqrController, _FUZZY_SPACE if supervised else _LQR_SPACE,
+def _lqr_entry(supervised, model, description, integral=False):
+    options = _LQR_OPTIONS + ((_RELINEARIZE,) if model == 'exact' else ())
+    controller = LqiController if integral else LqrController
+    label = (LQIFL_LABEL if supervised else LQI_LABEL) if integral else (
+        LQRFL_LABEL if supervised else LQR_LABEL)
+    return ControllerEntry(lqr_name(supervised, model, integral), label,
+                           _lqr(model, supervised, controller),
+                           options + (_INTEGRAL_OPTIONS if integral else ()), description,
+                           controller, _FUZZY_SPACE if supervised else _LQR_SPACE,
                            model=model, supervised=supervised)
 
 
@@ -228,13 +256,25 @@ _ENTRIES = (
                               '(LQR-FL)'),
     _lqr_entry(False, 'exact', 'LQR on Eq. 9 linearized along the reference, fixed weights'),
     _lqr_entry(True, 'exact', 'LQR on Eq. 9 linearized along the reference, fuzzy weights'),
-    ControllerEntry('pd', 'PD', _pd, _BASELINE_OPTIONS,
+    ControllerEntry('pd', 'PD', _pd(False), _BASELINE_OPTIONS,
                     'joint PD, Kp_i = M_ii(0) wn^2, Kd_i = 2 zeta wn M_ii(0), '
                     'wn = 2 pi 1.5 rad/s, zeta = 1', JointPD,
                     TuningSpace('pd', _GAINS, _gain_options)),
     ControllerEntry('computed_torque', 'CT', _computed_torque, _BASELINE_OPTIONS,
-                    'computed torque, PD outer loop wn = 2 pi 1.5 rad/s, zeta = 1',
+                    'computed torque on the whole model (gravity, friction, armature), PD '
+                    'outer loop wn = 2 pi 1.5 rad/s, zeta = 1',
                     ComputedTorque, TuningSpace('computed_torque', _GAINS, _gain_options)),
+    ControllerEntry('pd_gravity', 'PD+G', _pd(True), _BASELINE_OPTIONS,
+                    "joint PD as pd plus the design model's gravity torques g(q)", JointPD,
+                    TuningSpace('pd', _GAINS, _gain_options)),
+    _lqr_entry(False, 'paper', 'LQI: LQR on the paper model with an integrator per joint, '
+                               'fixed weights', integral=True),
+    _lqr_entry(True, 'paper', 'LQI on the paper model, weights from the fuzzy supervisor '
+                              '(the integral weights qi fixed)', integral=True),
+    _lqr_entry(False, 'exact', 'LQI on Eq. 9 linearized along the reference, fixed weights',
+               integral=True),
+    _lqr_entry(True, 'exact', 'LQI on Eq. 9 linearized along the reference, fuzzy weights',
+               integral=True),
 )
 REGISTRY = {entry.name: entry for entry in _ENTRIES}
 REGISTRY.update({entry.name: entry for entry in (
@@ -271,10 +311,11 @@ def make_controller(name, params, **options):
     """
     Return ``(controller, tuner_or_None)`` for the registered controller ``name``.
 
-    Options: ``feedforward``, ``q_diag``, ``r``, ``sample_period`` for every LQR,
-    ``relinearize_period`` for the ``exact`` ones (see LqrController); ``kp``, ``kd``
-    (explicit gains) or ``wn``, ``zeta`` (the design rule) for ``pd`` and
-    ``computed_torque``.
+    Options: ``feedforward``, ``q_diag``, ``r``, ``sample_period``,
+    ``gravity_compensation``, ``friction_feedforward`` for every LQR,
+    ``relinearize_period`` for the ``exact`` ones (see LqrController), ``qi`` and
+    ``torque_limit`` for the LQI ones (LqiController); ``kp``, ``kd`` (explicit gains) or
+    ``wn``, ``zeta`` (the design rule) for ``pd``, ``pd_gravity`` and ``computed_torque``.
 
     :raises UnknownControllerError: for an unknown name or option, listing the known ones.
     """

@@ -30,14 +30,17 @@ class LqrDesignError(ValueError):
     """The LQR problem is ill-posed: bad weights, or (A, B) not stabilizable."""
 
 
-def check_weights(q_diag, r):
+def check_weights(q_diag, r, size=4):
     """
-    Return ``(q_diag, r)`` as a new float array of 4 values and a float, the paper's weights.
+    Return ``(q_diag, r)`` as a new float array of ``size`` values and a float.
+
+    ``size`` is the design state's: 4, the paper's weights, or 6 with a joint integrator
+    each (``core/control/lqi.py``).
 
     :raises LqrDesignError: unless every ``q_i >= 0`` and ``r > 0``, all finite.
     """
     try:
-        q_diag = as_array(q_diag, (4,), 'q_diag').copy()
+        q_diag = as_array(q_diag, (size,), 'q_diag').copy()
         r = as_scalar(r, 'r')
     except (TypeError, ValueError) as exc:
         raise LqrDesignError(str(exc)) from exc
@@ -49,13 +52,13 @@ def check_weights(q_diag, r):
     return q_diag, r
 
 
-def weight_matrices(q_diag, r):
+def weight_matrices(q_diag, r, size=4):
     """
-    Return ``(Q, R) = (diag(q_diag), r I2)``, checked by :func:`check_weights`.
+    Return ``(Q, R) = (diag(q_diag), r I2)``, checked by :func:`check_weights` for ``size``.
 
     ``R = r I`` is the project's reading of the paper's R (doc/paper_reading.md).
     """
-    q_diag, r = check_weights(q_diag, r)
+    q_diag, r = check_weights(q_diag, r, size)
     return np.diag(q_diag), r * _EYE2
 
 
@@ -284,7 +287,7 @@ class WarmRiccati:
     def __init__(self, a, b, q_diag, r, step_tol=1e-4, max_iter=30):
         self.step_tol, self.max_iter = step_tol, max_iter
         self._set_model(a, b)
-        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r))
+        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r, len(self.a)))
         self.iterations = 0
         self._verify = False
 
@@ -354,7 +357,7 @@ class WarmRiccati:
         with np.errstate(over='ignore', invalid='ignore'):
             if self._newton_kleinman(q_diag, r):
                 return self.gain, self.p
-        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r))
+        self.gain, self.p = lqr_gain(self.a, self.b, *weight_matrices(q_diag, r, len(self.a)))
         self._verify = False
         self.iterations = self.max_iter
         return self.gain, self.p
@@ -419,7 +422,8 @@ class BatchWarmRiccati:
         errors = {}
         for row, q_row, r_row in zip(rows[failed], q_diag[failed], r[failed]):
             try:
-                gain, p = lqr_gain(self.a[row], self.b[row], *weight_matrices(q_row, r_row))
+                gain, p = lqr_gain(self.a[row], self.b[row],
+                                   *weight_matrices(q_row, r_row, self.a.shape[-1]))
             except LqrDesignError as exc:
                 errors[int(row)] = exc
                 continue

@@ -264,7 +264,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     :param plant_params: a sequence of N ArmParams, the simulated arms.
     :param reference: one reference for every rollout, or a sequence of N.
     :param controller: a controller of N loops (``registry.make_batch_controller``, or a
-        class's ``stack``); with a ``tuner`` it must be tunable.
+        class's ``stack``; reset at the start); with a ``tuner`` it must be tunable.
     :param tuner: a FuzzyTuner for every rollout (LQR-FL), a sequence of N (each
         rollout's own rule base), or None for fixed weights.
     :param x0: initial states, (4,) or (N, 4); default: each reference's start at rest.
@@ -287,6 +287,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
         raise TypeError(f'{type(controller).__name__} has no weights for the tuner to set')
     per_control, per_supervisor, times = rates.clocks(duration)
     step = make_batch_stepper(plant_params, 1.0 / rates.physics)
+    controller.reset()
     references = _References(reference, count)
     x = _initial_states(x0, references, count)
     noise = _Noise(noise_std, seeds, count)

@@ -86,7 +86,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     :param plant_params: ArmParams of the simulated arm (may differ from the controller's).
     :param reference: an object with ``sample(t) -> (q_ref, dq_ref, ddq_ref)``.
     :param controller: a :class:`~lqrfl_ros.core.control.controller.Controller` of one
-        loop; with a ``tuner`` it must be tunable.
+        loop (reset at the start); with a ``tuner`` it must be tunable.
     :param tuner: a FuzzyTuner for LQR-FL, or None for fixed weights.
     :param x0: initial state ``[q1, q2, dq1, dq2]``; default: the reference at t = 0, at rest.
     :param tau_max: torque limit per joint (N m), or None.
@@ -100,6 +100,7 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
                         'simulate runs one (simulate_batch runs N)')
     per_control, per_supervisor, t_log = rates.clocks(duration)
     step = make_stepper(plant_params, 1.0 / rates.physics)
+    controller.reset()
     n_steps = len(t_log)
     if x0 is None:
         x0 = np.concatenate([reference.sample(0.0)[0], np.zeros(2)])
