@@ -44,7 +44,10 @@ def test_a_named_controller_refuses_a_model_or_supervisor_of_another():
 def test_the_options_are_those_each_controller_takes():
     assert controller_options(get_controller('pd'), defaults()).keys() == {'wn', 'zeta'}
     paper = controller_options(get_controller('lqr_paper'), defaults(control_rate=500.0))
-    assert paper.keys() == {'feedforward', 'q_diag', 'r', 'sample_period'}
+    assert paper.keys() == {'feedforward', 'q_diag', 'r', 'sample_period',
+                            'gravity_compensation', 'friction_feedforward'}
+    assert {'qi', 'torque_limit'} <= controller_options(get_controller('lqrfl_lqi_exact'),
+                                                        defaults()).keys()
     assert paper['sample_period'] == 1.0 / 500.0
     assert 'relinearize_period' in controller_options(get_controller('lqrfl_exact'), defaults())
     # Every option a registry entry takes is a parameter with the registry's default and

@@ -87,6 +87,7 @@ class LqiController(LqrController):
 
     def reset(self):
         """Clear the integrators (a stack's, every loop's) and the time of the last call."""
+        super().reset()
         zero = np.zeros(self.count) if self.batched else 0.0
         self._w, self._t_last = [zero, zero], None
 

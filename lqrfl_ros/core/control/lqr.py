@@ -100,6 +100,10 @@ class LqrController(Controller):
         self._tanh = self.lib.tanh
         self._refresh()
 
+    def reset(self):
+        """Re-linearize the ``exact`` model at the next step (every loop of a stack)."""
+        self._next_relinearize = np.full(self.count, -np.inf) if self.batched else -np.inf
+
     def _design_model(self, a, b):
         """Return the model ``(A, B)`` the Riccati equation is solved on (a hook)."""
         return a, b
