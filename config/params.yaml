@@ -187,8 +187,9 @@ lqr_controller:
     #   arrived); read-only
     mode: realtime
     # the registry controller this node runs, one of ['lqr_paper', 'lqrfl_paper', 'lqr_exact',
-    #   'lqrfl_exact', 'pd', 'computed_torque', 'lqr_flmean', 'lqr_flmean_exact']
-    #   (doc/usage.md); '' = the LQR design of model and supervisor; read-only
+    #   'lqrfl_exact', 'pd', 'computed_torque', 'pd_gravity', 'lqi_paper', 'lqrfl_lqi_paper',
+    #   'lqi_exact', 'lqrfl_lqi_exact', 'lqr_flmean', 'lqr_flmean_exact'] (doc/usage.md); '' =
+    #   the LQR design of model and supervisor; read-only
     controller: ''
     # controller '': linear model for the LQR design, one of ('paper', 'exact')
     model: paper
@@ -201,6 +202,12 @@ lqr_controller:
     q_diag: [1.0, 1.0, 0.0, 0.0]
     # R = r I (> 0); range [1e-09, 1e+06]
     r: 1.0
+    # add the design model's gravity torques g(q) at the measured q; the 'exact' model is then
+    #   linearized without gravity
+    gravity_compensation: false
+    # add the design model's friction at the reference rate, f(dq_ref): viscous and smooth
+    #   Coulomb
+    friction_feedforward: false
     # re-linearization period of the 'exact' model (s); range [0.0001, 1000]
     relinearize_period: 0.01
     # natural frequency of the error response (rad/s), used without kp, kd; range [0.001,
@@ -208,6 +215,12 @@ lqr_controller:
     wn: 9.42477796076938
     # damping ratio of the error response, used without kp, kd; range [0.001, 100]
     zeta: 1.0
+    # integral weights of Q per joint, on w = integral of (q_ref - q) dt (each > 0; the
+    #   supervisor leaves them); range each in [1e-09, 1e+06]
+    qi: [1.0, 1.0]
+    # anti-windup: the command (N m) beyond which a step that would push it further does not
+    #   integrate (the plant's tau_max); range [1e-06, 1e+06]
+    torque_limit: 10.0
     # zero torque after this long without a valid state (s, steady clock); range [0.001, 60]
     state_timeout: 0.1
     # report the supervisor lost after this long without weights (s, steady clock); the last
