@@ -1,6 +1,8 @@
 """
-Controllers for the arm as it is built: gravity compensation, friction feedforward, LQI,
-PD with gravity compensation and computed torque on the whole model.
+Controllers for the arm as it is built: compensation, LQI, PD + g(q), computed torque.
+
+Gravity compensation, friction feedforward, LQI, PD with gravity compensation and
+computed torque on the whole model.
 
 Closed forms are checked to rounding (1e-12); the LQI design against python-control's
 ``lqr`` with ``integral_action``; the closed loops on the ``vertical`` and ``real_motors``
@@ -8,8 +10,11 @@ arms of ``config/scenarios.yaml``.
 """
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import control
+from lqrfl_ros.analysis.experiment import controller_spec
+from lqrfl_ros.analysis.report import fuzzy_pairs
 from lqrfl_ros.core.arm.dynamics import (ArmParams, coriolis_matrix, friction_torques,
                                          gravity_torques, mass_matrix)
 from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
@@ -21,6 +26,7 @@ from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate, simulate_scenario
+from lqrfl_ros.tuning.comparison import adaptation_pairs, TUNED
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
@@ -235,8 +241,10 @@ def test_conditional_integration_keeps_a_saturated_step_from_winding_up():
 
 def test_a_controller_reused_for_a_second_run_starts_it_afresh():
     """
-    The integrators and the re-linearization clock start again; the exact model's Riccati
-    solution is warm-started from the last run's, which moves the gain by rounding only.
+    The integrators and the re-linearization clock start again.
+
+    The exact model's Riccati solution is warm-started from the last run's, which moves
+    the gain by rounding only.
     """
     reference = JointStep([0.3, 0.2])
     for name, atol in (('lqi_paper', 0.0), ('lqi_exact', 1e-9)):
@@ -287,3 +295,14 @@ def test_the_batched_loop_equals_the_scalar_loop_on_real_arms(name, options):
 def test_bad_lqi_options_are_refused_naming_the_key(options, key):
     with pytest.raises(ValueError, match=key):
         make_controller('lqrfl_lqi_paper', PAPER_ARM, **options)
+
+
+def test_a_fuzzy_tuned_lqi_is_compared_with_the_plain_lqi_not_with_an_lqr():
+    specs = [controller_spec(name) for name in ('lqr_paper', 'lqrfl_paper', 'lqi_paper',
+                                                'lqrfl_lqi_paper', 'lqr_flmean')]
+    assert fuzzy_pairs(specs) == (('lqrfl_paper', 'lqr_paper'), ('lqrfl_paper', 'lqr_flmean'),
+                                  ('lqrfl_lqi_paper', 'lqi_paper'))
+    tuning = SimpleNamespace(controllers=('lqrfl_lqi_paper', 'lqi_paper', 'lqrfl_paper'))
+    # lqr_flmean holds lqrfl_paper's average weights: no twin of the fuzzy LQI.
+    assert adaptation_pairs(tuning) == [
+        ('lqrfl_lqi_paper' + TUNED, 'lqi_paper' + TUNED), ('lqrfl_paper', 'lqr_flmean')]

@@ -181,19 +181,21 @@ def fuzzy_pairs(controllers):
 
     A fuzzy-tuned design pairs with the plain LQR of the same model and the same options
     among ``controllers`` (the experiment's ControllerSpecs), the paper's claim, and with
-    the LQR on its own time-average weights (``lqr_flmean``), what the adaptation adds.
+    the LQR on its own time-average weights (``lqr_flmean``), what the adaptation adds;
+    a fuzzy-tuned LQI with the plain LQI likewise.
     """
     def key(spec):
         entry = get_controller(spec.name)
-        return (entry.model, entry.weights_of, tuple(sorted(spec.options.items())))
+        return (entry.model, entry.integral, entry.weights_of,
+                tuple(sorted(spec.options.items())))
     fixed = {key(spec): spec.label for spec in controllers
              if get_controller(spec.name).model and not get_controller(spec.name).supervised}
     pairs = []
     for spec in controllers:
         if get_controller(spec.name).supervised:
-            model, _, options = key(spec)
-            pairs += [(spec.label, fixed[k]) for k in ((model, None, options),
-                                                       (model, spec.name, options))
+            model, integral, _, options = key(spec)
+            pairs += [(spec.label, fixed[k]) for k in ((model, integral, None, options),
+                                                       (model, integral, spec.name, options))
                       if k in fixed]
     return tuple(pairs)
 

@@ -184,14 +184,21 @@ def pair_rows(tuning, entries, strata):
 
 
 def adaptation_pairs(tuning):
-    """Return the ``(LQR-FL, fixed-weight)`` pairs that say what the adaptation adds."""
+    """
+    Return the ``(LQR-FL, fixed-weight)`` pairs that say what the adaptation adds.
+
+    A supervised design is paired with the LQR on its time-average weights where the
+    registry has that twin (not for the LQI ones), and its tuned self with its tuned
+    fixed-weight design of the same family if that was tuned too.
+    """
     pairs = []
     for name in tuning.controllers:
         entry = get_controller(name)
         if not entry.supervised:
             continue
-        pairs.append((name, mean_label(entry.model)))
-        plain = lqr_name(False, entry.model)
+        if get_controller(mean_label(entry.model)).weights_of == name:
+            pairs.append((name, mean_label(entry.model)))
+        plain = lqr_name(False, entry.model, entry.integral)
         if plain in tuning.controllers:
             pairs.append((name + TUNED, plain + TUNED))
     return pairs

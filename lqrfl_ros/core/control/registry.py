@@ -146,6 +146,8 @@ class ControllerEntry:
     tuning: TuningSpace
     model: str = None
     supervised: bool = False
+    #: Whether the design has an integrator per joint (LQI).
+    integral: bool = False
     #: The supervised controller whose time-average weights this one uses, if any.
     weights_of: str = None
 
@@ -246,7 +248,7 @@ def _lqr_entry(supervised, model, description, integral=False):
                            _lqr(model, supervised, controller),
                            options + (_INTEGRAL_OPTIONS if integral else ()), description,
                            controller, _FUZZY_SPACE if supervised else _LQR_SPACE,
-                           model=model, supervised=supervised)
+                           model=model, supervised=supervised, integral=integral)
 
 
 _ENTRIES = (
