@@ -196,16 +196,23 @@ def test_suite_drives_a_remapped_robot_that_publishes_more_joints(tmp_path):
     _compare(ros, _offline(scenario, 'lqrfl_paper'))
 
 
+COMPENSATED = {'gravity_compensation': True, 'friction_feedforward': True}
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize('scenario_name, controller', [('vertical', 'lqr_exact'),
-                                                       ('real_motors', 'lqrfl_paper')])
-def test_an_arm_as_built_lockstep_equals_offline(scenario_name, controller):
+@pytest.mark.parametrize('scenario_name, controller, options', [
+    ('vertical', 'lqr_exact', {}), ('real_motors', 'lqrfl_paper', {}),
+    ('vertical', 'lqrfl_lqi_exact', COMPENSATED), ('real_motors', 'lqi_paper', COMPENSATED),
+    ('vertical', 'pd_gravity', {}), ('real_motors', 'computed_torque', {})])
+def test_an_arm_as_built_lockstep_equals_offline(scenario_name, controller, options, tmp_path):
     # Gravity, friction and armature in every node's arm; the torque lag, the delay and the
-    # encoder in the plant's drive: the suite and the offline loop run the same numbers.
+    # encoder in the plant's drive: the suite and the offline loop run the same numbers,
+    # the controllers' compensation of the arm's terms and their integrators too.
     scenario = get_scenario(scenario_name)
     config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
-                         rates=RATES)
-    control, tuner = make_controller(controller, scenario.arm_params(ArmParams()))
+                         rates=RATES, params_file=_params_file(
+                             tmp_path, {'lqr_controller': options}) if options else None)
+    control, tuner = make_controller(controller, scenario.arm_params(ArmParams()), **options)
     offline = simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0)
     # The probe reads the delayed, quantized measurement; the offline log the true state.
     _compare(run_suite(config, duration=2.0).result(), offline,
