@@ -219,3 +219,24 @@ def test_a_destroyed_controller_takes_its_dds_participant_with_it():
         assert participants() == before
     finally:
         gc.enable()
+
+
+def test_activation_clears_an_lqis_integrators(ros):
+    # The integrators of a run that was deactivated do not carry over into the next; a
+    # cleanup and configure builds the controller anew.
+    from lqrfl_ros.core.arm.dynamics import ArmParams
+    from lqrfl_ros.core.control.registry import make_controller
+    import numpy as np
+    node = ros.add(LqrControllerNode(parameter_overrides=[
+        Parameter('autostart', value=False), Parameter('controller', value='lqi_paper')]))
+    success = TransitionCallbackReturn.SUCCESS
+    assert node.trigger_configure() == success and node.trigger_activate() == success
+    x, zero = np.array([0.1, 0.2, 0.0, 0.0]), np.zeros(2)
+    fresh = make_controller('lqi_paper', ArmParams())[0].torque(5.0, x, zero, zero, zero)
+    controller = node._controller
+    for t in (4.0, 4.5):
+        wound = controller.torque(t, x, zero, zero, zero)
+    assert np.all(np.abs(wound - fresh) > 1e-3)
+    assert node.trigger_deactivate() == success and node.trigger_activate() == success
+    assert node._controller is controller
+    np.testing.assert_array_equal(controller.torque(5.0, x, zero, zero, zero), fresh)
