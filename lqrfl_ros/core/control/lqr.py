@@ -10,7 +10,7 @@ from dataclasses import replace
 
 from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, friction_constants,
                                          gravity_constants, inertia_constants, inverse_torques,
-                                         passive_constants, passive_torques)
+                                         passive_torques)
 from lqrfl_ros.core.arm.linear_models import (batch_exact_model, check_model_name,
                                               exact_model, paper_model)
 from lqrfl_ros.core.control.controller import Controller, matvec, StackError
@@ -70,7 +70,6 @@ class LqrController(Controller):
                            else self.params)
         self.gravity = gravity_constants(self.params) if self.gravity_compensation else None
         self.friction = friction_constants(self.params) if self.friction_feedforward else None
-        self._passive = passive_constants(self.linearized)
         self.relinearize_period = as_positive(relinearize_period, 'relinearize_period')
         self._next_relinearize = -np.inf
         a, b = self._design_model(*(paper_model() if model == 'paper' else exact_model(
@@ -88,6 +87,7 @@ class LqrController(Controller):
                              'the controllers without sample_period')
         self.params = [c.params for c in controllers]
         self.linearized = [c.linearized for c in controllers]
+        # The gravity and viscous friction of the stack's re-linearizations (None: none).
         self._passive = batch_passive_constants(self.linearized)
         self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
 
@@ -114,17 +114,17 @@ class LqrController(Controller):
 
     @property
     def gain(self):
-        """Return the gain in force, (2, 4); (N, 2, 4) for a stack."""
+        """Return the gain in force, (2, n) (n = 4, or 6 for an LQI); (N, 2, n) for a stack."""
         return self._riccati.gain
 
     @property
     def a(self):
-        """Return the design model's ``A`` in force, (4, 4); (N, 4, 4) for a stack."""
+        """Return the design model's ``A`` in force, (n, n); (N, n, n) for a stack."""
         return self._riccati.a
 
     @property
     def b(self):
-        """Return the design model's ``B`` in force, (4, 2); (N, 4, 2) for a stack."""
+        """Return the design model's ``B`` in force, (n, 2); (N, n, 2) for a stack."""
         return self._riccati.b
 
     def _refresh(self, rows=None):
