@@ -223,15 +223,18 @@ def _stability(recorder, controller, arm_params):
     Return the stability of every gain update, on its design model and on the arm.
 
     On the arm means the frozen-time Jacobian of Eq. 9 of the simulated arm about the
-    reference at the update; it does not apply to computed torque, whose torque is not
-    ``-K (x - x_ref)`` (its error dynamics are the design model's on a perfect model).
+    reference at the update, with the controller's own terms and states
+    (``Controller.loop_model``: a gravity compensation's slope, an LQI's integrators); it
+    does not apply to computed torque, whose torque is not ``-K (x - x_ref)`` (its error
+    dynamics are the design model's on a perfect model).
     """
     design = updates_stability([update[:4] for update in recorder.updates])
     if isinstance(controller, ComputedTorque):
         arm = dict.fromkeys(design)
     else:
-        arm = updates_stability([(t, k) + exact_model(arm_params, *reference)
-                                 for t, k, _, _, reference in recorder.updates])
+        arm = updates_stability([(t, k) + controller.loop_model(
+            *exact_model(arm_params, *reference), reference[0])
+            for t, k, _, _, reference in recorder.updates])
     return {'design': design, 'arm': arm}
 
 

@@ -44,6 +44,24 @@ def paper_model():
     return PAPER_A.copy(), PAPER_B.copy()
 
 
+def _gravity_slopes(constants, q1, q2, sin=math.sin):
+    """
+    Return ``(u1, u2)``: ``dg/dq = [[u1, u2], [u2, u2]]`` for the gravity of ``constants``.
+
+    ``constants`` laid out as ``dynamics.passive_constants`` (its first two entries, the
+    gravity torques' amplitudes ``g1``, ``g2``).
+    """
+    u2 = -constants[1] * sin(q1 + q2)
+    return -constants[0] * sin(q1) + u2, u2
+
+
+def gravity_jacobian(constants, q):
+    """Return ``dg/dq`` (2x2) at ``q`` for gravity ``constants`` (``dynamics`` layout)."""
+    q = as_array(q, (2,), 'q').tolist()
+    u1, u2 = _gravity_slopes(constants, q[0], q[1])
+    return np.array([[u1, u2], [u2, u2]])
+
+
 def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin, q1=0.0,
                  passive=None):
     """
@@ -68,9 +86,8 @@ def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin
     # dg/dq1 = [u1, u2] and dg/dq2 = [u2, u2].
     u1 = u2 = 0.0
     if passive is not None:
-        g1, g2, b1, b2 = passive[:4]
-        u2 = -g2 * sin(q1 + q2)
-        u1 = -g1 * sin(q1) + u2
+        b1, b2 = passive[2:4]
+        u1, u2 = _gravity_slopes(passive, q1, q2, sin)
         v1, v2 = v1 + u2, v2 + u2
         w11, w22 = w11 + b1, b2
     return (-(i11 * u1 + i12 * u2), -(i12 * u1 + i22 * u2),

@@ -36,6 +36,7 @@ both paths do the same operations in the same order.
 import abc
 import math
 
+from lqrfl_ros.core.arm.linear_models import gravity_jacobian
 from lqrfl_ros.core.validation import as_array
 import numpy as np
 
@@ -105,6 +106,9 @@ class Controller(abc.ABC):
     gain = None
     a = None
     b = None
+    #: The constants of the gravity torques the law adds (``dynamics.gravity_constants``),
+    #: None for a law without gravity compensation.
+    gravity = None
     #: Attributes that must be equal in every loop of a stack.
     shared = ()
     #: Per-loop attributes a stack holds with a leading N (arrays, or floats as (N,));
@@ -172,6 +176,20 @@ class Controller(abc.ABC):
     def lib(self):
         """Return the module whose functions fit the operands: math for one loop, numpy."""
         return np if self.batched else math
+
+    def loop_model(self, a, b, q):
+        """
+        Return the model ``gain`` closes the loop on, for an arm linearized as ``(a, b)``.
+
+        ``(a, b)`` is the arm's Jacobian (4 states) at ``q``; a law's own terms that depend
+        on the state besides the gain are added (the slope of a gravity compensation,
+        ``B [dg/dq, 0]``), and its own states appended (an LQI's integrators).
+        """
+        if self.gravity is None:
+            return a, b
+        a = np.array(a, dtype=float)
+        a[2:, :2] += np.asarray(b)[2:] @ gravity_jacobian(self.gravity, q)
+        return a, b
 
     def reset(self):
         """

@@ -108,6 +108,10 @@ class LqrController(Controller):
         """Return the model ``(A, B)`` the Riccati equation is solved on (a hook)."""
         return a, b
 
+    def loop_model(self, a, b, q):
+        """Return :meth:`Controller.loop_model` as the design model has it (an LQI's: 6)."""
+        return self._design_model(*super().loop_model(a, b, q))
+
     def _design_weights(self, q_diag, rows=None):
         """Return the Riccati weights of ``q_diag`` (a stack: of its ``rows``; a hook)."""
         return q_diag
