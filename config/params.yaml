@@ -217,7 +217,7 @@ lqr_controller:
     zeta: 1.0
     # integral weights of Q per joint, on w = integral of (q_ref - q) dt (each > 0; the
     #   supervisor leaves them); range each in [1e-09, 1e+06]
-    qi: [1.0, 1.0]
+    qi: [30.0, 30.0]
     # anti-windup: the command (N m) beyond which a step that would push it further does not
     #   integrate (the plant's tau_max); range [1e-06, 1e+06]
     torque_limit: 10.0

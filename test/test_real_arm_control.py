@@ -87,6 +87,18 @@ def test_with_gravity_compensated_the_exact_model_is_linearized_without_gravity(
     assert_allclose(plain.a, exact_model(VERTICAL, q)[0], rtol=0.0, atol=ROUNDING)
     # The uncompensated model holds dg/dq: at this q its position columns are not zero.
     assert np.abs(plain.a[2:, :2]).min() > 1.0
+    # On the arm it was designed for, the compensation's slope cancels the arm's: the loop
+    # the gain closes is the design model (with an LQI's integrators appended).
+    arm = exact_model(VERTICAL, q)
+    assert_allclose(compensated.loop_model(*arm, q)[0], compensated.a, rtol=0.0,
+                    atol=ROUNDING)
+    lqi, _ = make_controller('lqi_exact', VERTICAL, gravity_compensation=True)
+    lqi.set_operating_point(q, np.zeros(2), np.zeros(2))
+    assert_allclose(lqi.loop_model(*arm, q)[0], lqi.a, rtol=0.0, atol=ROUNDING)
+    assert_array_equal(plain.loop_model(*arm, q)[0], arm[0])
+    pd_gravity, _ = make_controller('pd_gravity', VERTICAL)
+    assert_allclose(pd_gravity.loop_model(*exact_model(VERTICAL, [0.0, 0.0]), [0.0, 0.0])[0],
+                    pd_gravity.a, rtol=0.0, atol=ROUNDING)
 
 
 def test_pd_gravity_is_the_pd_plus_the_design_models_gravity():
@@ -146,7 +158,8 @@ def test_gravity_compensation_holds_the_vertical_arm():
     # The paper's weights: without compensation the LQR sags by degrees.
     assert final['lqr_exact', False].max() > 5.0
     assert final['lqr_exact', True].max() < 1e-6
-    assert final['lqi_exact', True].max() < 0.01 < final['lqi_exact', False].max()
+    # The LQI's integrators take the gravity load on, compensated or not.
+    assert max(final['lqi_exact', True].max(), final['lqi_exact', False].max()) < 1e-5
 
 
 @pytest.mark.parametrize('model', ['paper', 'exact'])

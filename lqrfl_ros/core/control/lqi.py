@@ -28,8 +28,11 @@ from lqrfl_ros.core.control.riccati import LqrDesignError
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
-#: Integral weight per joint of ``Q`` (the design state's last two entries).
-DEFAULT_QI = (1.0, 1.0)
+#: Integral weight per joint of ``Q`` (the design state's last two entries). With the
+#: paper's weights, 30 integrates a torque pulse's deviation out within the 3 s that
+#: test_experiment.py asks of every controller on the ``disturbance`` scenario; smaller
+#: weights leave a slow tail (the integrator mode's pole nears the origin as qi -> 0).
+DEFAULT_QI = (30.0, 30.0)
 #: The command the anti-windup treats as saturated, N m: the plant's default limit.
 DEFAULT_TORQUE_LIMIT = 10.0
 _C = np.hstack([np.eye(2), np.zeros((2, 2))])
