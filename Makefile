@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench experiment robustness tune pareto clean
+.PHONY: venv demo test bench experiment robustness score tune pareto clean
 
 venv: $(STAMP)
 
@@ -30,6 +30,9 @@ experiment: venv
 
 robustness: venv
 	$(BIN)/lqrfl robustness --out out/robustness
+
+score: venv
+	$(BIN)/lqrfl score --out out/score
 
 tune: venv
 	$(BIN)/lqrfl tune --out out/tune

@@ -14,8 +14,8 @@ from lqrfl_ros.cli.options import output_directories
 from lqrfl_ros.suite.errors import SuiteError
 
 # Subcommand name -> the module under lqrfl_ros.cli that registers and runs it.
-COMMANDS = ('reproduce', 'run', 'demo', 'monitor', 'experiment', 'robustness', 'tune', 'bench',
-            'recover', 'params', 'results', 'model')
+COMMANDS = ('reproduce', 'run', 'demo', 'monitor', 'experiment', 'robustness', 'score', 'tune',
+            'bench', 'recover', 'params', 'results', 'model')
 
 
 def command_module(name):

@@ -12,8 +12,17 @@ def is_step(scenario):
 
 def verdicts(campaign, pair):
     """Return per sample ``(unstable, success)`` boolean arrays."""
-    criteria, columns = campaign.success, pair.columns
-    failed = np.array([error is not None for error in pair.errors], dtype=bool)
+    return sample_verdicts(campaign.success, pair.columns, pair.errors)
+
+
+def sample_verdicts(criteria, columns, errors):
+    """
+    Return per sample ``(unstable, success)`` boolean arrays of metric ``columns``.
+
+    ``criteria`` has ``final_error_deg``, ``max_saturation_pct`` and ``divergence_deg``
+    (a campaign's ``Success``); ``errors[i]`` is None or why sample ``i`` failed.
+    """
+    failed = np.array([error is not None for error in errors], dtype=bool)
     with np.errstate(invalid='ignore'):
         unstable = failed | ~np.isfinite(columns['final_error_deg']) | (
             columns['max_error_deg'] > criteria.divergence_deg)

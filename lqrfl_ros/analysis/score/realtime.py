@@ -1,0 +1,57 @@
+"""
+One delay level measured through the node suite in realtime, beside the offline levels.
+
+The offline delay levels are a model: the sensor reading is so many physics steps old and
+the torque is computed at once. Through the node suite in realtime the loop also has the
+time a state takes from the plant to the controller and its torque back (the plant
+measures it: ``ros/loop_timing.py``). Each controller the file names runs the reference
+once that way on the same arm (``lqrfl run --mode realtime``); its level is the arm's
+modelled delay plus the measured median latency, and it succeeds by the file's criterion.
+It is measured, so it differs from run to run and machine to machine: it is reported
+beside the delay category and left out of the scores.
+"""
+
+from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
+from lqrfl_ros.analysis.robustness.summary import sample_verdicts
+from lqrfl_ros.core.reference.trajectories import JointStep
+
+
+def realtime_row(config, name, probe):
+    """Return the realtime row of controller ``name`` from the Probe of its run."""
+    scenario = config.reference(config.realtime.reference)
+    reference = scenario.reference(scenario.arm_params(config.model_params))
+    metrics = offline_metrics(probe.result(), reference, config.tau_max)
+    columns = metric_columns(metrics, isinstance(reference, JointStep))
+    unstable, success = sample_verdicts(config.criterion, columns, [None])
+    timing = probe.plant_loop_timing()
+    modelled_ms = 1e3 * scenario.drive.delay_steps / config.rates.physics
+    latency = timing['latency_p50_ms']
+    return {'controller': name, 'category': 'time_delay', 'level': 'realtime',
+            'value': None if latency is None else modelled_ms + latency,
+            'success': bool(success[0]), 'unstable': bool(unstable[0]),
+            'reference': scenario.name, 'modelled_delay_ms': modelled_ms,
+            'latency_p50_ms': latency, 'latency_p99_ms': timing['latency_p99_ms'],
+            'served_pct': timing['served_pct'],
+            'final_error_deg': float(columns['final_error_deg']),
+            'max_error_deg': float(columns['max_error_deg']),
+            'saturation_pct': float(columns['saturation_pct'])}
+
+
+def run_realtime(config, report=print):
+    """
+    Run each of the file's realtime controllers through the node suite; return their rows.
+
+    One run at a time, after the offline batches, so the pool does not load the loop.
+    """
+    # rclpy and the nodes only for this level: the offline score runs without them.
+    from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+    scenario = config.reference(config.realtime.reference)
+    rows = []
+    for name in config.realtime.controllers:
+        report(f'realtime: {name} on {scenario.name} through the node suite '
+               f'({scenario.duration:g} s)')
+        suite = SuiteConfig(scenario=scenario, controller=name, mode='realtime',
+                            rates=config.rates, visualizer=False)
+        rows.append(realtime_row(config, name, run_suite(suite, duration=scenario.duration,
+                                                         check_conflicts=True)))
+    return rows
