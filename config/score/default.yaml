@@ -6,7 +6,8 @@
 #     arm terms and drive are what every level starts from
 #   references: name -> {trajectory (as in scenarios.yaml), duration (s)}; every level
 #     runs on each, and a rollout succeeds only if it succeeds on every one
-#   controllers: registry names (default, or null: every registry controller)
+#   controllers: as in an experiment file, registry names or mappings ({controller: pd,
+#     kp: [...], kd: [...], label: pd_stiff}); left out: every registry controller
 #   seed: the seed of every rollout's noise and pulse (with its category, parameter, level
 #     and repetition)
 #   rates, tau_max: as in an experiment file
@@ -21,9 +22,9 @@
 #     joint, of duration s, starting in start [lo, hi] s, its sign on each joint and its
 #     start drawn per repetition). model_inaccuracy takes parameters: name -> [lo, hi], the
 #     factor of the arm's value (m1 m2 r1 r2 iz1 iz2 b1 b2 fc1 fc2 ir1 ir2), each alone
-#   realtime: controllers run once each through the node suite in realtime on reference
-#     (their measured latency, beside the offline delay levels; lqrfl score --no-realtime
-#     skips them)
+#   realtime: controllers (labels of ones without options) run once each through the node
+#     suite in realtime on reference (their measured latency, beside the offline delay
+#     levels, not scored; lqrfl score --no-realtime skips them)
 description: >-
   Every registry controller on the real-motors arm: one arm parameter off at a time,
   velocity and torque noise, a slower torque response, a longer delay and torque pulses,
@@ -33,7 +34,7 @@ references:
   step: {trajectory: {type: step, q_target_deg: [75.0, 45.0]}, duration: 6.0}
   circle:
     trajectory: {type: circle, center: [0.3, 0.3], radius: 0.1, period: 4.0}
-    duration: 8.0
+    duration: 4.0
 seed: 0
 rates: {physics: 1000.0, control: 1000.0, supervisor: 100.0}
 tau_max: 10.0

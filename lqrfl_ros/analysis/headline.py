@@ -2,10 +2,10 @@
 The headline results: what the README and doc/ show, distilled from the commands' outputs.
 
 Each headline has a source (the JSON a command writes: ``lqrfl reproduce --json``,
-``lqrfl robustness``, ``lqrfl tune``), a ``summary`` that keeps only what the headline
-shows, and a ``render`` that writes the summary as Markdown. ``lqrfl results`` writes both
-into ``doc/results/`` (the summary as JSON, its rendering as Markdown beside it, both named
-after the headline) and puts each Markdown block into the README
+``lqrfl robustness``, ``lqrfl tune``, ``lqrfl score``), a ``summary`` that keeps only what
+the headline shows, and a ``render`` that writes the summary as Markdown. ``lqrfl results``
+writes both into ``doc/results/`` (the summary as JSON, its rendering as Markdown beside
+it, both named after the headline) and puts each Markdown block into the README
 between ``<!-- results: NAME -->`` and ``<!-- /results -->``; a test renders every
 committed summary again and compares it with the committed block and with the README, so
 no number in them is typed by hand.
@@ -374,6 +374,33 @@ def pareto_by_condition(summary):
     return '\n'.join(lines) + '\n'
 
 
+# ------------------------------------------------------------------------------ score
+
+
+def score_summary(data, source='score results.json'):
+    """Return the score summary: the settings the leaderboard names, and every score."""
+    settings = _need(data, 'score', source)
+    scores = _need(data, 'scores', source)
+    return {'scenario': settings['scenario'], 'seed': settings['seed'],
+            'references': list(settings['references']), 'success': settings['success'],
+            'categories': list(settings['categories']), 'scores': scores}
+
+
+def score_render(summary):
+    """Return the score block: the leaderboard, best overall first."""
+    # Imported here: the other headlines need none of the score's modules.
+    from lqrfl_ros.analysis.score.scores import leaderboard
+    success = summary['success']
+    lines = [_paragraph(
+        f'On the `{summary["scenario"]}` arm (seed {summary["seed"]}), references '
+        f'{", ".join(summary["references"])}: per category the share of its levels passed (a '
+        'level passes if more than half of its repetitions succeed: final error within '
+        f'{success["final_error_deg"]:g} deg, torque at the limit at most '
+        f'{success["max_saturation_pct"]:g} % of the time, no divergence, on every '
+        'reference), overall their mean:'), '']
+    return '\n'.join(lines + leaderboard(summary['categories'], summary['scores'])) + '\n'
+
+
 @dataclass(frozen=True)
 class Headline:
     """One headline: what it is made from, and its blocks (name: render of the summary)."""
@@ -396,6 +423,7 @@ HEADLINES = {h.name: h for h in (
              {'tuning': tuning_render, 'tuning_by_condition': tuning_by_condition}),
     Headline('pareto', 'lqrfl tune --objectives (results.json)', pareto_summary,
              {'pareto': pareto_render, 'pareto_by_condition': pareto_by_condition}),
+    Headline('score', 'lqrfl score (results.json)', score_summary, {'score': score_render}),
 )}
 
 

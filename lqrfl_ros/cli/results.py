@@ -11,10 +11,10 @@ def register(subparsers):
     """Add the ``results`` subcommand."""
     parser = subparsers.add_parser(
         'results', help='regenerate the results in README.md and doc/ from command outputs',
-        description='Distill the JSON written by lqrfl reproduce --json, lqrfl robustness '
-                    'and lqrfl tune into doc/results/ (a JSON summary of what the headline '
-                    'shows), render each as Markdown beside it and put it into README.md and '
-                    'doc/*.md between <!-- results: NAME --> and <!-- /results -->. '
+        description='Distill the JSON written by lqrfl reproduce --json, lqrfl robustness, '
+                    'lqrfl tune and lqrfl score into doc/results/ (a JSON summary of what the '
+                    'headline shows), render each as Markdown beside it and put it into '
+                    'README.md and doc/*.md between <!-- results: NAME --> and <!-- /results -->. '
                     'Without a source, re-render from the committed summaries. --check '
                     'lists the files that differ from what the summaries give.')
     for name, headline in HEADLINES.items():

@@ -25,7 +25,7 @@ def register(subparsers):
                     'inaccuracy, velocity noise, torque noise, torque response, time delay '
                     'and torque pulses, each a grid of levels; a category scores the share '
                     'of its levels passed, overall their mean. Writes report.md (the '
-                    'leaderboard), results.json and plots, and runs the realtime '
+                    "leaderboard), results.json and plots, and runs the file's realtime "
                     'controllers once through the node suite (its measured delay).')
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='FILE', help='score file (default: %(default)s)')

@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 import math
 from pathlib import Path
 
+from lqrfl_ros.analysis.experiment import controller_spec, ControllerSpec
 from lqrfl_ros.analysis.robustness.distributions import number
 from lqrfl_ros.analysis.score.errors import ScoreError
 from lqrfl_ros.analysis.score.levels import (CATEGORIES, check_plants, MODEL_PARAMETERS,
@@ -40,7 +41,7 @@ class Criterion:
 
     def describe(self):
         """Return the criterion as a sentence."""
-        return (f'a rollout succeeds if its tracking error at the end of the run is within '
+        return (f'A rollout succeeds if its tracking error at the end of the run is within '
                 f'{self.final_error_deg:g} deg on both joints, its torque is at the limit at '
                 f'most {self.max_saturation_pct:g} % of the control steps, and it does not '
                 f'diverge (its state stays finite, no gain redesign is refused, and its '
@@ -70,7 +71,7 @@ class Category:
 
 @dataclass(frozen=True)
 class Realtime:
-    """The controllers run once through the node suite in realtime, and on which reference."""
+    """The labels of the controllers run through the node suite in realtime, the reference."""
 
     controllers: tuple = ()
     reference: str = 'step'
@@ -95,16 +96,19 @@ class ScoreConfig:
 
     def select(self, controllers=None, seed=None):
         """
-        Return a copy with other controllers (registry names) or another seed.
+        Return a copy with other controllers (the file's labels or registry names) or seed.
 
         Of the file's realtime controllers, those no longer selected are dropped.
         """
         config = self
         if controllers is not None:
-            names = _controllers(controllers, '--controllers')
-            config = replace(config, controllers=names, realtime=replace(
+            specs = tuple(_selected(self.controllers, name) for name in controllers)
+            labels = [spec.label for spec in specs]
+            if len(set(labels)) != len(labels):
+                raise ScoreError(f'--controllers: name each controller once, got {labels}')
+            config = replace(config, controllers=specs, realtime=replace(
                 config.realtime, controllers=tuple(
-                    name for name in config.realtime.controllers if name in names)))
+                    label for label in config.realtime.controllers if label in labels)))
         if seed is not None:
             config = replace(config, seed=as_count(seed, 'seed', ScoreError))
         return config
@@ -124,16 +128,27 @@ def _mapping(value, key):
     return value
 
 
-def _controllers(names, key):
-    if not isinstance(names, (list, tuple)) or not names:
-        raise ScoreError(f'{key} must be a non-empty list of registry names, got {names!r}')
-    unknown = [name for name in names if name not in CONTROLLER_NAMES]
-    if unknown:
-        raise ScoreError(f'{key}: unknown controller(s) {unknown}; the registry has '
-                         f'{list(CONTROLLER_NAMES)}')
-    if len(set(names)) != len(names):
-        raise ScoreError(f'{key} must name each controller once, got {list(names)}')
-    return tuple(names)
+def _controllers(entries, key):
+    """Return the ControllerSpecs of registry names or ``{controller: name, ...}`` mappings."""
+    if not isinstance(entries, (list, tuple)) or not entries:
+        raise ScoreError(f'{key} must be a non-empty list of registry names or mappings, '
+                         f'got {entries!r}')
+    specs = tuple(controller_spec(entry) for entry in entries)
+    labels = [spec.label for spec in specs]
+    if len(set(labels)) != len(labels):
+        raise ScoreError(f'{key}: the controller labels must be distinct, got {labels}')
+    return specs
+
+
+def _selected(specs, name):
+    """Return the file's controller labelled ``name``, or the registry's of that name."""
+    for spec in specs:
+        if spec.label == name:
+            return spec
+    if name in CONTROLLER_NAMES:
+        return ControllerSpec(name, name)
+    raise ScoreError(f'--controllers: unknown controller {name!r}; this file has '
+                     f'{[spec.label for spec in specs]}, the registry {list(CONTROLLER_NAMES)}')
 
 
 def _grid(spec, key, count, low=0.0):
@@ -228,20 +243,25 @@ def _realtime(spec, references, controllers):
     unknown = sorted(set(spec) - {'controllers', 'reference'})
     if unknown:
         raise ScoreError(f'realtime: unknown keys {unknown}; allowed [controllers, reference]')
-    names = spec.get('controllers', [])
-    names = _controllers(names, 'realtime.controllers') if names else ()
-    for name in names:
-        if name not in controllers:
-            raise ScoreError(f'realtime.controllers: {name} is not one of the controllers '
-                             f'scored ({list(controllers)})')
-        if get_controller(name).weights_of is not None:
-            raise ScoreError(f'realtime.controllers: {name} takes the mean weights of another '
-                             'run, which the node suite has no way to find: leave it out')
+    labels = spec.get('controllers', [])
+    if not isinstance(labels, list) or len(set(map(str, labels))) != len(labels):
+        raise ScoreError(f'realtime.controllers must be a list of distinct labels, got '
+                         f'{labels!r}')
+    by_label = {entry.label: entry for entry in controllers}
+    for label in labels:
+        entry = by_label.get(label)
+        if entry is None:
+            raise ScoreError(f'realtime.controllers: {label!r} is not one of the controllers '
+                             f'scored ({list(by_label)})')
+        if entry.options or get_controller(entry.name).weights_of is not None:
+            raise ScoreError(f'realtime.controllers: {label} has options or takes the mean '
+                             'weights of another run, which the node suite takes only from '
+                             'a params file: leave it out')
     reference = str(spec.get('reference', Realtime.reference))
     if reference not in [scenario.name for scenario in references]:
         raise ScoreError(f'realtime.reference: unknown reference {reference!r}; this file has '
                          f'{[scenario.name for scenario in references]}')
-    return Realtime(names, reference)
+    return Realtime(tuple(labels), reference)
 
 
 def score_from_dict(data, base_dir='.', source=None):
@@ -280,8 +300,8 @@ def score_from_dict(data, base_dir='.', source=None):
     tau_max = number(data.get('tau_max', ScoreConfig.tau_max), 'tau_max')
     if not tau_max > 0.0:
         raise ScoreError(f'tau_max must be > 0 N m, got {tau_max:g}')
-    controllers = CONTROLLER_NAMES if controllers is None else _controllers(controllers,
-                                                                            'controllers')
+    controllers = _controllers(list(CONTROLLER_NAMES) if controllers is None else controllers,
+                               'controllers')
     config = ScoreConfig(
         scenario=scenarios[name], references=references, controllers=controllers,
         categories=tuple(_category(category, categories[category], rates)

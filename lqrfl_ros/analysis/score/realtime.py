@@ -16,8 +16,8 @@ from lqrfl_ros.analysis.robustness.summary import sample_verdicts
 from lqrfl_ros.core.reference.trajectories import JointStep
 
 
-def realtime_row(config, name, probe):
-    """Return the realtime row of controller ``name`` from the Probe of its run."""
+def realtime_row(config, label, probe):
+    """Return the realtime row of the controller labelled ``label`` from its run's Probe."""
     scenario = config.reference(config.realtime.reference)
     reference = scenario.reference(scenario.arm_params(config.model_params))
     metrics = offline_metrics(probe.result(), reference, config.tau_max)
@@ -26,7 +26,7 @@ def realtime_row(config, name, probe):
     timing = probe.plant_loop_timing()
     modelled_ms = 1e3 * scenario.drive.delay_steps / config.rates.physics
     latency = timing['latency_p50_ms']
-    return {'controller': name, 'category': 'time_delay', 'level': 'realtime',
+    return {'controller': label, 'category': 'time_delay', 'level': 'realtime',
             'value': None if latency is None else modelled_ms + latency,
             'success': bool(success[0]), 'unstable': bool(unstable[0]),
             'reference': scenario.name, 'modelled_delay_ms': modelled_ms,
@@ -47,11 +47,12 @@ def run_realtime(config, report=print):
     from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
     scenario = config.reference(config.realtime.reference)
     rows = []
-    for name in config.realtime.controllers:
-        report(f'realtime: {name} on {scenario.name} through the node suite '
+    names = {spec.label: spec.name for spec in config.controllers}
+    for label in config.realtime.controllers:
+        report(f'realtime: {label} on {scenario.name} through the node suite '
                f'({scenario.duration:g} s)')
-        suite = SuiteConfig(scenario=scenario, controller=name, mode='realtime',
+        suite = SuiteConfig(scenario=scenario, controller=names[label], mode='realtime',
                             rates=config.rates, visualizer=False)
-        rows.append(realtime_row(config, name, run_suite(suite, duration=scenario.duration,
-                                                         check_conflicts=True)))
+        rows.append(realtime_row(config, label, run_suite(suite, duration=scenario.duration,
+                                                          check_conflicts=True)))
     return rows

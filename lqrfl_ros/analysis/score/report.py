@@ -16,9 +16,13 @@ from pathlib import Path
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import save_figure
 from lqrfl_ros.analysis.score.levels import rollouts, UNITS
-from lqrfl_ros.analysis.score.scores import controller_scores, level_passes
+from lqrfl_ros.analysis.score.scores import controller_scores, leaderboard, level_passes
 from lqrfl_ros.core.control.registry import describe_controller
 import numpy as np
+
+
+def _labels(config):
+    return [spec.label for spec in config.controllers]
 
 
 def _level_positions(config):
@@ -38,12 +42,13 @@ def level_rows(config, results):
     """
     rows = []
     positions = _level_positions(config)
-    for j, name in enumerate(config.controllers):
+    for j, spec in enumerate(config.controllers):
         batches = [results[(j, i)] for i in range(len(config.references))]
         for level, where in positions.items():
             both = np.logical_and.reduce([batch.success[where] for batch in batches])
             rows.append({
-                'controller': name, 'category': level.category, 'parameter': level.parameter,
+                'controller': spec.label, 'category': level.category,
+                'parameter': level.parameter,
                 'level': level.index, 'value': level.value, 'unit': UNITS[level.category],
                 'success': level_passes(both), 'repetitions': len(where),
                 'successes': int(np.count_nonzero(both)),
@@ -58,8 +63,9 @@ def level_rows(config, results):
 def all_scores(config, rows):
     """Return ``{controller: {category: score, 'overall': mean}}``."""
     names = [category.name for category in config.categories]
-    return {name: controller_scores([row for row in rows if row['controller'] == name],
-                                    names) for name in config.controllers}
+    return {spec.label: controller_scores(
+        [row for row in rows if row['controller'] == spec.label], names)
+        for spec in config.controllers}
 
 
 def _category_settings(category):
@@ -88,7 +94,9 @@ def results_json(config, rows, scores, realtime, wall_time, where):
                             'supervisor': config.rates.supervisor},
                   'references': {s.name: {'trajectory': s.trajectory, 'duration': s.duration}
                                  for s in config.references},
-                  'success': vars(config.criterion), 'controllers': list(config.controllers),
+                  'success': vars(config.criterion),
+                  'controllers': [{'label': spec.label, 'controller': spec.name,
+                                   'options': spec.options} for spec in config.controllers],
                   'categories': {c.name: _category_settings(c) for c in config.categories}},
         'wall_time_s': wall_time, 'ran_on': where,
         'scores': scores, 'rows': rows, 'realtime': realtime,
@@ -116,12 +124,13 @@ def plot_category(config, category, rows, realtime, path):
     fig.suptitle(f'{category.name}: share of repetitions that succeed\n(a level passes above '
                  f'the dotted line)', fontsize=10)
     for ax, parameter in zip(axes, parameters):
-        for k, name in enumerate(config.controllers):
-            values, share = _success_share(rows, name, category.name, parameter)
-            ax.plot(values, share, marker='o', markersize=3, color=f'C{k % 10}', label=name)
+        for k, spec in enumerate(config.controllers):
+            values, share = _success_share(rows, spec.label, category.name, parameter)
+            ax.plot(values, share, marker='o', markersize=3, color=f'C{k % 10}',
+                    label=spec.label)
         if category.name == 'time_delay':
             for row in realtime:
-                k = config.controllers.index(row['controller'])
+                k = _labels(config).index(row['controller'])
                 if row['value'] is not None:
                     ax.plot([row['value']], [1.0 if row['success'] else 0.0], marker='*',
                             markersize=12, color=f'C{k % 10}', linestyle='none')
@@ -147,7 +156,7 @@ def plot_summary(config, scores, path):
                           4.5))
     ax = fig.subplots()
     width = 0.8 / len(config.controllers)
-    for k, controller in enumerate(config.controllers):
+    for k, controller in enumerate(_labels(config)):
         ax.bar(np.arange(len(names)) + (k - (len(config.controllers) - 1) / 2) * width,
                [scores[controller][name] for name in names], width, label=controller,
                color=f'C{k % 10}')
@@ -181,18 +190,6 @@ def _levels_text(settings):
     return text
 
 
-def leaderboard(config, scores):
-    """Return the lines of the leaderboard table, best overall first."""
-    names = [category.name for category in config.categories]
-    headers = ['rank', 'controller'] + names + ['overall']
-    lines = ['| ' + ' | '.join(headers) + ' |', '|---' * len(headers) + '|']
-    ranked = sorted(config.controllers, key=lambda name: (-scores[name]['overall'], name))
-    for rank, name in enumerate(ranked, 1):
-        lines.append('| ' + ' | '.join([str(rank), f'`{name}`'] + [
-            f'{scores[name][key]:.3f}' for key in names + ['overall']]) + ' |')
-    return lines
-
-
 def realtime_lines(realtime):
     """Return the lines of the realtime table (none without realtime rows)."""
     if not realtime:
@@ -208,12 +205,32 @@ def realtime_lines(realtime):
     return lines
 
 
+def failure_lines(config, rows):
+    """Return the lines of the table of what the rollouts of each controller did."""
+    names = [scenario.name for scenario in config.references]
+    lines = ['| controller | ' + ' | '.join(
+        f'{name}: succeeded / diverged / median final e (deg)' for name in names) + ' |',
+        '|---' * (len(names) + 1) + '|']
+    for label in _labels(config):
+        mine = [row['by_reference'] for row in rows if row['controller'] == label]
+        count = sum(row['repetitions'] for row in rows if row['controller'] == label)
+        cells = []
+        for name in names:
+            errors = np.concatenate([row[name]['final_error_deg'] for row in mine])
+            finite = errors[np.isfinite(errors)]
+            cells.append(f'{sum(row[name]["successes"] for row in mine)} / '
+                         f'{sum(row[name]["diverged"] for row in mine)} of {count} / '
+                         f'{_number(float(np.median(finite)) if finite.size else None)}')
+        lines.append(f'| `{label}` | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
 def _number(value):
     return 'n/a' if value is None or not np.isfinite(value) else f'{value:.3g}'
 
 
-def report_markdown(config, data, plots, command=None):
-    """Return the text of ``report.md`` from the ``results.json`` document ``data``."""
+def report_markdown(config, rows, data, plots, command=None):
+    """Return the text of ``report.md``: the :func:`level_rows`, ``results.json``'s ``data``."""
     settings = data['score']
     lines = ['# Robustness score', '']
     if config.description:
@@ -232,11 +249,13 @@ def report_markdown(config, data, plots, command=None):
     lines = [line for line in lines if line is not None]
     lines += ['', '## Leaderboard', '',
               'Per category the share of its levels passed, overall the mean of the '
-              'categories; ties ranked by name.', ''] + leaderboard(config, data['scores'])
+              'categories; ties ranked by name.', ''] + leaderboard(
+                  [category.name for category in config.categories], data['scores'])
     lines += ['', f'![summary](plots/{Path(plots["summary"]).name})', '',
               '## Success', '', config.criterion.describe()
               + ', on every reference. A level passes if more than half of its repetitions '
-              'succeed.', '', '## Categories', '',
+              'succeed.', '', 'What the rollouts did, every category and level together:',
+              ''] + failure_lines(config, rows) + ['', '## Categories', '',
               '| category | levels | repetitions | grid |', '|---|---|---|---|']
     for name, category in settings['categories'].items():
         lines.append(f'| {name} | {category["levels"]} | {category["repetitions"]} | '
@@ -249,7 +268,9 @@ def report_markdown(config, data, plots, command=None):
                   'varies from run to run: it is drawn as a star on the delay plot and left '
                   'out of the scores.', ''] + realtime_lines(data['realtime'])
     lines += ['', '## Controllers', '']
-    lines += [f'- `{name}`: {describe_controller(name)}' for name in config.controllers]
+    lines += [f'- `{spec.label}`: {describe_controller(spec.name)}'
+              + (f'; options {spec.options}' if spec.options else '')
+              for spec in config.controllers]
     lines += ['', '## Plots', '']
     for category in config.categories:
         lines += [f'### {category.name}', '',
@@ -269,5 +290,5 @@ def write_outputs(config, results, realtime, out_dir, command=None, wall_time=No
     results_path = out_dir / 'results.json'
     results_path.write_text(json.dumps(data, indent=1, allow_nan=False) + '\n')
     report = out_dir / 'report.md'
-    report.write_text(report_markdown(config, data, plots, command))
+    report.write_text(report_markdown(config, rows, data, plots, command))
     return [report, results_path] + list(plots.values()), data

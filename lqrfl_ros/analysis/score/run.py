@@ -46,20 +46,21 @@ def plan(config):
     batches = [Batch(j, i) for j in range(len(config.controllers))
                for i in range(len(config.references))]
     return sorted(batches, key=lambda b: -config.references[b.reference].duration
-                  * relative_cost(config.controllers[b.controller]))
+                  * relative_cost(config.controllers[b.controller].name))
 
 
 def run_batch(config, batch):
     """Run one batch through the batched loop; return its :class:`BatchResult`."""
     scenario = config.references[batch.reference]
-    name = config.controllers[batch.controller]
+    spec = config.controllers[batch.controller]
     inputs = [rollout_inputs(config, scenario, rollout) for rollout in rollouts(config)]
     # The controllers know the arm's own terms (gravity, friction, gears), not the changes.
     model = scenario.arm_params(config.model_params)
     reference = scenario.reference(model)
-    options = with_mean_weights(name, {}, scenario, model_params=config.model_params,
-                                rates=config.rates, tau_max=config.tau_max, seed=config.seed)
-    controller, tuner = make_batch_controller(name, [model] * len(inputs), options)
+    options = with_mean_weights(spec.name, spec.options, scenario,
+                                model_params=config.model_params, rates=config.rates,
+                                tau_max=config.tau_max, seed=config.seed)
+    controller, tuner = make_batch_controller(spec.name, [model] * len(inputs), options)
     result = simulate_batch(
         [sample.plant for sample in inputs], reference, controller, scenario.duration,
         rates=config.rates, tuner=tuner, x0=scenario.initial_state_for(reference),

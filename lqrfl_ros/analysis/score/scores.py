@@ -45,3 +45,18 @@ def controller_scores(rows, categories):
     scores = {name: category_score([row['success'] for row in rows
                                     if row['category'] == name]) for name in categories}
     return {**scores, 'overall': overall_score(scores)}
+
+
+def ranked(scores):
+    """Return the controllers of ``scores`` best overall first, ties by name."""
+    return sorted(scores, key=lambda name: (-scores[name]['overall'], name))
+
+
+def leaderboard(categories, scores):
+    """Return the lines of the leaderboard table (Markdown), best overall first."""
+    headers = ['rank', 'controller'] + list(categories) + ['overall']
+    lines = ['| ' + ' | '.join(headers) + ' |', '|---' * len(headers) + '|']
+    for rank, name in enumerate(ranked(scores), 1):
+        lines.append('| ' + ' | '.join([str(rank), f'`{name}`'] + [
+            f'{scores[name][key]:.3f}' for key in list(categories) + ['overall']]) + ' |')
+    return lines
