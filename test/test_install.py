@@ -87,6 +87,12 @@ def test_every_lqrfl_command_runs_from_the_install(installed, tmp_path):
                 held_out={'scenarios': ['table4'], 'first_sample': 100, 'samples': 1})
     config = tmp_path / 'tiny.yaml'
     config.write_text(yaml.safe_dump(tiny))
+    score = tmp_path / 'score.yaml'
+    score.write_text(yaml.safe_dump({
+        'scenario': 'real_motors', 'controllers': ['pd'],
+        'references': {'step': {'trajectory': {'type': 'step', 'q_target_deg': [75.0, 45.0]},
+                                'duration': 0.3}},
+        'categories': {'time_delay': {'range': [0.0, 20.0], 'levels': 3}}}))
     out = tmp_path / 'out'
     runs = {
         'reproduce': ['reproduce', '--json', str(out / 'reproduce.json')],
@@ -100,6 +106,9 @@ def test_every_lqrfl_command_runs_from_the_install(installed, tmp_path):
         'robustness': ['robustness', '--samples', '2', '--scenarios', 'table4', '--workers',
                        '1', '--max-duration', '0.3', '--out', str(out / 'robustness'),
                        '--quiet'],
+        # The installed default file, on one controller and the registry's arm terms.
+        'score': ['score', '--config', str(score), '--workers', '1', '--no-realtime',
+                  '--out', str(out / 'score'), '--quiet'],
         'tune': ['tune', '--config', str(config), '--workers', '1', '--out',
                  str(out / 'tune'), '--quiet'],
         'bench': ['bench', '--skip-ros', '--skfuzzy-calls', '1', '--offline-repeats', '1',

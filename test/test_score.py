@@ -2,6 +2,7 @@
 
 import json
 
+from lqrfl_ros.analysis.headline import score_render, score_summary
 from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
 from lqrfl_ros.analysis.score.config import load_score, score_from_dict
 from lqrfl_ros.analysis.score.levels import rollout_inputs, rollout_seed, rollouts
@@ -199,6 +200,11 @@ def test_command_line_outputs(tmp_path, capsys):
         assert text in report, text
     for name in categories + ['summary']:
         assert (out / 'plots' / f'{name}.png').stat().st_size > 1000, name
+    # The headline of lqrfl results: the same leaderboard, from results.json alone.
+    block = score_render(score_summary(data))
+    assert 'final error within 10 deg' in ' '.join(block.split())
+    assert block.count('\n| ') == 3 and '| 1 | `lqr_paper` |' in block
+    assert block.index('| 1 | `lqr_paper` |') == block.index('| 1 |')
 
 
 def test_the_default_file_scores_every_registry_controller_on_the_real_motors_arm():

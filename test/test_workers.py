@@ -100,6 +100,7 @@ POOL_COMMANDS = {
     'robustness': lambda tmp: ['robustness', '--samples', '20000', '--workers', '2',
                                '--quiet'],
     'experiment': lambda tmp: ['experiment', '--jobs', '2'],
+    'score': lambda tmp: ['score', '--workers', '2', '--no-realtime', '--quiet'],
     'bench': lambda tmp: ['bench', '--skip-ros', '--skfuzzy-calls', '1', '--offline-repeats',
                           '1', '--reference-seconds', '0.01', '--batch-seconds', '600'],
 }
