@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from lqrfl_ros.analysis.robustness.parameters import ARM_FIELDS, DRIVE_FIELDS
 from lqrfl_ros.analysis.robustness.sampling import nominal_values, SampleInputs
 from lqrfl_ros.analysis.score.errors import ScoreError
-from lqrfl_ros.core.arm.drive import DriveParams
+from lqrfl_ros.core.arm.drive import DriveParams, TORQUE_NOISE_STREAM
 from lqrfl_ros.core.arm.dynamics import ArmParams, check_physics_step
 from lqrfl_ros.core.sim.scenarios import Disturbance
 import numpy as np
@@ -28,6 +28,9 @@ CATEGORIES = tuple(UNITS)
 #: mass, inertias, friction (viscous, Coulomb) and rotor inertias (armature).
 MODEL_PARAMETERS = ('m1', 'm2', 'r1', 'r2', 'iz1', 'iz2', 'b1', 'b2', 'fc1', 'fc2', 'ir1',
                     'ir2')
+# The generator stream of a pulse's signs and start, beside the noise streams of a seed
+# (the measurement noise's, the drive's torque noise's: core/arm/drive.py).
+PULSE_STREAM = TORQUE_NOISE_STREAM + 1
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,7 @@ def rollout_inputs(config, scenario, rollout):
         values['delay_steps'] = int(round(level.value * 1e-3 * config.rates.physics))
     else:
         category = _category(config, 'perturbation')
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng([seed, PULSE_STREAM])
         signs = rng.choice((-1.0, 1.0), size=2)
         start = float(rng.uniform(*category.pulse_start))
         pulse = Disturbance(tuple(level.value * signs), start, category.pulse_duration)
