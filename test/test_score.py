@@ -6,10 +6,11 @@ from lqrfl_ros.analysis.headline import score_render, score_summary
 from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
 from lqrfl_ros.analysis.score.config import load_score, score_from_dict
 from lqrfl_ros.analysis.score.levels import rollout_inputs, rollout_seed, rollouts
+from lqrfl_ros.analysis.score.realtime import run_realtime
 from lqrfl_ros.analysis.score.report import all_scores, level_rows
 from lqrfl_ros.analysis.score.run import BatchResult, run_score
-from lqrfl_ros.analysis.score.scores import (category_score, controller_scores, level_passes,
-                                             overall_score)
+from lqrfl_ros.analysis.score.scores import (category_score, controller_scores, leaderboard,
+                                             level_passes, overall_score)
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, make_controller
 from lqrfl_ros.core.sim.simulation import simulate
@@ -78,6 +79,11 @@ def test_the_scores_are_shares_of_levels_and_their_mean():
     assert category_score([True] * 3 + [False] * 18) == pytest.approx(1.0 / 7.0, abs=1e-15)
     assert overall_score({'a': 1.0, 'b': 0.25, 'c': 0.5}) == pytest.approx(
         7.0 / 12.0, abs=1e-15)
+    board = leaderboard(['delay'], {'b': {'delay': 0.5, 'overall': 0.5},
+                                    'a': {'delay': 0.5, 'overall': 0.5},
+                                    'c': {'delay': 1.0, 'overall': 1.0}})
+    assert [line.split(' | ')[:2] for line in board[2:]] == [['| 1', '`c`'], ['| 2', '`a`'],
+                                                            ['| 2', '`b`']]
     rows = [{'category': 'delay', 'success': flag} for flag in (True, True, False, False)] + [
         {'category': 'noise', 'success': flag} for flag in (True, False, False)]
     assert controller_scores(rows, ['delay', 'noise']) == pytest.approx(
@@ -205,6 +211,25 @@ def test_command_line_outputs(tmp_path, capsys):
     assert 'final error within 10 deg' in ' '.join(block.split())
     assert block.count('\n| ') == 3 and '| 1 | `lqr_paper` |' in block
     assert block.index('| 1 | `lqr_paper` |') == block.index('| 1 |')
+
+
+@pytest.mark.ros
+def test_the_realtime_level_is_the_arm_delay_and_the_latency_the_suite_measured():
+    """The PD on the step through the node suite in realtime: what the row holds."""
+    # The plant reports its loop timing on /diagnostics once a second, and the probe hears
+    # it once discovery has matched them: a run of seconds, as the default file's.
+    step = {'trajectory': TINY['references']['step']['trajectory'], 'duration': 6.0}
+    config = score_from_dict({**TINY, 'scenario': 'real_motors', 'controllers': ['pd'],
+                              'references': {'step': step},
+                              'realtime': {'controllers': ['pd'], 'reference': 'step'}})
+    [row] = run_realtime(config, report=lambda line: None)
+    assert row['controller'] == 'pd' and row['level'] == 'realtime'
+    # real_motors reads the arm 2 physics steps late, at 1 kHz.
+    assert row['modelled_delay_ms'] == 2.0
+    assert row['latency_p50_ms'] > 0.0 and 0.0 < row['served_pct'] <= 100.0
+    assert row['value'] == row['modelled_delay_ms'] + row['latency_p50_ms']
+    assert row['success'] is (row['final_error_deg'] <= 10.0 and not row['unstable']
+                              and row['saturation_pct'] <= 10.0)
 
 
 def test_the_default_file_scores_every_registry_controller_on_the_real_motors_arm():

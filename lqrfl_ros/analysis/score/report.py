@@ -249,7 +249,7 @@ def report_markdown(config, rows, data, plots, command=None):
     lines = [line for line in lines if line is not None]
     lines += ['', '## Leaderboard', '',
               'Per category the share of its levels passed, overall the mean of the '
-              'categories; ties ranked by name.', ''] + leaderboard(
+              'categories; equal overall scores share a rank.', ''] + leaderboard(
                   [category.name for category in config.categories], data['scores'])
     lines += ['', f'![summary](plots/{Path(plots["summary"]).name})', '',
               '## Success', '', config.criterion.describe()

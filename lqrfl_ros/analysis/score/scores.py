@@ -53,10 +53,15 @@ def ranked(scores):
 
 
 def leaderboard(categories, scores):
-    """Return the lines of the leaderboard table (Markdown), best overall first."""
+    """
+    Return the lines of the leaderboard table (Markdown), best overall first.
+
+    Equal overall scores share a rank, one past the number of better ones.
+    """
     headers = ['rank', 'controller'] + list(categories) + ['overall']
     lines = ['| ' + ' | '.join(headers) + ' |', '|---' * len(headers) + '|']
-    for rank, name in enumerate(ranked(scores), 1):
+    for name in ranked(scores):
+        rank = 1 + sum(other['overall'] > scores[name]['overall'] for other in scores.values())
         lines.append('| ' + ' | '.join([str(rank), f'`{name}`'] + [
             f'{scores[name][key]:.3f}' for key in list(categories) + ['overall']]) + ' |')
     return lines
