@@ -82,8 +82,8 @@ def test_the_scores_are_shares_of_levels_and_their_mean():
     board = leaderboard(['delay'], {'b': {'delay': 0.5, 'overall': 0.5},
                                     'a': {'delay': 0.5, 'overall': 0.5},
                                     'c': {'delay': 1.0, 'overall': 1.0}})
-    assert [line.split(' | ')[:2] for line in board[2:]] == [['| 1', '`c`'], ['| 2', '`a`'],
-                                                            ['| 2', '`b`']]
+    assert [line.split(' | ')[:2] for line in board[2:]] == [
+        ['| 1', '`c`'], ['| 2', '`a`'], ['| 2', '`b`']]
     rows = [{'category': 'delay', 'success': flag} for flag in (True, True, False, False)] + [
         {'category': 'noise', 'success': flag} for flag in (True, False, False)]
     assert controller_scores(rows, ['delay', 'noise']) == pytest.approx(

@@ -255,8 +255,10 @@ def report_markdown(config, rows, data, plots, command=None):
               '## Success', '', config.criterion.describe()
               + ', on every reference. A level passes if more than half of its repetitions '
               'succeed.', '', 'What the rollouts did, every category and level together:',
-              ''] + failure_lines(config, rows) + ['', '## Categories', '',
-              '| category | levels | repetitions | grid |', '|---|---|---|---|']
+              '']
+    lines += failure_lines(config, rows)
+    lines += ['', '## Categories', '', '| category | levels | repetitions | grid |',
+              '|---|---|---|---|']
     for name, category in settings['categories'].items():
         lines.append(f'| {name} | {category["levels"]} | {category["repetitions"]} | '
                      f'{_levels_text(category)} |')
