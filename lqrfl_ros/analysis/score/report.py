@@ -16,7 +16,8 @@ from pathlib import Path
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import save_figure
 from lqrfl_ros.analysis.score.levels import rollouts, UNITS
-from lqrfl_ros.analysis.score.scores import controller_scores, leaderboard, level_passes
+from lqrfl_ros.analysis.score.scores import (controller_scores, leaderboard, level_passes,
+                                             ranked)
 from lqrfl_ros.core.control.registry import describe_controller
 import numpy as np
 
@@ -149,23 +150,22 @@ def plot_category(config, category, rows, realtime, path):
 
 
 def plot_summary(config, scores, path):
-    """Plot every controller's score per category and overall, as grouped bars."""
+    """Plot every score as a grid: a row per controller, best overall first, a column each."""
     from matplotlib.figure import Figure
     names = [category.name for category in config.categories] + ['overall']
-    fig = Figure(figsize=(max(8.0, 1.2 * len(names) * max(1, len(config.controllers)) / 3),
-                          4.5))
+    controllers = ranked(scores)
+    values = np.array([[scores[label][name] for name in names] for label in controllers])
+    fig = Figure(figsize=(1.3 * len(names) + 2.5, 0.45 * len(controllers) + 1.6))
     ax = fig.subplots()
-    width = 0.8 / len(config.controllers)
-    for k, controller in enumerate(_labels(config)):
-        ax.bar(np.arange(len(names)) + (k - (len(config.controllers) - 1) / 2) * width,
-               [scores[controller][name] for name in names], width, label=controller,
-               color=f'C{k % 10}')
-    ax.set_xticks(range(len(names)), names, fontsize=8, rotation=15)
-    ax.set_ylim(0.0, 1.0)
-    ax.set_ylabel('share of levels passed')
-    ax.set_title(f'Robustness score on the {config.scenario.name} arm')
-    ax.grid(True, axis='y')
-    ax.legend(fontsize=7, ncols=2)
+    image = ax.imshow(values, vmin=0.0, vmax=1.0, cmap='viridis', aspect='auto')
+    for (i, j), value in np.ndenumerate(values):
+        ax.text(j, i, f'{value:.2f}', ha='center', va='center', fontsize=8,
+                color='black' if value > 0.6 else 'white')
+    ax.set_xticks(range(len(names)), names, fontsize=8, rotation=20, ha='right')
+    ax.set_yticks(range(len(controllers)), controllers, fontsize=8)
+    ax.set_title(f'Robustness score on the {config.scenario.name} arm (share of levels '
+                 'passed)', fontsize=10)
+    fig.colorbar(image, ax=ax, fraction=0.04)
     return save_figure(fig, path)
 
 
