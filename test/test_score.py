@@ -6,8 +6,8 @@ from lqrfl_ros.analysis.headline import score_render, score_summary
 from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
 from lqrfl_ros.analysis.score.config import load_score, score_from_dict
 from lqrfl_ros.analysis.score.levels import rollout_inputs, rollout_seed, rollouts
-from lqrfl_ros.analysis.score.realtime import run_realtime
-from lqrfl_ros.analysis.score.report import all_scores, level_rows
+from lqrfl_ros.analysis.score.realtime import run_realtime, unmeasured_row
+from lqrfl_ros.analysis.score.report import all_scores, level_rows, realtime_lines
 from lqrfl_ros.analysis.score.run import BatchResult, run_score
 from lqrfl_ros.analysis.score.scores import (category_score, controller_scores, leaderboard,
                                              level_passes, overall_score)
@@ -230,6 +230,17 @@ def test_the_realtime_level_is_the_arm_delay_and_the_latency_the_suite_measured(
     assert row['value'] == row['modelled_delay_ms'] + row['latency_p50_ms']
     assert row['success'] is (row['final_error_deg'] <= 10.0 and not row['unstable']
                               and row['saturation_pct'] <= 10.0)
+    assert row['error'] is None
+
+
+def test_a_realtime_run_the_suite_refused_is_reported_with_its_reason(config):
+    """The suite refuses a run (another plant in its namespace): the row says why."""
+    reason = "another plant_sim publishes in namespace '/'"
+    row = unmeasured_row(config, 'pd_weak', reason)
+    assert row['value'] is None and row['success'] is None and row['error'] == reason
+    [line] = realtime_lines([row])[2:]
+    assert line.startswith('| `pd_weak` | step | n/a |') and line.endswith(
+        f'| not measured: {reason} |')
 
 
 def test_the_default_file_scores_every_registry_controller_on_the_real_motors_arm():

@@ -34,17 +34,31 @@ def realtime_row(config, label, probe):
             'served_pct': timing['served_pct'],
             'final_error_deg': float(columns['final_error_deg']),
             'max_error_deg': float(columns['max_error_deg']),
-            'saturation_pct': float(columns['saturation_pct'])}
+            'saturation_pct': float(columns['saturation_pct']), 'error': None}
+
+
+def unmeasured_row(config, label, reason):
+    """Return the realtime row of a run the suite could not make, with the reason."""
+    scenario = config.reference(config.realtime.reference)
+    return {'controller': label, 'category': 'time_delay', 'level': 'realtime',
+            'value': None, 'success': None, 'unstable': None, 'reference': scenario.name,
+            'modelled_delay_ms': 1e3 * scenario.drive.delay_steps / config.rates.physics,
+            'latency_p50_ms': None, 'latency_p99_ms': None, 'served_pct': None,
+            'final_error_deg': None, 'max_error_deg': None, 'saturation_pct': None,
+            'error': reason}
 
 
 def run_realtime(config, report=print):
     """
     Run each of the file's realtime controllers through the node suite; return their rows.
 
-    One run at a time, after the offline batches, so the pool does not load the loop.
+    One run at a time, after the offline batches, so the pool does not load the loop. A run
+    the suite refuses (another plant in its namespace, a node that failed) is reported and
+    its row says why: the offline score stands without it.
     """
     # rclpy and the nodes only for this level: the offline score runs without them.
     from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
+    from lqrfl_ros.suite.errors import SuiteError
     scenario = config.reference(config.realtime.reference)
     rows = []
     names = {spec.label: spec.name for spec in config.controllers}
@@ -53,6 +67,11 @@ def run_realtime(config, report=print):
                f'({scenario.duration:g} s)')
         suite = SuiteConfig(scenario=scenario, controller=names[label], mode='realtime',
                             rates=config.rates, visualizer=False)
-        rows.append(realtime_row(config, label, run_suite(suite, duration=scenario.duration,
-                                                          check_conflicts=True)))
+        try:
+            probe = run_suite(suite, duration=scenario.duration, check_conflicts=True)
+        except SuiteError as exc:
+            report(f'realtime: {label} not measured: {exc}')
+            rows.append(unmeasured_row(config, label, str(exc)))
+            continue
+        rows.append(realtime_row(config, label, probe))
     return rows

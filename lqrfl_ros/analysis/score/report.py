@@ -201,7 +201,8 @@ def realtime_lines(realtime):
             f'| `{row["controller"]}` | {row["reference"]} | {_number(row["value"])} | '
             f'{_number(row["modelled_delay_ms"])} | {_number(row["latency_p50_ms"])} / '
             f'{_number(row["latency_p99_ms"])} | {_number(row["served_pct"])} % | '
-            f'{_number(row["final_error_deg"])} | {"yes" if row["success"] else "no"} |')
+            f'{_number(row["final_error_deg"])} | '
+            f'{_verdict(row)} |')
     return lines
 
 
@@ -223,6 +224,12 @@ def failure_lines(config, rows):
                          f'{_number(float(np.median(finite)) if finite.size else None)}')
         lines.append(f'| `{label}` | ' + ' | '.join(cells) + ' |')
     return lines
+
+
+def _verdict(row):
+    if row['error'] is not None:
+        return f'not measured: {row["error"]}'
+    return 'yes' if row['success'] else 'no'
 
 
 def _number(value):
