@@ -17,6 +17,6 @@ noise and pulses, and the numbers do not depend on the workers.
 
 The modules, one job each: ``config`` (the score file), ``levels`` (what a level changes
 in a rollout), ``run`` (the batches, on local workers), ``scores`` (the pass rule and the
-scores), ``realtime`` (one delay level measured through the node suite) and ``report``
-(``report.md``, ``results.json``, the plots).
+scores), ``realtime`` (one delay level measured through the node suite), ``report``
+(``report.md``, ``results.json``, the plots) and ``errors`` (what a bad file raises).
 """
