@@ -157,6 +157,7 @@ def edited(**changes):
     (edited(controllers=['nope']), [], "unknown controller 'nope'"),
     (edited(scenarios=['moon']), [], "unknown scenario 'moon'"),
     (QUICK, ['--replay', '-1'], '--replay needs a sample index >= 0'),
+    (edited(engine='bullet'), [], "engine must be one of ['builtin', 'mujoco'], got 'bullet'"),
 ])
 def test_bad_input_is_one_clear_line_and_exit_2(tmp_path, capsys, data, arguments, message):
     assert_refused(tmp_path, capsys, data, arguments, message)
@@ -218,3 +219,50 @@ def test_a_campaign_on_the_real_motors_arm_draws_its_friction_and_drive_and_repl
     from lqrfl_ros.analysis.robustness.replay import replay
     assert replay(campaign, 2, write=lines.append)
     assert not any('DIFFER' in line for line in lines), lines
+
+
+def _engine_campaign(scenario, engine):
+    """Return a 3-sample, 1 s campaign of ``scenario`` stepped by ``engine``."""
+    return campaign_from_dict({
+        'samples': 3, 'seed': 2, 'chunk_size': 3, 'overlay_samples': 0,
+        'scenarios': [scenario], 'controllers': ['lqrfl_paper', 'pd'], 'max_duration': 1.0,
+        'uncertain': {'m1': '+/- 20 %', 'iz2': '+/- 20 %', 'payload': [0.0, 0.2],
+                      'noise_q_deg': 0.05},
+        'success': {'final_error_deg': 90.0}, 'engine': engine}, source=engine)
+
+
+# The paper's arm: both engines run the same RK4 on the same equations, to rounding (1e-9
+# rad over 10 s of random torques, test_engines.py), which the closed loop does not grow.
+# The real_motors arm: MuJoCo holds the Coulomb law over each physics step where the
+# builtin RK4 evaluates it at every stage, a first-order error (below 1e-3 rad on a 1 s
+# free swing, test_engines.py) that moves the two runs apart by about 1e-3 deg and the
+# metrics by up to 1.6e-4 of their values (measured); 1e-3 leaves a margin of 6.
+@pytest.mark.parametrize('scenario, rtol', [('table4', 1e-9), ('real_motors', 1e-3)])
+def test_a_campaign_on_mujoco_gives_each_arm_the_builtin_engines_metrics(scenario, rtol):
+    pytest.importorskip('mujoco')
+    builtin = run_campaign(_engine_campaign(scenario, 'builtin'))
+    mujoco = run_campaign(_engine_campaign(scenario, 'mujoco'))
+    assert sorted(builtin) == sorted(mujoco) == [(0, 0), (0, 1)]
+    for key, ours in builtin.items():
+        theirs = mujoco[key]
+        assert ours.errors == theirs.errors == [None] * 3
+        for name, values in ours.columns.items():
+            np.testing.assert_allclose(theirs.columns[name], values, rtol=rtol, atol=1e-12,
+                                       err_msg=f'{key} {name}')
+            if name in ours.nominal:
+                assert theirs.nominal[name] == pytest.approx(ours.nominal[name], rel=rtol,
+                                                             abs=1e-12, nan_ok=True), name
+
+
+def test_the_engine_of_a_campaign_is_in_its_report_and_results(tmp_path, capsys):
+    pytest.importorskip('mujoco')
+    config = write_config(tmp_path, edited(engine='mujoco', samples=2, chunk_size=2,
+                                           overlay_samples=0, controllers=['pd'],
+                                           scenarios=['table4'], max_duration=0.1))
+    assert main(['robustness', '--config', str(config), '--out', str(tmp_path), '--workers',
+                 '1', '--quiet']) == 0
+    capsys.readouterr()
+    assert json.loads((tmp_path / 'results.json').read_text())['campaign']['engine'] == \
+        'mujoco'
+    assert 'physics engine mujoco' in (tmp_path / 'report.md').read_text()
+    assert campaign_from_dict(QUICK).engine == 'builtin'

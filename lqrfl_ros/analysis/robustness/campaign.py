@@ -20,6 +20,7 @@ from lqrfl_ros.analysis.robustness.errors import RobustnessError
 from lqrfl_ros.analysis.robustness.parameters import NOISE_FIELDS, PARAMETERS, PULSE_FIELDS
 from lqrfl_ros.analysis.robustness.sampling import nominal_values
 from lqrfl_ros.core.arm.dynamics import ArmParams
+from lqrfl_ros.core.arm.engines import ENGINES
 from lqrfl_ros.core.config_paths import config_path, load_config
 from lqrfl_ros.core.control.registry import CONTROLLER_NAMES
 from lqrfl_ros.core.sim.scenarios import load_scenarios
@@ -29,7 +30,7 @@ from lqrfl_ros.core.validation import as_count, as_positive_int
 DEFAULT_CONFIG = 'robustness/default.yaml'
 _KEYS = {'description', 'samples', 'seed', 'chunk_size', 'scenarios', 'scenarios_file',
          'controllers', 'rates', 'tau_max', 'max_duration', 'arm', 'overlay_samples',
-         'uncertain', 'success', 'compare'}
+         'uncertain', 'success', 'compare', 'engine'}
 _SUCCESS_KEYS = {'final_error_deg', 'max_saturation_pct', 'divergence_deg',
                  'min_success_pct'}
 
@@ -73,6 +74,7 @@ class Campaign:
     description: str = ''
     source: str = None
     compare: Comparison = Comparison()
+    engine: str = 'builtin'
     all_scenarios: dict = field(default=None, compare=False, repr=False)
 
     def select(self, scenarios=None, controllers=None, samples=None, seed=None,
@@ -208,10 +210,23 @@ def campaign_from_dict(data, base_dir='.', source=None):
         overlay_samples=as_count(data.get('overlay_samples', Campaign.overlay_samples),
                                  'overlay_samples', RobustnessError),
         description=str(data.get('description', '')), source=source,
-        all_scenarios=available)
+        engine=_engine(data.get('engine', Campaign.engine)), all_scenarios=available)
     campaign = replace(campaign, compare=check_comparison(
         campaign, comparison_from_dict(data.get('compare'))))
     return campaign.select(max_duration=data.get('max_duration'))
+
+
+def _engine(name):
+    """Return the physics engine ``name`` of :data:`ENGINES`, checked to be usable."""
+    if not isinstance(name, str) or name not in ENGINES:
+        raise RobustnessError(f'engine must be one of {list(ENGINES)}, got {name!r}')
+    if name == 'mujoco':
+        try:
+            import mujoco  # noqa: F401
+        except ImportError:
+            raise RobustnessError('engine mujoco needs the mujoco package (requirements.txt)'
+                                  ) from None
+    return name
 
 
 def _scenarios(path):

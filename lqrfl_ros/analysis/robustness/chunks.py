@@ -81,7 +81,7 @@ def run_options(campaign, scenario, spec):
 
 
 def run_chunk(campaign, chunk):
-    """Run one chunk through the batched loop; return its :class:`ChunkResult`."""
+    """Run one chunk through the batched loop on the campaign's engine; return its result."""
     scenario = campaign.scenarios[chunk.scenario]
     spec = campaign.controllers[chunk.controller]
     indices = list(range(chunk.start, chunk.stop)) + ([-1] if chunk.nominal else [])
@@ -101,7 +101,7 @@ def run_chunk(campaign, chunk):
         tau_max=campaign.tau_max, disturbance=[sample.disturbance for sample in inputs],
         noise_std=np.array([sample.noise_std for sample in inputs]),
         seeds=[sample.seed for sample in inputs], trace=traced, trace_every=every,
-        drive=[sample.drive for sample in inputs])
+        drive=[sample.drive for sample in inputs], engine=campaign.engine)
     columns = metric_columns(result.metrics, isinstance(reference, JointStep))
     traces = {indices[k]: (trace.t, trace.q, trace.q_ref) for k, trace in
               result.traces.items()}

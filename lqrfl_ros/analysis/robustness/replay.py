@@ -38,7 +38,7 @@ def replay(campaign, index, write=print, rtol=1e-9, atol=1e-12):
                                x0=scenario.initial_state_for(reference),
                                tau_max=campaign.tau_max, disturbance=sample.disturbance,
                                noise_std=np.array(sample.noise_std), seed=sample.seed,
-                               drive=sample.drive)
+                               drive=sample.drive, engine=campaign.engine)
                 scalar = metric_columns(offline_metrics(run, reference, campaign.tau_max),
                                         isinstance(reference, JointStep))
             except ValueError as exc:

@@ -36,6 +36,10 @@ TABLE_COLUMNS = (('itae', ('median', 'p95', 'worst')), ('rms_error_deg', ('media
 STEP_COLUMNS = (('ts_s', ('median', 'p95')), ('overshoot_pct', ('p95',)))
 BOX_METRICS = ('itae', 'rms_error_deg', 'final_error_deg', 'saturation_pct')
 HEADERS = {key: header for key, header, _ in METRICS + STEP_METRICS}
+# How report.md names the campaign's physics engine (campaign key ``engine``).
+ENGINE_TEXT = {'builtin': "builtin (the project's RK4 on the arm's closed forms)",
+               'mujoco': "mujoco (MuJoCo's RK4, one model per sampled arm; the project's "
+                         'Coulomb law and drive around it)'}
 
 
 def _format(value):
@@ -166,7 +170,7 @@ def results_json(campaign, stats, wall_time, where, conditions=None):
     return json_ready({
         'campaign': {'source': campaign.source, 'samples': campaign.samples,
                      'seed': campaign.seed, 'chunk_size': campaign.chunk_size,
-                     'tau_max': campaign.tau_max,
+                     'tau_max': campaign.tau_max, 'engine': campaign.engine,
                      'rates': {'physics': campaign.rates.physics,
                                'control': campaign.rates.control,
                                'supervisor': campaign.rates.supervisor},
@@ -304,7 +308,8 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
               f'{len(campaign.controllers)} controllers, seed {campaign.seed} (every '
               f'controller and scenario sees the same arms)',
               f'- Rates: physics {rates.physics:g} Hz, control {rates.control:g} Hz, '
-              f'supervisor {rates.supervisor:g} Hz; torque limit {limit}',
+              f'supervisor {rates.supervisor:g} Hz; torque limit {limit}; physics engine '
+              f'{ENGINE_TEXT[campaign.engine]}',
               f'- Wall time: {wall_time:.1f} s on {where}' if wall_time else None,
               '', '## Uncertainty', '',
               'Controllers are designed on the model arm and references planned on it; each '

@@ -2,7 +2,8 @@
 The physics engines that step the arm: the project's own RK4 and MuJoCo's.
 
 Both give ``step(x, tau) -> x_next`` for one physics period ``dt`` under a torque held
-over it, on the state ``x = [q1, q2, dq1, dq2]`` as plain floats:
+over it, on the state ``x = [q1, q2, dq1, dq2]`` as plain floats (and, for N arms at once,
+:func:`make_engine_batch_stepper`):
 
 * ``builtin``: :func:`~lqrfl_ros.core.arm.dynamics.make_stepper`, classical RK4 on the
   closed forms of ``dynamics.py``;
@@ -15,6 +16,10 @@ over it, on the state ``x = [q1, q2, dq1, dq2]`` as plain floats:
   Coulomb friction, and within the error of that zero-order hold with it
   (``test_engines.py`` states the bound).
 
+A state MuJoCo refuses (non-finite, or beyond its ``mjMAXVAL``) comes back as NaN, as
+the builtin engine's arithmetic gives it: MuJoCo's own reset to the initial pose is
+disabled, so a diverging arm is seen to diverge.
+
 A model file of one's own must have hinge joints ``joint1``, ``joint2`` (one degree of
 freedom each, nothing else) and a motor on each; its masses and inertias are then the
 file's, not the parameters' (the parameters still give the Coulomb friction).
@@ -24,9 +29,10 @@ import math
 import os
 import stat
 
-from lqrfl_ros.core.arm.dynamics import ArmParams, make_stepper
+from lqrfl_ros.core.arm.dynamics import ArmParams, make_batch_stepper, make_stepper
 from lqrfl_ros.core.arm.model_files import JOINTS, mjcf, ModelFileError
 from lqrfl_ros.core.validation import as_positive
+import numpy as np
 
 #: The engine names, in the order the parameters list them.
 ENGINES = ('builtin', 'mujoco')
@@ -122,6 +128,8 @@ def make_mujoco_stepper(params, dt, model_text=None):
                                          else mjcf(params, dt))
     model.opt.timestep = dt
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    # A bad state stays bad (NaN out) instead of MuJoCo resetting the arm to its zero pose.
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     gears = [float(model.actuator_gear[a, 0]) for a in actuators]
     if any(gear == 0.0 for gear in gears):
         raise ModelFileError('a motor of the model has gear 0: it cannot move its joint')
@@ -139,6 +147,29 @@ def make_mujoco_stepper(params, dt, model_text=None):
         mujoco.mj_step(model, data)
         return [float(data.qpos[0]), float(data.qpos[1]), float(data.qvel[0]),
                 float(data.qvel[1])]
+    return step
+
+
+def make_engine_batch_stepper(engine, params, dt):
+    """
+    Return the ``step(x, tau)`` of engine ``engine`` for a batch of arms, one per ``params``.
+
+    The arguments and the result are :func:`~lqrfl_ros.core.arm.dynamics.make_batch_stepper`'s
+    (the 4 state components and the 2 torques, each an array of one value per arm; ``tau``
+    may also be one torque pair for all). ``builtin`` is that stepper; ``mujoco`` has one
+    MuJoCo model and data per arm, each stepped in turn by :func:`make_mujoco_stepper`.
+    """
+    if check_engine(engine) == 'builtin':
+        return make_batch_stepper(params, dt)
+    steppers = [make_engine_stepper(engine, arm, dt) for arm in params]
+    count = len(steppers)
+
+    def step(x, tau):
+        states = np.asarray(x, dtype=float).T.tolist()
+        torques = np.broadcast_to(np.asarray(tau, dtype=float).reshape(2, -1),
+                                  (2, count)).T.tolist()
+        return list(np.array([one(state, torque) for one, state, torque in
+                              zip(steppers, states, torques)]).T)
     return step
 
 

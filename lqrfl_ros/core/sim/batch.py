@@ -24,7 +24,8 @@ import functools
 import sys
 
 from lqrfl_ros.core.arm.drive import DriveParams, make_drive
-from lqrfl_ros.core.arm.dynamics import clip_torque, make_batch_stepper, torque_limit
+from lqrfl_ros.core.arm.dynamics import clip_torque, torque_limit
+from lqrfl_ros.core.arm.engines import make_engine_batch_stepper
 from lqrfl_ros.core.normal_streams import NormalStreams
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.metrics import OnlineMetrics
@@ -255,7 +256,7 @@ def _columns(values, rows):
 
 def simulate_batch(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
                    x0=None, tau_max=None, disturbance=None, noise_std=0.0, seeds=0,
-                   trace=(), trace_every=1, drive=None):
+                   trace=(), trace_every=1, drive=None, engine='builtin'):
     """
     Run N closed loops for ``duration`` seconds and return a :class:`BatchResult`.
 
@@ -273,6 +274,8 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     :param noise_std: measurement noise std, scalar, (4,) or (N, 4).
     :param seeds: the noise seed, one for all or a sequence of N.
     :param drive: None (ideal), one ``drive.DriveParams`` or a sequence of N.
+    :param engine: the physics engine of every arm (``engines.ENGINES``): ``builtin``
+        steps all arms at once, ``mujoco`` one MuJoCo model per arm, in turn.
     :param trace: indices of the rollouts whose time series are returned.
     :param trace_every: keep every this many control steps of those series.
     """
@@ -286,7 +289,7 @@ def simulate_batch(plant_params, reference, controller, duration, rates=Rates(),
     if tuners.on and not controller.tunable:
         raise TypeError(f'{type(controller).__name__} has no weights for the tuner to set')
     per_control, per_supervisor, times = rates.clocks(duration)
-    step = make_batch_stepper(plant_params, 1.0 / rates.physics)
+    step = make_engine_batch_stepper(engine, plant_params, 1.0 / rates.physics)
     references = _References(reference, count)
     x = _initial_states(x0, references, count)
     noise = _Noise(noise_std, seeds, count)

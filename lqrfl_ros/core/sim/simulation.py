@@ -9,7 +9,8 @@ updates). The ROS node suite runs the same pieces, one per node.
 from dataclasses import dataclass
 
 from lqrfl_ros.core.arm.drive import make_drive
-from lqrfl_ros.core.arm.dynamics import ArmParams, clip_torque, make_stepper, torque_limit
+from lqrfl_ros.core.arm.dynamics import ArmParams, clip_torque, torque_limit
+from lqrfl_ros.core.arm.engines import make_engine_stepper
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 
@@ -79,7 +80,8 @@ class SimResult:
 
 
 def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner=None,
-             x0=None, tau_max=None, disturbance=None, noise_std=0.0, seed=0, drive=None):
+             x0=None, tau_max=None, disturbance=None, noise_std=0.0, seed=0, drive=None,
+             engine='builtin'):
     """
     Run the closed loop for ``duration`` seconds and return a :class:`SimResult`.
 
@@ -94,12 +96,14 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
     :param noise_std: standard deviation of Gaussian noise on the measured state.
     :param seed: seed of the measurement noise (and of the drive's torque noise).
     :param drive: the actuator and sensors (``drive.DriveParams``), or None: ideal.
+    :param engine: the physics engine that steps the arm (``engines.ENGINES``); the drive,
+        the disturbance and the noise are applied around it alike.
     """
     if controller.batched:
         raise TypeError(f'this {type(controller).__name__} runs {controller.count} loops; '
                         'simulate runs one (simulate_batch runs N)')
     per_control, per_supervisor, t_log = rates.clocks(duration)
-    step = make_stepper(plant_params, 1.0 / rates.physics)
+    step = make_engine_stepper(engine, plant_params, 1.0 / rates.physics)
     n_steps = len(t_log)
     if x0 is None:
         x0 = np.concatenate([reference.sample(0.0)[0], np.zeros(2)])
