@@ -4,7 +4,7 @@ import math
 
 from lqrfl_ros.core.arm.dynamics import ArmParams, make_stepper
 from lqrfl_ros.core.arm.engines import (check_engine, EngineError, load_mujoco_model,
-                                        make_engine_stepper)
+                                        make_engine_batch_stepper, make_engine_stepper)
 from lqrfl_ros.core.arm.model_files import mjcf, ModelFileError
 import numpy as np
 import pytest
@@ -87,6 +87,27 @@ def test_holding_the_coulomb_law_over_a_step_is_a_first_order_error():
     coarse, fine = gap(DT), gap(DT / 2)
     assert coarse < 1e-3
     assert 1.6 < coarse / fine < 2.4
+
+
+@pytest.mark.parametrize('x, tau', [([math.nan, 0.0, 0.0, 0.0], [0.0, 0.0]),
+                                    ([0.1, 0.2, 0.0, math.nan], [0.0, 0.0]),
+                                    ([0.1, 0.2, 0.0, 0.0], [math.nan, 0.0])])
+def test_a_non_finite_state_or_torque_gives_nan_on_both_engines(x, tau):
+    # MuJoCo by itself would reset the arm to its zero pose, or zero the torque, and step on.
+    for engine in ('builtin', 'mujoco'):
+        assert np.isnan(make_engine_stepper(engine, BUILT, DT)(x, tau)).any(), engine
+
+
+def test_the_batched_mujoco_step_is_each_arms_own():
+    arms = [PAPER, BUILT, COULOMB]
+    x = np.array([[0.3, -0.5, 0.1, 0.0], [1.0, 0.2, -0.3, 0.4], [-0.2, 0.9, 0.0, 0.05]])
+    tau = np.array([[0.2, -0.1], [0.0, 0.3], [-0.4, 0.1]])
+    batch = make_engine_batch_stepper('mujoco', arms, DT)(list(x.T), list(tau.T))
+    for k, arm in enumerate(arms):
+        assert [value[k] for value in batch] == make_engine_stepper('mujoco', arm, DT)(
+            x[k].tolist(), tau[k].tolist())
+    assert make_engine_batch_stepper('builtin', arms, DT)(list(x.T), list(tau.T))[0][0] == \
+        make_stepper(PAPER, DT)(x[0].tolist(), tau[0].tolist())[0]
 
 
 def test_a_model_file_of_ones_own_is_stepped_with_its_own_masses():
