@@ -2,8 +2,9 @@
 
 import math
 
-from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, BUILT_FIELDS,
-                                         check_physics_step, friction_step_bound,
+from lqrfl_ros.core.arm.dynamics import (ArmParams, array_tanh, batch_passive_constants,
+                                         BUILT_FIELDS, check_physics_step, friction_step_bound,
+                                         friction_step_bounds,
                                          friction_torques, gravity_torques, inverse_dynamics,
                                          kinetic_energy, make_batch_stepper, make_stepper,
                                          mass_matrix, potential_energy, state_derivative)
@@ -157,6 +158,28 @@ def test_the_stiffest_friction_rk4_takes_stays_bounded_and_one_beyond_is_refused
     with pytest.raises(ValueError, match='raise the physics rate above'):
         make_batch_stepper([ArmParams(), arm], 1.01 * bound)
     assert friction_step_bound(ArmParams()) == math.inf
+
+
+def test_the_step_bounds_of_a_batch_are_each_arms_own():
+    arms = [ArmParams(), BUILT, ArmParams(b2=0.3), ArmParams(), ArmParams(fc1=0.5, fc_speed=0.01)]
+    bounds = friction_step_bounds(arms)
+    assert bounds.tolist() == [friction_step_bound(arm) for arm in arms]
+    assert bounds[0] == bounds[3] == math.inf and np.all(np.isfinite(bounds[[1, 2, 4]]))
+    with pytest.raises(ValueError, match='b \\+ fc / fc_speed = 50, 0 N m s/rad'):
+        make_batch_stepper(arms, 1.01 * bounds[4])
+
+
+def test_the_batched_coulomb_laws_tanh_is_maths_to_rounding():
+    # (1 - e) / (1 + e) with e = exp(-2 |x|) rounds 1 - e by up to one ulp of 1 (2.2e-16);
+    # everywhere else the error is relative, below that near |tanh| = 1.
+    x = np.concatenate([RNG.normal(0.0, 1.0, 20000), RNG.normal(0.0, 1e-3, 20000),
+                        RNG.normal(0.0, 30.0, 2000), [0.0, 1e-300, 20.0, 400.0, 1e300, np.inf]])
+    x = np.concatenate([x, -x])
+    with np.errstate(over='raise', invalid='raise', divide='raise'):
+        ours = array_tanh(x)
+    assert_allclose(ours, [math.tanh(v) for v in x.tolist()], rtol=0, atol=3e-16)
+    assert np.array_equal(np.signbit(ours), np.signbit(x))
+    assert np.isnan(array_tanh(np.array([np.nan]))).all()
 
 
 @pytest.mark.parametrize('name', BUILT_FIELDS)

@@ -111,6 +111,8 @@ class Drive:
             alpha = np.where(self.ideal_lag, 1.0, -np.expm1(-dt / np.where(
                 self.ideal_lag, 1.0, lag)))
         self.lagged = bool((~self.ideal_lag).any())
+        # Rollouts with an ideal actuator among lagged ones take the command as it is.
+        self.some_ideal = self.lagged and bool(self.ideal_lag.any())
         self.alpha = alpha.reshape(shape)
         self.torque = np.zeros((2,) + shape)
         self.noise_std = np.array([d.torque_noise for d in drives]).reshape(shape)
@@ -139,7 +141,8 @@ class Drive:
         command = np.asarray(command, dtype=float)
         if self.lagged:
             lagged = self.torque + self.alpha * (command - self.torque)
-            self.torque = np.where(self.ideal_lag, command, lagged)
+            self.torque = np.where(self.ideal_lag, command, lagged) if self.some_ideal \
+                else lagged
         else:
             self.torque = command
         if not self.noisy:

@@ -169,10 +169,24 @@ def passive_constants(params):
 
 def batch_passive_constants(params):
     """Return :func:`passive_constants` of many arms as arrays, None if no arm has any."""
-    if all(passive_constants(p) is None for p in params):
+    rows = [passive_constants(p) for p in params]
+    if all(row is None for row in rows):
         return None
-    rows = [passive_constants(p) or (0.0,) * 6 + (p.fc_speed,) for p in params]
+    rows = [row or (0.0,) * 6 + (p.fc_speed,) for row, p in zip(rows, params)]
     return tuple(np.array(values) for values in zip(*rows))
+
+
+def array_tanh(x):
+    """
+    Return ``tanh(x)`` of an array as ``sign(x) (1 - e) / (1 + e)``, ``e = exp(-2 |x|)``.
+
+    The batched stepper's Coulomb law: numpy's ``exp`` runs on SIMD lanes where its
+    ``tanh`` may not (x86-64 with AVX2: a third of the time). ``e <= 1`` never overflows,
+    and the result is within 3e-16 of ``tanh`` (the rounding of ``1 - e``), infinities
+    and NaN included (``test_arm_model.py``).
+    """
+    e = np.exp(-2.0 * np.abs(x))
+    return np.copysign((1.0 - e) / (1.0 + e), x)
 
 
 def _passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
@@ -226,11 +240,20 @@ def friction_step_bound(params):
     the largest real part is ``t / 2 + sqrt(max(0, t^2 / 4 - d))`` with ``t`` its trace and
     ``d`` its determinant. ``inf`` without friction.
     """
-    d1 = params.b1 + params.fc1 / params.fc_speed
-    d2 = params.b2 + params.fc2 / params.fc_speed
-    if d1 == 0.0 and d2 == 0.0:
-        return math.inf
-    alpha, beta, delta, epsilon = inertia_constants(params)
+    return float(friction_step_bounds([params])[0])
+
+
+def friction_step_bounds(params):
+    """Return :func:`friction_step_bound` of each arm of a sequence, as one array."""
+    d1 = np.array([p.b1 + p.fc1 / p.fc_speed for p in params])
+    d2 = np.array([p.b2 + p.fc2 / p.fc_speed for p in params])
+    bounds = np.full(len(params), math.inf)
+    rubbing = np.flatnonzero((d1 != 0.0) | (d2 != 0.0))
+    if not len(rubbing):
+        return bounds
+    alpha, beta, delta, epsilon = (values[:, None] for values in
+                                   batch_inertia_constants([params[i] for i in rubbing]))
+    d1, d2 = d1[rubbing, None], d2[rubbing, None]
     c = np.cos(np.radians(np.arange(181)))
     m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
     det_m = m11 * epsilon - m12 * m12
@@ -238,17 +261,25 @@ def friction_step_bound(params):
     trace = (epsilon * d1 + m11 * d2) / det_m
     det = d1 * d2 / det_m
     rate = trace / 2.0 + np.sqrt(np.maximum(0.0, trace * trace / 4.0 - det))
-    return RK4_DAMPING_LIMIT / float(np.max(rate))
+    bounds[rubbing] = RK4_DAMPING_LIMIT / np.max(rate, axis=1)
+    return bounds
 
 
 def check_physics_step(params, dt):
     """Return ``dt`` (s) if RK4 integrates the arm's friction stably at it, else raise."""
+    return check_physics_steps([params], dt)
+
+
+def check_physics_steps(params, dt):
+    """Return ``dt`` (s) if RK4 integrates every arm's friction stably at it, else raise."""
     dt = as_positive(dt, 'dt')
-    bound = friction_step_bound(params)
-    if dt > bound:
+    bounds = friction_step_bounds(params)
+    stiff = np.flatnonzero(dt > bounds)
+    if len(stiff):
+        arm, bound = params[stiff[0]], bounds[stiff[0]]
         raise ValueError(
-            f'the friction (b + fc / fc_speed = {params.b1 + params.fc1 / params.fc_speed:.4g}'
-            f', {params.b2 + params.fc2 / params.fc_speed:.4g} N m s/rad) is too stiff for '
+            f'the friction (b + fc / fc_speed = {arm.b1 + arm.fc1 / arm.fc_speed:.4g}'
+            f', {arm.b2 + arm.fc2 / arm.fc_speed:.4g} N m s/rad) is too stiff for '
             f'RK4 at a physics step of {dt:g} s: raise the physics rate above '
             f'{1.0 / bound:.4g} Hz, or raise fc_speed or lower the friction')
     return dt
@@ -400,10 +431,8 @@ def make_batch_stepper(params, dt):
     returns the 4 components of the next state as a list of arrays. The arithmetic is
     :func:`make_stepper`'s, arm by arm; as there, inputs are not re-checked.
     """
-    for arm in params:
-        dt = check_physics_step(arm, dt)
     return _stepper(batch_inertia_constants(params), batch_passive_constants(params),
-                    as_positive(dt, 'dt'), np)
+                    check_physics_steps(params, dt), np)
 
 
 def _stepper(constants, passive, dt, lib):
@@ -414,7 +443,7 @@ def _stepper(constants, passive, dt, lib):
     paper's arm runs the operations of Eq. 9 alone. ``lib`` is ``math`` for floats, ``np``
     for arrays.
     """
-    cos, sin, tanh = lib.cos, lib.sin, lib.tanh
+    cos, sin, tanh = lib.cos, lib.sin, (math.tanh if lib is math else array_tanh)
 
     def step(x, tau):
         tau1, tau2 = tau
