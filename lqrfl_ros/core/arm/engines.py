@@ -16,9 +16,9 @@ over it, on the state ``x = [q1, q2, dq1, dq2]`` as plain floats (and, for N arm
   Coulomb friction, and within the error of that zero-order hold with it
   (``test_engines.py`` states the bound).
 
-A non-finite state or torque gives a NaN state, as the builtin engine's arithmetic does:
-MuJoCo's own reset to the initial pose is disabled (and a non-finite torque, which MuJoCo
-would zero, is not stepped), so a diverging arm is seen to diverge.
+A non-finite state or torque gives a NaN state, as the builtin engine's arithmetic does,
+and a state MuJoCo finds too large (``mjMAXVAL``) steps on: MuJoCo's own reset of the arm
+to its zero pose is disabled, so a diverging arm is seen to diverge.
 
 A model file of one's own must have hinge joints ``joint1``, ``joint2`` (one degree of
 freedom each, nothing else) and a motor on each; its masses and inertias are then the
@@ -138,8 +138,9 @@ def make_mujoco_stepper(params, dt, model_text=None):
     has_coulomb = params.fc1 > 0.0 or params.fc2 > 0.0
 
     def step(x, tau):
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            # MuJoCo would zero such a control and step on; the builtin RK4 gives NaN.
+        if not all(map(math.isfinite, (*x, *tau))):
+            # MuJoCo would reset such a state or zero such a control, warn (and write
+            # MUJOCO_LOG.TXT) and step on; the builtin RK4 gives NaN.
             return [math.nan] * 4
         data.qpos[0], data.qpos[1], data.qvel[0], data.qvel[1] = x
         data.ctrl[actuators[0]] = tau[0] / gears[0]
