@@ -169,6 +169,20 @@ def test_the_step_bounds_of_a_batch_are_each_arms_own():
         make_batch_stepper(arms, 1.01 * bounds[4])
 
 
+@pytest.mark.parametrize('arms, absent', [
+    ([ArmParams(gravity=9.81), ArmParams(gravity=9.81, m1=0.6)], [2, 3, 4, 5]),
+    ([ArmParams(b1=0.1), ArmParams(fc2=0.05)], [0, 1]), ([LINEAR, BUILT], [])])
+def test_a_term_zero_on_every_arm_is_left_out_and_changes_no_bit(arms, absent):
+    from lqrfl_ros.core.arm.dynamics import _passive_torques
+    passive = batch_passive_constants(arms)
+    assert [k for k in range(6) if passive[k] is None] == absent
+    every = tuple(np.zeros(len(arms)) if value is None else value for value in passive)
+    q1, q2, dq1, dq2 = RNG.normal(0.0, 2.0, (4, len(arms)))
+    for ours, full in zip(_passive_torques(passive, q1, q2, dq1, dq2, np.cos, np.tanh),
+                          _passive_torques(every, q1, q2, dq1, dq2, np.cos, np.tanh)):
+        assert np.array_equal(ours, full)
+
+
 def test_the_batched_coulomb_laws_tanh_is_maths_to_rounding():
     # (1 - e) / (1 + e) with e = exp(-2 |x|) rounds 1 - e by up to one ulp of 1 (2.2e-16);
     # everywhere else the error is relative, below that near |tanh| = 1.

@@ -158,22 +158,34 @@ def passive_constants(params):
     Return the constants of ``g(q) + f(dq)``, or None for an arm with neither.
 
     ``(g1, g2, b1, b2, fc1, fc2, fc_speed)`` with ``g1 = (m1 r1 + m2 l1) g0`` and
-    ``g2 = m2 r2 g0`` the gravity torques' amplitudes.
+    ``g2 = m2 r2 g0`` the gravity torques' amplitudes. A pair that is zero (no gravity,
+    no viscous or no Coulomb friction) is ``(None, None)``: its terms are left out of the
+    sums, which they would not change (``x + 0 y`` is ``x`` for a finite ``y``).
     """
-    if not any(getattr(params, name) for name in ('gravity', 'b1', 'b2', 'fc1', 'fc2')):
-        return None
     g0 = params.gravity
-    return ((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0,
-            params.b1, params.b2, params.fc1, params.fc2, params.fc_speed)
+    pairs = (((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0)
+             if g0 else (None, None),
+             (params.b1, params.b2) if params.b1 or params.b2 else (None, None),
+             (params.fc1, params.fc2) if params.fc1 or params.fc2 else (None, None))
+    if all(pair[0] is None for pair in pairs):
+        return None
+    return (*pairs[0], *pairs[1], *pairs[2], params.fc_speed)
 
 
 def batch_passive_constants(params):
-    """Return :func:`passive_constants` of many arms as arrays, None if no arm has any."""
+    """
+    Return :func:`passive_constants` of many arms as arrays, None if no arm has any.
+
+    A pair is None when it is None on every arm, else an array with 0 for the arms
+    without it.
+    """
     rows = [passive_constants(p) for p in params]
     if all(row is None for row in rows):
         return None
-    rows = [row or (0.0,) * 6 + (p.fc_speed,) for row, p in zip(rows, params)]
-    return tuple(np.array(values) for values in zip(*rows))
+    rows = [row or (None,) * 6 + (p.fc_speed,) for row, p in zip(rows, params)]
+    return tuple(None if all(value is None for value in column) else
+                 np.array([0.0 if value is None else value for value in column])
+                 for column in zip(*rows))
 
 
 def array_tanh(x):
@@ -190,11 +202,28 @@ def array_tanh(x):
 
 
 def _passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
-    """Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``."""
+    """
+    Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``.
+
+    The sums run in the order ``g1 cos q1 + c12 + b1 dq1 + fc1 tanh(dq1 / fc_speed)``
+    and ``c12 + b2 dq2 + fc2 tanh(dq2 / fc_speed)`` (``c12 = g2 cos(q1 + q2)``), without
+    the pairs that are None (:func:`passive_constants`).
+    """
     g1, g2, b1, b2, fc1, fc2, speed = constants
-    c12 = g2 * cos(q1 + q2)
-    return (g1 * cos(q1) + c12 + b1 * dq1 + fc1 * tanh(dq1 / speed),
-            c12 + b2 * dq2 + fc2 * tanh(dq2 / speed))
+    p1 = p2 = None
+    if g1 is not None:
+        c12 = g2 * cos(q1 + q2)
+        p1, p2 = g1 * cos(q1) + c12, c12
+    if b1 is not None:
+        p1, p2 = _plus(p1, b1 * dq1), _plus(p2, b2 * dq2)
+    if fc1 is not None:
+        p1, p2 = _plus(p1, fc1 * tanh(dq1 / speed)), _plus(p2, fc2 * tanh(dq2 / speed))
+    return p1, p2
+
+
+def _plus(total, term):
+    """Return ``total + term``, or ``term`` when there is no total yet (None)."""
+    return term if total is None else total + term
 
 
 def model_torques(params, q1, q2, dq1, dq2, ddq1, ddq2, lib=math):

@@ -67,11 +67,12 @@ def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin
     w11, w12, w21, w22 = -2.0 * h * dq2, -2.0 * h * (dq1 + dq2), 2.0 * h * dq1, 0.0
     # dg/dq1 = [u1, u2] and dg/dq2 = [u2, u2].
     u1 = u2 = 0.0
-    if passive is not None:
-        g1, g2, b1, b2 = passive[:4]
+    g1, g2, b1, b2 = passive[:4] if passive is not None else (None,) * 4
+    if g1 is not None:
         u2 = -g2 * sin(q1 + q2)
         u1 = -g1 * sin(q1) + u2
         v1, v2 = v1 + u2, v2 + u2
+    if b1 is not None:
         w11, w22 = w11 + b1, b2
     return (-(i11 * u1 + i12 * u2), -(i12 * u1 + i22 * u2),
             -(i11 * v1 + i12 * v2), -(i12 * v1 + i22 * v2),
