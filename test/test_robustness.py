@@ -197,7 +197,7 @@ def test_the_draw_of_a_parameter_keeps_its_place_when_others_are_added():
 
 def test_a_campaign_on_the_real_motors_arm_draws_its_friction_and_drive_and_replays():
     data = {'samples': 4, 'seed': 5, 'chunk_size': 4, 'overlay_samples': 0,
-            'scenarios': ['real_motors'], 'controllers': ['lqrfl_paper', 'pd'],
+            'scenarios': ['real_motors'], 'controllers': ['lqrfl_paper', 'pd', 'lqr_exact'],
             'max_duration': 0.3, 'uncertain': {
                 'b1': '+/- 50 %', 'fc2': {'uniform': [0.0, 0.1]},
                 'torque_lag': {'uniform': [0.0, 0.01]}, 'delay_steps': [0, 2, 5],
@@ -214,7 +214,8 @@ def test_a_campaign_on_the_real_motors_arm_draws_its_friction_and_drive_and_repl
         assert sample.drive.encoder_counts in (0, 4096)
         assert 0.0 <= sample.drive.torque_lag <= 0.01
     assert len({sample.drive for sample in samples}) > 1
-    # The batched loop with a drive per sample is the scalar loop, sample by sample.
+    # The batched loop with a drive per sample is the scalar loop, sample by sample; LQR on
+    # the exact model relinearizes with the arm's gravity and viscous friction in both.
     lines = []
     from lqrfl_ros.analysis.robustness.replay import replay
     assert replay(campaign, 2, write=lines.append)

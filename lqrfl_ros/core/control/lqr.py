@@ -6,7 +6,8 @@ One class serves the offline simulation, the batched loop (N loops through
 the same state.
 """
 
-from lqrfl_ros.core.arm.dynamics import ArmParams, inertia_constants, inverse_torques
+from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, inertia_constants,
+                                         inverse_torques)
 from lqrfl_ros.core.arm.linear_models import (batch_exact_model, check_model_name,
                                               exact_model, paper_model)
 from lqrfl_ros.core.control.controller import Controller, matvec, StackError
@@ -64,6 +65,8 @@ class LqrController(Controller):
                              'the controllers without sample_period')
         self.params = [c.params for c in controllers]
         self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
+        # The relinearization's gravity and viscous friction, as exact_model has them.
+        self._passive = batch_passive_constants(self.params)
 
     def _prepare(self):
         self._relinearizes = self.model == 'exact'
@@ -178,8 +181,10 @@ class LqrController(Controller):
         constants = tuple(value[due] for value in self._constants)
         q_ref, dq_ref, ddq_ref = (np.broadcast_to(value, (2, self.count))[:, due]
                                   for value in (q_ref, dq_ref, ddq_ref))
+        passive = None if self._passive is None else tuple(
+            None if value is None else value[due] for value in self._passive)
         a, b = batch_exact_model(constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0],
-                                 ddq_ref[1])
+                                 ddq_ref[1], q1=q_ref[0], passive=passive)
         previous = self._riccati.a[due].copy(), self._riccati.b[due].copy()
         self._riccati.retarget(a, b, due)
         errors = self._riccati.solve(self.q_diag[due], self.r[due], due)
