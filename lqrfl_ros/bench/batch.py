@@ -8,6 +8,7 @@ model arm, the batched loop on N arms that differ from the model (masses and ine
 control step of one rollout, the unit of both figures.
 """
 
+import functools
 import os
 import resource
 import subprocess
@@ -41,6 +42,12 @@ def _arms(count, seed=0, nominal=None):
                          for key, value in nominal.items()}) for _ in range(count)]
 
 
+@functools.lru_cache(maxsize=None)
+def _scenario(name):
+    """Return scenario ``name``, read once per process: reading it is not the loop's work."""
+    return get_scenario(name)
+
+
 def batch_run(count, duration, seed=0, scenario=None):
     """
     Return ``(wall seconds, rollout-steps)`` of one batch of ``count`` rollouts.
@@ -48,7 +55,7 @@ def batch_run(count, duration, seed=0, scenario=None):
     :param scenario: the name of a scenario whose arm (gravity, friction, armature) and
         drive (lag, delay, encoder) the rollouts have; None: the paper's arm, ideal.
     """
-    built = None if scenario is None else get_scenario(scenario)
+    built = None if scenario is None else _scenario(scenario)
     model = ArmParams() if built is None else built.arm_params(ArmParams())
     controller, tuner = make_batch_controller(CONTROLLER, [model] * count)
     arms = _arms(count, seed, model)
@@ -96,8 +103,9 @@ def batch_throughput(counts=COUNTS, duration=DURATION, search_duration=1.0, work
     search_duration = min(search_duration, duration)
     scalar = scalar_run(duration)
     with process_pool(workers) as pool:
-        # Start the workers and their imports before anything is timed.
-        list(pool.map(batch_run, [2] * workers, [0.01] * workers))
+        # Start the workers, their imports and their scenario before anything is timed.
+        list(pool.map(batch_run, [2] * workers, [0.01] * workers, [0] * workers,
+                      [scenario] * workers))
         search = {count: _parallel(pool, workers, count, search_duration, scenario)
                   for count in counts}
         best = max(search, key=search.get)
