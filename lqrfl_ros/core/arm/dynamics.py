@@ -27,7 +27,8 @@ arguments that are either Python floats (one arm, ``math.cos``) or numpy arrays 
 value per arm (a batch of arms, ``np.cos``): the caller passes the ``cos`` and ``sin`` that
 fit. The scalar path keeps the speed of float arithmetic; the batched path
 (:func:`make_batch_stepper`, :func:`batch_inertia_constants`, and the controllers through
-:func:`inverse_torques`) does the same operations in the same order on every arm at once.
+:func:`inverse_torques`) does the same operations in the same order on every arm at once,
+the Coulomb law's ``tanh`` evaluated through ``exp`` (:func:`array_tanh`).
 """
 
 from dataclasses import asdict, dataclass, fields
