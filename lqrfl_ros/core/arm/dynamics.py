@@ -27,7 +27,8 @@ arguments that are either Python floats (one arm, ``math.cos``) or numpy arrays 
 value per arm (a batch of arms, ``np.cos``): the caller passes the ``cos`` and ``sin`` that
 fit. The scalar path keeps the speed of float arithmetic; the batched path
 (:func:`make_batch_stepper`, :func:`batch_inertia_constants`, and the controllers through
-:func:`inverse_torques`) does the same operations in the same order on every arm at once.
+:func:`inverse_torques`) does the same operations in the same order on every arm at once,
+the Coulomb law's ``tanh`` evaluated through ``exp`` (:func:`array_tanh`).
 """
 
 from dataclasses import asdict, dataclass, fields
@@ -158,13 +159,18 @@ def passive_constants(params):
     Return the constants of ``g(q) + f(dq)``, or None for an arm with neither.
 
     ``(g1, g2, b1, b2, fc1, fc2, fc_speed)`` with ``g1 = (m1 r1 + m2 l1) g0`` and
-    ``g2 = m2 r2 g0`` the gravity torques' amplitudes.
+    ``g2 = m2 r2 g0`` the gravity torques' amplitudes. A pair that is zero (no gravity,
+    no viscous or no Coulomb friction) is ``(None, None)``: its terms are left out of the
+    sums, which they would not change (``x + 0 y`` is ``x`` for a finite ``y``).
     """
-    if not any(getattr(params, name) for name in ('gravity', 'b1', 'b2', 'fc1', 'fc2')):
-        return None
     g0 = params.gravity
-    return ((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0,
-            params.b1, params.b2, params.fc1, params.fc2, params.fc_speed)
+    pairs = (((params.m1 * params.r1 + params.m2 * params.l1) * g0, params.m2 * params.r2 * g0)
+             if g0 else (None, None),
+             (params.b1, params.b2) if params.b1 or params.b2 else (None, None),
+             (params.fc1, params.fc2) if params.fc1 or params.fc2 else (None, None))
+    if all(pair[0] is None for pair in pairs):
+        return None
+    return (*pairs[0], *pairs[1], *pairs[2], params.fc_speed)
 
 
 def gravity_constants(params):
@@ -185,18 +191,57 @@ def stack_constants(rows):
 
 
 def batch_passive_constants(params):
-    """Return :func:`passive_constants` of many arms as arrays, None if no arm has any."""
-    if all(passive_constants(p) is None for p in params):
+    """
+    Return :func:`passive_constants` of many arms as arrays, None if no arm has any.
+
+    A pair is None when it is None on every arm, else an array with 0 for the arms
+    without it.
+    """
+    rows = [passive_constants(p) for p in params]
+    if all(row is None for row in rows):
         return None
-    return stack_constants([passive_constants(p) or (0.0,) * 6 + (p.fc_speed,) for p in params])
+    rows = [row or (None,) * 6 + (p.fc_speed,) for row, p in zip(rows, params)]
+    return tuple(None if all(value is None for value in column) else
+                 np.array([0.0 if value is None else value for value in column])
+                 for column in zip(*rows))
+
+
+def array_tanh(x):
+    """
+    Return ``tanh(x)`` of an array as ``sign(x) (1 - e) / (1 + e)``, ``e = exp(-2 |x|)``.
+
+    The batched stepper's Coulomb law: numpy's ``exp`` runs on SIMD lanes where its
+    ``tanh`` may not (x86-64 with AVX2: a third of the time). ``e <= 1`` never overflows,
+    and the result is within 3e-16 of ``tanh`` (the rounding of ``1 - e``), infinities
+    and NaN included (``test_arm_model.py``).
+    """
+    e = np.exp(-2.0 * np.abs(x))
+    return np.copysign((1.0 - e) / (1.0 + e), x)
 
 
 def passive_torques(constants, q1, q2, dq1, dq2, cos=math.cos, tanh=math.tanh):
-    """Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``."""
+    """
+    Return ``g(q) + f(dq)``; floats or arrays with the matching ``cos`` and ``tanh``.
+
+    The sums run in the order ``g1 cos q1 + c12 + b1 dq1 + fc1 tanh(dq1 / fc_speed)``
+    and ``c12 + b2 dq2 + fc2 tanh(dq2 / fc_speed)`` (``c12 = g2 cos(q1 + q2)``), without
+    the pairs that are None (:func:`passive_constants`).
+    """
     g1, g2, b1, b2, fc1, fc2, speed = constants
-    c12 = g2 * cos(q1 + q2)
-    return (g1 * cos(q1) + c12 + b1 * dq1 + fc1 * tanh(dq1 / speed),
-            c12 + b2 * dq2 + fc2 * tanh(dq2 / speed))
+    p1 = p2 = None
+    if g1 is not None:
+        c12 = g2 * cos(q1 + q2)
+        p1, p2 = g1 * cos(q1) + c12, c12
+    if b1 is not None:
+        p1, p2 = _plus(p1, b1 * dq1), _plus(p2, b2 * dq2)
+    if fc1 is not None:
+        p1, p2 = _plus(p1, fc1 * tanh(dq1 / speed)), _plus(p2, fc2 * tanh(dq2 / speed))
+    return p1, p2
+
+
+def _plus(total, term):
+    """Return ``total + term``, or ``term`` when there is no total yet (None)."""
+    return term if total is None else total + term
 
 
 def full_torques(constants, passive, q1, q2, dq1, dq2, ddq1, ddq2, lib=math):
@@ -252,11 +297,20 @@ def friction_step_bound(params):
     the largest real part is ``t / 2 + sqrt(max(0, t^2 / 4 - d))`` with ``t`` its trace and
     ``d`` its determinant. ``inf`` without friction.
     """
-    d1 = params.b1 + params.fc1 / params.fc_speed
-    d2 = params.b2 + params.fc2 / params.fc_speed
-    if d1 == 0.0 and d2 == 0.0:
-        return math.inf
-    alpha, beta, delta, epsilon = inertia_constants(params)
+    return float(friction_step_bounds([params])[0])
+
+
+def friction_step_bounds(params):
+    """Return :func:`friction_step_bound` of each arm of a sequence, as one array."""
+    d1 = np.array([p.b1 + p.fc1 / p.fc_speed for p in params])
+    d2 = np.array([p.b2 + p.fc2 / p.fc_speed for p in params])
+    bounds = np.full(len(params), math.inf)
+    rubbing = np.flatnonzero((d1 != 0.0) | (d2 != 0.0))
+    if not len(rubbing):
+        return bounds
+    alpha, beta, delta, epsilon = (values[:, None] for values in
+                                   batch_inertia_constants([params[i] for i in rubbing]))
+    d1, d2 = d1[rubbing, None], d2[rubbing, None]
     c = np.cos(np.radians(np.arange(181)))
     m11, m12 = alpha + 2.0 * beta * c, delta + beta * c
     det_m = m11 * epsilon - m12 * m12
@@ -264,17 +318,25 @@ def friction_step_bound(params):
     trace = (epsilon * d1 + m11 * d2) / det_m
     det = d1 * d2 / det_m
     rate = trace / 2.0 + np.sqrt(np.maximum(0.0, trace * trace / 4.0 - det))
-    return RK4_DAMPING_LIMIT / float(np.max(rate))
+    bounds[rubbing] = RK4_DAMPING_LIMIT / np.max(rate, axis=1)
+    return bounds
 
 
 def check_physics_step(params, dt):
     """Return ``dt`` (s) if RK4 integrates the arm's friction stably at it, else raise."""
+    return check_physics_steps([params], dt)
+
+
+def check_physics_steps(params, dt):
+    """Return ``dt`` (s) if RK4 integrates every arm's friction stably at it, else raise."""
     dt = as_positive(dt, 'dt')
-    bound = friction_step_bound(params)
-    if dt > bound:
+    bounds = friction_step_bounds(params)
+    stiff = np.flatnonzero(dt > bounds)
+    if len(stiff):
+        arm, bound = params[stiff[0]], bounds[stiff[0]]
         raise ValueError(
-            f'the friction (b + fc / fc_speed = {params.b1 + params.fc1 / params.fc_speed:.4g}'
-            f', {params.b2 + params.fc2 / params.fc_speed:.4g} N m s/rad) is too stiff for '
+            f'the friction (b + fc / fc_speed = {arm.b1 + arm.fc1 / arm.fc_speed:.4g}'
+            f', {arm.b2 + arm.fc2 / arm.fc_speed:.4g} N m s/rad) is too stiff for '
             f'RK4 at a physics step of {dt:g} s: raise the physics rate above '
             f'{1.0 / bound:.4g} Hz, or raise fc_speed or lower the friction')
     return dt
@@ -426,10 +488,8 @@ def make_batch_stepper(params, dt):
     returns the 4 components of the next state as a list of arrays. The arithmetic is
     :func:`make_stepper`'s, arm by arm; as there, inputs are not re-checked.
     """
-    for arm in params:
-        dt = check_physics_step(arm, dt)
     return _stepper(batch_inertia_constants(params), batch_passive_constants(params),
-                    as_positive(dt, 'dt'), np)
+                    check_physics_steps(params, dt), np)
 
 
 def _stepper(constants, passive, dt, lib):
@@ -440,7 +500,7 @@ def _stepper(constants, passive, dt, lib):
     paper's arm runs the operations of Eq. 9 alone. ``lib`` is ``math`` for floats, ``np``
     for arrays.
     """
-    cos, sin, tanh = lib.cos, lib.sin, lib.tanh
+    cos, sin, tanh = lib.cos, lib.sin, (math.tanh if lib is math else array_tanh)
 
     def step(x, tau):
         tau1, tau2 = tau

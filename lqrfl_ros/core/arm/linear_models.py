@@ -85,10 +85,11 @@ def _exact_terms(constants, q2, dq1, dq2, ddq1, ddq2, cos=math.cos, sin=math.sin
     w11, w12, w21, w22 = -2.0 * h * dq2, -2.0 * h * (dq1 + dq2), 2.0 * h * dq1, 0.0
     # dg/dq1 = [u1, u2] and dg/dq2 = [u2, u2].
     u1 = u2 = 0.0
-    if passive is not None:
-        b1, b2 = passive[2:4]
+    g1, b1, b2 = (passive[0], passive[2], passive[3]) if passive is not None else (None,) * 3
+    if g1 is not None:
         u1, u2 = _gravity_slopes(passive, q1, q2, sin)
         v1, v2 = v1 + u2, v2 + u2
+    if b1 is not None:
         w11, w22 = w11 + b1, b2
     return (-(i11 * u1 + i12 * u2), -(i12 * u1 + i22 * u2),
             -(i11 * v1 + i12 * v2), -(i12 * v1 + i22 * v2),

@@ -225,7 +225,8 @@ class LqrController(Controller):
         constants = tuple(value[due] for value in self._constants)
         q_ref, dq_ref, ddq_ref = (np.broadcast_to(value, (2, self.count))[:, due]
                                   for value in (q_ref, dq_ref, ddq_ref))
-        passive = None if self._passive is None else tuple(value[due] for value in self._passive)
+        passive = None if self._passive is None else tuple(
+            None if value is None else value[due] for value in self._passive)
         a, b = self._design_model(*batch_exact_model(
             constants, q_ref[1], dq_ref[0], dq_ref[1], ddq_ref[0], ddq_ref[1], q1=q_ref[0],
             passive=passive))
