@@ -55,7 +55,8 @@ def quick(**overrides):
 
 def test_default_file_is_valid_and_its_arm_sets_are_disjoint():
     tuning = load_tuning()
-    assert tuning.controllers == ('lqr_paper', 'lqrfl_paper') and len(tuning.seeds) >= 5
+    assert [spec.label for spec in tuning.controllers] == ['lqr_paper', 'lqrfl_paper']
+    assert len(tuning.seeds) >= 5
     assert not set(tuning.training.indices) & set(tuning.held_out.indices)
     assert tuning.cost == {'itae': 1.0, 'control_energy': 0.01}
     assert all(s.duration <= 6.0 for s in tuning.held_out.scenarios)
@@ -280,8 +281,9 @@ def test_groups_cover_every_study_once():
     tuning = quick(controllers=['lqr_paper', 'lqrfl_paper'], seeds=[0, 1, 2, 3, 4])
     for workers in (1, 2, 3, 8):
         plan = groups(tuning, workers)
-        covered = sorted((name, seed) for name, seeds in plan for seed in seeds)
-        assert covered == sorted((n, s) for n in tuning.controllers for s in tuning.seeds)
+        covered = sorted((spec.label, seed) for spec, seeds in plan for seed in seeds)
+        assert covered == sorted((spec.label, s) for spec in tuning.controllers
+                                 for s in tuning.seeds)
         assert len(plan) >= min(workers, 10)
 
 

@@ -49,7 +49,7 @@ def quick(**overrides):
 def test_the_pareto_file_is_valid():
     tuning = load_tuning(config_path('tuning/pareto.yaml'))
     assert tuning.objectives == tuple(OBJECTIVES)
-    assert tuning.controllers == ('lqr_paper', 'lqrfl_paper')
+    assert [spec.label for spec in tuning.controllers] == ['lqr_paper', 'lqrfl_paper']
     assert {'table4', 'payload', 'quintic', 'circle'} <= {
         s.name for s in tuning.held_out.scenarios}
 

@@ -33,7 +33,8 @@ def register(subparsers):
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='FILE', help='tuning file (default: %(default)s)')
     parser.add_argument('--controller', nargs='+', metavar='NAME',
-                        help="controllers to tune (default: the file's)")
+                        help="controllers to tune: labels of the file's or registry names "
+                             "(default: the file's)")
     parser.add_argument('--trials', type=positive_int, metavar='N',
                         help="trials per study (default: the file's)")
     parser.add_argument('--seed', type=int, nargs='+', metavar='S',
@@ -105,9 +106,10 @@ def run(args):
         sampler = MULTI_OBJECTIVE_SAMPLERS[0]
     tuning = tuning.select(args.controller, args.seed, args.trials, args.scenarios,
                            args.samples, args.batch, args.rules, args.objectives, sampler)
-    if args.rules and not any(family(name) == 'fuzzy' for name in tuning.controllers):
+    families = [family(spec.name) for spec in tuning.controllers]
+    if args.rules and 'fuzzy' not in families:
         raise TuningError('--rules tunes LQR-FL rule bases: give an lqrfl_* controller')
-    if args.rules and any(family(name) != 'fuzzy' for name in tuning.controllers):
+    if args.rules and any(name != 'fuzzy' for name in families):
         raise TuningError('--rules applies to every tuned controller: give lqrfl_* only')
     comparison = held_out_comparison(tuning, args.by, args.bins)
     storage = args.storage or f'sqlite:///{Path(args.out).resolve() / "study.db"}'
@@ -126,7 +128,7 @@ def run(args):
         close()
     tune_time = time.perf_counter() - start
     studies = collect(tuning, storage, args.rules, args.study)
-    candidates = best_candidates(studies)
+    candidates = best_candidates(tuning, studies)
     if not candidates:
         raise TuningError('no trial completed: every trial failed (see the fail_reason of '
                           'the trials in the storage); widen or move the bounds')

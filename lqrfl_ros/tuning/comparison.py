@@ -4,11 +4,14 @@ The held-out comparison: paper, average-weight and tuned controllers on unseen a
 Every controller runs the held-out scenarios on the held-out arms (sample indices that no
 trial was trained on):
 
-- ``<name>``: each tuned controller as the paper (or the registry default) has it;
+- ``<label>``: each tuned controller as the paper (or the registry default) has it, with
+  its fixed options;
 - ``lqr_flmean`` (``lqr_flmean_exact``): LQR on the time-average weights of the paper's
   LQR-FL in that scenario (on the model arm), whenever an LQR or LQR-FL of that model is
-  tuned;
-- ``<name> tuned``: the best trial of each optimizer seed's study.
+  tuned; for tuned controllers with fixed options (feedforward, ...) the twin runs, and
+  its weights are averaged, with those options, and its label names them
+  (``lqr_flmean_exact (feedforward: true)``);
+- ``<label> tuned``: the best trial of each optimizer seed's study.
 
 A scenario's cost of a controller is the mean over the arms. For the tuned ones there is
 one per seed; the report gives their median and a 95 % bootstrap interval of the median
@@ -21,6 +24,7 @@ asked for, with Holm's correction over the scenarios and strata of each pair.
 """
 
 from dataclasses import dataclass, field, replace
+import json
 
 from lqrfl_ros.analysis.robustness.conditions import (campaign_strata, check_comparison,
                                                       Comparison)
@@ -40,7 +44,9 @@ class Entry:
     """
     One compared controller: its label, the seeds it has (None: fixed), its costs.
 
-    ``metrics`` holds the objectives of the tuning (none without), shaped like ``costs``.
+    ``name`` and ``options`` are the registry controller it runs and its fixed options
+    (the tuned ones' besides). ``metrics`` holds the objectives of the tuning (none
+    without), shaped like ``costs``.
     """
 
     label: str
@@ -49,6 +55,8 @@ class Entry:
     costs: np.ndarray
     errors: list
     metrics: dict = field(default_factory=dict)
+    name: str = None
+    options: dict = field(default_factory=dict)
 
 
 def mean_label(model):
@@ -56,24 +64,39 @@ def mean_label(model):
     return 'lqr_flmean' if model == 'paper' else f'lqr_flmean_{model}'
 
 
-def _fixed_candidates(tuning):
-    """Return ``[(label, registry name, options function of the scenario)]``."""
-    fixed, models = [], []
-    for name in tuning.controllers:
-        fixed.append((name, name, lambda scenario: {}))
-        model = get_controller(name).model
-        if model is not None and model not in models:
-            models.append(model)
-    for model in models:
-        label = mean_label(model)
-        twin = get_controller(label).weights_of
+def options_text(options):
+    """Return fixed options as ``key: value, ...`` (values as YAML has them)."""
+    return ', '.join(f'{key}: {json.dumps(value)}' for key, value in options.items())
 
-        def options(scenario, label=label):
-            return scenario_mean_weights(
-                label, scenario, model_params=tuning.campaign.model_params,
+
+def twin_label(model, options):
+    """Return the label of the average-weight LQR of ``model`` run with ``options``."""
+    return mean_label(model) + (f' ({options_text(options)})' if options else '')
+
+
+def _fixed_candidates(tuning):
+    """
+    Return ``[(label, registry name, fixed options, options function of the scenario)]``.
+
+    One average-weight twin per model and fixed options of the tuned LQR designs.
+    """
+    fixed, twins = [], {}
+    for spec in tuning.controllers:
+        fixed.append((spec.label, spec.name, spec.options,
+                      lambda scenario, spec=spec: dict(spec.options)))
+        model = get_controller(spec.name).model
+        if model is not None:
+            twins.setdefault(twin_label(model, spec.options), (model, spec.options))
+    for label, (model, given) in twins.items():
+        name = mean_label(model)
+
+        def options(scenario, name=name, given=given):
+            return {**given, **scenario_mean_weights(
+                name, scenario, model_params=tuning.campaign.model_params,
                 rates=tuning.campaign.rates, tau_max=tuning.campaign.tau_max,
-                seed=tuning.campaign.seed)
-        fixed.append((label, lqr_name(False, get_controller(twin).model), options))
+                seed=tuning.campaign.seed, **given)}
+        twin = get_controller(name).weights_of
+        fixed.append((label, lqr_name(False, get_controller(twin).model), given, options))
     return fixed
 
 
@@ -81,26 +104,27 @@ def compare(tuning, tuned):
     """
     Run the held-out comparison; return ``{label: Entry}`` in report order.
 
-    :param tuned: ``{controller: {seed: Candidate}}``, each seed's best trial.
+    :param tuned: ``{label: {seed: Candidate}}``, each seed's best trial.
     """
     held_out = tuning.held_out
     fixed = _fixed_candidates(tuning)
     shape = (len(held_out.scenarios), held_out.samples)
     objectives = tuning.objectives or ()
 
-    def entry(label, seeds):
+    def entry(label, seeds, name, options):
         full = (1 if seeds is None else len(seeds),) + shape
         return Entry(label, seeds, np.full(full, np.nan), [],
-                     {key: np.full(full, np.nan) for key in objectives})
-    entries = {label: entry(label, None) for label, _, _ in fixed}
-    for name, by_seed in tuned.items():
-        entries[name + TUNED] = entry(name + TUNED, tuple(by_seed))
+                     {key: np.full(full, np.nan) for key in objectives}, name, dict(options))
+    entries = {label: entry(label, None, name, given) for label, name, given, _ in fixed}
+    for label, by_seed in tuned.items():
+        spec = tuning.spec(label)
+        entries[label + TUNED] = entry(label + TUNED, tuple(by_seed), spec.name, spec.options)
     for s, scenario in enumerate(held_out.scenarios):
         one = replace(held_out, scenarios=(scenario,))
         jobs = [(label, 0, Candidate(name, options(scenario)))
-                for label, name, options in fixed]
-        for name, by_seed in tuned.items():
-            jobs += [(name + TUNED, k, item) for k, item in enumerate(by_seed.values())]
+                for label, name, _, options in fixed]
+        for label, by_seed in tuned.items():
+            jobs += [(label + TUNED, k, item) for k, item in enumerate(by_seed.values())]
         results = evaluate(tuning.campaign, [item for _, _, item in jobs], one, tuning.cost,
                            objectives)
         for (label, k, _), result in zip(jobs, results):
@@ -184,14 +208,19 @@ def pair_rows(tuning, entries, strata):
 
 
 def adaptation_pairs(tuning):
-    """Return the ``(LQR-FL, fixed-weight)`` pairs that say what the adaptation adds."""
+    """
+    Return the ``(LQR-FL, fixed-weight)`` label pairs that say what the adaptation adds.
+
+    Each LQR-FL against its average-weight twin, and its tuned self against the tuned LQR
+    of its model with the same fixed options, if that was tuned too.
+    """
     pairs = []
-    for name in tuning.controllers:
-        entry = get_controller(name)
+    for spec in tuning.controllers:
+        entry = get_controller(spec.name)
         if not entry.supervised:
             continue
-        pairs.append((name, mean_label(entry.model)))
+        pairs.append((spec.label, twin_label(entry.model, spec.options)))
         plain = lqr_name(False, entry.model)
-        if plain in tuning.controllers:
-            pairs.append((name + TUNED, plain + TUNED))
+        pairs += [(spec.label + TUNED, other.label + TUNED) for other in tuning.controllers
+                  if other.name == plain and other.options == spec.options]
     return pairs

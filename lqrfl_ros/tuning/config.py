@@ -2,7 +2,9 @@
 What ``lqrfl tune`` tunes, on what, for which cost: the tuning file, checked.
 
 A tuning file (``config/tuning/default.yaml``) names a robustness campaign (the arm
-distribution, rates, torque limit), the controllers, seeds and trial budget, the sampler,
+distribution, rates, torque limit), the controllers (registry names, or entries as a
+campaign lists them: ``{controller: NAME, label: L, option: value}``, whose options are
+fixed in every trial), seeds and trial budget, the sampler,
 the training and held-out sets (scenarios and disjoint ranges of sample indices), the
 cost weights, the search bounds and, for a multi-objective study of the fixed-weight
 controllers, its two objectives. :func:`tuning_from_dict` checks every key and value
@@ -12,12 +14,14 @@ and names the one to fix.
 from dataclasses import dataclass, replace
 import math
 from pathlib import Path
+import re
 
 from lqrfl_ros.analysis.robustness.campaign import load_campaign
 from lqrfl_ros.analysis.robustness.metrics import METRICS
 from lqrfl_ros.core.config_paths import config_path, load_config
-from lqrfl_ros.core.control.registry import get_controller, UnknownControllerError
+from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.validation import as_count, as_positive_int
+from lqrfl_ros.tuning.space import controller_of, family, tuned_options
 
 DEFAULT_CONFIG = 'tuning/default.yaml'
 SAMPLERS = ('cmaes', 'tpe', 'nsga2')
@@ -33,6 +37,8 @@ _KEYS = {'description', 'campaign', 'controllers', 'seeds', 'trials', 'batch', '
 _OPTIONAL_KEYS = {'description', 'objectives'}
 # The front is drawn, and its hypervolume computed, in a plane.
 OBJECTIVE_COUNT = 2
+# A label names a study and the directory of its best files.
+LABEL = re.compile(r'[A-Za-z0-9_.+-]+')
 _SET_KEYS = {'scenarios', 'first_sample', 'samples'}
 _BOUND_GROUPS = {'lqr': ('q1', 'q2', 'q3', 'q4', 'r'), 'ratio': None,
                  'inputs': ('e_lo', 'e_hi', 'de_lo', 'de_hi'),
@@ -63,6 +69,7 @@ class Tuning:
     """A checked tuning setup."""
 
     campaign: object
+    # ControllerSpec s (``analysis.experiment``), distinct labels
     controllers: tuple
     seeds: tuple
     trials: int
@@ -83,6 +90,7 @@ class Tuning:
         """
         Return a copy with other controllers, seeds, budget, training scenarios or arms.
 
+        ``controllers`` are labels of the file's controllers or registry names.
         ``rules`` says whether the rule bases are tuned; it decides the sampler whose
         population ``batch`` is checked against (:func:`sampler_name`). ``objectives``
         and ``sampler`` replace the file's.
@@ -93,7 +101,9 @@ class Tuning:
         if objectives is not None:
             tuning = replace(tuning, objectives=_objectives(objectives))
         if controllers is not None:
-            tuning = replace(tuning, controllers=_controllers(controllers))
+            by_label = {spec.label: spec for spec in tuning.controllers}
+            tuning = replace(tuning, controllers=_controllers(
+                [by_label.get(name, name) for name in controllers]))
         if seeds is not None:
             tuning = replace(tuning, seeds=_seeds(seeds))
         if trials is not None:
@@ -112,6 +122,14 @@ class Tuning:
         _check_batch(sampler_name(tuning, rules), tuning.batch)
         _check_objectives(tuning)
         return tuning
+
+    def spec(self, label):
+        """Return the tuned controller (ControllerSpec) labelled ``label``."""
+        for spec in self.controllers:
+            if spec.label == label:
+                return spec
+        raise TuningError(f'no tuned controller {label!r}; this tuning has '
+                          f'{[spec.label for spec in self.controllers]}')
 
 
 def sampler_name(tuning, rules):
@@ -150,10 +168,11 @@ def fixed_weight(name):
 def _check_objectives(tuning):
     if tuning.objectives is None:
         return
-    if not any(fixed_weight(name) for name in tuning.controllers):
+    if not any(fixed_weight(spec.name) for spec in tuning.controllers):
         raise TuningError(f'objectives make the studies of the fixed-weight controllers '
-                          f'multi-objective, and {", ".join(tuning.controllers)} have none: '
-                          'add lqr_paper, lqr_exact, pd or computed_torque')
+                          f'multi-objective, and '
+                          f'{", ".join(spec.label for spec in tuning.controllers)} have '
+                          'none: add lqr_paper, lqr_exact, pd or computed_torque')
     if tuning.sampler not in MULTI_OBJECTIVE_SAMPLERS:
         raise TuningError(f'the {tuning.sampler} sampler optimizes one objective and '
                           f'objectives {list(tuning.objectives)} are two: choose sampler '
@@ -170,21 +189,39 @@ def _seeds(values):
     return tuple(values)
 
 
-def _controllers(names):
-    if not isinstance(names, (list, tuple)) or not names:
-        raise TuningError(f'controllers must be a non-empty list of names, got {names!r}')
-    for name in names:
-        try:
-            entry = get_controller(name)
-        except UnknownControllerError as exc:
-            raise TuningError(str(exc)) from exc
+def _spec(entry):
+    try:
+        return controller_of(entry)
+    except ValueError as exc:
+        raise TuningError(str(exc)) from exc
+
+
+def _controllers(entries):
+    """Return the ControllerSpec s of ``entries``; refuse options the tuning sets."""
+    if not isinstance(entries, (list, tuple)) or not entries:
+        raise TuningError(f'controllers must be a non-empty list of registry names or '
+                          f'{{controller: NAME, label: L, option: value}} entries, got '
+                          f'{entries!r}')
+    specs = tuple(_spec(entry) for entry in entries)
+    for spec in specs:
+        entry = get_controller(spec.name)
         if entry.weights_of is not None:
-            raise TuningError(f'{name} has no weights of its own to tune (they are the '
+            raise TuningError(f'{spec.name} has no weights of its own to tune (they are the '
                               f'average of those of {entry.weights_of}); tune '
                               f'lqr_{entry.model} instead')
-    if len(set(names)) != len(names):
-        raise TuningError(f'controllers must be distinct, got {list(names)}')
-    return tuple(names)
+        tuned = sorted(set(spec.options) & set(tuned_options(spec.name)))
+        if tuned:
+            raise TuningError(f'controller {spec.label}: {tuned} are what its tuning sets '
+                              f'(the {family(spec.name)} search space), not fixed options: '
+                              'leave them out of its entry')
+        if not LABEL.fullmatch(spec.label):
+            raise TuningError(f'controller label {spec.label!r} names a study and a '
+                              'directory: use letters, digits and _ . + - only')
+    labels = [spec.label for spec in specs]
+    if len(set(labels)) != len(labels):
+        raise TuningError(f'controllers must have distinct labels, got {labels}; give '
+                          'repeated controllers a label')
+    return specs
 
 
 def _scenarios(campaign, names):

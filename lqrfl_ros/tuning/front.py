@@ -38,7 +38,7 @@ VERDICT_TEXT = {'dominated': 'the front dominates it', 'on_front': 'on the front
 
 @dataclass(frozen=True)
 class Design:
-    """A Pareto-optimal training trial of a multi-objective study."""
+    """A Pareto-optimal training trial of a multi-objective study (its controller's label)."""
 
     controller: str
     seed: int
@@ -49,11 +49,11 @@ class Design:
 def front_designs(tuning, studies):
     """Return the :class:`Design` s of every multi-objective study's training front."""
     designs = []
-    for name, by_seed in studies.items():
-        if study_objectives(tuning, name) is None:
+    for label, by_seed in studies.items():
+        if study_objectives(tuning, tuning.spec(label)) is None:
             continue
         for seed, study in by_seed.items():
-            designs += [Design(name, seed, trial.number, dict(trial.params))
+            designs += [Design(label, seed, trial.number, dict(trial.params))
                         for trial in sorted(study.best_trials, key=lambda t: t.number)]
     return designs
 
@@ -64,7 +64,7 @@ def _point_values(tuning, studies, entries):
     points = {}
     for label, entry in entries.items():
         name = label[:-len(TUNED)] if label.endswith(TUNED) else None
-        if name is not None and study_objectives(tuning, name) is not None:
+        if name is not None and study_objectives(tuning, tuning.spec(name)) is not None:
             continue
         k = 0
         if entry.seeds is not None:
@@ -117,7 +117,8 @@ def pareto_results(tuning, studies, entries, workers=1):
     designs = front_designs(tuning, studies)
     if not objectives or not designs:
         return [], []
-    runs = held_out_runs(tuning, [candidate(d.controller, d.params) for d in designs],
+    runs = held_out_runs(tuning, [candidate(tuning.spec(d.controller), d.params)
+                                  for d in designs],
                          workers)
     failures = [f'{d.controller} seed {d.seed} trial {d.trial}: {run.error}'
                 for d, run in zip(designs, runs) if run.error]

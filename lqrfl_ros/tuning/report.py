@@ -17,8 +17,9 @@ from lqrfl_ros.analysis.strata import median_interval, stratum_label
 from lqrfl_ros.core.control.registry import describe_controller
 from lqrfl_ros.core.fuzzy.rule_base import OUTPUT_NAMES, parse_rule_base
 from lqrfl_ros.tuning.best import write_best
-from lqrfl_ros.tuning.comparison import (held_out_comparison, held_out_strata, pair_rows,
-                                         scenario_costs, strata_rows)
+from lqrfl_ros.tuning.comparison import (held_out_comparison, held_out_strata,
+                                         options_text, pair_rows, scenario_costs,
+                                         strata_rows)
 from lqrfl_ros.tuning.config import sampler_name
 from lqrfl_ros.tuning.front import pareto_lines
 from lqrfl_ros.tuning.plots import (plot_front, plot_history, plot_importance, plot_ranges,
@@ -41,21 +42,30 @@ def _format(value):
 
 
 def collect(tuning, storage_url, rules, prefix):
-    """Return ``{controller: {seed: study}}`` from the storage."""
+    """Return ``{label: {seed: study}}`` from the storage."""
     storage = open_storage(storage_url)
-    return {name: {seed: open_study(storage, tuning, name, seed, rules, prefix)
-                   for seed in tuning.seeds} for name in tuning.controllers}
+    return {spec.label: {seed: open_study(storage, tuning, spec, seed, rules, prefix)
+                         for seed in tuning.seeds} for spec in tuning.controllers}
 
 
-def best_candidates(studies):
-    """Return ``{controller: {seed: Candidate}}`` of each study's best complete trial."""
+def best_candidates(tuning, studies):
+    """Return ``{label: {seed: Candidate}}`` of each study's best complete trial."""
     candidates = {}
-    for name, by_seed in studies.items():
+    for label, by_seed in studies.items():
         for seed, study in by_seed.items():
             best = best_trial(study)
             if best is not None:
-                candidates.setdefault(name, {})[seed] = candidate(name, best.params)
+                candidates.setdefault(label, {})[seed] = candidate(tuning.spec(label),
+                                                                   best.params)
     return candidates
+
+
+def controller_text(spec):
+    """Return a tuned controller as the report names it: label, registry name, options."""
+    if spec.label == spec.name and not spec.options:
+        return spec.name
+    given = f', {options_text(spec.options)}' if spec.options else ''
+    return f'{spec.label} ({spec.name}{given})'
 
 
 def _study_summary(study):
@@ -141,22 +151,22 @@ def _setup_lines(tuning, rules, storage_url, prefix):
         f'{" and ".join(tuning.objectives)}, both minimized (their tuned controller below is '
         'the trial of the lowest cost); the LQR-FL studies minimize the cost']
     return [
-        f'- controllers: {", ".join(tuning.controllers)}'
+        f'- controllers: {", ".join(controller_text(spec) for spec in tuning.controllers)}'
         + ('; with the input ranges and the 25 rule consequents' if rules else ''),
         f'- budget: {tuning.trials} trials per study, optimizer seeds '
         f'{", ".join(str(s) for s in tuning.seeds)}, {tuning.batch} trials asked at once',
         f'- sampler: {SAMPLER_TEXT[sampler_name(tuning, rules)]}',
     ] + objectives + [
         f'- storage: `{storage_url}`, studies `{prefix + "-" if prefix else ""}'
-        f'CONTROLLER{"-rules" if rules else ""}-seedS`',
+        f'LABEL{"-rules" if rules else ""}-seedS`',
         f"- cost per rollout: {cost}; a trial's cost is the mean over the training "
         'scenarios of the mean over the arms',
         f'- training: {", ".join(s.name for s in training.scenarios)} on arms '
         f'{training.first_sample}..{training.indices[-1]}',
         f'- held out: {", ".join(s.name for s in held_out.scenarios)} on arms '
         f'{held_out.first_sample}..{held_out.indices[-1]} (no trial ever ran them)',
-        f'- arms: the campaign `{tuning.campaign.source}` (masses, lengths, inertias, '
-        'payload, measurement noise, torque pulse); scenarios at most '
+        f'- arms: the campaign `{tuning.campaign.source}` (sampled: '
+        f'{", ".join(tuning.campaign.uncertain_names)}); scenarios at most '
         f'{max(s.duration for s in held_out.scenarios):g} s, rates '
         f'{tuning.campaign.rates.physics:g} / {tuning.campaign.rates.control:g} / '
         f'{tuning.campaign.rates.supervisor:g} Hz, torque limit {tuning.campaign.tau_max:g} '
@@ -185,28 +195,29 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     lines += ['', '## Training', '', '| controller | seed | trials | failed | interrupted | '
               'best training cost | best trial |', '|---|---|---|---|---|---|---|']
     written, failures, bests = [], [], []
-    for name, by_seed in summaries.items():
+    for label, by_seed in summaries.items():
+        spec = tuning.spec(label)
         for seed, summary in by_seed.items():
-            lines.append(f'| {name} | {seed} | {summary["trials"]} | {summary["failed"]} | '
+            lines.append(f'| {label} | {seed} | {summary["trials"]} | {summary["failed"]} | '
                          f'{summary["interrupted"]} | {_format(summary["best_value"])} | '
                          f'{summary["best_trial"]} |')
         reasons = Counter()
         for summary in by_seed.values():
             reasons.update(summary['fail_reasons'])
         if reasons:
-            failures.append(f'- {name}: ' + ', '.join(
+            failures.append(f'- {label}: ' + ', '.join(
                 f'{reason} {count}' for reason, count in reasons.most_common()))
         complete = {seed: s for seed, s in by_seed.items() if s['best_value'] is not None}
         if complete:
             seed = min(complete, key=lambda k: complete[k]['best_value'])
             best = complete[seed]
-            trial = studies[name][seed].trials[best['best_trial']]
-            written += write_best(out / name, name, trial, seed, tuning.trials,
-                                  candidate(name, best['best_params']))
-            bests.append(f'- {name} tuned: seed {seed}, trial {trial.number}, training cost '
+            trial = studies[label][seed].trials[best['best_trial']]
+            written += write_best(out / label, spec, trial, seed, tuning.trials,
+                                  candidate(spec, best['best_params']))
+            bests.append(f'- {label} tuned: seed {seed}, trial {trial.number}, training cost '
                          f'{_format(trial_cost(trial))}: ' + ', '.join(
                              f'{key} {_format(value)}' for key, value in trial.params.items())
-                         + f'; files in `{name}/`')
+                         + f'; files in `{label}/`')
     if failures:
         lines += ['', 'Failed trials by reason (their full reasons are in the storage, '
                   'trial attribute `fail_reason`):', ''] + failures
@@ -236,8 +247,9 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
         lines += ['', 'Held-out runs that failed (their arms count as NaN and are left out '
                   'of the paired tests):', ''] + errors
     lines += ['', '## Compared controllers', '']
-    lines += [f'- {label}: {describe_controller(label)}' for label in entries
-              if entries[label].seeds is None]
+    lines += [f'- {label}: {describe_controller(entry.name)}'
+              + (f'; {options_text(entry.options)}' if entry.options else '')
+              for label, entry in entries.items() if entry.seeds is None]
     lines += ['', 'The best trial of each tuned controller over the seeds:', ''] + bests
     scenarios = list(dict.fromkeys(result['scenario'] for result in pareto))
     if pareto:
@@ -259,8 +271,9 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
     if importances:
         figures.append(plot_importance(importances, plots / 'importance.png'))
     paper = paper_rule_data()
-    for name, by_seed in summaries.items():
-        if family(name) != 'fuzzy':
+    for label, by_seed in summaries.items():
+        spec = tuning.spec(label)
+        if family(spec.name) != 'fuzzy':
             continue
         tuned = {seed: {output: output_range(s['best_params'], output)
                         for output in OUTPUT_NAMES}
@@ -269,18 +282,20 @@ def write_outputs(tuning, studies, entries, out, rules, storage_url, prefix, com
             continue
         figures.append(plot_ranges({output: tuple(paper['outputs'][output]['range'])
                                     for output in OUTPUT_NAMES}, tuned,
-                                   plots / f'{name}_ranges.png'))
+                                   plots / f'{label}_ranges.png'))
         bases = {'paper': parse_rule_base(paper)}
         bases.update({f'seed {seed}': parse_rule_base(candidate(
-            name, by_seed[seed]['best_params']).rule_base) for seed in tuned})
-        figures.append(plot_sets(bases, plots / f'{name}_sets.png'))
+            spec, by_seed[seed]['best_params']).rule_base) for seed in tuned})
+        figures.append(plot_sets(bases, plots / f'{label}_sets.png'))
     figures += [plot_front([result for result in pareto if result['scenario'] == scenario],
                            tuning.objectives, plots / f'pareto_{scenario}.png')
                 for scenario in scenarios]
     lines += [f'![{path.stem}](plots/{path.name})' for path in figures]
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n')
-    results = {'command': command, 'controllers': list(tuning.controllers),
+    results = {'command': command,
+               'controllers': [{'label': spec.label, 'controller': spec.name, **spec.options}
+                               for spec in tuning.controllers],
                'seeds': list(tuning.seeds), 'trials': tuning.trials, 'rules': rules,
                'cost': tuning.cost, 'studies': summaries,
                'held_out': {f'{scenario}|{label}': value

@@ -15,28 +15,28 @@ from lqrfl_ros.tuning.study import budget_used, open_storage, open_study, tune_s
 
 def groups(tuning, workers):
     """
-    Return ``[(controller, seeds)]``: every study once, the slowest groups first.
+    Return ``[(ControllerSpec, seeds)]``: every study once, the slowest groups first.
 
     With several workers the studies are split into up to two groups per worker, so that
     a worker done with a quick controller (LQR) takes a share of a slow one (LQR-FL, whose
     supervisor and gain redesigns roughly double the cost of a rollout).
     """
-    result = [(name, list(tuning.seeds)) for name in tuning.controllers]
+    result = [(spec, list(tuning.seeds)) for spec in tuning.controllers]
     target = 1 if workers == 1 else 2 * workers
     while len(result) < target and any(len(seeds) > 1 for _, seeds in result):
         k = max(range(len(result)), key=lambda i: len(result[i][1]))
-        name, seeds = result.pop(k)
+        spec, seeds = result.pop(k)
         half = len(seeds) // 2
-        result[k:k] = [(name, seeds[:half]), (name, seeds[half:])]
-    result.sort(key=lambda group: (family(group[0]) != 'fuzzy', -len(group[1])))
-    return [(name, tuple(seeds)) for name, seeds in result]
+        result[k:k] = [(spec, seeds[:half]), (spec, seeds[half:])]
+    result.sort(key=lambda group: (family(group[0].name) != 'fuzzy', -len(group[1])))
+    return [(spec, tuple(seeds)) for spec, seeds in result]
 
 
 def _studies(tuning, storage_url, rules, prefix):
     """Open every study of ``tuning`` (refusing a changed setup); return them in a list."""
     storage = open_storage(storage_url)
-    return [open_study(storage, tuning, name, seed, rules, prefix)
-            for name in tuning.controllers for seed in tuning.seeds]
+    return [open_study(storage, tuning, spec, seed, rules, prefix)
+            for spec in tuning.controllers for seed in tuning.seeds]
 
 
 def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progress=None,
@@ -54,16 +54,16 @@ def run_tuning(tuning, storage_url, rules=False, prefix=None, workers=1, progres
     plan = groups(tuning, workers)
     if workers == 1 or len(plan) == 1:
         told = 0
-        for name, seeds in plan:
+        for spec, seeds in plan:
             base = start + told
-            told += tune_studies(tuning, name, seeds, storage_url, rules, prefix,
+            told += tune_studies(tuning, spec, seeds, storage_url, rules, prefix,
                                  on_round=None if progress is None else (
                                      lambda count, base=base: progress(base + count)))
         return told
     told = 0
     with process_pool(min(workers, len(plan))) as pool:
-        pending = {pool.submit(tune_studies, tuning, name, seeds, storage_url, rules, prefix)
-                   for name, seeds in plan}
+        pending = {pool.submit(tune_studies, tuning, spec, seeds, storage_url, rules, prefix)
+                   for spec, seeds in plan}
         while pending:
             done, pending = wait(pending, timeout=poll, return_when=FIRST_COMPLETED)
             told += sum(future.result() for future in done)

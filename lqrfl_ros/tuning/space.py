@@ -14,11 +14,16 @@ Each registry entry declares its space (``registry.TuningSpace``): the bounds ta
 tuned names and how a point becomes options; only the supervised designs' rule-base space
 is built here. A point is a mapping name -> value; :func:`candidate` turns it into the
 registry options (and the rule-base mapping of an LQR-FL) that the batched loop runs.
+
+A tuned controller is a registry name or an entry as a campaign lists it (a
+:class:`~lqrfl_ros.analysis.experiment.ControllerSpec`: ``{controller: NAME, label: L,
+option: value}``); its options are fixed, set in every trial besides the tuned ones.
 """
 
 from dataclasses import dataclass
 import math
 
+from lqrfl_ros.analysis.experiment import controller_spec, ControllerSpec
 from lqrfl_ros.core.config_paths import config_path, read_yaml_file
 from lqrfl_ros.core.control.registry import get_controller
 from lqrfl_ros.core.fuzzy.layout import INPUT_SETS, OUTPUT_SETS, rule_base_data
@@ -45,6 +50,24 @@ class Candidate:
     name: str
     options: dict
     rule_base: dict = None
+
+
+def controller_of(controller):
+    """Return the ControllerSpec of a registry name, a ``{controller: ...}`` entry or a spec."""
+    return controller if isinstance(controller, ControllerSpec) else controller_spec(controller)
+
+
+def tuned_options(name):
+    """
+    Return the options of controller ``name`` that its tuning sets, so none can be fixed.
+
+    A point of a fixed-weight space sets the options ``TuningSpace.to_options`` makes of
+    it; a supervised design's weights are the supervisor's (``q_diag``, ``r``).
+    """
+    space = get_controller(name).tuning
+    if space.to_options is None:
+        return ('q_diag', 'r')
+    return tuple(space.to_options(dict.fromkeys(space.dimensions, 1.0)))
 
 
 def family(name):
@@ -82,16 +105,19 @@ def output_range(values, output):
     return middle / half, middle * half
 
 
-def candidate(name, values, base_rules=None):
+def candidate(controller, values, base_rules=None):
     """
-    Return the :class:`Candidate` of controller ``name`` at point ``values``.
+    Return the :class:`Candidate` of ``controller`` (:func:`controller_of`) at ``values``.
+
+    Its options are the controller's fixed ones and those of the point.
 
     :param base_rules: the rule-base mapping the tuned ranges and rules replace parts of
         (default: the paper's).
     """
-    tuning = get_controller(name).tuning
+    spec = controller_of(controller)
+    tuning = get_controller(spec.name).tuning
     if tuning.to_options is not None:
-        return Candidate(name, tuning.to_options(values))
+        return Candidate(spec.name, {**spec.options, **tuning.to_options(values)})
     inputs = {var: (values[f'{var}_lo'], values[f'{var}_hi']) for var in ('e', 'de')
               if f'{var}_lo' in values}
     rules = {(e, de): tuple(values[f'rule_{e}_{de}_{output}'] for output in OUTPUT_NAMES)
@@ -101,4 +127,4 @@ def candidate(name, values, base_rules=None):
                           output_ranges={output: output_range(values, output)
                                          for output in OUTPUT_NAMES},
                           rules=rules)
-    return Candidate(name, {}, data)
+    return Candidate(spec.name, dict(spec.options), data)

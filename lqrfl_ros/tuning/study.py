@@ -3,8 +3,9 @@ Optuna studies in a database: one per controller and seed, resumable, shared.
 
 The storage is any Optuna RDB URL (``sqlite:///out/tune/study.db`` by default; a
 PostgreSQL URL lets several machines work on one study). A study is named
-``[PREFIX-]CONTROLLER[-rules]-seedS`` and records the setup it was started with (search
-space, cost, training set, sampler); running the same command again resumes it, and a
+``[PREFIX-]LABEL[-rules]-seedS`` after its controller's label (a plain registry name is
+its own label) and records the setup it was started with (search space, fixed options,
+cost, training set, sampler); running the same command again resumes it, and a
 command with another setup is refused rather than mixing the two. With objectives
 (``Tuning.objectives``) the study of a fixed-weight controller minimizes those two metrics
 (the mean over the training scenarios of the mean over the arms) and its Pareto-optimal
@@ -33,7 +34,7 @@ import warnings
 
 from lqrfl_ros.tuning.config import fixed_weight, sampler_name, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate
-from lqrfl_ros.tuning.space import candidate, search_space
+from lqrfl_ros.tuning.space import candidate, controller_of, search_space
 
 INTERRUPTED = 'interrupted'
 # A running trial with no owner this long after it started lost its process (s).
@@ -103,22 +104,30 @@ def open_storage(url):
         raise TuningError(f'cannot use the storage {url!r}: {first}') from exc
 
 
-def study_name(prefix, name, seed, rules):
-    """Return the study name of controller ``name`` and optimizer ``seed``."""
-    return '-'.join(([prefix] if prefix else []) + [name] + (['rules'] if rules else [])
+def study_name(prefix, label, seed, rules):
+    """Return the study name of the controller labelled ``label`` and optimizer ``seed``."""
+    return '-'.join(([prefix] if prefix else []) + [label] + (['rules'] if rules else [])
                     + [f'seed{seed}'])
 
 
-def study_objectives(tuning, name):
-    """Return the metrics the study of controller ``name`` minimizes, or None: its cost."""
-    return tuning.objectives if tuning.objectives and fixed_weight(name) else None
+def study_objectives(tuning, controller):
+    """Return the metrics the study of ``controller`` minimizes, or None: its cost."""
+    fixed = fixed_weight(controller_of(controller).name)
+    return tuning.objectives if tuning.objectives and fixed else None
 
 
-def fingerprint(tuning, name, rules):
-    """Return the setup a study is bound to, as a JSON-able mapping."""
-    objectives = study_objectives(tuning, name)
+def fingerprint(tuning, controller, rules):
+    """
+    Return the setup a study of ``controller`` is bound to, as a JSON-able mapping.
+
+    Fixed options are part of it when there are any (a plain name's setup has none).
+    """
+    spec = controller_of(controller)
+    objectives = study_objectives(tuning, spec)
     setup = {} if objectives is None else {'objectives': list(objectives)}
-    return {**setup, 'space': [d.name for d in search_space(tuning.bounds, name, rules)],
+    if spec.options:
+        setup['options'] = json.loads(json.dumps(spec.options))
+    return {**setup, 'space': [d.name for d in search_space(tuning.bounds, spec.name, rules)],
             'bounds': json.loads(json.dumps(tuning.bounds)), 'cost': tuning.cost,
             'sampler': sampler_name(tuning, rules),
             'training': {'scenarios': [s.name for s in tuning.training.scenarios],
@@ -138,19 +147,24 @@ def _sampler(tuning, seed, rules):
                                       n_startup_trials=max(10, tuning.batch))
 
 
-def open_study(storage, tuning, name, seed, rules, prefix=None):
-    """Create or load the study of ``name`` and ``seed``; refuse one of another setup."""
+def open_study(storage, tuning, controller, seed, rules, prefix=None):
+    """
+    Create or load the study of ``controller`` and ``seed``; refuse one of another setup.
+
+    ``controller``: a registry name or ControllerSpec (``space.controller_of``).
+    """
     optuna = _optuna()
-    label = study_name(prefix, name, seed, rules)
-    objectives = study_objectives(tuning, name)
+    spec = controller_of(controller)
+    label = study_name(prefix, spec.label, seed, rules)
+    objectives = study_objectives(tuning, spec)
     study = optuna.create_study(storage=storage, study_name=label,
                                 directions=['minimize'] * len(objectives or ('cost',)),
                                 sampler=_sampler(tuning, seed, rules), load_if_exists=True)
-    setup = fingerprint(tuning, name, rules)
+    setup = fingerprint(tuning, spec, rules)
     stored = study.user_attrs.get('setup')
     if stored is None:
         study.set_user_attr('setup', setup)
-        study.set_user_attr('controller', name)
+        study.set_user_attr('controller', spec.name)
         study.set_user_attr('seed', seed)
     elif stored != setup:
         changed = sorted(key for key in set(setup) | set(stored)
@@ -280,9 +294,10 @@ def suggest(trial, space):
     return values
 
 
-def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_round=None):
+def tune_studies(tuning, controller, seeds, storage_url, rules=False, prefix=None,
+                 on_round=None):
     """
-    Run the studies of controller ``name`` for ``seeds`` until each has its budget.
+    Run the studies of ``controller`` (name or ControllerSpec) for ``seeds`` to their budget.
 
     Each round first fails the trials whose process is gone (:func:`fail_interrupted`),
     then asks up to ``tuning.batch`` trials of every unfinished study and evaluates them
@@ -293,10 +308,11 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
     Returns the trials told this call.
     """
     optuna = _optuna()
+    spec = controller_of(controller)
     storage = open_storage(storage_url)
-    studies = [open_study(storage, tuning, name, seed, rules, prefix) for seed in seeds]
-    space = search_space(tuning.bounds, name, rules)
-    objectives = study_objectives(tuning, name)
+    studies = [open_study(storage, tuning, spec, seed, rules, prefix) for seed in seeds]
+    space = search_space(tuning.bounds, spec.name, rules)
+    objectives = study_objectives(tuning, spec)
     told = 0
     while True:
         asked, waiting = [], False
@@ -317,7 +333,7 @@ def tune_studies(tuning, name, seeds, storage_url, rules=False, prefix=None, on_
                 storage.record_heartbeat(trial._trial_id)
                 trial.set_user_attr('owner', _owner())
                 try:
-                    asked.append((study, trial, candidate(name, suggest(trial, space))))
+                    asked.append((study, trial, candidate(spec, suggest(trial, space))))
                 except ValueError as exc:
                     trial.set_user_attr('fail_reason', f'{type(exc).__name__}: {exc}')
                     study.tell(trial, state=optuna.trial.TrialState.FAIL)
