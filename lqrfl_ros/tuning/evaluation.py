@@ -5,7 +5,10 @@ Every candidate runs every scenario of a :class:`~lqrfl_ros.tuning.config.Sample
 every arm of it (the robustness campaign's samples: arm, payload, noise, torque pulse and
 noise seed of sample ``i`` are the same for every candidate, common random numbers). All
 the rollouts of one scenario go into one batched closed loop (``core/sim/batch.py``),
-each with its own controller weights and, for LQR-FL, its own rule base.
+each with its own controller weights and, for LQR-FL, its own rule base. As in the
+campaign, the controllers are designed on the scenario's arm (the model with the
+scenario's own terms: a vertical arm's gravity, its friction) and each sampled arm runs
+with its sampled drive (torque lag, delay, encoder).
 
 A rollout's cost is ``sum_k w_k m_k`` over the tuning file's cost weights and the
 campaign metrics ``m_k`` (ITAE, control energy, ...). A candidate fails, with the reason,
@@ -25,7 +28,7 @@ from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
 from lqrfl_ros.core.reference.trajectories import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.simulation import simulate
-from lqrfl_ros.tuning.space import paper_rule_data
+from lqrfl_ros.tuning.space import paper_rule_data, tuned_options
 import numpy as np
 
 
@@ -58,12 +61,18 @@ def rollout_cost(columns, weights):
     return sum(weight * columns[key] for key, weight in weights.items() if weight)
 
 
-def design_error(campaign, candidate):
+def design_model(campaign, scenario):
+    """Return the arm the controllers of ``scenario`` are designed on: its own terms too."""
+    return scenario.arm_params(campaign.model_params)
+
+
+def design_error(campaign, candidate, scenarios):
     """
-    Return why ``candidate``'s design is refused on the model, or None if it is not.
+    Return why ``candidate``'s design is refused on a model, or None if it is not.
 
     An LQR design (for LQR-FL: at its fallback weights, the middle of its output ranges)
-    must stabilize the model sampled at the control rate with a zero-order hold.
+    must stabilize the design model of each of ``scenarios`` (:func:`design_model`)
+    sampled at the control rate with a zero-order hold.
     """
     entry = get_controller(candidate.name)
     try:
@@ -72,23 +81,31 @@ def design_error(campaign, candidate):
             rule_base = parse_rule_base(candidate.rule_base or paper_rule_data(),
                                         source='<candidate rule base>')
             options.update(q_diag=rule_base.fallback[:4], r=rule_base.fallback[4])
-        if entry.model is None:
-            make_controller(candidate.name, campaign.model_params, **options)
-        else:
-            LqrController(model=entry.model, params=campaign.model_params,
-                          sample_period=1.0 / campaign.rates.control, **options)
+        for model in dict.fromkeys(design_model(campaign, s) for s in scenarios):
+            if entry.model is None:
+                make_controller(candidate.name, model, **options)
+            else:
+                LqrController(model=entry.model, params=model,
+                              sample_period=1.0 / campaign.rates.control, **options)
     except ValueError as exc:
         return f'{type(exc).__name__}: {exc}'
     return None
 
 
 def _groups(candidates):
-    """Return lists of candidate indices that one batch can hold (same class and model)."""
+    """
+    Return lists of candidate indices that one batch can hold.
+
+    Those of one class, model and supervision with the same options but the tuned ones
+    (``space.tuned_options``): feedforward, re-linearization period and the like.
+    """
     groups = {}
     for index, item in enumerate(candidates):
         entry = get_controller(item.name)
-        key = (entry.controller, entry.model, entry.supervised, bool(item.options.get(
-            'feedforward', False)), item.options.get('relinearize_period'))
+        tuned = tuned_options(item.name)
+        fixed = repr(sorted((key, value) for key, value in item.options.items()
+                            if key not in tuned))
+        key = (entry.controller, entry.model, entry.supervised, fixed)
         groups.setdefault(key, []).append(index)
     return list(groups.values())
 
@@ -108,7 +125,7 @@ def evaluate(campaign, candidates, sample_set, weights, metrics=()):
                           metrics={key: np.full(shape, np.nan) for key in metrics})
                for _ in candidates]
     for k, item in enumerate(candidates):
-        results[k].error = design_error(campaign, item)
+        results[k].error = design_error(campaign, item, sample_set.scenarios)
     runnable = [k for k, result in enumerate(results) if result.error is None]
     for group in _groups([candidates[k] for k in runnable]):
         members = [runnable[k] for k in group]
@@ -120,7 +137,7 @@ def evaluate(campaign, candidates, sample_set, weights, metrics=()):
 
 def _run_scenario(campaign, scenario, s, candidates, results, indices, weights):
     """Run ``candidates`` x ``indices`` of one scenario in one batch; fill ``results``."""
-    model = campaign.model_params
+    model = design_model(campaign, scenario)
     inputs = [sample_inputs(campaign, scenario, index) for index in indices]
     count = len(indices)
     entry = get_controller(candidates[0].name)
@@ -140,7 +157,8 @@ def _run_scenario(campaign, scenario, s, candidates, results, indices, weights):
         x0=scenario.initial_state_for(reference), tau_max=campaign.tau_max,
         disturbance=[sample.disturbance for sample in per_rollout],
         noise_std=np.array([sample.noise_std for sample in per_rollout]),
-        seeds=[sample.seed for sample in per_rollout])
+        seeds=[sample.seed for sample in per_rollout],
+        drive=[sample.drive for sample in per_rollout])
     columns = metric_columns(batch.metrics, isinstance(reference, JointStep))
     costs = rollout_cost(columns, weights)
     limit = campaign.success.divergence_deg
@@ -169,12 +187,12 @@ def scalar_evaluation(campaign, candidate, sample_set, weights):
     One rollout at a time with the offline metrics (``robustness.offline_metrics``): the
     reference the batched :func:`evaluate` is checked and timed against.
     """
-    model = campaign.model_params
     result = Evaluation(np.full((len(sample_set.scenarios), sample_set.samples), np.nan),
-                        design_error(campaign, candidate))
+                        design_error(campaign, candidate, sample_set.scenarios))
     if result.error:
         return result
     for s, scenario in enumerate(sample_set.scenarios):
+        model = design_model(campaign, scenario)
         reference = scenario.reference(model)
         for a, index in enumerate(sample_set.indices):
             sample = sample_inputs(campaign, scenario, index)
@@ -187,7 +205,8 @@ def scalar_evaluation(campaign, candidate, sample_set, weights):
                                rates=campaign.rates, tuner=tuner,
                                x0=scenario.initial_state_for(reference),
                                tau_max=campaign.tau_max, disturbance=sample.disturbance,
-                               noise_std=np.array(sample.noise_std), seed=sample.seed)
+                               noise_std=np.array(sample.noise_std), seed=sample.seed,
+                               drive=sample.drive)
             except ValueError as exc:
                 result.error = f'{type(exc).__name__}: {exc} (arm {index} of {scenario.name})'
                 return result
