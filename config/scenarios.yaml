@@ -59,6 +59,14 @@ real_motors:
     4096-count encoder
   duration: 10.0
   trajectory: {type: step, q_target_deg: [75.0, 45.0]}
-  arm: {gravity: 9.81, b1: 0.011, b2: 0.0044, fc1: 0.093, fc2: 0.077, fc_speed: 0.01,
-        ir1: 6.3e-5, ir2: 6.3e-5, gear1: 6.0, gear2: 6.0}
-  drive: {torque_lag: 0.002, delay_steps: 2, encoder_counts: 4096}
+  arm: &real_motors_arm {gravity: 9.81, b1: 0.011, b2: 0.0044, fc1: 0.093, fc2: 0.077,
+                         fc_speed: 0.01, ir1: 6.3e-5, ir2: 6.3e-5, gear1: 6.0, gear2: 6.0}
+  drive: &real_motors_drive {torque_lag: 0.002, delay_steps: 2, encoder_counts: 4096}
+real_motors_quintic:
+  description: >-
+    The quintic point-to-point (0 -> 75 / 45 deg in 2 s) on the real_motors arm and drive
+    (the same values, YAML aliases of that scenario's)
+  duration: 6.0
+  trajectory: {type: quintic, q_start_deg: [0.0, 0.0], q_goal_deg: [75.0, 45.0], duration: 2.0}
+  arm: *real_motors_arm
+  drive: *real_motors_drive
