@@ -19,9 +19,10 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.registry import make_controller
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
+from lqrfl_ros.core.sim.mean_weights import scenario_mean_weights
 from lqrfl_ros.core.sim.metrics import control_energy, itae
 from lqrfl_ros.core.sim.simulation import simulate
-from lqrfl_ros.tuning.comparison import compare
+from lqrfl_ros.tuning.comparison import adaptation_pairs, compare
 from lqrfl_ros.tuning.config import load_tuning, sampler_name, tuning_from_dict, TuningError
 from lqrfl_ros.tuning.evaluation import evaluate, scalar_evaluation
 from lqrfl_ros.tuning.runner import groups, run_tuning
@@ -75,6 +76,16 @@ def test_default_file_is_valid_and_its_arm_sets_are_disjoint():
     ({'training': {'scenarios': ['mars'], 'first_sample': 0, 'samples': 2}}, 'mars'),
     ({'campaign': 'robustness/none.yaml'}, 'not found'),
     ({'speed': 3}, 'unknown keys'),
+    ({'controllers': [{'controller': 'lqr_paper', 'r': 0.5}]},
+     r"controller lqr_paper: \['r'\] are what its tuning sets \(the lqr search space\)"),
+    ({'controllers': [{'controller': 'pd', 'kp': [1.0, 2.0], 'label': 'PD'}]},
+     r"controller PD: \['kp'\] are what its tuning sets"),
+    ({'controllers': [{'controller': 'lqrfl_paper', 'q_diag': [1.0, 1.0, 0.0, 0.0]}]},
+     r"\['q_diag'\] are what its tuning sets \(the fuzzy search space\)"),
+    ({'controllers': [{'controller': 'lqr_paper', 'speed': 1.0}]}, 'does not take'),
+    ({'controllers': [{'controller': 'lqr_paper', 'label': 'a/b'}]}, 'letters, digits'),
+    ({'controllers': ['lqr_paper', {'controller': 'lqr_paper'}]}, 'distinct labels'),
+    ({'controllers': [{'label': 'LQR'}]}, 'with a controller key'),
 ])
 def test_bad_tuning_files_name_what_to_fix(change, message):
     with pytest.raises(TuningError, match=message):
@@ -334,3 +345,139 @@ def test_rules_mode_tunes_input_ranges_and_consequents_with_tpe(tmp_path):
         assert len(trial.params) == 139
         rule_base = parse_rule_base(candidate('lqrfl_paper', trial.params).rule_base)
         assert rule_base.inputs[0].lo == pytest.approx(trial.params['e_lo'], rel=1e-12)
+
+
+FF = {'controller': 'lqr_paper', 'feedforward': True, 'label': 'LQR+ff'}
+WEIGHTS = {'q1': 30.0, 'q2': 20.0, 'q3': 0.5, 'q4': 0.2, 'r': 0.1}
+
+
+def weight_options(values):
+    return {'q_diag': [values[key] for key in ('q1', 'q2', 'q3', 'q4')], 'r': values['r']}
+
+
+def test_a_controller_entry_fixes_its_options_in_every_trial_and_its_label_names_the_study(
+        tmp_path):
+    tuning = quick(controllers=[FF, 'lqr_paper'], trials=4, batch=4, seeds=[0])
+    assert [(spec.label, spec.name, spec.options) for spec in tuning.controllers] == [
+        ('LQR+ff', 'lqr_paper', {'feedforward': True}), ('lqr_paper', 'lqr_paper', {})]
+    assert [spec.label for spec in tuning.select(controllers=['LQR+ff']).controllers] == [
+        'LQR+ff']
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    assert run_tuning(tuning, url) == 8
+    storage = open_storage(url)
+    assert sorted(s.study_name for s in optuna.get_all_study_summaries(storage)) == [
+        'LQR+ff-seed0', 'lqr_paper-seed0']
+    fixed = open_study(storage, tuning, tuning.spec('LQR+ff'), 0, rules=False)
+    plain = open_study(storage, tuning, 'lqr_paper', 0, rules=False)
+    assert fixed.user_attrs['setup']['options'] == {'feedforward': True}
+    assert 'options' not in plain.user_attrs['setup']
+    # Each trial's cost is the scalar loop's with feedforward (the circle moves: it adds
+    # a torque), not without.
+    complete = [t for t in fixed.trials if t.state.name == 'COMPLETE']
+    assert complete
+    for trial in complete:
+        options = weight_options(trial.params)
+        with_ff = scalar_evaluation(tuning.campaign, Candidate('lqr_paper', {
+            'feedforward': True, **options}), tuning.training, tuning.cost)
+        without = scalar_evaluation(tuning.campaign, Candidate('lqr_paper', options),
+                                    tuning.training, tuning.cost)
+        assert trial.value == pytest.approx(with_ff.cost, rel=COST_RTOL)
+        assert abs(without.cost / trial.value - 1.0) > 1e-6
+    # The same label with other options is another setup.
+    with pytest.raises(TuningError, match=r'another setup \(options differ\)'):
+        run_tuning(quick(controllers=[{'controller': 'lqr_paper', 'label': 'LQR+ff'}],
+                         trials=4, batch=4, seeds=[0]), url)
+
+
+def test_the_held_out_comparison_runs_the_fixed_options_and_pairs_by_label():
+    fuzzy = {'controller': 'lqrfl_paper', 'feedforward': True, 'label': 'LQR-FL+ff'}
+    tuning = quick(controllers=[fuzzy, FF])
+    space = search_space(tuning.bounds, 'lqrfl_paper')
+    middle = {d.name: (d.low * d.high) ** 0.5 for d in space}
+    tuned = {'LQR+ff': {0: candidate(tuning.spec('LQR+ff'), WEIGHTS)},
+             'LQR-FL+ff': {0: candidate(tuning.spec('LQR-FL+ff'), middle)}}
+    assert tuned['LQR-FL+ff'][0].options == {'feedforward': True}
+    entries = compare(tuning, tuned)
+    twin = 'lqr_flmean (feedforward: true)'
+    assert list(entries) == ['LQR-FL+ff', 'LQR+ff', twin, 'LQR-FL+ff tuned', 'LQR+ff tuned']
+    assert adaptation_pairs(tuning) == [('LQR-FL+ff', twin), ('LQR-FL+ff tuned',
+                                                              'LQR+ff tuned')]
+    assert (entries[twin].name, entries[twin].options) == ('lqr_paper', {'feedforward': True})
+    # Against the scalar loop: the untuned designs with feedforward, the tuned LQR at its
+    # weights with it, and LQR on the time average of lqrfl_paper's weights with it.
+    campaign, held_out = tuning.campaign, tuning.held_out
+    for label, item in (('LQR-FL+ff', Candidate('lqrfl_paper', {'feedforward': True})),
+                        ('LQR+ff', Candidate('lqr_paper', {'feedforward': True})),
+                        ('LQR+ff tuned', Candidate('lqr_paper', {
+                            'feedforward': True, **weight_options(WEIGHTS)}))):
+        scalar = scalar_evaluation(campaign, item, held_out, tuning.cost)
+        np.testing.assert_allclose(entries[label].costs[0], scalar.costs, rtol=COST_RTOL,
+                                   atol=0.0, err_msg=label)
+    for s, scenario in enumerate(held_out.scenarios):
+        weights = scenario_mean_weights('lqr_flmean', scenario,
+                                        model_params=campaign.model_params,
+                                        rates=campaign.rates, tau_max=campaign.tau_max,
+                                        seed=campaign.seed, feedforward=True)
+        scalar = scalar_evaluation(campaign, Candidate('lqr_paper', {
+            'feedforward': True, **weights}), replace(held_out, scenarios=(scenario,)),
+            tuning.cost)
+        np.testing.assert_allclose(entries[twin].costs[0, s], scalar.costs[0],
+                                   rtol=COST_RTOL, atol=0.0)
+
+
+def real_arm_tuning(**overrides):
+    data = quick_data(campaign='robustness/real_arm.yaml', controllers=[
+        {'controller': 'lqr_paper', 'feedforward': True, 'label': 'LQR'}],
+        training={'scenarios': ['real_motors', 'real_motors_quintic'], 'first_sample': 0,
+                  'samples': 2},
+        held_out={'scenarios': ['real_motors_quintic'], 'first_sample': 50, 'samples': 2})
+    data.update(overrides)
+    return tuning_from_dict(data, base_dir=config_path('tuning'))
+
+
+def test_the_real_arm_files_are_valid_and_draw_around_real_motors():
+    tuning = load_tuning(config_path('tuning/real_arm.yaml'))
+    assert not set(tuning.training.indices) & set(tuning.held_out.indices)
+    assert {s.name for s in tuning.held_out.scenarios} == {'real_motors',
+                                                           'real_motors_quintic'}
+    motors, moving = (tuning.campaign.all_scenarios[name]
+                      for name in ('real_motors', 'real_motors_quintic'))
+    # One arm and drive, the moving reference's given as aliases of the step's.
+    assert moving.arm == motors.arm and moving.drive == motors.drive
+    assert moving.trajectory['type'] == 'quintic'
+    sampled = set(tuning.campaign.uncertain_names)
+    assert {'payload', 'b1', 'fc1', 'ir1', 'torque_lag', 'delay_steps'} <= sampled
+
+
+def test_the_trials_run_on_the_scenarios_arm_and_drive():
+    tuning = real_arm_tuning()
+    item = candidate(tuning.spec('LQR'), WEIGHTS)
+    (batched,) = evaluate(tuning.campaign, [item], tuning.training, tuning.cost)
+    scalar = scalar_evaluation(tuning.campaign, item, tuning.training, tuning.cost)
+    assert batched.error is None and scalar.error is None
+    np.testing.assert_allclose(batched.costs, scalar.costs, rtol=COST_RTOL, atol=0.0)
+    # One rollout by hand: the controller designed on the vertical arm with the friction
+    # and rotors of config/scenarios.yaml's real_motors, the sampled arm behind its sampled
+    # drive.
+    scenario = tuning.training.scenarios[1]
+    sample = sample_inputs(tuning.campaign, scenario, 1)
+    assert sample.plant.gravity == 9.81 and sample.drive.delay_steps in (1, 2, 3)
+    design = ArmParams(gravity=9.81, b1=0.011, b2=0.0044, fc1=0.093, fc2=0.077,
+                       fc_speed=0.01, ir1=6.3e-5, ir2=6.3e-5, gear1=6.0, gear2=6.0)
+    controller, _ = make_controller('lqr_paper', design, **item.options)
+    reference = scenario.reference(design)
+    run = simulate(sample.plant, reference, controller, scenario.duration,
+                   rates=tuning.campaign.rates, x0=scenario.initial_state_for(reference),
+                   tau_max=10.0, disturbance=sample.disturbance,
+                   noise_std=np.array(sample.noise_std), seed=sample.seed, drive=sample.drive)
+    expected = itae(run.t, run.q_ref - run.q).sum() + 0.01 * control_energy(run.t, run.tau)
+    assert batched.costs[1, 1] == pytest.approx(expected, rel=COST_RTOL)
+    # The model arm and the ideal drive give another cost.
+    model_run = simulate(sample.plant, reference, make_controller(
+        'lqr_paper', ArmParams(), **item.options)[0], scenario.duration,
+        rates=tuning.campaign.rates, x0=scenario.initial_state_for(reference), tau_max=10.0,
+        disturbance=sample.disturbance, noise_std=np.array(sample.noise_std),
+        seed=sample.seed)
+    other = (itae(model_run.t, model_run.q_ref - model_run.q).sum()
+             + 0.01 * control_energy(model_run.t, model_run.tau))
+    assert abs(other / expected - 1.0) > 1e-6

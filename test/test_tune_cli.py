@@ -24,7 +24,7 @@ from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
 from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
 from lqrfl_ros.tuning.best import write_best
-from lqrfl_ros.tuning.space import candidate
+from lqrfl_ros.tuning.space import candidate, controller_of
 from lqrfl_ros.tuning.study import open_storage
 import numpy as np
 from numpy.testing import assert_allclose
@@ -205,11 +205,12 @@ def test_non_finite_numbers_in_the_file_are_one_line_and_exit_2(tmp_path, capsys
     assert code == 2 and message in err and err.count('\n') == 1, err
 
 
-def tuned_files(tmp_path, name, values):
-    """Write the best files of controller ``name`` at ``values``; return (paths, item)."""
-    item = candidate(name, values)
+def tuned_files(tmp_path, controller, values):
+    """Write the best files of ``controller`` (name or entry) at ``values``; (paths, item)."""
+    item = candidate(controller, values)
     trial = SimpleNamespace(number=7, value=0.123, values=[0.123])
-    return write_best(tmp_path / name, name, trial, 0, 100, item), item
+    return write_best(tmp_path / controller_of(controller).label, controller, trial, 0, 100,
+                      item), item
 
 
 def _compare(ros, offline):
@@ -252,6 +253,56 @@ def test_the_node_suite_runs_tuned_lqr_weights_as_the_offline_loop_does(tmp_path
     ros = run_suite(config, duration=1.0).result()
     controller, _ = make_controller('lqr_paper', ArmParams(), **item.options)
     _compare(ros, simulate_scenario(scenario, controller, rates=RATES, tau_max=10.0))
+
+
+@pytest.mark.ros
+def test_the_node_suite_runs_tuned_weights_with_a_fixed_option_as_the_offline_loop_does(
+        tmp_path):
+    values = {'q1': 40.0, 'q2': 15.0, 'q3': 0.4, 'q4': 0.1, 'r': 0.2}
+    entry = {'controller': 'lqr_paper', 'feedforward': True, 'label': 'LQR+ff'}
+    (best,), item = tuned_files(tmp_path, entry, values)
+    assert yaml.safe_load(best.read_text())['lqr_controller']['ros__parameters'][
+        'feedforward'] is True
+    scenario = get_scenario('circle')
+    config = SuiteConfig(scenario=scenario, controller='lqr_paper', mode='lockstep',
+                         rates=RATES, params_file=str(best), visualizer=False)
+    ros = run_suite(config, duration=1.0).result()
+    controller, _ = make_controller('lqr_paper', ArmParams(), feedforward=True,
+                                    q_diag=[40.0, 15.0, 0.4, 0.1], r=0.2)
+    _compare(ros, simulate_scenario(scenario, controller, rates=RATES, tau_max=10.0))
+
+
+def test_labelled_entries_name_the_studies_report_rows_pairs_and_best_files(tmp_path):
+    config = write_config(tmp_path, trials=4, max_duration=0.5, controllers=[
+        {'controller': 'lqrfl_paper', 'feedforward': True, 'label': 'LQR-FL+ff'},
+        {'controller': 'lqr_paper', 'feedforward': True, 'label': 'LQR+ff'}])
+    out = tmp_path / 'out'
+    assert main(['tune', '--config', str(config), '--out', str(out), '--workers', '1',
+                 '--quiet']) == 0
+    report = (out / 'report.md').read_text()
+    assert ('- controllers: LQR-FL+ff (lqrfl_paper, feedforward: true), LQR+ff (lqr_paper, '
+            'feedforward: true)') in report
+    assert '| LQR-FL+ff | 0 | 4 |' in report and '| LQR+ff | 0 | 4 |' in report
+    assert '- lqr_flmean (feedforward: true): LQR on the paper model' in report
+    results = json.loads((out / 'results.json').read_text())
+    assert results['controllers'] == [
+        {'label': 'LQR-FL+ff', 'controller': 'lqrfl_paper', 'feedforward': True},
+        {'label': 'LQR+ff', 'controller': 'lqr_paper', 'feedforward': True}]
+    assert {(row['a'], row['b']) for row in results['pairs']} == {
+        ('LQR-FL+ff', 'lqr_flmean (feedforward: true)'), ('LQR-FL+ff tuned', 'LQR+ff tuned')}
+    assert yaml.safe_load((out / 'LQR+ff' / 'best.yaml').read_text())['lqr_controller'][
+        'ros__parameters']['feedforward'] is True
+    assert (out / 'LQR-FL+ff' / 'rule_base.yaml').is_file()
+    storage = open_storage(f'sqlite:///{out / "study.db"}')
+    assert sorted(s.study_name for s in optuna.get_all_study_summaries(storage)) == [
+        'LQR+ff-seed0', 'LQR-FL+ff-seed0']
+
+
+def test_a_fixed_option_the_tuning_sets_is_one_line_and_exit_2(tmp_path, capsys):
+    config = write_config(tmp_path, controllers=[{'controller': 'lqr_paper', 'r': 0.5}])
+    code = main(['tune', '--config', str(config), '--out', str(tmp_path / 'o'), '--quiet'])
+    err = capsys.readouterr().err
+    assert code == 2 and "['r'] are what its tuning sets" in err and err.count('\n') == 1, err
 
 
 def test_pd_best_is_an_experiment_controller_entry(tmp_path):

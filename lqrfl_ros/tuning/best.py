@@ -4,8 +4,9 @@ The tuned controller as files the node suite and the experiments take as they ar
 For the LQR designs, ``DIR/<label>/best.yaml`` is a ROS 2 params file: for LQR the
 ``lqr_controller`` weights, for LQR-FL the supervisor's ``rule_base`` pointing to
 ``rule_base.yaml`` beside it (the paper's layout on the tuned ranges, and rules). Both
-set the controller's fixed options (feedforward, ...), ``model`` and ``supervisor`` too, so running the file with another controller is
-refused with a clear message rather than half applied. Joint PD and computed torque have
+set the controller's fixed options (feedforward, ...), ``model`` and ``supervisor`` too,
+so running the file with another controller is refused with a clear message rather than
+half applied. Joint PD and computed torque have
 no node; their ``controller.yaml`` is an entry for an experiment's ``controllers`` list.
 """
 

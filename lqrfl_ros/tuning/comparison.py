@@ -116,6 +116,9 @@ def compare(tuning, tuned):
         return Entry(label, seeds, np.full(full, np.nan), [],
                      {key: np.full(full, np.nan) for key in objectives}, name, dict(options))
     entries = {label: entry(label, None, name, given) for label, name, given, _ in fixed}
+    # In the tuning's order of the controllers.
+    tuned = {spec.label: tuned[spec.label] for spec in tuning.controllers
+             if spec.label in tuned}
     for label, by_seed in tuned.items():
         spec = tuning.spec(label)
         entries[label + TUNED] = entry(label + TUNED, tuple(by_seed), spec.name, spec.options)
