@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench experiment robustness tune pareto clean
+.PHONY: venv demo test bench experiment robustness tune tune_real pareto clean
 
 venv: $(STAMP)
 
@@ -31,8 +31,14 @@ experiment: venv
 robustness: venv
 	$(BIN)/lqrfl robustness --out out/robustness
 
-tune: venv
+# The default study, then (tune_real) the real-arm study, by payload and the drawn friction
+# and drive.
+tune: venv tune_real
 	$(BIN)/lqrfl tune --out out/tune
+
+tune_real: venv
+	$(BIN)/lqrfl tune --config config/tuning/real_arm.yaml --out out/tune_real \
+		--by fc1 torque_lag delay_steps
 
 pareto: venv
 	$(BIN)/lqrfl tune --config config/tuning/pareto.yaml --out out/pareto
