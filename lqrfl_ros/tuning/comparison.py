@@ -78,14 +78,15 @@ def _fixed_candidates(tuning):
     """
     Return ``[(label, registry name, fixed options, options function of the scenario)]``.
 
-    One average-weight twin per model and fixed options of the tuned LQR designs.
+    One average-weight twin per model and fixed options of the tuned LQR and LQR-FL
+    designs (the designs the twin's LQR and supervised controller are).
     """
     fixed, twins = [], {}
     for spec in tuning.controllers:
         fixed.append((spec.label, spec.name, spec.options,
                       lambda scenario, spec=spec: dict(spec.options)))
         model = get_controller(spec.name).model
-        if model is not None:
+        if model is not None and spec.name in (lqr_name(False, model), lqr_name(True, model)):
             twins.setdefault(twin_label(model, spec.options), (model, spec.options))
     for label, (model, given) in twins.items():
         name = mean_label(model)
@@ -214,15 +215,17 @@ def adaptation_pairs(tuning):
     """
     Return the ``(LQR-FL, fixed-weight)`` label pairs that say what the adaptation adds.
 
-    Each LQR-FL against its average-weight twin, and its tuned self against the tuned LQR
-    of its model with the same fixed options, if that was tuned too.
+    Each LQR-FL against its average-weight twin (where the registry has one of it), and its
+    tuned self against the tuned LQR of its model with the same fixed options, if that was
+    tuned too.
     """
     pairs = []
     for spec in tuning.controllers:
         entry = get_controller(spec.name)
         if not entry.supervised:
             continue
-        pairs.append((spec.label, twin_label(entry.model, spec.options)))
+        if get_controller(mean_label(entry.model)).weights_of == spec.name:
+            pairs.append((spec.label, twin_label(entry.model, spec.options)))
         plain = lqr_name(False, entry.model)
         pairs += [(spec.label + TUNED, other.label + TUNED) for other in tuning.controllers
                   if other.name == plain and other.options == spec.options]
