@@ -124,7 +124,7 @@ def test_lqrfl_results_refuses_a_source_that_is_not_json_or_lacks_a_field(tmp_pa
     bad.write_text('{}')
     assert main(['results', '--table4', str(bad), '--root', str(tmp_path)]) == 2
     assert "no 'LQR'" in capsys.readouterr().err
-    assert set(HEADLINES) == {'table4', 'robustness', 'tuning', 'pareto'}
+    assert set(HEADLINES) == {'table4', 'robustness', 'tuning', 'tuning_real', 'pareto'}
 
 
 def test_the_pair_overview_gives_all_arms_and_the_strata_where_each_is_better():

@@ -394,6 +394,9 @@ HEADLINES = {h.name: h for h in (
               'robustness_by_condition': robustness_by_condition}),
     Headline('tuning', 'lqrfl tune (results.json)', tuning_summary,
              {'tuning': tuning_render, 'tuning_by_condition': tuning_by_condition}),
+    Headline('tuning_real', 'lqrfl tune --config config/tuning/real_arm.yaml (results.json)',
+             tuning_summary, {'tuning_real': tuning_render,
+                              'tuning_real_by_condition': tuning_by_condition}),
     Headline('pareto', 'lqrfl tune --objectives (results.json)', pareto_summary,
              {'pareto': pareto_render, 'pareto_by_condition': pareto_by_condition}),
 )}
