@@ -8,7 +8,9 @@
 #     several objectives: tpe or nsga2 (population = batch). Keys of default.yaml:
 #   campaign: the robustness campaign file (relative to config/ or to this file) whose
 #     arm distribution (uncertain), rates, tau_max and success.divergence_deg apply
-#   controllers: registry names to tune (lqr_*, lqrfl_*, pd, computed_torque)
+#   controllers: what to tune (lqr_*, lqrfl_*, pd, computed_torque): registry names, or
+#     entries as in a campaign, {controller: NAME, label: L, option: value, ...}, whose
+#     options are fixed in every trial (config/tuning/real_arm.yaml)
 #   seeds: optimizer seeds; one Optuna study per controller and seed
 #   trials: the budget: finished trials (complete or failed) per study
 #   batch: trials asked at once per study and run in one batched closed loop; with the
