@@ -11,7 +11,7 @@ description: >-
   LQR and LQR-FL on Eq. 9 linearized along the reference with feedforward, tuned on the
   real-motors arm, each with 40 trials per seed over 3 seeds on its step and its quintic
   (4 s each) and 4 sampled arms, then compared with their untuned selves and LQR on the
-  supervisor's average weights on 24 other arms. The budget (trials, seeds, arms, the
+  supervisor's average weights on 36 other arms. The budget (trials, seeds, arms, the
   4 s cap) keeps the study within about 10 minutes on 2 cores for these two designs; each
   design added adds about half of that.
 campaign: robustness/real_arm.yaml
@@ -27,7 +27,7 @@ training: {scenarios: [real_motors, real_motors_quintic], first_sample: 0, sampl
 held_out:
   scenarios: [real_motors, real_motors_quintic]
   first_sample: 10000
-  samples: 24
+  samples: 36
 cost: {itae: 1.0, control_energy: 0.01}
 bounds:
   lqr: {q1: [0.01, 1000.0], q2: [0.01, 1000.0], q3: [1.0e-4, 100.0], q4: [1.0e-4, 100.0],
