@@ -315,7 +315,8 @@ def test_a_fuzzy_tuned_lqi_is_compared_with_the_plain_lqi_not_with_an_lqr():
                                                 'lqrfl_lqi_paper', 'lqr_flmean')]
     assert fuzzy_pairs(specs) == (('lqrfl_paper', 'lqr_paper'), ('lqrfl_paper', 'lqr_flmean'),
                                   ('lqrfl_lqi_paper', 'lqi_paper'))
-    tuning = SimpleNamespace(controllers=('lqrfl_lqi_paper', 'lqi_paper', 'lqrfl_paper'))
+    tuning = SimpleNamespace(controllers=tuple(controller_spec(name) for name in (
+        'lqrfl_lqi_paper', 'lqi_paper', 'lqrfl_paper')))
     # lqr_flmean holds lqrfl_paper's average weights: no twin of the fuzzy LQI.
     assert adaptation_pairs(tuning) == [
         ('lqrfl_lqi_paper' + TUNED, 'lqi_paper' + TUNED), ('lqrfl_paper', 'lqr_flmean')]
