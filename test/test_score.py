@@ -245,7 +245,12 @@ def test_a_realtime_run_the_suite_refused_is_reported_with_its_reason(config):
 
 def test_the_default_file_scores_every_registry_controller_on_the_real_motors_arm():
     config = load_score()
-    assert [spec.name for spec in config.controllers] == list(CONTROLLER_NAMES)
+    # Every registry controller as it is, then the gravity-compensated LQR designs.
+    plain = [spec.name for spec in config.controllers if not spec.options]
+    assert sorted(plain) == sorted(CONTROLLER_NAMES)
+    compensated = [spec for spec in config.controllers if spec.options]
+    assert [(spec.name, spec.options) for spec in compensated] == [
+        (name, {'gravity_compensation': True}) for name in ('lqr_exact', 'lqrfl_exact')]
     assert config.scenario.name == 'real_motors'
     assert [category.name for category in config.categories] == list(TINY['categories'])
     assert {len({level.index for level in category.levels}) for category in

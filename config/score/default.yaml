@@ -1,4 +1,6 @@
-# The default `lqrfl score`: every registry controller on the real-motors arm (gravity,
+# The default `lqrfl score`: every registry controller, and the exact-model LQR and
+# LQR-FL with gravity compensation (the paper's designs as a vertical arm needs them), on
+# the real-motors arm (gravity,
 # friction, rotor inertias behind gears, torque lag, measurement delay, encoder), scored
 # in six categories as double_pendulum's robustness leaderboard scores (doc/score.md).
 # Keys:
@@ -25,8 +27,14 @@
 #   realtime: controllers (labels of ones without options) run once each through the node
 #     suite in realtime on reference (their measured latency, beside the offline delay
 #     levels, not scored; lqrfl score --no-realtime skips them)
+controllers: [lqr_paper, lqrfl_paper, lqr_exact, lqrfl_exact, lqr_flmean, lqr_flmean_exact,
+              lqi_paper, lqi_exact, lqrfl_lqi_paper, lqrfl_lqi_exact, pd, pd_gravity,
+              computed_torque,
+              {controller: lqr_exact, gravity_compensation: true, label: LQR+g},
+              {controller: lqrfl_exact, gravity_compensation: true, label: LQR-FL+g}]
 description: >-
-  Every registry controller on the real-motors arm: one arm parameter off at a time,
+  Every registry controller, and the LQR and LQR-FL on Eq. 9 with gravity compensation,
+  on the real-motors arm: one arm parameter off at a time,
   velocity and torque noise, a slower torque response, a longer delay and torque pulses,
   on the Table 4 step and a Cartesian circle.
 scenario: real_motors

@@ -8,18 +8,21 @@
 # or kp and kd, cannot be), the label names the study, the report rows and the directory
 # of the best files. Adding a design is one entry: every entry gets this budget.
 description: >-
-  LQR and LQR-FL on Eq. 9 linearized along the reference with feedforward, tuned on the
-  real-motors arm, each with 40 trials per seed over 3 seeds on its step and its quintic
-  (4 s each) and 4 sampled arms, then compared with their untuned selves and LQR on the
-  supervisor's average weights on 36 other arms. The budget (trials, seeds, arms, the
-  4 s cap) keeps the study within about 10 minutes on 2 cores for these two designs; each
-  design added adds about half of that.
+  LQR, LQR-FL, LQI and the fuzzy-tuned LQI on Eq. 9 linearized along the reference, with
+  feedforward and gravity compensation, tuned on the real-motors arm, each with 32 trials
+  per seed over 3 seeds on its step and its quintic (4 s each) and 4 sampled arms, then
+  compared with their untuned selves and LQR on the supervisor's average weights on 36
+  other arms. The budget (trials, seeds, arms, the 4 s cap) is what fits about 10 minutes
+  on 2 cores for these four designs; each design added adds about a quarter of that.
 campaign: robustness/real_arm.yaml
 controllers:
-  - {controller: lqr_exact, feedforward: true, label: LQR}
-  - {controller: lqrfl_exact, feedforward: true, label: LQR-FL}
+  - {controller: lqr_exact, feedforward: true, gravity_compensation: true, label: LQR+g}
+  - {controller: lqrfl_exact, feedforward: true, gravity_compensation: true, label: LQR-FL+g}
+  - {controller: lqi_exact, feedforward: true, gravity_compensation: true, label: LQI+g}
+  - {controller: lqrfl_lqi_exact, feedforward: true, gravity_compensation: true,
+     label: LQI-FL+g}
 seeds: [0, 1, 2]
-trials: 40
+trials: 32
 batch: 8
 sampler: cmaes
 max_duration: 4.0
