@@ -1,6 +1,6 @@
 # Scenarios: a reference, a duration and what the plant does to it. Used by
 # `lqrfl run --scenario NAME` (through the node suite) and `lqrfl experiment` (offline).
-# Trajectory keys are those of lqrfl_ros.core.reference.trajectories.trajectory_from_config
+# Trajectory keys are those of lqrfl_ros.core.reference.generators.trajectory_from_config
 # (joint angles in degrees, Cartesian in metres). Optional plant keys:
 #   initial_state: [q1, q2, dq1, dq2] in rad, rad/s (default: the reference at t = 0, at rest)
 #   disturbance: {torque: [N m, N m], start: s, duration: s}

@@ -11,7 +11,7 @@ from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, get_controller, m
 from lqrfl_ros.core.control.stability import (damping_ratios, gain_stability, is_stable,
                                               least_damping_ratio, updates_stability)
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate, simulate_scenario
 from lqrfl_ros.core.validation import ShapeError

@@ -8,7 +8,7 @@ from lqrfl_ros.core.control.riccati import BatchWarmRiccati, WarmRiccati
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.layout import rule_base_data
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.metrics import OnlineMetrics, step_metrics_per_joint, tracking_metrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, get_scenario

@@ -16,7 +16,7 @@ import tracemalloc
 from lqrfl_ros.core.config_paths import (config_dir, MAX_YAML_BYTES, MAX_YAML_NODES,
                                          parse_yaml, YamlExpansionError)
 from lqrfl_ros.core.sim.scenarios import load_scenarios, ScenarioError
-from lqrfl_ros.suite.parameters import ParamsFileError, read_params_file
+from lqrfl_ros.suite.params_files import ParamsFileError, read_params_file
 import pytest
 import yaml
 

@@ -6,7 +6,7 @@ from lqrfl_ros.core.control.controller import StackError
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, get_controller,
                                              make_batch_controller, make_controller)
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 from lqrfl_ros.tuning.config import load_tuning

@@ -5,7 +5,7 @@ import math
 from lqrfl_ros.core.arm.drive import DriveError, DriveParams, make_drive
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.control.registry import make_batch_controller, make_controller
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np

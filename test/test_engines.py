@@ -195,7 +195,7 @@ def test_the_suite_on_mujoco_follows_the_offline_loop_on_a_vertical_arm(tmp_path
 def test_the_command_lines_engine_wins_over_a_params_file(tmp_path):
     from lqrfl_ros.core.sim.scenarios import get_scenario
     from lqrfl_ros.suite.bootstrap import SuiteConfig
-    from lqrfl_ros.suite.parameters import suite_parameters
+    from lqrfl_ros.suite.params_files import suite_parameters
     user = tmp_path / 'mine.yaml'
     user.write_text('plant_sim:\n  ros__parameters:\n    engine: builtin\n')
     scenario = get_scenario('vertical')

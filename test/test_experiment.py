@@ -6,7 +6,7 @@ import json
 from lqrfl_ros.analysis.experiment import (experiment_from_dict, ExperimentError, GainRecorder,
                                            load_experiment, progress_bar, run_experiment, run_one,
                                            simulate_run)
-from lqrfl_ros.analysis.report import fuzzy_pairs, write_report
+from lqrfl_ros.analysis.experiment_report import fuzzy_pairs, write_report
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model

@@ -17,8 +17,8 @@ from geometry_msgs.msg import PointStamped
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import inverse_kinematics
-from lqrfl_ros.nodes.arm_visualizer import ArmVisualizer
-from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.arm_visualizer import ArmVisualizerNode
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectoryNode
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.qos import LATCHED_QOS
 from lqrfl_ros.tools.foxglove_bridge import (ClientMessageError, FoxgloveBridge,
@@ -88,9 +88,9 @@ def client(port, results, target, encoding, done):
 @pytest.mark.ros
 @pytest.mark.parametrize('encoding', ['cdr', 'json'])
 def test_foxglove_client_sees_the_arm_and_retargets_it(ros, encoding):
-    ik = ros.add(IkTrajectory(parameter_overrides=[Parameter('publish_rate', value=20.0),
-                                                   Parameter('retarget_duration', value=0.3)]))
-    ros.add(ArmVisualizer(parameter_overrides=[Parameter('rate', value=20.0)]))
+    ik = ros.add(IkTrajectoryNode(parameter_overrides=[Parameter('publish_rate', value=20.0),
+                                                       Parameter('retarget_duration', value=0.3)]))
+    ros.add(ArmVisualizerNode(parameter_overrides=[Parameter('rate', value=20.0)]))
     bridge = ros.add(FoxgloveBridge(port=0, publish=True))
     goals = ros.inbox(PointStamped, topics.TRAJECTORY_GOAL, LATCHED_QOS)
     target = PointStamped()

@@ -21,7 +21,7 @@ from lqrfl_ros.core.control.riccati import (check_sampled_stability, LqrDesignEr
                                             sampled_spectral_radius, zero_order_hold)
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
-from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE, PlantSim
+from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE, PlantSimNode
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.diagnostics import ERROR, OK
@@ -32,7 +32,7 @@ from lqrfl_ros.ros.parameters import StartupError
 from lqrfl_ros.ros.qos import LATCHED_QOS
 from lqrfl_ros.ros.spin import ORPHAN_STOP_TIMEOUT, orphaned, PARENT_PID_ENV
 from lqrfl_ros.suite.bootstrap import SuiteConfig
-from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
+from lqrfl_ros.suite.params_files import ParamsFileError, suite_parameters
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -93,7 +93,7 @@ def test_a_clock_the_mode_cannot_run_on_is_a_startup_error(ros, name, overrides,
     ('arm.m1', 1e9), ('arm.iz2', 1e-12), ('arm.l1', math.inf), ('command_timeout', math.nan),
 ])
 def test_plant_refuses_values_no_arm_of_this_kind_has(ros, name, value):
-    plant = ros.add(PlantSim())
+    plant = ros.add(PlantSimNode())
     before = plant.get_parameter(name).value
     result = plant.set_parameters([Parameter(name, value=value)])[0]
     assert not result.successful, (name, value)
@@ -107,7 +107,7 @@ def test_plant_holds_its_last_state_when_the_motion_diverges_and_recovers(ros):
     light = [Parameter('arm.m1', value=0.1), Parameter('arm.m2', value=0.1),
              Parameter('arm.iz1', value=1e-3), Parameter('arm.iz2', value=1e-3),
              Parameter('tau_max', value=[MAX_TORQUE, MAX_TORQUE])]
-    plant = ros.add(PlantSim(parameter_overrides=light))
+    plant = ros.add(PlantSimNode(parameter_overrides=light))
     plant._on_command(serialize_message(torque_command([MAX_TORQUE, -MAX_TORQUE])))
     for _ in range(2000):
         plant._advance()
@@ -141,7 +141,7 @@ def test_after_a_divergence_zero_torque_brings_the_plant_back(ros):
     light = [Parameter('arm.m1', value=0.1), Parameter('arm.m2', value=0.1),
              Parameter('arm.iz1', value=1e-3), Parameter('arm.iz2', value=1e-3),
              Parameter('tau_max', value=[MAX_TORQUE, MAX_TORQUE])]
-    plant = ros.add(PlantSim(parameter_overrides=light))
+    plant = ros.add(PlantSimNode(parameter_overrides=light))
     plant._on_command(serialize_message(torque_command([MAX_TORQUE, -MAX_TORQUE])))
     while plant.health.level != ERROR:
         plant._advance()

@@ -4,11 +4,11 @@ import math
 
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import forward_kinematics
+from lqrfl_ros.core.reference.generators import JointQuintic
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, evaluate_segment,
     JointLimits, LIMIT_CHECK_SAMPLES, path_times, PointTrajectory, ReferenceTimeline,
     segment_coefficients, start_time_ns, TrajectoryPoint, TrajectoryRefused)
-from lqrfl_ros.core.reference.trajectories import JointQuintic
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

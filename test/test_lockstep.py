@@ -16,7 +16,7 @@ from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import joint_state
 from lqrfl_ros.suite.bootstrap import SuiteConfig
-from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
+from lqrfl_ros.suite.params_files import suite_parameters, write_params_file
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from ros_harness import TIMEOUT

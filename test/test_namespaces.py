@@ -19,7 +19,7 @@ from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.namespaces import (check_namespace, ConflictWatch, LONGEST_NAME,
                                         namespace_arguments)
-from lqrfl_ros.suite.parameters import params_file_text
+from lqrfl_ros.suite.params_files import params_file_text
 from mcap_ros2.reader import read_ros2_messages
 import numpy as np
 import pytest

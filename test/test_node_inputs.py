@@ -21,8 +21,8 @@ from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
 from lqrfl_ros.core.sim.scenarios import load_scenarios
-from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
-from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisorNode
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectoryNode
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.log_limit import LogLimiter, MAX_LINE_CHARS
@@ -149,18 +149,18 @@ def test_parameters_of_trajectories_not_in_use_are_checked_too(ros, name, value)
     """The step is in force; the circle's, the waypoints' and the line's values still count."""
     # rclpy cannot tell the type of an empty list: say it.
     parameter = Parameter(name, Parameter.Type.DOUBLE_ARRAY, value)
-    node = ros.add(IkTrajectory())
+    node = ros.add(IkTrajectoryNode())
     assert node.get_parameter('trajectory').value == 'step'
     result = node.set_parameters([parameter])[0]
     assert not result.successful and 'not in use' in result.reason, result.reason
     # At start-up too (an empty override reaches the node as a byte array: refused as such).
     with pytest.raises(StartupError, match='not in use' if value else 'BYTE_ARRAY'):
-        IkTrajectory(parameter_overrides=[parameter])
+        IkTrajectoryNode(parameter_overrides=[parameter])
 
 
 @pytest.mark.ros
 def test_where_an_unused_path_lies_is_left_to_when_it_is_chosen(ros):
-    node = ros.add(IkTrajectory())
+    node = ros.add(IkTrajectoryNode())
     assert node.set_parameters([Parameter('p_goal', value=[5.0, 5.0])])[0].successful
     result = node.set_parameters([Parameter('trajectory', value='line')])[0]
     assert not result.successful and 'not trackable' in result.reason, result.reason
@@ -175,7 +175,7 @@ def test_where_an_unused_path_lies_is_left_to_when_it_is_chosen(ros):
 ])
 def test_a_reference_the_arm_cannot_follow_is_refused(ros, changes, needs):
     """A circle of 1 ms (within its range) wound the arm up to hundreds of rad/s."""
-    node = ros.add(IkTrajectory())
+    node = ros.add(IkTrajectoryNode())
     result = node.set_parameters_atomically([Parameter(k, value=v) for k, v in changes.items()])
     assert not result.successful and 'cannot follow' in result.reason, result.reason
     assert needs in result.reason
@@ -184,8 +184,8 @@ def test_a_reference_the_arm_cannot_follow_is_refused(ros, changes, needs):
 
 @pytest.mark.ros
 def test_a_joint_trajectory_or_retarget_the_arm_cannot_follow_is_refused(ros):
-    node = ros.add(IkTrajectory(parameter_overrides=[Parameter('retarget_duration',
-                                                               value=0.01)]))
+    node = ros.add(IkTrajectoryNode(parameter_overrides=[Parameter('retarget_duration',
+                                                                   value=0.01)]))
     node._on_joint_trajectory(serialize_message(trajectory(['joint1', 'joint2'], 1,
                                                            seconds=0.001)))
     # Refused once its build in the worker process has ended.
@@ -204,7 +204,7 @@ def test_a_joint_trajectory_or_retarget_the_arm_cannot_follow_is_refused(ros):
 @pytest.mark.ros
 def test_the_supervisor_refuses_a_rule_base_that_is_no_file_and_keeps_its_own(ros, tmp_path):
     """``rule_base: /dev/zero`` hung the suite and filled the memory."""
-    node = ros.add(FuzzySupervisor())
+    node = ros.add(FuzzySupervisorNode())
     tuner = node._tuner
     fifo = tmp_path / 'fifo'
     os.mkfifo(fifo)
@@ -237,7 +237,7 @@ def test_a_new_rule_base_builds_while_the_supervisor_goes_on_with_the_old_one(ro
     and a finished one is in force from the next tick on.
     """
     path = str(write_yaml(tmp_path, largest_rule_base()))
-    node = ros.add(FuzzySupervisor())
+    node = ros.add(FuzzySupervisorNode())
     pool = HeldPool()
     node._builds = BackgroundBuild(lambda: pool)
     publishers = (ros.publisher(JointState, topics.JOINT_STATES),
@@ -278,7 +278,7 @@ def test_a_new_rule_base_builds_while_the_supervisor_goes_on_with_the_old_one(ro
 def test_in_lockstep_the_evaluation_after_a_rule_base_change_uses_it(ros, tmp_path):
     """The supervisor waits for the build (in its worker process) at its next evaluation."""
     path = str(write_yaml(tmp_path, largest_rule_base()))
-    node = ros.add(FuzzySupervisor(parameter_overrides=[
+    node = ros.add(FuzzySupervisorNode(parameter_overrides=[
         Parameter('mode', value='lockstep'), Parameter('use_sim_time', value=True)]))
     states = ros.publisher(JointState, topics.JOINT_STATES)
     references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
@@ -317,7 +317,7 @@ def test_the_largest_trajectory_builds_while_the_references_go_on(ros):
     whatever the machine's speed: it keeps publishing the reference in force; a newer
     trajectory supersedes one still building; the one built is then followed.
     """
-    node = ros.add(IkTrajectory())
+    node = ros.add(IkTrajectoryNode())
     pool = HeldPool()
     node._builds = BackgroundBuild(lambda: pool)
     references = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)

@@ -17,13 +17,13 @@ from lqrfl_ros.core.arm.kinematics import forward_kinematics, inverse_kinematics
 from lqrfl_ros.core.control.baselines import JointPD
 from lqrfl_ros.core.control.lqr import LqrController
 from lqrfl_ros.core.fuzzy.inference import paper_tuner
+from lqrfl_ros.core.reference.generators import JointQuintic
 from lqrfl_ros.core.reference.stamped import hold_reference, MAX_HOLD
-from lqrfl_ros.core.reference.trajectories import JointQuintic
 from lqrfl_ros.nodes import fuzzy_supervisor, ik_trajectory, lqr_controller, plant_sim
-from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisor
-from lqrfl_ros.nodes.ik_trajectory import IkTrajectory
+from lqrfl_ros.nodes.fuzzy_supervisor import FuzzySupervisorNode
+from lqrfl_ros.nodes.ik_trajectory import IkTrajectoryNode
 from lqrfl_ros.nodes.lqr_controller import LqrControllerNode
-from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.nodes.plant_sim import PlantSimNode
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, torque_command, weights_message
 from lqrfl_ros.ros.modes import stamp_ns
@@ -43,10 +43,10 @@ from std_msgs.msg import Float64MultiArray
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 NODES = [
-    (PlantSim, plant_sim.SPECS),
-    (IkTrajectory, ik_trajectory.SPECS),
+    (PlantSimNode, plant_sim.SPECS),
+    (IkTrajectoryNode, ik_trajectory.SPECS),
     (LqrControllerNode, lqr_controller.SPECS),
-    (FuzzySupervisor, fuzzy_supervisor.SPECS),
+    (FuzzySupervisorNode, fuzzy_supervisor.SPECS),
 ]
 
 
@@ -80,7 +80,7 @@ def data(msg):
 
 @pytest.mark.ros
 def test_plant_publishes_joint_states(ros):
-    ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0)))
+    ros.add(PlantSimNode(parameter_overrides=overrides(publish_rate=100.0)))
     states = ros.inbox(JointState, topics.JOINT_STATES)
     assert ros.spin_until(lambda: len(states) >= 5)
     for msg in states:
@@ -93,8 +93,8 @@ def test_plant_publishes_joint_states(ros):
 
 @pytest.mark.ros
 def test_plant_accelerates_along_the_torque(ros):
-    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0,
-                                                           command_timeout=30.0)))
+    plant = ros.add(PlantSimNode(parameter_overrides=overrides(publish_rate=100.0,
+                                                               command_timeout=30.0)))
     states = ros.inbox(JointState, topics.JOINT_STATES)
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
     tau = np.array([0.5, 0.0])
@@ -112,8 +112,8 @@ def test_plant_accelerates_along_the_torque(ros):
 
 @pytest.mark.ros
 def test_plant_clips_torque_to_tau_max(ros):
-    ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0, tau_max=[3.0, 2.0],
-                                                   command_timeout=30.0)))
+    ros.add(PlantSimNode(parameter_overrides=overrides(publish_rate=100.0, tau_max=[3.0, 2.0],
+                                                       command_timeout=30.0)))
     states = ros.inbox(JointState, topics.JOINT_STATES)
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
 
@@ -124,8 +124,8 @@ def test_plant_clips_torque_to_tau_max(ros):
 
 @pytest.mark.ros
 def test_plant_loop_timing_covers_the_last_timing_window_states(ros):
-    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0,
-                                                           timing_window=10)))
+    plant = ros.add(PlantSimNode(parameter_overrides=overrides(publish_rate=100.0,
+                                                               timing_window=10)))
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
     answering = [True]
 
@@ -141,7 +141,7 @@ def test_plant_loop_timing_covers_the_last_timing_window_states(ros):
 
 @pytest.mark.ros
 def test_plant_refuses_bad_torque_commands(ros):
-    plant = ros.add(PlantSim(parameter_overrides=overrides(publish_rate=100.0)))
+    plant = ros.add(PlantSimNode(parameter_overrides=overrides(publish_rate=100.0)))
     states = ros.inbox(JointState, topics.JOINT_STATES)
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
     assert ros.wait_matched(commands)
@@ -166,7 +166,8 @@ def test_plant_refuses_bad_torque_commands(ros):
 def test_plant_lockstep_steps_once_per_torque(ros):
     rate = 100.0
     period = int(round(1e9 / rate))
-    plant = ros.add(PlantSim(parameter_overrides=overrides(mode='lockstep', publish_rate=rate)))
+    plant = ros.add(PlantSimNode(parameter_overrides=overrides(
+        mode='lockstep', publish_rate=rate)))
     states = ros.inbox(JointState, topics.JOINT_STATES)
     clocks = ros.inbox(ClockMsg, topics.CLOCK)
     commands = ros.publisher(Float64MultiArray, topics.JOINT_TORQUE_CMD)
@@ -481,7 +482,7 @@ def position(msg):
 
 @pytest.mark.ros
 def test_ik_publishes_the_step_reference(ros):
-    ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0)))
+    ros.add(IkTrajectoryNode(parameter_overrides=overrides(publish_rate=50.0)))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     assert ros.spin_until(lambda: len(refs) >= 3)
     for msg in refs:
@@ -493,8 +494,8 @@ def test_ik_publishes_the_step_reference(ros):
 
 @pytest.mark.ros
 def test_ik_retargets_to_a_reachable_point(ros):
-    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
-                                                              retarget_duration=0.3)))
+    node = ros.add(IkTrajectoryNode(parameter_overrides=overrides(publish_rate=50.0,
+                                                                  retarget_duration=0.3)))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.wait_matched(targets)
@@ -523,8 +524,8 @@ def test_ik_retargets_to_a_reachable_point(ros):
 
 @pytest.mark.ros
 def test_ik_refuses_unreachable_and_nan_targets(ros):
-    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
-                                                              retarget_duration=0.3)))
+    node = ros.add(IkTrajectoryNode(parameter_overrides=overrides(publish_rate=50.0,
+                                                                  retarget_duration=0.3)))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     targets = ros.publisher(PointStamped, topics.TARGET_POINT)
     assert ros.wait_matched(targets)
@@ -541,8 +542,8 @@ def test_ik_refuses_unreachable_and_nan_targets(ros):
 
 @pytest.mark.ros
 def test_ik_circle_and_refused_change(ros):
-    node = ros.add(IkTrajectory(parameter_overrides=overrides(publish_rate=50.0,
-                                                              trajectory='circle')))
+    node = ros.add(IkTrajectoryNode(parameter_overrides=overrides(publish_rate=50.0,
+                                                                  trajectory='circle')))
     refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
     params = ArmParams()
 
@@ -569,7 +570,7 @@ def test_ik_circle_and_refused_change(ros):
 
 @pytest.mark.ros
 def test_supervisor_publishes_tuned_weights(ros):
-    node = ros.add(FuzzySupervisor())
+    node = ros.add(FuzzySupervisorNode())
     states = ros.publisher(JointState, topics.JOINT_STATES)
     references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
     weights = ros.inbox(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
@@ -598,11 +599,11 @@ def test_supervisor_publishes_tuned_weights(ros):
 def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     missing = tmp_path / 'missing.yaml'
     with pytest.raises(StartupError, match=str(missing)):
-        FuzzySupervisor(parameter_overrides=overrides(rule_base=str(missing)))
+        FuzzySupervisorNode(parameter_overrides=overrides(rule_base=str(missing)))
     broken = tmp_path / 'broken.yaml'
     broken.write_text('inputs: [unclosed\n')
     with pytest.raises(StartupError, match=str(broken)):
-        FuzzySupervisor(parameter_overrides=overrides(rule_base=str(broken)))
+        FuzzySupervisorNode(parameter_overrides=overrides(rule_base=str(broken)))
 
 
 # ---------------------------------------------------------------------------- start-up
@@ -610,18 +611,18 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.parametrize('node_class, params', [
-    (PlantSim, {'arm_m1': -1.0}),
-    (PlantSim, {'publish_rate': 300.0}),
-    (PlantSim, {'tau_max': [1.0]}),
-    (PlantSim, {'mode': 'fast'}),
-    (PlantSim, {'physics_rate': 'fast'}),
-    (PlantSim, {'tick_phase': 0.001}),  # not less than the 1 ms publish period
-    (PlantSim, {'timing_window': 5}),
-    (PlantSim, {'timing_warm_up': -1.0}),
-    (IkTrajectory, {'arm_m1': -1.0}),
-    (IkTrajectory, {'elbow': 'sideways'}),
-    (IkTrajectory, {'trajectory': 'circle', 'radius': 1.0}),
-    (IkTrajectory, {'tick_phase': 0.02}),
+    (PlantSimNode, {'arm_m1': -1.0}),
+    (PlantSimNode, {'publish_rate': 300.0}),
+    (PlantSimNode, {'tau_max': [1.0]}),
+    (PlantSimNode, {'mode': 'fast'}),
+    (PlantSimNode, {'physics_rate': 'fast'}),
+    (PlantSimNode, {'tick_phase': 0.001}),  # not less than the 1 ms publish period
+    (PlantSimNode, {'timing_window': 5}),
+    (PlantSimNode, {'timing_warm_up': -1.0}),
+    (IkTrajectoryNode, {'arm_m1': -1.0}),
+    (IkTrajectoryNode, {'elbow': 'sideways'}),
+    (IkTrajectoryNode, {'trajectory': 'circle', 'radius': 1.0}),
+    (IkTrajectoryNode, {'tick_phase': 0.02}),
     (LqrControllerNode, {'mode': 'fast'}),
     (LqrControllerNode, {'arm_l2': -0.1}),
     (LqrControllerNode, {'q_diag': [1.0, 1.0]}),
@@ -630,9 +631,9 @@ def test_supervisor_bad_rule_base_is_a_startup_error(ros, tmp_path):
     (LqrControllerNode, {'controller': 'pd', 'model': 'exact'}),
     (LqrControllerNode, {'controller': 'no_such_controller'}),
     (LqrControllerNode, {'joint_names': ['joint1', 'joint1']}),
-    (FuzzySupervisor, {'mode': 'fast'}),
-    (FuzzySupervisor, {'rate': -1.0}),
-    (FuzzySupervisor, {'rate': 200.0, 'tick_phase': 0.0054}),
+    (FuzzySupervisorNode, {'mode': 'fast'}),
+    (FuzzySupervisorNode, {'rate': -1.0}),
+    (FuzzySupervisorNode, {'rate': 200.0, 'tick_phase': 0.0054}),
 ])
 def test_invalid_startup_parameter_is_a_startup_error(ros, node_class, params):
     with pytest.raises(StartupError) as error:
@@ -648,7 +649,7 @@ def test_invalid_startup_parameter_is_a_startup_error(ros, node_class, params):
 def test_a_node_refused_at_start_up_is_destroyed_at_once(ros):
     assert ros.spin_until(lambda: 'lqrfl_test_probe' in ros.probe.get_node_names())
     with pytest.raises(StartupError):
-        PlantSim(parameter_overrides=overrides(publish_rate=300.0))
+        PlantSimNode(parameter_overrides=overrides(publish_rate=300.0))
     # Gone from the graph now, not whenever the garbage collector reaches it.
     assert ros.spin_until(lambda: 'plant_sim' not in ros.probe.get_node_names())
 
@@ -694,9 +695,9 @@ rclpy.init = init
 {entry}
 """
 NODE_ENTRY = """
-from lqrfl_ros.nodes.plant_sim import PlantSim
+from lqrfl_ros.nodes.plant_sim import PlantSimNode
 from lqrfl_ros.ros.spin import node_main
-sys.exit(node_main(PlantSim, ['plant_sim', '--ros-args']))
+sys.exit(node_main(PlantSimNode, ['plant_sim', '--ros-args']))
 """
 # Realtime and without --duration: only the stop can end it.
 SUITE_ENTRY = """
@@ -767,7 +768,7 @@ def test_every_parameter_has_a_description(ros, node_class, specs):
 def test_plant_reset_service_puts_the_arm_back_to_its_initial_state(ros):
     from std_srvs.srv import Trigger
     start = [0.1, -0.2, 0.0, 0.0]
-    plant = ros.add(PlantSim(parameter_overrides=overrides(initial_state=start)))
+    plant = ros.add(PlantSimNode(parameter_overrides=overrides(initial_state=start)))
     plant._on_command(serialize_message(torque_command([1.0, -1.0])))
     for _ in range(200):
         plant._advance()
@@ -833,7 +834,7 @@ class LockstepIk:
         values = {'mode': 'lockstep', 'use_sim_time': True}
         values.update(params)
         self.ros = ros
-        self.node = ros.add(IkTrajectory(parameter_overrides=overrides(**values)))
+        self.node = ros.add(IkTrajectoryNode(parameter_overrides=overrides(**values)))
         self.states = ros.publisher(JointState, topics.JOINT_STATES)
         self.points = ros.inbox(JointTrajectory, topics.DESIRED_TRAJECTORY_POINT)
         self.refs = ros.inbox(JointState, topics.DESIRED_JOINT_STATES)
@@ -1011,10 +1012,10 @@ def xy(marker):
 @pytest.mark.ros
 def test_visualizer_draws_the_arm_its_reference_trail_and_targets(ros):
     from lqrfl_ros.core.arm.drawing import link_points
-    from lqrfl_ros.nodes.arm_visualizer import ArmVisualizer
+    from lqrfl_ros.nodes.arm_visualizer import ArmVisualizerNode
     from visualization_msgs.msg import Marker, MarkerArray
-    node = ros.add(ArmVisualizer(parameter_overrides=overrides(rate=20.0, trail_duration=0.5,
-                                                               frame_id='world')))
+    node = ros.add(ArmVisualizerNode(parameter_overrides=overrides(rate=20.0, trail_duration=0.5,
+                                                                   frame_id='world')))
     drawings = ros.inbox(MarkerArray, topics.ARM_MARKERS)
     states = ros.publisher(JointState, topics.JOINT_STATES)
     references = ros.publisher(JointState, topics.DESIRED_JOINT_STATES)
@@ -1084,7 +1085,7 @@ def test_ik_goal_is_nan_while_a_periodic_trajectory_runs(ros):
 def test_ik_refuses_joint_angles_beyond_two_turns(ros):
     # A step to 1e308 deg would drive the arm to divergence; 720 deg is the most a
     # configured joint angle can be.
-    node = ros.add(IkTrajectory())
+    node = ros.add(IkTrajectoryNode())
     for name, value in (('q_target_deg', [-1e308, 0.0]), ('q_goal_deg', [721.0, 0.0]),
                         ('waypoints_deg', [0.0, 0.0, 0.0, -800.0])):
         result = node.set_parameters([Parameter(name, value=value)])[0]

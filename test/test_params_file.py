@@ -11,7 +11,7 @@ from pathlib import Path
 from lqrfl_ros.cli.main import main
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.suite.param_reference import parameters_markdown, stale_files
-from lqrfl_ros.suite.parameters import read_params_file
+from lqrfl_ros.suite.params_files import read_params_file
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]

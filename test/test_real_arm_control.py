@@ -14,7 +14,7 @@ from types import SimpleNamespace
 
 import control
 from lqrfl_ros.analysis.experiment import controller_spec
-from lqrfl_ros.analysis.report import fuzzy_pairs
+from lqrfl_ros.analysis.experiment_report import fuzzy_pairs
 from lqrfl_ros.core.arm.dynamics import (ArmParams, coriolis_matrix, friction_torques,
                                          gravity_torques, mass_matrix)
 from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
@@ -22,7 +22,7 @@ from lqrfl_ros.core.control.baselines import ComputedTorque
 from lqrfl_ros.core.control.lqi import integral_model, LqiController
 from lqrfl_ros.core.control.registry import (get_controller, lqr_name, make_batch_controller,
                                              make_controller)
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate, simulate_scenario

@@ -33,7 +33,7 @@ from lqrfl_ros.ros import topics, transport
 from lqrfl_ros.ros.messages import JOINT_NAMES, joint_state, weights_message
 from lqrfl_ros.ros.qos import LATCHED_QOS, STREAM_QOS
 from lqrfl_ros.suite.bootstrap import SuiteConfig
-from lqrfl_ros.suite.parameters import suite_parameters, write_params_file
+from lqrfl_ros.suite.params_files import suite_parameters, write_params_file
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

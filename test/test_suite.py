@@ -23,7 +23,7 @@ from lqrfl_ros.core.control.registry import CONTROLLER_NAMES, get_controller, ma
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.bootstrap import localhost_only, run_suite, SuiteConfig
-from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
+from lqrfl_ros.suite.params_files import ParamsFileError, suite_parameters
 from lqrfl_ros.tools.recorder import recording
 import numpy as np
 from numpy.testing import assert_allclose

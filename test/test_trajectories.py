@@ -5,13 +5,13 @@ import inspect
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.kinematics import (forward_kinematics, jacobian, jacobian_dot,
                                            SingularityError, WorkspaceError)
-from lqrfl_ros.core.reference.trajectories import (_FACTORY, CartesianCircle,
-                                                   CartesianFigureEight, CartesianLine,
-                                                   CartesianPath, CartesianWaypoints,
-                                                   JointQuintic, JointStep, JointWaypoints,
-                                                   quintic_blend, trajectory_from_config,
-                                                   TRAJECTORY_KEYS, trajectory_keys,
-                                                   trajectory_types)
+from lqrfl_ros.core.reference.generators import (_FACTORY, CartesianCircle,
+                                                 CartesianFigureEight, CartesianLine,
+                                                 CartesianPath, CartesianWaypoints,
+                                                 JointQuintic, JointStep, JointWaypoints,
+                                                 quintic_blend, trajectory_from_config,
+                                                 TRAJECTORY_KEYS, trajectory_keys,
+                                                 trajectory_types)
 from lqrfl_ros.core.validation import NonFiniteError
 import numpy as np
 from numpy.testing import assert_array_equal

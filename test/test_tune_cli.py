@@ -22,7 +22,7 @@ from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates, simulate_scenario
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
-from lqrfl_ros.suite.parameters import ParamsFileError, suite_parameters
+from lqrfl_ros.suite.params_files import ParamsFileError, suite_parameters
 from lqrfl_ros.tuning.best import write_best
 from lqrfl_ros.tuning.space import candidate, controller_of
 from lqrfl_ros.tuning.study import open_storage

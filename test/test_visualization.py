@@ -14,7 +14,7 @@ from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.nodes.arm_visualizer import _styles
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
-from lqrfl_ros.suite.parameters import suite_parameters
+from lqrfl_ros.suite.params_files import suite_parameters
 from lqrfl_ros.tools.foxglove_layout import LAYOUT_PATH, layout_text, main as layout_main
 from lqrfl_ros.tools.recorder import recording, SUITE_TOPICS
 import pytest

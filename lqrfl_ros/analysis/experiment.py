@@ -5,8 +5,8 @@ An experiment file (YAML, ``config/experiments/default.yaml``) names the scenari
 ``config/scenarios.yaml`` and the controllers of :mod:`lqrfl_ros.core.control.registry` to
 run, the loop rates, the torque limit and the noise seed. Runs are independent and go to
 a process pool; each run's numbers depend only on its inputs and the seed, so a rerun
-gives the same numbers whatever the number of workers. :mod:`lqrfl_ros.analysis.report` writes
-the results up.
+gives the same numbers whatever the number of workers.
+:mod:`lqrfl_ros.analysis.experiment_report` writes the results up.
 """
 
 from concurrent.futures import as_completed

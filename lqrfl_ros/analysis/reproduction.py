@@ -4,7 +4,7 @@ from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.core.arm.arm_config import load_arm_params
 from lqrfl_ros.core.control.registry import (get_controller, LQR_LABEL, lqr_name, LQRFL_LABEL,
                                              make_controller)
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint
 from lqrfl_ros.core.sim.simulation import Rates, simulate
 import numpy as np

@@ -63,7 +63,7 @@ def _gain(options, report, context):
 
 
 def _batch(options, report, context):
-    from lqrfl_ros.bench.batch import batch_throughput
+    from lqrfl_ros.bench.batch_throughput import batch_throughput
     batch = batch_throughput(**{key: value for key, value in (
         ('counts', options.batch_sizes), ('duration', options.batch_seconds))
         if value is not None})
@@ -73,7 +73,7 @@ def _batch(options, report, context):
 
 
 def _batch_built(options, report, context):
-    from lqrfl_ros.bench.batch import batch_throughput
+    from lqrfl_ros.bench.batch_throughput import batch_throughput
     from lqrfl_ros.bench.mujoco_rollout import BUILT_SCENARIO
     batch = report['details']['batch']
     built = batch_throughput(counts=(batch['best_count'],), duration=batch['duration_s'],
@@ -90,7 +90,7 @@ def _mujoco(options, report, context):
 
 
 def _rss(options, report, context):
-    from lqrfl_ros.bench.batch import robustness_peak_rss
+    from lqrfl_ros.bench.batch_throughput import robustness_peak_rss
     rss = robustness_peak_rss(options.rss_samples, max_duration=options.rss_seconds)
     report['robustness_peak_rss_mb'] = rss['peak_rss_mb']
     report['details']['robustness_rss'] = rss

@@ -12,7 +12,7 @@ physics step of one rollout in both.
 
 import time
 
-from lqrfl_ros.bench.batch import batch_run
+from lqrfl_ros.bench.batch_throughput import batch_run
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.model_files import mjcf
 from lqrfl_ros.core.sim.scenarios import get_scenario

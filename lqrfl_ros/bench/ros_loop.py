@@ -16,7 +16,7 @@ from lqrfl_ros.core.sim.metrics import tracking_metrics
 from lqrfl_ros.core.sim.scenarios import get_scenario
 from lqrfl_ros.core.sim.simulation import Rates
 from lqrfl_ros.suite.bootstrap import run_suite, SuiteConfig
-from lqrfl_ros.suite.parameters import write_params_file
+from lqrfl_ros.suite.params_files import write_params_file
 
 # The first second of the closed loop (the first weights, the first gain updates) is left
 # out of the figures.

@@ -5,7 +5,7 @@ import shlex
 import time
 
 from lqrfl_ros.analysis.experiment import DEFAULT_CONFIG, load_experiment, run_experiment
-from lqrfl_ros.analysis.report import summary, write_report
+from lqrfl_ros.analysis.experiment_report import summary, write_report
 from lqrfl_ros.cli.options import output_dir, positive_int
 from lqrfl_ros.core.config_paths import config_path
 

@@ -80,7 +80,7 @@ def _flat(points_xy):
     return np.column_stack([points_xy, np.zeros(len(points_xy))]).ravel().tolist()
 
 
-class ArmVisualizer(Node):
+class ArmVisualizerNode(Node):
     """The arm drawn as markers."""
 
     def __init__(self, **kwargs):
@@ -180,7 +180,7 @@ class ArmVisualizer(Node):
 
 def main(argv=None):
     """Run arm_visualizer (``ros2 run lqrfl_ros arm_visualizer``)."""
-    return node_main(ArmVisualizer, argv)
+    return node_main(ArmVisualizerNode, argv)
 
 
 if __name__ == '__main__':

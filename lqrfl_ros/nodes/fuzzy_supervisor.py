@@ -48,7 +48,7 @@ SPECS = [
 ]
 
 
-class FuzzySupervisor(Node):
+class FuzzySupervisorNode(Node):
     """The fuzzy supervisor node."""
 
     def __init__(self, **kwargs):
@@ -173,7 +173,7 @@ class FuzzySupervisor(Node):
 
 def main(argv=None):
     """Run fuzzy_supervisor (``ros2 run lqrfl_ros fuzzy_supervisor``)."""
-    return node_main(FuzzySupervisor, argv)
+    return node_main(FuzzySupervisorNode, argv)
 
 
 if __name__ == '__main__':

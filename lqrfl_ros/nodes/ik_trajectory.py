@@ -38,12 +38,12 @@ from lqrfl_ros.core.arm.kinematics import (check_elbow, forward_kinematics,
                                            WorkspaceError)
 from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.reference.feasibility import check_followable, MotionLimits
+from lqrfl_ros.core.reference.generators import (JointQuintic, MAX_ANGLE_DEG,
+                                                 trajectory_from_config, TRAJECTORY_KEYS,
+                                                 trajectory_keys, trajectory_types)
 from lqrfl_ros.core.reference.joint_trajectory import (
     build_cartesian_trajectory, build_joint_trajectory, check_not_over, JointLimits,
     path_times, ReferenceTimeline, start_time_ns, TrajectoryPoint)
-from lqrfl_ros.core.reference.trajectories import (JointQuintic, MAX_ANGLE_DEG,
-                                                   trajectory_from_config, TRAJECTORY_KEYS,
-                                                   trajectory_keys, trajectory_types)
 from lqrfl_ros.nodes.plant_sim import MAX_SPEED, MAX_TORQUE
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs, arm_params_from, joint_names_spec
@@ -158,7 +158,7 @@ RECEIVED = {'joint_trajectory': (JointTrajectory, received_joint_trajectory),
             'cartesian_path': (Path, received_cartesian_path)}
 
 
-class IkTrajectory(Node):
+class IkTrajectoryNode(Node):
     """The reference generator."""
 
     def __init__(self, **kwargs):
@@ -341,7 +341,7 @@ class IkTrajectory(Node):
 
 def main(argv=None):
     """Run ik_trajectory (``ros2 run lqrfl_ros ik_trajectory``)."""
-    return node_main(IkTrajectory, argv)
+    return node_main(IkTrajectoryNode, argv)
 
 
 if __name__ == '__main__':

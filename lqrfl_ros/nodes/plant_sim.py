@@ -113,7 +113,7 @@ SPECS = [
 DRIVE_KEYS = ('torque_lag', 'torque_noise', 'delay_steps', 'encoder_counts')
 
 
-class PlantSim(Node):
+class PlantSimNode(Node):
     """The simulated arm."""
 
     def __init__(self, **kwargs):
@@ -363,7 +363,7 @@ class PlantSim(Node):
 
 def main(argv=None):
     """Run plant_sim (``ros2 run lqrfl_ros plant_sim``)."""
-    return node_main(PlantSim, argv)
+    return node_main(PlantSimNode, argv)
 
 
 if __name__ == '__main__':

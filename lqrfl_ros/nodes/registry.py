@@ -30,9 +30,9 @@ def _entry(name, module, node_class):
 
 
 NODES = {entry.name: entry for entry in (
-    _entry('plant_sim', plant_sim, plant_sim.PlantSim),
-    _entry('ik_trajectory', ik_trajectory, ik_trajectory.IkTrajectory),
+    _entry('plant_sim', plant_sim, plant_sim.PlantSimNode),
+    _entry('ik_trajectory', ik_trajectory, ik_trajectory.IkTrajectoryNode),
     _entry('lqr_controller', lqr_controller, lqr_controller.LqrControllerNode),
-    _entry('fuzzy_supervisor', fuzzy_supervisor, fuzzy_supervisor.FuzzySupervisor),
-    _entry('arm_visualizer', arm_visualizer, arm_visualizer.ArmVisualizer),
+    _entry('fuzzy_supervisor', fuzzy_supervisor, fuzzy_supervisor.FuzzySupervisorNode),
+    _entry('arm_visualizer', arm_visualizer, arm_visualizer.ArmVisualizerNode),
 )}

@@ -20,7 +20,7 @@ from lqrfl_ros.ros.spin import (install_stop_handlers, make_executor, shutdown_n
 from lqrfl_ros.ros.transport import prefer_udp
 from lqrfl_ros.suite.errors import SuiteError
 from lqrfl_ros.suite.namespaces import check_namespace, namespace_arguments, PlantConflict
-from lqrfl_ros.suite.parameters import MemoryParamsFile, suite_parameters
+from lqrfl_ros.suite.params_files import MemoryParamsFile, suite_parameters
 from lqrfl_ros.suite.probe import Probe
 from lqrfl_ros.suite.processes import NodeProcesses
 import numpy as np

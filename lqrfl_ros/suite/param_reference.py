@@ -14,7 +14,7 @@ import textwrap
 from lqrfl_ros.core.generated_files import write_generated_file
 from lqrfl_ros.nodes.registry import NODES
 from lqrfl_ros.ros.arm_parameters import arm_parameter_specs
-from lqrfl_ros.suite.parameters import WILDCARD
+from lqrfl_ros.suite.params_files import WILDCARD
 import yaml
 
 COMMENT_WIDTH = 95

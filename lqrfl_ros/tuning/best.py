@@ -13,7 +13,7 @@ no node; their ``controller.yaml`` is an entry for an experiment's ``controllers
 from pathlib import Path
 
 from lqrfl_ros.core.control.registry import get_controller, lqr_name
-from lqrfl_ros.suite.parameters import params_file_text
+from lqrfl_ros.suite.params_files import params_file_text
 from lqrfl_ros.tuning.space import controller_of
 from lqrfl_ros.tuning.study import trial_cost
 import yaml

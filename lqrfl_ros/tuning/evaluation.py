@@ -24,7 +24,7 @@ from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.core.control.registry import get_controller, make_controller
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.simulation import simulate
 from lqrfl_ros.tuning.space import paper_rule_data, tuned_options

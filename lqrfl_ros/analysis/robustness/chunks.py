@@ -14,7 +14,7 @@ from lqrfl_ros.analysis.robustness.metrics import metric_columns
 from lqrfl_ros.analysis.robustness.sampling import noise_seed, sample_inputs
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.control.registry import get_controller, make_batch_controller
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.mean_weights import with_mean_weights
 import numpy as np

@@ -2,7 +2,7 @@
 
 import math
 
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.metrics import step_metrics_per_joint, tracking_metrics
 import numpy as np
 

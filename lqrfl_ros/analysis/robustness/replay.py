@@ -8,7 +8,7 @@ from lqrfl_ros.analysis.robustness.metrics import (metric_columns, METRICS, offl
 from lqrfl_ros.analysis.robustness.parameters import PARAMETERS
 from lqrfl_ros.analysis.robustness.sampling import sample_inputs
 from lqrfl_ros.core.control.registry import make_controller
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.simulation import simulate
 import numpy as np
 

@@ -13,7 +13,7 @@ beside the delay category and left out of the scores.
 
 from lqrfl_ros.analysis.robustness.metrics import metric_columns, offline_metrics
 from lqrfl_ros.analysis.robustness.summary import sample_verdicts
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 
 
 def realtime_row(config, label, probe):

@@ -16,7 +16,7 @@ from lqrfl_ros.analysis.robustness.summary import sample_verdicts
 from lqrfl_ros.analysis.score.levels import rollout_inputs, rollouts
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.control.registry import make_batch_controller
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.batch import simulate_batch
 from lqrfl_ros.core.sim.mean_weights import with_mean_weights
 import numpy as np

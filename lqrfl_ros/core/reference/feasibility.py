@@ -13,7 +13,7 @@ more than ``torque`` at any checked sample: :data:`MOTION_CHECK_SAMPLES` over it
 duration (one period for a periodic one), or those of each segment of a trajectory of
 points (``motion_samples``).
 
-A step (:class:`~lqrfl_ros.core.reference.trajectories.JointStep`) carries no rates: it is
+A step (:class:`~lqrfl_ros.core.reference.generators.JointStep`) carries no rates: it is
 a set point, not a motion, and always passes.
 """
 

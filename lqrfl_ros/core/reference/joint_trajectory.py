@@ -28,7 +28,7 @@ import functools
 import math
 
 from lqrfl_ros.core.arm.kinematics import inverse_kinematics, WorkspaceError
-from lqrfl_ros.core.reference.trajectories import JointStep, Trajectory
+from lqrfl_ros.core.reference.generators import JointStep, Trajectory
 from lqrfl_ros.core.validation import as_array
 import numpy as np
 

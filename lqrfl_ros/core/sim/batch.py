@@ -27,7 +27,7 @@ from lqrfl_ros.core.arm.drive import DriveParams, make_drive
 from lqrfl_ros.core.arm.dynamics import clip_torque, torque_limit
 from lqrfl_ros.core.arm.engines import make_engine_batch_stepper
 from lqrfl_ros.core.normal_streams import NormalStreams
-from lqrfl_ros.core.reference.trajectories import JointStep
+from lqrfl_ros.core.reference.generators import JointStep
 from lqrfl_ros.core.sim.metrics import OnlineMetrics
 from lqrfl_ros.core.sim.scenarios import Disturbance, pulse_on
 from lqrfl_ros.core.sim.simulation import Rates, SimResult

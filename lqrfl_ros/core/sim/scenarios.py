@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from lqrfl_ros.core.arm.drive import DriveParams
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path, read_yaml_file, YamlFileError
-from lqrfl_ros.core.reference.trajectories import trajectory_from_config
+from lqrfl_ros.core.reference.generators import trajectory_from_config
 from lqrfl_ros.core.validation import as_array, as_positive
 import numpy as np
 

@@ -131,8 +131,9 @@ def robustness_peak_rss(samples=10000, scenario='table4', controller=CONTROLLER,
                    '--workers', '1', '--out', out, '--quiet']
         if max_duration is not None:
             command += ['--max-duration', str(max_duration)]
-        probe = subprocess.run([sys.executable, '-m', 'lqrfl_ros.bench.batch', *command],
-                               capture_output=True, text=True, check=False)
+        probe = subprocess.run(
+            [sys.executable, '-m', 'lqrfl_ros.bench.batch_throughput', *command],
+            capture_output=True, text=True, check=False)
     if probe.returncode != 0:
         raise RuntimeError(f'the campaign failed: {probe.stderr.strip()}')
     return {'peak_rss_mb': float(probe.stdout.split()[-1]), 'samples': samples,
