@@ -10,6 +10,12 @@ fields here instead, check them with the same functions as a decoded message
 written here (``Publisher.publish`` takes bytes as they are).
 The messages on the wire are the standard types, so ``ros2 topic echo`` shows them as usual.
 
+The names say what comes back: ``parse_<message>(data)`` returns the fields as sent,
+unchecked; ``read_serialized_<message>(data)`` returns what
+``lqrfl_ros.ros.messages.read_<message>(msg)`` returns for the decoded message, checked
+the same way, with the header's stamp first where the message has one; ``<message>_cdr``
+writes the bytes.
+
 The bytes open with a 4-byte encapsulation header: ``00 00`` is plain CDR (XCDR1) big
 endian, ``00 01`` little endian (what Fast DDS and Cyclone DDS send for ROS 2 types, and
 what is written here). Alignment counts from the end of that header; a double aligns to 8.
