@@ -221,6 +221,23 @@ def test_an_arm_as_built_lockstep_equals_offline(scenario_name, controller, opti
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize('scenario_name, controller', [
+    ('vertical', 'lqr_exact'), ('real_motors', 'computed_torque')])
+def test_an_arm_as_built_on_mujoco_lockstep_equals_offline_on_mujoco(scenario_name, controller):
+    # The plant node steps MuJoCo with the project's friction, lag, delay and encoder around
+    # it, as the offline loop on the same engine does: the same numbers.
+    pytest.importorskip('mujoco')
+    scenario = get_scenario(scenario_name)
+    config = SuiteConfig(scenario=scenario, controller=controller, mode='lockstep',
+                         rates=RATES, engine='mujoco')
+    control, tuner = make_controller(controller, scenario.arm_params(ArmParams()))
+    offline = simulate_scenario(scenario, control, tuner, rates=RATES, tau_max=10.0,
+                                engine='mujoco')
+    _compare(run_suite(config, duration=2.0).result(), offline,
+             measured_equal=scenario.drive.is_ideal())
+
+
+@pytest.mark.ros
 def test_measurement_noise_draws_the_offline_sequence():
     # The probe sees the noisy measurement, the offline log the true state: the torques,
     # computed from the same noisy measurements, must agree exactly.

@@ -153,14 +153,15 @@ def simulate(plant_params, reference, controller, duration, rates=Rates(), tuner
 
 
 def simulate_scenario(scenario, controller, tuner=None, model_params=None, rates=Rates(),
-                      tau_max=None, seed=0):
+                      tau_max=None, seed=0, engine='builtin'):
     """
     Run ``controller`` (designed on ``model_params``) through a :class:`Scenario`.
 
     ``model_params`` is the arm the controller was designed for, before the scenario's own
     ``arm`` terms (a vertical arm's gravity, say: ``Scenario.arm_params``), which the
     caller's design should include. The simulated arm is the scenario's (for example with a
-    payload), driven through its drive; the reference is planned on the model.
+    payload), driven through its drive and stepped by ``engine`` (``core/arm/engines.py``);
+    the reference is planned on the model.
     """
     model_params = scenario.arm_params(model_params if model_params is not None
                                        else ArmParams())
@@ -169,4 +170,4 @@ def simulate_scenario(scenario, controller, tuner=None, model_params=None, rates
                     scenario.duration, rates=rates, tuner=tuner,
                     x0=scenario.initial_state_for(reference), tau_max=tau_max,
                     disturbance=scenario.disturbance, noise_std=np.array(scenario.noise_std),
-                    seed=seed, drive=scenario.drive)
+                    seed=seed, drive=scenario.drive, engine=engine)
