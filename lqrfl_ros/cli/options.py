@@ -13,6 +13,7 @@ import argparse
 from contextlib import contextmanager
 import math
 from pathlib import Path
+import sys
 
 from lqrfl_ros.core.arm.linear_models import MODELS
 from lqrfl_ros.core.sim.simulation import Rates
@@ -143,3 +144,16 @@ def rates_from(args):
     """Return the Rates the options give (raises RateError for incompatible rates)."""
     return Rates(physics=args.physics_rate, control=args.control_rate,
                  supervisor=args.supervisor_rate)
+
+
+def progress_bar(total, quiet, unit='run', desc='rollouts'):
+    """
+    Return ``(update, close)`` of a progress bar over ``total`` items on stderr (tqdm).
+
+    ``update(count)`` advances it by ``count``; with ``quiet`` both do nothing.
+    """
+    if quiet:
+        return (lambda count: None), (lambda: None)
+    from tqdm import tqdm
+    bar = tqdm(total=total, unit=unit, desc=desc, file=sys.stderr, smoothing=0.1)
+    return bar.update, bar.close

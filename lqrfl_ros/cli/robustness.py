@@ -4,7 +4,6 @@ import os
 from pathlib import Path
 import platform
 import shlex
-import sys
 import time
 
 from lqrfl_ros.analysis.robustness.campaign import DEFAULT_CONFIG, load_campaign
@@ -13,7 +12,7 @@ from lqrfl_ros.analysis.robustness.errors import RobustnessError
 from lqrfl_ros.analysis.robustness.replay import replay
 from lqrfl_ros.analysis.robustness.report import write_outputs
 from lqrfl_ros.analysis.strata import DEFAULT_BINS, stratum_label
-from lqrfl_ros.cli.options import output_dir, positive_int, positive_seconds
+from lqrfl_ros.cli.options import output_dir, positive_int, positive_seconds, progress_bar
 from lqrfl_ros.core.config_paths import config_path
 
 
@@ -81,15 +80,6 @@ def rerun_command(args):
     return shlex.join(words)
 
 
-def _progress(total, quiet):
-    """Return ``(update, close)`` of a progress bar over ``total`` samples (tqdm)."""
-    if quiet:
-        return (lambda count: None), (lambda: None)
-    from tqdm import tqdm
-    bar = tqdm(total=total, unit='run', desc='rollouts', file=sys.stderr, smoothing=0.1)
-    return bar.update, bar.close
-
-
 def run(args):
     """Run the campaign (or replay one sample) and write the outputs."""
     campaign = load_campaign(args.config).select(args.scenarios, args.controllers,
@@ -108,7 +98,7 @@ def run(args):
     runs = campaign.samples * len(campaign.scenarios) * len(campaign.controllers)
     print(f'{campaign.samples} samples x {len(campaign.scenarios)} scenarios x '
           f'{len(campaign.controllers)} controllers = {runs} runs on {where}', flush=True)
-    update, close = _progress(runs, args.quiet)
+    update, close = progress_bar(runs, args.quiet)
     start = time.perf_counter()
     try:
         pairs = run_campaign(campaign, workers=args.workers, scheduler=args.scheduler,

@@ -4,7 +4,6 @@ import os
 from pathlib import Path
 import platform
 import shlex
-import sys
 import time
 
 from lqrfl_ros.analysis.score.config import DEFAULT_CONFIG, load_score
@@ -12,7 +11,7 @@ from lqrfl_ros.analysis.score.levels import rollouts
 from lqrfl_ros.analysis.score.realtime import run_realtime
 from lqrfl_ros.analysis.score.report import write_outputs
 from lqrfl_ros.analysis.score.run import run_score
-from lqrfl_ros.cli.options import output_dir, positive_int
+from lqrfl_ros.cli.options import output_dir, positive_int, progress_bar
 from lqrfl_ros.core.config_paths import config_path
 
 
@@ -55,15 +54,6 @@ def rerun_command(args):
     return shlex.join(words)
 
 
-def _progress(total, quiet):
-    """Return ``(update, close)`` of a progress bar over ``total`` rollouts (tqdm)."""
-    if quiet:
-        return (lambda count: None), (lambda: None)
-    from tqdm import tqdm
-    bar = tqdm(total=total, unit='run', desc='rollouts', file=sys.stderr, smoothing=0.1)
-    return bar.update, bar.close
-
-
 def run(args):
     """Run the score and write the outputs."""
     config = load_score(args.config).select(args.controllers, args.seed)
@@ -72,7 +62,7 @@ def run(args):
     count = len(rollouts(config)) * len(config.references) * len(config.controllers)
     print(f'{len(config.controllers)} controllers x {len(config.references)} references x '
           f'{len(rollouts(config))} rollouts = {count} runs on {where}', flush=True)
-    update, close = _progress(count, args.quiet)
+    update, close = progress_bar(count, args.quiet)
     start = time.perf_counter()
     try:
         results = run_score(config, workers=args.workers, progress=update)
