@@ -20,7 +20,8 @@ def register(subparsers):
     parser = subparsers.add_parser(
         'score', help='robustness score: share of perturbation levels each controller passes',
         description='Score every controller of a score file (default: every registry '
-                    'controller on the real-motors arm) in six categories: model '
+                    'controller and the gravity-compensated LQR designs, on the '
+                    'real-motors arm) in six categories: model '
                     'inaccuracy, velocity noise, torque noise, torque response, time delay '
                     'and torque pulses, each a grid of levels; a category scores the share '
                     'of its levels passed, overall their mean. Writes report.md (the '
@@ -29,7 +30,8 @@ def register(subparsers):
     parser.add_argument('--config', type=Path, default=config_path(DEFAULT_CONFIG),
                         metavar='FILE', help='score file (default: %(default)s)')
     parser.add_argument('--controllers', nargs='+', metavar='NAME',
-                        help="score only these registry controllers (default: the file's)")
+                        help="score only these controllers, the file's labels or registry names "
+                             "(default: the file's)")
     parser.add_argument('--seed', type=int, metavar='S',
                         help="seed of the noise and pulses (default: the file's)")
     parser.add_argument('--workers', type=positive_int, default=os.cpu_count(), metavar='W',
