@@ -13,6 +13,8 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --use-pep517 -e .
+	# Compile the numba kernels once: later imports load them from numba's cache.
+	$(BIN)/python -c 'import lqrfl_ros.core.control.newton_kleinman'
 	touch $(STAMP)
 
 demo: venv

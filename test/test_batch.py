@@ -4,7 +4,7 @@ from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.config_paths import config_path
 from lqrfl_ros.core.control.registry import (CONTROLLER_NAMES, get_controller,
                                              make_batch_controller, make_controller)
-from lqrfl_ros.core.control.riccati import BatchWarmRiccati, WarmRiccati
+from lqrfl_ros.core.control.riccati import WarmRiccati
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner, paper_tuner
 from lqrfl_ros.core.fuzzy.layout import rule_base_data
 from lqrfl_ros.core.fuzzy.rule_base import parse_rule_base
@@ -180,8 +180,8 @@ def test_batched_gain_update_matches_warm_riccati_row_by_row():
     rng = np.random.default_rng(4)
     count = 12
     solvers = [WarmRiccati(a, b, [1.0, 1.0, 0.0, 0.0], 1.0) for _ in range(count)]
-    batch = BatchWarmRiccati([WarmRiccati(a, b, [1.0, 1.0, 0.0, 0.0], 1.0)
-                              for _ in range(count)])
+    batch = WarmRiccati.stack([WarmRiccati(a, b, [1.0, 1.0, 0.0, 0.0], 1.0)
+                               for _ in range(count)])
     for update in range(20):
         rows = np.flatnonzero(rng.random(count) < 0.7)
         e, de = rng.uniform(-1.5, 1.5, len(rows)), rng.uniform(-2.5, 2.5, len(rows))
@@ -190,11 +190,11 @@ def test_batched_gain_update_matches_warm_riccati_row_by_row():
         for k, row in enumerate(rows):
             expected_q, expected_r = tuner.weights(e[k], de[k])
             np.testing.assert_allclose(q_diag[k], expected_q, rtol=1e-13, atol=1e-15)
-            solvers[row].solve(expected_q, expected_r)
+            solvers[row].solve(q_diag[k], r[k])
             assert batch.iterations[row] == solvers[row].iterations
+        # Bit for bit: the same compiled iteration runs each row, alone or in a stack.
         for row in range(count):
-            np.testing.assert_allclose(batch.gain[row], solvers[row].gain, rtol=1e-12,
-                                       atol=1e-14)
+            np.testing.assert_array_equal(batch.gain[row], solvers[row].gain)
 
 
 def test_each_rollout_may_have_a_rule_base_of_its_own():

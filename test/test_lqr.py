@@ -4,10 +4,11 @@ import control
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.arm.linear_models import exact_model, paper_model
 from lqrfl_ros.core.control.lqr import LqrController
+from lqrfl_ros.core.control.newton_kleinman import (FAILED, is_hurwitz, lyapunov_operator,
+                                                    newton_kleinman, solve_in_place,
+                                                    surely_hurwitz, symmetric_unknowns)
 from lqrfl_ros.core.control.riccati import (closed_loop_poles, lqr_gain, LqrDesignError,
-                                            lyapunov_operator_basis, riccati_residual,
-                                            surely_hurwitz, symmetric_lyapunov_basis,
-                                            symmetric_unknowns, WarmRiccati, weight_matrices)
+                                            riccati_residual, WarmRiccati, weight_matrices)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -133,21 +134,32 @@ def test_warm_riccati_retarget_follows_the_new_model():
         assert_allclose(k, lqr_gain(a, b, q, r_m)[0], rtol=0, atol=1e-6)
 
 
-def test_lyapunov_operator_basis_builds_the_lyapunov_operator():
+@pytest.mark.parametrize('n', [4, 6])
+def test_lyapunov_operator_is_the_kronecker_form_on_symmetric_unknowns(n):
     rng = np.random.default_rng(3)
-    ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
-    operator = (lyapunov_operator_basis(4) @ ac.reshape(-1)).reshape(16, 16)
-    assert_allclose(operator @ p.reshape(-1), (ac.T @ p + p @ ac).reshape(-1), atol=1e-12)
-
-
-def test_symmetric_lyapunov_basis_gives_the_upper_triangle_of_the_operator():
-    rng = np.random.default_rng(4)
-    ac, p = rng.normal(size=(4, 4)), rng.normal(size=(4, 4))
+    ac, p = rng.normal(size=(n, n)), rng.normal(size=(n, n))
     p = p + p.T
-    upper, full = symmetric_unknowns(4)
-    operator = (symmetric_lyapunov_basis(4) @ ac.reshape(-1)).reshape(10, 10)
-    assert_allclose(operator @ p.take(upper), (ac.T @ p + p @ ac).take(upper), atol=1e-12)
-    assert_allclose(p.take(upper).take(full).reshape(4, 4), p, atol=0)
+    upper, position = symmetric_unknowns(n)
+    assert len(upper) == n * (n + 1) // 2
+    assert_allclose(p.reshape(-1).take(upper)[position], p, atol=0)
+    operator = np.empty((len(upper), len(upper)))
+    lyapunov_operator(ac, upper, position, operator)
+    # vec(A^T P + P A) = (A^T kron I + I kron A^T) vec(P), row-major vec.
+    kron = np.kron(ac.T, np.eye(n)) + np.kron(np.eye(n), ac.T)
+    expected = (kron @ p.reshape(-1)).take(upper)
+    assert_allclose(operator @ p.reshape(-1).take(upper), expected, rtol=0, atol=1e-12)
+
+
+def test_solve_in_place_against_numpy_and_on_singular_systems():
+    rng = np.random.default_rng(5)
+    for size in (1, 3, 10, 21):
+        matrix, x = rng.normal(size=(size, size)), rng.normal(size=size)
+        expected = np.linalg.solve(matrix, x)
+        assert solve_in_place(matrix.copy(), x)
+        assert_allclose(x, expected, rtol=1e-10, atol=1e-12)
+    singular = np.array([[1.0, 2.0], [2.0, 4.0]])
+    assert not solve_in_place(singular, np.array([1.0, 1.0]))
+    assert not solve_in_place(np.array([[np.inf, 0.0], [0.0, 1.0]]), np.array([1.0, 1.0]))
 
 
 def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
@@ -165,10 +177,51 @@ def test_surely_hurwitz_vouches_only_where_the_eigenvalues_agree():
     # Nearly marginal: a pole pair 1e-12 left of the axis is left to the eigenvalues.
     near = marginal - 1e-12 * np.eye(4)
     matrices = np.concatenate([matrices, near[None], closed, marginal[None]])
-    sure = surely_hurwitz(matrices)
+    sure = np.array([surely_hurwitz(m) for m in matrices])
     stable = np.linalg.eigvals(matrices).real.max(axis=1) < 0.0
     assert np.all(stable[sure])
     assert sure[-5:-1].all() and not sure[-1]
     assert not sure[-6]
     # Most stable random matrices are vouched for; the rest go to the eigenvalues.
     assert sure.sum() > 0.9 * stable.sum()
+    # is_hurwitz answers every one as the eigenvalues do; other sizes than 4 too.
+    assert [is_hurwitz(m) for m in matrices] == stable.tolist()
+    six = rng.normal(size=(200, 6, 6)) - 1.5 * np.eye(6)
+    assert not any(surely_hurwitz(m) for m in six)
+    six_stable = np.linalg.eigvals(six).real.max(axis=1) < 0.0
+    assert 20 < six_stable.sum() < 180
+    assert [is_hurwitz(m) for m in six] == six_stable.tolist()
+
+
+def test_newton_kleinman_reports_failed_rows_and_keeps_its_inputs():
+    a, b = paper_model()
+    gain, p = lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.0, 0.0], 1.0))
+    rows = [np.repeat(value[None], 3, axis=0) for value in (a, b, gain, p)]
+    before = [value.copy() for value in rows]
+    # In 4 allowed steps row 0 converges (it takes 4), row 1 jumps six decades (it takes
+    # more) and row 2, Q = 0, cannot: its unstable mode is unweighted.
+    q_diag = np.array([[2.0, 1.0, 0.1, 0.1], [1e6, 1e6, 1e3, 1e3], [0.0, 0.0, 0.0, 0.0]])
+    r = np.array([1.0, 1e-3, 1.0])
+    verify = np.zeros(3, dtype=bool)
+    out_gain, out_p, iterations = newton_kleinman(*rows, q_diag, r, verify, 1e-4, 4)
+    assert iterations.tolist() == [4, FAILED, FAILED]
+    for value, saved in zip(rows, before):
+        np.testing.assert_array_equal(value, saved)
+    np.testing.assert_array_equal(out_gain[1:], gain[None].repeat(2, axis=0))
+    k_ref = lqr_gain(a, b, *weight_matrices(q_diag[0], 1.0))[0]
+    assert_allclose(out_gain[0], k_ref, rtol=0, atol=1e-7 * np.abs(k_ref).max())
+
+
+def test_newton_kleinman_refuses_a_converged_gain_that_does_not_stabilize_a_new_model():
+    # Warm-started from the gain of another model, the iteration may converge (or not)
+    # to a solution; with verify, a gain that leaves A - B K unstable is never accepted.
+    a, b = paper_model()
+    gain, p = lqr_gain(a, b, *weight_matrices([1.0, 1.0, 0.0, 0.0], 1.0))
+    flipped = -gain
+    out_gain, _, iterations = newton_kleinman(a[None], b[None], flipped[None], p[None],
+                                              np.array([[1.0, 1.0, 0.0, 0.0]]),
+                                              np.array([1.0]), np.array([True]), 1e-4, 30)
+    if iterations[0] != FAILED:
+        assert closed_loop_poles(a, b, out_gain[0]).real.max() < 0.0
+    else:
+        np.testing.assert_array_equal(out_gain[0], flipped)

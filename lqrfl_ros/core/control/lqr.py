@@ -7,6 +7,7 @@ the same state.
 """
 
 from dataclasses import replace
+from functools import partial
 
 from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, friction_constants,
                                          gravity_constants, inertia_constants, inverse_torques,
@@ -14,9 +15,8 @@ from lqrfl_ros.core.arm.dynamics import (ArmParams, batch_passive_constants, fri
 from lqrfl_ros.core.arm.linear_models import (batch_exact_model, check_model_name,
                                               exact_model, paper_model)
 from lqrfl_ros.core.control.controller import Controller, matvec, StackError
-from lqrfl_ros.core.control.riccati import (BatchWarmRiccati, check_sampled_stability,
-                                            check_weights, LqrDesignError, WarmRiccati,
-                                            zero_order_hold)
+from lqrfl_ros.core.control.riccati import (check_sampled_stability, check_weights,
+                                            LqrDesignError, WarmRiccati, zero_order_hold)
 from lqrfl_ros.core.validation import as_positive
 import numpy as np
 
@@ -89,7 +89,7 @@ class LqrController(Controller):
         self.linearized = [c.linearized for c in controllers]
         # The gravity and viscous friction of the stack's re-linearizations (None: none).
         self._passive = batch_passive_constants(self.linearized)
-        self._riccati = BatchWarmRiccati([c._riccati for c in controllers])
+        self._riccati = WarmRiccati.stack([c._riccati for c in controllers])
 
     def _prepare(self):
         self._relinearizes = self.model == 'exact'
@@ -149,6 +149,10 @@ class LqrController(Controller):
         if sampled is not None:
             check_sampled_stability(*sampled, gain, self.sample_period)
 
+    def _sampled_check(self, sampled):
+        """Return the check of a new gain on ``sampled`` for WarmRiccati.solve (None: none)."""
+        return None if sampled is None else partial(self._check_sampled, sampled)
+
     @property
     def uses_acceleration(self):
         """Return True if ``ddq_ref`` enters the torque: feedforward, or the exact model."""
@@ -166,13 +170,8 @@ class LqrController(Controller):
         if self.batched:
             return self._set_rows(q_diag, r, np.asarray(rows))
         q_diag, r = check_weights(q_diag, r)
-        previous = self._riccati.gain, self._riccati.p
-        gain = self._riccati.solve(self._design_weights(q_diag), r)[0]
-        try:
-            self._check_sampled(self._sampled, gain)
-        except LqrDesignError:
-            self._riccati.gain, self._riccati.p = previous
-            raise
+        gain = self._riccati.solve(self._design_weights(q_diag), r,
+                                   check=self._sampled_check(self._sampled))[0]
         self.q_diag, self.r = q_diag, r
         self._refresh()
         return gain
@@ -199,15 +198,14 @@ class LqrController(Controller):
     def set_operating_point(self, q, dq, ddq):
         """Re-linearize the ``exact`` model of one loop about ``(q, dq, ddq)``; redesign."""
         a, b = self._design_model(*exact_model(self.linearized, q, dq, ddq))
-        previous = self._riccati.a, self._riccati.b, self._riccati.gain, self._riccati.p
+        previous = self._riccati.a, self._riccati.b
         sampled = self._sample(a, b)
         self._riccati.retarget(a, b)
         try:
-            self._check_sampled(sampled, self._riccati.solve(self._design_weights(self.q_diag),
-                                                             self.r)[0])
+            self._riccati.solve(self._design_weights(self.q_diag), self.r,
+                                check=self._sampled_check(sampled))
         except ValueError:
-            self._riccati.retarget(*previous[:2])
-            self._riccati.gain, self._riccati.p = previous[2:]
+            self._riccati.retarget(*previous)
             raise
         self._sampled = sampled
         self._refresh()

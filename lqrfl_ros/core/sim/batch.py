@@ -7,7 +7,7 @@ for one), reference, initial state, torque pulse, measurement noise level and no
 The loop is ``simulate``'s: the same three clocks (``Rates.clocks``), the same supervisor
 schedule, torque limit, zero-order hold and RK4 step, on arrays with one entry per
 rollout, through the same closed forms (``dynamics.make_batch_stepper``,
-``FuzzyTuner.batch_weights``, the controller's torque law, ``BatchWarmRiccati``). Each
+``FuzzyTuner.batch_weights``, the controller's torque law, ``WarmRiccati``). Each
 rollout of a batch follows the scalar ``simulate`` of its own inputs to rounding.
 
 The metrics are accumulated while the loop runs (``metrics.OnlineMetrics``), so memory
