@@ -14,7 +14,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --use-pep517 -e .
 	# Compile the numba kernels once: later imports load them from numba's cache.
-	$(BIN)/python -c 'import lqrfl_ros.core.control.newton_kleinman'
+	$(BIN)/python -m lqrfl_ros.core.compiled
 	touch $(STAMP)
 
 demo: venv

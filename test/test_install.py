@@ -50,6 +50,9 @@ def installed(tmp_path_factory):
                    os.pathsep) if p])}
     run_dir = root / 'run'
     run_dir.mkdir()
+    # As after any install: compile the numba kernels once, into the install.
+    subprocess.run([sys.executable, '-m', 'lqrfl_ros.core.compiled'], cwd=run_dir, env=env,
+                   check=True, timeout=COMMAND_TIMEOUT)
     return prefix, env, run_dir
 
 
