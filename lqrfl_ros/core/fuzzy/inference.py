@@ -19,26 +19,23 @@ The centroid is computed exactly, without sampling the output universe:
   piece ``[t0, t1]`` with ``s = clip(c - t0, 0, t1 - t0)`` the piece adds a quadratic in
   ``s`` to the area and a cubic to the moment, both without a constant term.
 
-A call fires only the rules whose two input sets are both active (four at most when
-neighbouring sets overlap pairwise), gathers the cuts, forms ``s, s^2, s^3`` for every
-piece and multiplies by one precomputed matrix, for all five outputs at once.
-
-:meth:`FuzzyTuner.batch_weights` evaluates the same tables for N inputs at once: the rules
-of every cell are padded to a common count with rules that never fire, so each input's
-cell is one row of an array, and the cuts, pieces and polynomials are those of the scalar
-path (:meth:`FuzzyTuner._sums` serves both).
+An input fires only the rules whose two input sets are both active (four at most when
+neighbouring sets overlap pairwise), gathers the cuts and adds every piece's polynomials in
+``s, s^2, s^3``. That step is one compiled function (:mod:`~lqrfl_ros.core.fuzzy.mamdani`)
+for one input (:meth:`FuzzyTuner.weights`) and for N (:meth:`FuzzyTuner.batch_weights`);
+this module builds its tables once per rule base.
 
 scikit-fuzzy's ``ControlSystemSimulation`` computes the same centroid on a sampled
 universe; the two differ by O(h^2) for sample spacing h, about 2e-7 for the paper's rule
 base with 1001 samples (checked in ``test/test_fuzzy.py``).
 """
 
-from bisect import bisect_right
 from itertools import combinations
 
+from lqrfl_ros.core.fuzzy.mamdani import infer, infer_one
 from lqrfl_ros.core.fuzzy.rule_base import (load_rule_base, overlapping_subsets,
                                             paper_rule_base)
-from lqrfl_ros.core.validation import as_array
+from lqrfl_ros.core.validation import as_array, ShapeError
 import numpy as np
 
 
@@ -134,7 +131,7 @@ class FuzzyTuner:
     """
 
     def __init__(self, rule_base):
-        """Precompute the inference tables of ``rule_base``."""
+        """Precompute the inference tables of ``rule_base`` (see :mod:`.mamdani`)."""
         self.rule_base = rule_base
         self.selection = rule_base.selection
         e_var, de_var = rule_base.inputs
@@ -142,33 +139,34 @@ class FuzzyTuner:
         # Cut k belongs to one set of one output; then[i][j] lists the cuts that the rule
         # (e set i, de set j) raises, one per output, or is None where no rule is written.
         cut_offsets = np.cumsum([0] + [len(var.sets) for var in outputs]).tolist()
-        self._cut_count = cut_offsets[-1]
         then = [[None] * len(de_var.sets) for _ in e_var.sets]
         for rule in rule_base.rules:
             then[e_var.set_names.index(rule.e_set)][de_var.set_names.index(
                 rule.de_set)] = tuple(offset + var.set_names.index(name) for offset, var, name
                                       in zip(cut_offsets, outputs, rule.then))
-        self._e_range, self._de_range = (e_var.lo, e_var.hi), (de_var.lo, de_var.hi)
-        self._e_breaks, e_pieces = _input_pieces(e_var)
-        self._de_breaks, de_pieces = _input_pieces(de_var)
-        self._cells = _rule_cells(e_pieces, de_pieces, then)
-        self._batch_cells = _padded_cells(self._cells, self._cut_count)
-        member_groups, t0, dt, poly = [], [], [], []
+        e_breaks, e_pieces = _input_pieces(e_var)
+        de_breaks, de_pieces = _input_pieces(de_var)
+        cells = [cell for row in _rule_cells(e_pieces, de_pieces, then) for cell in row]
+        rules = [rule for cell in cells for rule in cell]
+        groups, pieces = [], []
         for row, (offset, var) in enumerate(zip(cut_offsets, outputs)):
             for sign, subset, start, stop, area, moment in _output_pieces(var):
-                member_groups.append([offset + k for k in subset])
-                t0.append(start)
-                dt.append(stop - start)
-                # Columns [areas..., moments...]; rows the powers s, s^2, s^3.
-                column = np.zeros((3, 2 * len(outputs)))
-                column[:, row] = np.multiply(sign, area)
-                column[:, len(outputs) + row] = np.multiply(sign, moment)
-                poly.append(column)
-        self._members = _member_columns(member_groups)
-        self._t0, self._dt = np.array(t0), np.array(dt)
-        # Rows ordered [s of every piece, s^2 of every piece, s^3 of every piece].
-        self._poly = np.stack(poly, axis=1).reshape(3 * len(poly), -1)
-        self._fallback = list(rule_base.fallback)
+                groups.append([row] + [offset + k for k in subset])
+                pieces.append([start, stop - start, *np.multiply(sign, area),
+                               *np.multiply(sign, moment)])
+        # The arguments of the mamdani functions after the inputs, C-ordered float64 and
+        # int64 arrays so that one compiled version serves every rule base.
+        self._tables = (
+            np.array([e_var.lo, e_var.hi, de_var.lo, de_var.hi]),
+            np.array(rule_base.fallback, dtype=float),
+            np.array(e_breaks, dtype=float), np.array(de_breaks, dtype=float),
+            np.cumsum([0] + [len(cell) for cell in cells], dtype=np.int64),
+            np.array([rule[:6] for rule in rules], dtype=float).reshape(-1, 6),
+            np.array([rule[6] for rule in rules], dtype=np.int64).reshape(-1, len(outputs)),
+            _padded_groups(groups), np.array(pieces, dtype=float), cut_offsets[-1])
+        # The first call of the one-input kernel in a process compiles it or loads it from
+        # numba's cache (tenths of a second), which a control loop must not wait for.
+        self._infer(e_var.lo, de_var.lo)
 
     @classmethod
     def from_yaml(cls, path):
@@ -192,67 +190,26 @@ class FuzzyTuner:
 
     def _infer(self, e, de):
         """Return :meth:`weights` for finite floats ``e``, ``de``."""
-        e = min(max(e, self._e_range[0]), self._e_range[1])
-        de = min(max(de, self._de_range[0]), self._de_range[1])
-        cuts = [0.0] * self._cut_count
-        cell = self._cells[bisect_right(self._e_breaks, e)][bisect_right(self._de_breaks, de)]
-        for e_base, e_anchor, e_slope, de_base, de_anchor, de_slope, raised in cell:
-            firing = min(e_base + (e - e_anchor) * e_slope, de_base + (de - de_anchor) * de_slope)
-            for k in raised:
-                if firing > cuts[k]:
-                    cuts[k] = firing
-        sums = self._sums(np.array(cuts)).tolist()
-        area, moment = sums[:len(sums) // 2], sums[len(sums) // 2:]
-        # Every s is exactly 0 when no rule fires, so the areas are exactly 0.
-        if min(area) <= 0.0:
-            return np.array(self._fallback[:4]), self._fallback[4]
-        centroid = [m / a for m, a in zip(moment, area)]
-        return np.array(centroid[:4]), centroid[4]
-
-    def _sums(self, cuts):
-        """
-        Return the areas then the moments of the five aggregates, from the output cuts.
-
-        ``cuts`` has shape (..., cut count): one input (the scalar path) or one row per
-        input (the batched path); the result has shape (..., 10).
-        """
-        # c_T, the smallest cut of each subset T.
-        c_t = cuts.take(self._members[0], axis=-1)
-        for column in self._members[1:]:
-            c_t = np.minimum(c_t, cuts.take(column, axis=-1))
-        s = np.minimum(np.maximum(c_t - self._t0, 0.0), self._dt)
-        s2 = s * s
-        return np.concatenate((s, s2, s2 * s), axis=-1).dot(self._poly)
+        weights = infer_one(e, de, *self._tables)
+        return weights[:4], weights[4].item()
 
     def batch_weights(self, e, de):
         """
         Return :meth:`weights` for N inputs at once: ``q_diag`` (N, 4) and ``r`` (N,).
 
         ``e`` and ``de`` are arrays of N finite values (not re-checked: the batched loop
-        leaves non-finite rollouts out before it asks). Clipping, the cells, the cuts and
-        the centroid are those of :meth:`weights`, input by input.
+        leaves non-finite rollouts out before it asks). Each row is what :meth:`weights`
+        returns for that input, the same compiled function computing it.
+
+        :raises ShapeError: if ``e`` and ``de`` are not two 1-D arrays of one length.
         """
-        e = np.minimum(np.maximum(e, self._e_range[0]), self._e_range[1])
-        de = np.minimum(np.maximum(de, self._de_range[0]), self._de_range[1])
-        params, raises = self._batch_cells
-        cell = (np.searchsorted(self._e_breaks, e, side='right') * len(self._cells[0])
-                + np.searchsorted(self._de_breaks, de, side='right'))
-        rule = params[cell]
-        firing = np.minimum(rule[..., 0] + (e[:, None] - rule[..., 1]) * rule[..., 2],
-                            rule[..., 3] + (de[:, None] - rule[..., 4]) * rule[..., 5])
-        # Each cut is the largest firing among the rules that raise it, and 0 if none does.
-        raised = raises[cell]
-        cuts = np.zeros(raised.shape[::2])
-        for k in range(raised.shape[1]):
-            cuts = np.maximum(cuts, firing[:, k, None] * raised[:, k])
-        sums = self._sums(cuts)
-        half = sums.shape[-1] // 2
-        area, moment = sums[:, :half], sums[:, half:]
-        unfired = area.min(axis=1) <= 0.0
-        with np.errstate(divide='ignore', invalid='ignore'):
-            centroid = moment / area
-        centroid[unfired] = self._fallback
-        return centroid[:, :4], centroid[:, 4]
+        e = np.ascontiguousarray(e, dtype=float)
+        de = np.ascontiguousarray(de, dtype=float)
+        if e.ndim != 1 or de.shape != e.shape:
+            raise ShapeError(f'e and de must be 1-D arrays of one length N, got shapes '
+                             f'{e.shape} and {de.shape}')
+        weights = infer(e, de, *self._tables)
+        return weights[:, :4], weights[:, 4]
 
     def select_joint(self, e_vec, de_vec):
         """
@@ -325,36 +282,16 @@ def _rule_cells(e_pieces, de_pieces, then):
             for e_piece in e_pieces]
 
 
-def _padded_cells(cells, cut_count):
+def _padded_groups(groups):
     """
-    Return ``(params, raises)``: the rules of every cell as arrays, for the batched path.
+    Return the index groups as the rows of one int64 array, each ``[output, cut, ...]``.
 
-    Cell ``(m, n)`` is row ``m * len(cells[0]) + n``. ``params[row, k]`` holds rule ``k``'s
-    ``(e_base, e_anchor, e_slope, de_base, de_anchor, de_slope)`` and ``raises[row, k]`` is 1
-    for the cuts it raises. Cells with fewer rules are padded with rules whose memberships
-    are 0 everywhere and that raise nothing, so they change no cut.
-    """
-    flat = [cell for row in cells for cell in row]
-    count = max(1, max(len(cell) for cell in flat))
-    params = np.zeros((len(flat), count, 6))
-    raises = np.zeros((len(flat), count, cut_count))
-    for row, cell in enumerate(flat):
-        for k, (*memberships, raised) in enumerate(cell):
-            params[row, k] = memberships
-            raises[row, k, list(raised)] = 1.0
-    return params, raises
-
-
-def _member_columns(groups):
-    """
-    Return index groups as columns: ``min`` over ``x[column]`` gives each group's minimum.
-
-    Column ``g`` holds member ``g`` of every group, or the group's first member where the
-    group is smaller (a repeated member does not change a minimum).
+    A shorter group repeats its first cut up to the longest group's width (a repeated
+    member does not change a minimum).
     """
     width = max(len(group) for group in groups)
-    return tuple(np.array([group[g] if g < len(group) else group[0] for group in groups])
-                 for g in range(width))
+    return np.array([group + [group[1]] * (width - len(group)) for group in groups],
+                    dtype=np.int64)
 
 
 def paper_tuner():
