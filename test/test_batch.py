@@ -189,7 +189,9 @@ def test_batched_gain_update_matches_warm_riccati_row_by_row():
         assert batch.solve(q_diag, r, rows) == {}
         for k, row in enumerate(rows):
             expected_q, expected_r = tuner.weights(e[k], de[k])
-            np.testing.assert_allclose(q_diag[k], expected_q, rtol=1e-13, atol=1e-15)
+            # Exact: one compiled function computes both (core/fuzzy/mamdani.py).
+            np.testing.assert_array_equal(np.append(q_diag[k], r[k]),
+                                          np.append(expected_q, expected_r))
             solvers[row].solve(expected_q, expected_r)
             assert batch.iterations[row] == solvers[row].iterations
         for row in range(count):
