@@ -11,7 +11,7 @@ import importlib
 import time
 
 # Every module that defines a numba kernel.
-KERNEL_MODULES = ('lqrfl_ros.core.control.newton_kleinman',)
+KERNEL_MODULES = ('lqrfl_ros.core.control.newton_kleinman', 'lqrfl_ros.core.fuzzy.mamdani')
 
 
 def main():

@@ -9,9 +9,8 @@ step is below ``step_tol`` relative to ``P``. One loop is the case N = 1: the sa
 serves the one-loop simulation, the controller node and the batched loop, compiled by
 numba, so a redesign costs microseconds for one loop as for N.
 
-Numba caches the compiled code beside this file (or, where that is not writable, in the
-user's cache directory): the first import on a machine compiles for several seconds,
-later ones load it (``make venv`` does the first).
+Numba caches the compiled code (:mod:`lqrfl_ros.core.compiled`): the first import on a
+machine compiles for several seconds, later ones load it.
 """
 
 import numba
