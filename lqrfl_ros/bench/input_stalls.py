@@ -20,8 +20,8 @@ import time
 from lqrfl_ros.core.arm.dynamics import ArmParams
 from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.config_paths import config_path, read_yaml_file
-from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, MAX_OVERLAP, MAX_SETS
+from lqrfl_ros.core.fuzzy.tables import inference_tables
 from lqrfl_ros.core.reference.feasibility import MotionLimits
 from lqrfl_ros.core.reference.joint_trajectory import JointLimits
 from lqrfl_ros.nodes.ik_trajectory import received_joint_trajectory
@@ -146,7 +146,7 @@ class _RuleBaseBuild:
         self.rule_base = load_rule_base(path)
 
     def __call__(self):
-        return FuzzyTuner(self.rule_base)
+        return inference_tables(self.rule_base)
 
 
 class _TrajectoryBuild:

@@ -19,6 +19,7 @@ one in force. A build that fails logs one line and keeps the tuner in force.
 from lqrfl_ros.core.background import BackgroundBuild, worker_pool
 from lqrfl_ros.core.fuzzy.inference import FuzzyTuner
 from lqrfl_ros.core.fuzzy.rule_base import load_rule_base, paper_rule_base
+from lqrfl_ros.core.fuzzy.tables import inference_tables
 from lqrfl_ros.core.reference.stamped import StampedReferences
 from lqrfl_ros.ros import topics
 from lqrfl_ros.ros.arm_parameters import joint_names_spec
@@ -58,7 +59,7 @@ class FuzzySupervisorNode(Node):
         self._builds = BackgroundBuild(worker_pool)
         declare(self, SPECS, self._apply)
         # Before the loop runs: spawning the worker takes tens of ms (core/background.py).
-        self._builds.start('lqrfl_ros.core.fuzzy.inference')
+        self._builds.start('lqrfl_ros.core.fuzzy.tables')
         self._pub = self.create_publisher(Float64MultiArray, topics.LQR_WEIGHTS, LATCHED_QOS)
         self._lockstep = self._config['mode'] == 'lockstep'
         self._period_ns = period_ns(self._config['rate'])
@@ -87,7 +88,8 @@ class FuzzySupervisorNode(Node):
             # Start-up: nothing runs yet, and the node starts with its rule base in force.
             self._use_tuner(path, FuzzyTuner(rule_base))
         else:
-            self._builds.submit(FuzzyTuner, rule_base, tag=path)
+            # The worker builds the tables only: it never loads the compiled inference.
+            self._builds.submit(inference_tables, rule_base, tag=(path, rule_base))
 
     def _use_tuner(self, path, tuner):
         self._tuner = tuner
@@ -97,13 +99,14 @@ class FuzzySupervisorNode(Node):
         """Put the tuner of a finished build in force, or log why it failed."""
         if built is None:
             return
+        path, rule_base = built.tag
         if built.error is not None:
             self.health.count('rule_base_build_failed')
-            self.health.log(ERROR, 'rule_base', f'rule base {built.tag!r} failed to build '
+            self.health.log(ERROR, 'rule_base', f'rule base {path!r} failed to build '
                                                 f'({built.error!r}): keeping '
                                                 f'{self.health.values["rule_base"]}')
             return
-        self._use_tuner(built.tag, built.value)
+        self._use_tuner(path, FuzzyTuner(rule_base, built.value))
         self.health.log(OK, 'rule_base', f'rule base {self.health.values["rule_base"]} in '
                                          'force')
 

@@ -7,7 +7,7 @@ that holds the point (every membership is linear there), fire the cell's rules
 that name it, and sum the exact area and moment of every output's aggregate from the
 precomputed pieces: for the group ``T`` of a piece ``c_T = min_{k in T} c_k``,
 ``s = clip(c_T - t0, 0, t1 - t0)`` and the piece adds its polynomials in ``s, s^2, s^3``
-(the derivation is in :mod:`~lqrfl_ros.core.fuzzy.inference`). The weights are the
+(the derivation is in :mod:`~lqrfl_ros.core.fuzzy.tables`). The weights are the
 centroids ``moment / area``, or the rule base's fallback where no rule fires (then every
 ``s``, hence every area, is exactly 0).
 
@@ -16,7 +16,7 @@ loops (:func:`infer`) call it, compiled by numba when this module is imported an
 (:mod:`lqrfl_ros.core.compiled`), so the supervisor node, the one-loop simulation and the
 batched loop run one definition, in microseconds for one input as for each of N.
 
-The tables (:class:`~lqrfl_ros.core.fuzzy.inference.FuzzyTuner` builds them) are:
+The tables (:func:`~lqrfl_ros.core.fuzzy.tables.inference_tables` builds them) are:
 
 - ``limits``: ``[e_lo, e_hi, de_lo, de_hi]``, the input ranges; ``fallback``: the five
   output values where no rule fires.
