@@ -352,6 +352,9 @@ def test_recorded_suite_messages_decode_with_mcap_ros2(tmp_path):
     assert_allclose([m.data for m in weights][-1][:4], ros.q_diag[-1], atol=0.0)
     gains = by_topic['/lqr_gain']
     assert gains and all(len(m.data) == 8 and len(m.layout.dim) == 2 for m in gains)
+    # One per redesign: the first gain, then one per weights message (the paper model is
+    # never re-linearized), not one per control step.
+    assert len(gains) <= len(weights) + 1 < len(torques) / 5
 
 
 @pytest.mark.ros

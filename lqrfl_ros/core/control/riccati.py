@@ -191,19 +191,20 @@ class WarmRiccati:
     below ``step_tol`` (relative) leaves an error of order ``step_tol^2``. A row that does
     not converge falls back to :func:`lqr_gain`, with its checks and error messages.
 
-    ``a``, ``b``, ``gain``, ``p`` and ``iterations`` are one loop's, or the stack's with a
-    leading N.
+    ``a``, ``b``, ``gain`` and ``p`` are one loop's arrays, or the stack's with a leading N;
+    one loop's are replaced by a change, never written, so ``gain`` stays the same object
+    until the gain changes. ``iterations``: of the last solve (``max_iter``: the full
+    design), an int or one per row.
     """
 
     def __init__(self, a, b, q_diag, r, step_tol=1e-4, max_iter=30):
         self.step_tol, self.max_iter = float(step_tol), int(max_iter)
         self.batched = False
-        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        gain, p = lqr_gain(a, b, *weight_matrices(q_diag, r, len(a)))
-        self._a, self._b, self._gain, self._p = (np.array(value)[None]
-                                                 for value in (a, b, gain, p))
-        self._iterations = np.zeros(1, dtype=np.int64)
-        self._verify = np.zeros(1, dtype=bool)
+        self.a, self.b = (np.array(value, dtype=float) for value in (a, b))
+        self.gain, self.p = lqr_gain(self.a, self.b,
+                                     *weight_matrices(q_diag, r, len(self.a)))
+        self.iterations = 0
+        self._verify = False
 
     @classmethod
     def stack(cls, solvers):
@@ -215,19 +216,9 @@ class WarmRiccati:
         stacked = cls.__new__(cls)
         (stacked.step_tol, stacked.max_iter), = settings
         stacked.batched = True
-        for name in ('_a', '_b', '_gain', '_p', '_iterations', '_verify'):
-            setattr(stacked, name, np.concatenate([getattr(solver, name) for solver in solvers]))
+        for name in ('a', 'b', 'gain', 'p', 'iterations', '_verify'):
+            setattr(stacked, name, np.array([getattr(solver, name) for solver in solvers]))
         return stacked
-
-    def _view(self, value):
-        return value if self.batched else value[0]
-
-    a = property(lambda self: self._view(self._a), doc='The model ``A`` in force.')
-    b = property(lambda self: self._view(self._b), doc='The model ``B`` in force.')
-    gain = property(lambda self: self._view(self._gain), doc='The gain ``K`` in force.')
-    p = property(lambda self: self._view(self._p), doc='The Riccati solution ``P`` in force.')
-    iterations = property(lambda self: self._view(self._iterations),
-                          doc='Newton-Kleinman iterations of the last solve (max_iter: CARE).')
 
     def retarget(self, a, b, rows=None):
         """
@@ -238,11 +229,11 @@ class WarmRiccati:
         and falls back to a full design if the warm start went astray.
         """
         if self.batched:
-            self._a[rows], self._b[rows] = a, b
+            self.a[rows], self.b[rows] = a, b
             self._verify[rows] = True
         else:
-            self._a, self._b = (np.array(value, dtype=float)[None] for value in (a, b))
-            self._verify = np.ones(1, dtype=bool)
+            self.a, self.b = (np.array(value, dtype=float) for value in (a, b))
+            self._verify = True
 
     def solve(self, q_diag, r, rows=None, check=None):
         """
@@ -257,23 +248,24 @@ class WarmRiccati:
         if self.batched:
             return self._solve_rows(q_diag, r, np.asarray(rows))
         gain, p, iterations = newton_kleinman(
-            self._a, self._b, self._gain, self._p, np.asarray(q_diag, dtype=float)[None],
-            np.array([r], dtype=float), self._verify, self.step_tol, self.max_iter)
+            self.a[None], self.b[None], self.gain[None], self.p[None],
+            np.asarray(q_diag, dtype=float)[None], np.array([r], dtype=float),
+            np.array([self._verify]), self.step_tol, self.max_iter)
         if iterations[0] == FAILED:
-            gain, p = self._full_design(self._a[0], self._b[0], q_diag, r)
-            gain, p = gain[None], p[None]
-            iterations[0] = self.max_iter
+            gain, p = self._full_design(self.a, self.b, q_diag, r)
+            iterations = self.max_iter
+        else:
+            gain, p, iterations = gain[0], p[0], int(iterations[0])
         if check is not None:
-            check(gain[0])
-        self._gain, self._p, self._iterations = gain, p, iterations
-        self._verify[0] = False
-        return gain[0], p[0]
+            check(gain)
+        self.gain, self.p, self.iterations, self._verify = gain, p, iterations, False
+        return gain, p
 
     def _solve_rows(self, q_diag, r, rows):
         """:meth:`solve` for the ``rows`` of a stack."""
-        a, b, verify = self._a[rows], self._b[rows], self._verify[rows]
-        gain, p, iterations = newton_kleinman(a, b, self._gain[rows], self._p[rows], q_diag, r,
-                                              verify, self.step_tol, self.max_iter)
+        a, b = self.a[rows], self.b[rows]
+        gain, p, iterations = newton_kleinman(a, b, self.gain[rows], self.p[rows], q_diag, r,
+                                              self._verify[rows], self.step_tol, self.max_iter)
         errors = {}
         for i in np.flatnonzero(iterations == FAILED):
             try:
@@ -284,7 +276,7 @@ class WarmRiccati:
         if errors:
             ok = ~np.isin(rows, list(errors))
             rows, gain, p, iterations = rows[ok], gain[ok], p[ok], iterations[ok]
-        self._gain[rows], self._p[rows], self._iterations[rows] = gain, p, iterations
+        self.gain[rows], self.p[rows], self.iterations[rows] = gain, p, iterations
         self._verify[rows] = False
         return errors
 
