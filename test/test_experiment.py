@@ -213,3 +213,11 @@ def test_the_arms_as_built_run_offline_with_every_controller():
     for run in runs:
         assert run.error is None, (run.scenario, run.controller, run.error)
         assert np.isfinite(run.metrics['rms_error_deg_overall'])
+
+
+def test_report_head_names_the_file_and_the_command_when_there_is_one():
+    from lqrfl_ros.analysis.report_head import report_head
+    assert report_head('T', 'What it is.', 'Campaign', 'c.yaml', 'lqrfl robustness') == [
+        '# T', '', 'What it is.', '', '- Campaign file: `c.yaml`',
+        '- Re-run: `lqrfl robustness`']
+    assert report_head('T', '', 'Score', 's.yaml') == ['# T', '', '- Score file: `s.yaml`']

@@ -14,6 +14,7 @@ from pathlib import Path
 from lqrfl_ros.analysis.experiment import RECOVERY_BAND_DEG
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_errors, plot_positions, plot_torques, plot_weights
+from lqrfl_ros.analysis.report_head import report_head
 from lqrfl_ros.analysis.workers import process_pool
 from lqrfl_ros.core.control.registry import describe_controller, get_controller
 import numpy as np
@@ -307,12 +308,9 @@ def report_markdown(experiment, runs, plots, command=None, wall_time=None):
     """Return the text of ``report.md``; ``plots`` maps scenario -> kind -> path."""
     rates = experiment.rates
     limit = 'none' if experiment.tau_max is None else f'{experiment.tau_max:g} N m'
-    lines = ['# LQR-FL experiment', '']
-    if experiment.description:
-        lines += [experiment.description, '']
-    lines += [f'- Experiment file: `{experiment.source}`',
-              f'- Re-run: `{command}`' if command else None,
-              f'- Rates: physics {rates.physics:g} Hz, control {rates.control:g} Hz, '
+    lines = report_head('LQR-FL experiment', experiment.description, 'Experiment',
+                        experiment.source, command)
+    lines += [f'- Rates: physics {rates.physics:g} Hz, control {rates.control:g} Hz, '
               f'supervisor {rates.supervisor:g} Hz; torque limit {limit}; '
               f'noise seed {experiment.seed}',
               f'- Wall time: {wall_time:.1f} s for {len(runs)} runs' if wall_time else None,

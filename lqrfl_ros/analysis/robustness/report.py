@@ -19,6 +19,7 @@ import shlex
 
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import plot_boxes, plot_ecdf, plot_overlay
+from lqrfl_ros.analysis.report_head import report_head
 from lqrfl_ros.analysis.robustness.conditions import (campaign_strata, PAIR_METRICS,
                                                       pair_rows, strata_rows)
 from lqrfl_ros.analysis.robustness.metrics import METRICS, STEP_METRICS
@@ -299,12 +300,9 @@ def report_markdown(campaign, pairs, stats, plots, command=None, wall_time=None,
     """Return the text of ``report.md`` (``compared``: the :func:`conditions`)."""
     rates = campaign.rates
     limit = 'none' if campaign.tau_max is None else f'{campaign.tau_max:g} N m'
-    lines = ['# Robustness campaign', '']
-    if campaign.description:
-        lines += [campaign.description, '']
-    lines += [f'- Campaign file: `{campaign.source}`',
-              f'- Re-run: `{command}`' if command else None,
-              f'- {campaign.samples} sampled arms x {len(campaign.scenarios)} scenarios x '
+    lines = report_head('Robustness campaign', campaign.description, 'Campaign',
+                        campaign.source, command)
+    lines += [f'- {campaign.samples} sampled arms x {len(campaign.scenarios)} scenarios x '
               f'{len(campaign.controllers)} controllers, seed {campaign.seed} (every '
               f'controller and scenario sees the same arms)',
               f'- Rates: physics {rates.physics:g} Hz, control {rates.control:g} Hz, '

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from lqrfl_ros.analysis.json_data import json_ready
 from lqrfl_ros.analysis.plots import save_figure
+from lqrfl_ros.analysis.report_head import report_head
 from lqrfl_ros.analysis.score.levels import rollouts, UNITS
 from lqrfl_ros.analysis.score.scores import (controller_scores, leaderboard, level_passes,
                                              ranked)
@@ -239,12 +240,9 @@ def _number(value):
 def report_markdown(config, rows, data, plots, command=None):
     """Return the text of ``report.md``: the :func:`level_rows`, ``results.json``'s ``data``."""
     settings = data['score']
-    lines = ['# Robustness score', '']
-    if config.description:
-        lines += [config.description, '']
-    lines += [f'- Score file: `{config.source}`',
-              f'- Re-run: `{command}`' if command else None,
-              f'- Arm: the `{config.scenario.name}` scenario ({config.scenario.description}); '
+    lines = report_head('Robustness score', config.description, 'Score', config.source,
+                        command)
+    lines += [f'- Arm: the `{config.scenario.name}` scenario ({config.scenario.description}); '
               'the controllers are designed on its model and keep it',
               '- References: ' + ', '.join(
                   f'{s.name} ({s.duration:g} s)' for s in config.references),
